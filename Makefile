@@ -1,0 +1,54 @@
+# plumb: top-level entry points. Every target first installs missing Debian packages.
+#   make          build everything (build/plumb is the command line)
+#   make test     build and run every test
+#   make bench    build and run the benchmarks (accuracy and speed figures)
+#   make demo     the paper's whole procedure on the built-in simulator
+#   make format   clang-format the tree; make format-check fails on unformatted files
+
+BUILD ?= build
+JOBS ?= $(shell nproc)
+CMAKE_BUILD_TYPE ?= RelWithDebInfo
+
+.PHONY: all deps configure build test unit-test bench demo format format-check clean
+
+all: build
+
+deps:
+	@bash scripts/install-deps.sh
+
+configure: deps
+	@cmake -S . -B $(BUILD) -G Ninja -DCMAKE_BUILD_TYPE=$(CMAKE_BUILD_TYPE) >/dev/null
+
+build: configure
+	@cmake --build $(BUILD) -j $(JOBS)
+
+# Subsystems add their own targets and test steps in mk/*.mk:
+#   TEST_STEPS += my-step   (run after the unit tests by `make test`)
+#   BENCH_STEPS += my-bench (run by `make bench`)
+TEST_STEPS :=
+BENCH_STEPS :=
+DEMO_STEPS :=
+-include mk/*.mk
+
+unit-test: build
+	@cd $(BUILD) && ctest --output-on-failure -j $(JOBS) --timeout 600
+
+test: unit-test format-check $(TEST_STEPS)
+
+bench: build $(BENCH_STEPS)
+	@for b in $(BUILD)/bench/*; do [ -x "$$b" ] || continue; echo "== $$(basename $$b)"; "$$b" || exit 1; done
+
+demo: build $(DEMO_STEPS)
+
+format:
+	@find src -name '*.h' -o -name '*.cc' | xargs clang-format -i
+
+format-check: deps
+	@bad=$$(find src -name '*.h' -o -name '*.cc' | xargs clang-format --dry-run 2>&1 | grep -c warning || true); \
+	if [ "$$bad" != "0" ]; then \
+	  find src -name '*.h' -o -name '*.cc' | xargs clang-format --dry-run 2>&1 | grep warning | cut -d: -f1 | sort -u; \
+	  echo "format-check: the files above are not clang-format clean; run 'make format'"; exit 1; \
+	fi
+
+clean:
+	rm -rf $(BUILD)

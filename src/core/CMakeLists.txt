@@ -1,0 +1,1 @@
+plumb_module(NAME core)

@@ -1,0 +1,25 @@
+#include "core/status.h"
+
+namespace plumb {
+
+const char* status_code_name(StatusCode code) {
+  switch (code) {
+    case StatusCode::kOk:
+      return "ok";
+    case StatusCode::kInvalidInput:
+      return "invalid input";
+    case StatusCode::kInsufficientData:
+      return "insufficient data";
+    case StatusCode::kNotConverged:
+      return "not converged";
+    case StatusCode::kSingular:
+      return "singular";
+    case StatusCode::kUnavailable:
+      return "unavailable";
+    case StatusCode::kInternal:
+      return "internal error";
+  }
+  return "unknown";
+}
+
+}  // namespace plumb
