@@ -69,10 +69,10 @@ class [[nodiscard]] Result {
 }  // namespace plumb
 
 // Stops the program on a violated precondition: a bug, not bad input.
-#define PLUMB_CHECK(cond)                                                                 \
-  do {                                                                                    \
-    if (!(cond)) {                                                                        \
-      std::fprintf(stderr, "%s:%d: check failed: %s\n", __FILE__, __LINE__, #cond);      \
-      std::abort();                                                                       \
-    }                                                                                     \
+#define PLUMB_CHECK(cond)                                                           \
+  do {                                                                              \
+    if (!(cond)) {                                                                  \
+      std::fprintf(stderr, "%s:%d: check failed: %s\n", __FILE__, __LINE__, #cond); \
+      std::abort();                                                                 \
+    }                                                                               \
   } while (0)

@@ -101,14 +101,16 @@ CsvTable CsvTable::parse(std::string_view text, std::string path) {
       have_header = true;
     } else {
       if (fields.size() != t.columns_.size())
-        throw InputError(where + ": " + std::to_string(fields.size()) + " fields, but the header has " +
-                         std::to_string(t.columns_.size()) + " (" + join(t.columns_) + ")");
+        throw InputError(where + ": " + std::to_string(fields.size()) +
+                         " fields, but the header has " + std::to_string(t.columns_.size()) + " (" +
+                         join(t.columns_) + ")");
       t.cells_.push_back(std::move(fields));
       t.lines_.push_back(line_no);
     }
     if (end == text.size()) break;
   }
-  if (!have_header) throw InputError(t.path_ + ": no header row (the file is empty or all comments)");
+  if (!have_header)
+    throw InputError(t.path_ + ": no header row (the file is empty or all comments)");
   return t;
 }
 
@@ -120,8 +122,8 @@ std::optional<size_t> CsvTable::find(std::string_view name) const {
 
 size_t CsvTable::require(std::string_view name) const {
   if (auto i = find(name)) return *i;
-  throw InputError(path_ + ": no column '" + std::string(name) + "' (the header has: " +
-                   join(columns_) + ")");
+  throw InputError(path_ + ": no column '" + std::string(name) +
+                   "' (the header has: " + join(columns_) + ")");
 }
 
 std::string CsvTable::where(size_t row) const { return path_ + ":" + std::to_string(lines_[row]); }
@@ -133,8 +135,7 @@ double CsvTable::number(size_t row, size_t col) const {
   errno = 0;
   char* end = nullptr;
   double v = std::strtod(s.c_str(), &end);
-  if (end != s.c_str() + s.size())
-    throw InputError(prefix + "'" + s + "' is not a number");
+  if (end != s.c_str() + s.size()) throw InputError(prefix + "'" + s + "' is not a number");
   if (!std::isfinite(v))
     throw InputError(prefix + "'" + s + "' is not a finite number; fix or remove the row");
   return v;
