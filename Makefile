@@ -9,9 +9,20 @@ BUILD ?= build
 JOBS ?= $(shell nproc)
 CMAKE_BUILD_TYPE ?= RelWithDebInfo
 
-.PHONY: all deps configure build test unit-test bench demo format format-check clean
+.PHONY: all deps configure cmake-build build test unit-test bench demo format format-check clean
 
 all: build
+
+# Subsystems add their own targets and steps in mk/*.mk:
+#   BUILD_STEPS += my-target  (built by `make` after the CMake build, before any test)
+#   TEST_STEPS += my-step     (run after the unit tests by `make test`)
+#   BENCH_STEPS += my-bench   (run by `make bench`)
+#   DEMO_STEPS += my-demo     (run by `make demo`)
+BUILD_STEPS :=
+TEST_STEPS :=
+BENCH_STEPS :=
+DEMO_STEPS :=
+-include mk/*.mk
 
 deps:
 	@bash scripts/install-deps.sh
@@ -19,16 +30,10 @@ deps:
 configure: deps
 	@cmake -S . -B $(BUILD) -G Ninja -DCMAKE_BUILD_TYPE=$(CMAKE_BUILD_TYPE) >/dev/null
 
-build: configure
-	@cmake --build $(BUILD) -j $(JOBS)
+build: cmake-build $(BUILD_STEPS)
 
-# Subsystems add their own targets and test steps in mk/*.mk:
-#   TEST_STEPS += my-step   (run after the unit tests by `make test`)
-#   BENCH_STEPS += my-bench (run by `make bench`)
-TEST_STEPS :=
-BENCH_STEPS :=
-DEMO_STEPS :=
--include mk/*.mk
+cmake-build: configure
+	@cmake --build $(BUILD) -j $(JOBS)
 
 unit-test: build
 	@cd $(BUILD) && ctest --output-on-failure -j $(JOBS) --timeout 600
