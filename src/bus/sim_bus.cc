@@ -1,0 +1,243 @@
+#include "bus/sim_bus.h"
+
+#include <fcntl.h>
+#include <poll.h>
+#include <sys/socket.h>
+#include <sys/un.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <chrono>
+#include <cstring>
+#include <deque>
+
+#include "bus/posix_io.h"
+#include "bus/sim_transport.h"
+
+namespace plumb::bus {
+namespace {
+
+int64_t steady_ns() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(
+             std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+
+// Waits on up to three fds (negative ones ignored) until one is readable or `timeout_ns`.
+void wait_any(int a, int b, int c, int64_t timeout_ns) {
+  pollfd p[3] = {{a, POLLIN, 0}, {b, POLLIN, 0}, {c, POLLIN, 0}};
+  if (timeout_ns < 0) timeout_ns = 0;
+  timespec ts{static_cast<time_t>(timeout_ns / 1000000000),
+              static_cast<long>(timeout_ns % 1000000000)};
+  ::ppoll(p, 3, &ts, nullptr);
+}
+
+void send_all(int fd, const void* data, size_t size) {
+  const auto* p = static_cast<const uint8_t*>(data);
+  size_t done = 0;
+  while (done < size) {
+    ssize_t n = ::send(fd, p + done, size - done, MSG_NOSIGNAL);
+    if (n < 0 && (errno == EAGAIN || errno == EINTR)) {
+      pollfd q{fd, POLLOUT, 0};
+      ::poll(&q, 1, 10);
+      continue;
+    }
+    if (n <= 0) return;  // the master went away; the read side notices
+    done += static_cast<size_t>(n);
+  }
+}
+
+}  // namespace
+
+SimBus::SimBus(SimBusConfig config, std::vector<std::unique_ptr<SimNode>> nodes)
+    : config_(std::move(config)), nodes_(std::move(nodes)), rng_(config_.faults.seed) {
+  PLUMB_CHECK(config_.baud > 0 && config_.speed > 0);
+  PLUMB_CHECK(::pipe2(stop_pipe_, O_CLOEXEC | O_NONBLOCK) == 0);
+}
+
+SimBus::~SimBus() {
+  ::close(stop_pipe_[0]);
+  ::close(stop_pipe_[1]);
+}
+
+void SimBus::stop() {
+  stop_ = true;
+  char c = 1;
+  [[maybe_unused]] ssize_t n = ::write(stop_pipe_[1], &c, 1);
+}
+
+double SimBus::now_s() const {
+  int64_t start = start_ns_.load();
+  if (start == 0) return 0;
+  return static_cast<double>(steady_ns() - start) * 1e-9 * config_.speed;
+}
+
+SimBusCounters SimBus::counters() const {
+  std::lock_guard<std::mutex> lock(counters_mutex_);
+  return counters_;
+}
+
+bool SimBus::vanished(uint8_t address, double t_s) const {
+  for (const SimVanish& v : config_.faults.vanish) {
+    if (v.address == address && t_s >= v.start_s && t_s < v.start_s + v.duration_s) return true;
+  }
+  return false;
+}
+
+void SimBus::step_nodes(double t_s) {
+  if (t_s < last_step_s_) return;
+  for (auto& node : nodes_) node->advance_to(t_s);
+  last_step_s_ = t_s;
+}
+
+Word SimBus::maybe_corrupt(Word w) {
+  if (config_.faults.corrupt_word_rate <= 0) return w;
+  std::uniform_real_distribution<double> u(0, 1);
+  if (u(rng_) >= config_.faults.corrupt_word_rate) return w;
+  std::uniform_int_distribution<int> bit(0, 8);
+  std::lock_guard<std::mutex> lock(counters_mutex_);
+  ++counters_.corrupted_words;
+  return static_cast<Word>(w ^ (1u << bit(rng_)));
+}
+
+Status SimBus::serve(const std::string& socket_path) {
+  sockaddr_un addr{};
+  if (socket_path.size() >= sizeof addr.sun_path) {
+    return Status(StatusCode::kInvalidInput, "socket path too long: " + socket_path);
+  }
+  int lfd = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC | SOCK_NONBLOCK, 0);
+  if (lfd < 0) return Status(StatusCode::kUnavailable, "socket: " + errno_text());
+  addr.sun_family = AF_UNIX;
+  std::memcpy(addr.sun_path, socket_path.c_str(), socket_path.size() + 1);
+  ::unlink(socket_path.c_str());
+  if (::bind(lfd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0 || ::listen(lfd, 4) != 0) {
+    std::string why = errno_text();
+    ::close(lfd);
+    return Status(StatusCode::kUnavailable, "cannot listen on " + socket_path + ": " + why);
+  }
+  start_ns_ = steady_ns();
+  const auto step_ns = static_cast<int64_t>(config_.node_step_s / config_.speed * 1e9);
+  while (!stop_) {
+    step_nodes(now_s());
+    wait_any(lfd, stop_pipe_[0], -1, step_ns);
+    int fd = ::accept4(lfd, nullptr, nullptr, SOCK_CLOEXEC | SOCK_NONBLOCK);
+    if (fd < 0) continue;
+    {
+      std::lock_guard<std::mutex> lock(counters_mutex_);
+      ++counters_.master_connections;
+    }
+    std::string hello = format_sim_hello({config_.baud, config_.speed}) + "\n";
+    send_all(fd, hello.data(), hello.size());
+    // Serve this master; reject others while it is connected.
+    run_connection(fd, lfd);
+    ::close(fd);
+  }
+  ::close(lfd);
+  ::unlink(socket_path.c_str());
+  return Status::Ok();
+}
+
+void SimBus::run_connection(int fd, int listen_fd) {
+  const double word_s = word_time_s(config_.baud);
+  std::deque<PendingWord> to_nodes;   // master words on their way to the nodes
+  std::deque<PendingWord> to_master;  // node words on their way to the master
+  struct NodeState {
+    bool replying = false;  // the node has started a reply since it last heard a word
+    bool dropping = false;  // ... and that reply is being lost
+  };
+  std::vector<NodeState> state(nodes_.size());
+  double last_heard_s = 0;  // end of the last word the nodes heard
+  int odd = -1;
+  std::vector<uint8_t> out;
+  uint8_t buf[2048];
+  for (;;) {
+    double t = now_s();
+    // Words from the master: they take the wire in arrival order.
+    for (;;) {
+      ssize_t n = ::read(fd, buf, sizeof buf);
+      if (n == 0) return;  // the master disconnected
+      if (n < 0) {
+        if (errno == EAGAIN || errno == EINTR) break;
+        return;
+      }
+      for (ssize_t i = 0; i < n; ++i) {
+        if (odd < 0) {
+          odd = buf[i];
+          continue;
+        }
+        Word w = static_cast<Word>((odd | (buf[i] << 8)) & kWordMask);
+        odd = -1;
+        double start = std::max(t, wire_free_s_);
+        wire_free_s_ = start + word_s;
+        to_nodes.push_back({w, wire_free_s_});
+        std::lock_guard<std::mutex> lock(counters_mutex_);
+        ++counters_.words_from_master;
+      }
+    }
+    // Deliver the words that have finished crossing the wire.
+    while (!to_nodes.empty() && to_nodes.front().end_s <= t) {
+      PendingWord pw = to_nodes.front();
+      to_nodes.pop_front();
+      step_nodes(pw.end_s);
+      Word heard = maybe_corrupt(pw.word);
+      for (size_t k = 0; k < nodes_.size(); ++k) {
+        if (vanished(nodes_[k]->address(), pw.end_s)) {
+          std::lock_guard<std::mutex> lock(counters_mutex_);
+          ++counters_.words_missed_while_vanished;
+          continue;
+        }
+        nodes_[k]->on_word(heard);
+        state[k].replying = false;
+      }
+      last_heard_s = pw.end_s;
+    }
+    step_nodes(t);
+    // Words from the nodes.
+    for (size_t k = 0; k < nodes_.size(); ++k) {
+      while (std::optional<uint8_t> b = nodes_[k]->take_tx_byte()) {
+        if (!state[k].replying) {
+          state[k].replying = true;
+          std::uniform_real_distribution<double> u(0, 1);
+          state[k].dropping =
+              config_.faults.drop_reply_rate > 0 && u(rng_) < config_.faults.drop_reply_rate;
+          if (state[k].dropping) {
+            std::lock_guard<std::mutex> lock(counters_mutex_);
+            ++counters_.dropped_replies;
+          }
+        }
+        if (state[k].dropping || vanished(nodes_[k]->address(), t)) continue;
+        double start = std::max({t, wire_free_s_, last_heard_s + config_.turnaround_s});
+        wire_free_s_ = start + word_s;
+        to_master.push_back({maybe_corrupt(data_word(*b)), wire_free_s_});
+      }
+    }
+    out.clear();
+    while (!to_master.empty() && to_master.front().end_s <= t) {
+      Word w = to_master.front().word;
+      to_master.pop_front();
+      out.push_back(static_cast<uint8_t>(w & 0xFF));
+      out.push_back(static_cast<uint8_t>(w >> 8));
+    }
+    if (!out.empty()) {
+      send_all(fd, out.data(), out.size());
+      std::lock_guard<std::mutex> lock(counters_mutex_);
+      counters_.words_to_master += out.size() / 2;
+    }
+    // Another master knocking: the bus has one master.
+    int other = ::accept4(listen_fd, nullptr, nullptr, SOCK_CLOEXEC | SOCK_NONBLOCK);
+    if (other >= 0) {
+      static const char kBusy[] = "plumb-sim busy\n";
+      send_all(other, kBusy, sizeof kBusy - 1);
+      ::close(other);
+    }
+    if (stop_) return;
+    double next = t + config_.node_step_s;
+    if (!to_nodes.empty()) next = std::min(next, to_nodes.front().end_s);
+    if (!to_master.empty()) next = std::min(next, to_master.front().end_s);
+    auto wait_ns = static_cast<int64_t>((next - now_s()) / config_.speed * 1e9);
+    if (wait_ns > 0) wait_any(fd, listen_fd, stop_pipe_[0], wait_ns);
+  }
+}
+
+}  // namespace plumb::bus

@@ -1,0 +1,118 @@
+// SimBus: the simulated RS485 bus that `plumb sim` serves to one bridge over a Unix socket.
+//
+// It hosts N SimNodes (the host build of the node firmware fed by the sensor physics, or AVR
+// images under simavr) and carries 9-bit words between them and the master with the timing of
+// the wire: each word takes 11 bit times at the configured baud rate; a node's reply starts one
+// turnaround time after the last word it received; the master's and the nodes' words share one
+// wire and are serialised on it (collisions are not modelled: a well-behaved master waits for
+// the reply or its timeout). Simulated time runs at `speed` times real time, so tests can run
+// faster than real time; timings seen by the master scale by 1/speed.
+//
+// Faults, drawn from a seeded generator so runs repeat:
+//   corrupt_word_rate  each word on the wire, in either direction, has one of its 9 bits
+//                      flipped with this probability;
+//   drop_reply_rate    a node's whole reply is lost with this probability;
+//   vanish             a node leaves the bus for an interval (it keeps measuring, hears nothing
+//                      and sends nothing), then comes back.
+//
+//   SimBus bus(config, std::move(nodes));
+//   std::thread t([&] { bus.serve("/tmp/sim.sock"); });   // until bus.stop()
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "bus/word.h"
+#include "core/status.h"
+
+namespace plumb::bus {
+
+// A node as the bus sees it. Called from the SimBus thread only.
+class SimNode {
+ public:
+  virtual ~SimNode() = default;
+  // The node's bus address (1..254), for fault configuration and logs.
+  virtual uint8_t address() const = 0;
+  // Runs the node's firmware up to simulated time `t_s` (seconds since the simulation
+  // started; never decreases): sampling, binning, processing received words.
+  virtual void advance_to(double t_s) = 0;
+  // A word has finished arriving at the node's UART (at the time of the last advance_to).
+  virtual void on_word(Word w) = 0;
+  // The next byte the node's UART transmits, if it has one to send.
+  virtual std::optional<uint8_t> take_tx_byte() = 0;
+};
+
+struct SimVanish {
+  uint8_t address = 0;
+  double start_s = 0;     // simulated time it leaves the bus
+  double duration_s = 0;  // how long it stays away
+};
+
+struct SimFaults {
+  double corrupt_word_rate = 0;  // [0, 1]
+  double drop_reply_rate = 0;    // [0, 1]
+  std::vector<SimVanish> vanish;
+  uint64_t seed = 1;
+};
+
+struct SimBusConfig {
+  int baud = 115200;
+  double speed = 1.0;           // simulated seconds per real second (> 0)
+  double turnaround_s = 50e-6;  // from a node's last received word to its first reply bit
+  double node_step_s = 1e-3;    // nodes are advanced at least this often (simulated time)
+  SimFaults faults;
+};
+
+struct SimBusCounters {
+  uint64_t words_from_master = 0;
+  uint64_t words_to_master = 0;
+  uint64_t corrupted_words = 0;
+  uint64_t dropped_replies = 0;
+  uint64_t words_missed_while_vanished = 0;
+  uint64_t master_connections = 0;
+};
+
+class SimBus {
+ public:
+  SimBus(SimBusConfig config, std::vector<std::unique_ptr<SimNode>> nodes);
+  ~SimBus();
+
+  // Listens on the Unix socket `socket_path` (replacing a stale socket file) and serves one
+  // master at a time until stop(). Returns kUnavailable if the socket cannot be created.
+  Status serve(const std::string& socket_path);
+  // Makes serve() return soon. Thread-safe.
+  void stop();
+  // Simulated time now, seconds since serve() started (0 before).
+  double now_s() const;
+  SimBusCounters counters() const;
+  // Whether `address` is off the bus at simulated time `t_s`.
+  bool vanished(uint8_t address, double t_s) const;
+
+ private:
+  struct PendingWord {
+    Word word;
+    double end_s;  // simulated time its last bit leaves the wire
+  };
+  void step_nodes(double t_s);
+  Word maybe_corrupt(Word w);
+  void run_connection(int fd, int listen_fd);
+
+  SimBusConfig config_;
+  std::vector<std::unique_ptr<SimNode>> nodes_;
+  std::mt19937_64 rng_;
+  std::atomic<bool> stop_{false};
+  std::atomic<int64_t> start_ns_{0};
+  mutable std::mutex counters_mutex_;
+  SimBusCounters counters_;
+  double wire_free_s_ = 0;
+  double last_step_s_ = 0;
+  int stop_pipe_[2] = {-1, -1};
+};
+
+}  // namespace plumb::bus
