@@ -15,7 +15,7 @@ packages=(
   # firmware and firmware-in-the-loop
   gcc-avr avr-libc binutils-avr simavr libsimavr-dev
   # INDI driver and its tests
-  libindi-dev indi-bin
+  libindi-dev indi-bin libnova-dev
   # plots
   gnuplot-nox
 )

@@ -1,0 +1,514 @@
+// indi_plumb: plumb's live pointing as an INDI telescope device.
+//
+// A position sensor, like INDI's digital-setting-circles driver: it reports where the tube
+// points and claims no motion it cannot perform (no goto, sync, park, tracking or abort).
+// Everything numerical happens in DriverCore (driver_core.h) and the PositionSource behind
+// it; this file only maps their values onto INDI properties. The property layout is in
+// docs/indi.md.
+#include <libindi/indicom.h>
+#include <libindi/inditelescope.h>
+#include <libindi/lilxml.h>
+#include <libnova/julian_day.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <memory>
+#include <numbers>
+#include <string>
+
+#include "indi/driver_core.h"
+#include "indi/sim_source.h"
+
+namespace {
+
+using plumb::indi::DriverConfig;
+using plumb::indi::DriverCore;
+using plumb::indi::HorizonState;
+using plumb::indi::PierSide;
+using plumb::indi::SensorSample;
+using plumb::indi::SimulatedSource;
+using plumb::indi::Snapshot;
+using plumb::indi::SolutionFlag;
+
+constexpr double kDeg = std::numbers::pi / 180.0;
+constexpr double kHour = std::numbers::pi / 12.0;
+constexpr double kUnixEpochJd = 2440587.5;
+
+const char* const kPlumbTab = "Plumb";
+const char* const kSensorsTab = "Sensors";
+const char* const kSimTab = "Simulation";
+const char* const kSnoopTab = "Snoop";
+
+double system_now_unix_s() {
+  using namespace std::chrono;
+  return duration<double>(system_clock::now().time_since_epoch()).count();
+}
+
+// Members of a sensor's read-only property, in this order.
+const char* const kSensorMembers[][2] = {
+    {"NODE", "Node"},
+    {"RAW_X", "Raw x (g)"},
+    {"RAW_Y", "Raw y (g)"},
+    {"RAW_Z", "Raw z (g)"},
+    {"CAL_X", "Calibrated x (g)"},
+    {"CAL_Y", "Calibrated y (g)"},
+    {"CAL_Z", "Calibrated z (g)"},
+    {"SPREAD", "Spread (g)"},
+    {"TEMP_LO", "Temp. below (°C)"},
+    {"TEMP_HI", "Temp. above (°C)"},
+    {"NORM_ERR", "|a| − 1 (g)"},
+};
+constexpr int kSensorMemberCount = sizeof(kSensorMembers) / sizeof(kSensorMembers[0]);
+
+class PlumbTelescope : public INDI::Telescope {
+ public:
+  PlumbTelescope() {
+    setVersion(0, 1);
+    SetTelescopeCapability(TELESCOPE_HAS_TIME | TELESCOPE_HAS_LOCATION | TELESCOPE_HAS_PIER_SIDE,
+                           0);
+    setTelescopeConnection(CONNECTION_NONE);
+  }
+
+  const char* getDefaultName() override { return "Plumb"; }
+
+  bool initProperties() override {
+    INDI::Telescope::initProperties();
+    // A position sensor: clients read the coordinates, they cannot command a move.
+    EqNP.p = IP_RO;
+
+    HorizontalNP[0].fill("AZ", "Az (dd:mm:ss)", "%010.6m", 0, 360, 0, 0);
+    HorizontalNP[1].fill("ALT", "Alt (dd:mm:ss)", "%010.6m", -90, 90, 0, 0);
+    HorizontalNP.fill(getDeviceName(), "HORIZONTAL_COORD", "Horizontal Coord", MAIN_CONTROL_TAB,
+                      IP_RO, 60, IPS_IDLE);
+
+    HorizonNP[0].fill("ALT", "Sensor altitude (°)", "%.4f", -90, 90, 0, 0);
+    HorizonNP[1].fill("LIMIT", "Limit (°)", "%.4f", -90, 90, 0, 0);
+    HorizonNP[2].fill("MARGIN", "Margin (°)", "%.4f", -180, 180, 0, 0);
+    HorizonNP.fill(getDeviceName(), "PLUMB_HORIZON", "Horizon limit", MAIN_CONTROL_TAB, IP_RO, 60,
+                   IPS_IDLE);
+
+    SolutionNP[0].fill("HA", "Hour angle (hh:mm:ss)", "%010.6m", -12, 12, 0, 0);
+    SolutionNP[1].fill("LST", "Local sidereal time (hh:mm:ss)", "%010.6m", 0, 24, 0, 0);
+    SolutionNP[2].fill("MECH_HA", "Mechanical hour angle (°)", "%.5f", -180, 180, 0, 0);
+    SolutionNP[3].fill("MECH_DEC", "Mechanical declination (°)", "%.5f", -180, 180, 0, 0);
+    SolutionNP[4].fill("SIGMA_ARCSEC", "1σ pointing (″)", "%.1f", 0, 1e7, 0, 0);
+    SolutionNP[5].fill("RESIDUAL_G", "Solve residual (g)", "%.6f", 0, 10, 0, 0);
+    SolutionNP.fill(getDeviceName(), "PLUMB_SOLUTION", "Sensor solution", MAIN_CONTROL_TAB, IP_RO,
+                    60, IPS_IDLE);
+
+    FlagTP[0].fill("FLAG", "Flag", "no-data");
+    FlagTP[1].fill("SOURCE", "Source", "");
+    FlagTP.fill(getDeviceName(), "PLUMB_STATUS", "Status", MAIN_CONTROL_TAB, IP_RO, 60, IPS_IDLE);
+
+    for (int k = 0; k < 2; ++k) {
+      INDI::PropertyNumber& p = k == 0 ? TubeSensorNP : HourSensorNP;
+      for (int i = 0; i < kSensorMemberCount; ++i)
+        p[i].fill(kSensorMembers[i][0], kSensorMembers[i][1], "%.6f", -1e6, 1e6, 0, 0);
+      p.fill(getDeviceName(), k == 0 ? "PLUMB_SENSOR_TUBE" : "PLUMB_SENSOR_HOUR",
+             k == 0 ? "Tube sensor" : "Hour-axis sensor", kSensorsTab, IP_RO, 60, IPS_IDLE);
+    }
+
+    // Configuration, kept with INDI's config mechanism (Options → Save).
+    BridgeTP[0].fill("ADDRESS", "Bridge host:port", "127.0.0.1:7420");
+    BridgeTP[1].fill("TOKEN", "Token (non-loopback)", "");
+    BridgeTP.fill(getDeviceName(), "PLUMB_BRIDGE", "Bridge", kPlumbTab, IP_RW, 60, IPS_IDLE);
+
+    NodesNP[0].fill("TUBE_NODE", "Tube sensor node", "%.0f", 1, 247, 1, 1);
+    NodesNP[1].fill("HOUR_NODE", "Hour-axis sensor node (0: none)", "%.0f", 0, 247, 1, 2);
+    NodesNP.fill(getDeviceName(), "PLUMB_NODES", "Nodes", kPlumbTab, IP_RW, 60, IPS_IDLE);
+
+    FilesTP[0].fill("MODEL", "Mount model (model.json)", "");
+    FilesTP[1].fill("TUBE_CAL", "Tube calibration (cal.json)", "");
+    FilesTP[2].fill("HOUR_CAL", "Hour-axis calibration (cal.json)", "");
+    FilesTP.fill(getDeviceName(), "PLUMB_FILES", "Files", kPlumbTab, IP_RW, 60, IPS_IDLE);
+
+    LimitNP[0].fill("LIMIT", "Horizon limit (°)", "%.3f", -90, 90, 0.5, 10);
+    LimitNP[1].fill("HYSTERESIS", "Hysteresis (°)", "%.3f", 0, 30, 0.1, 0.5);
+    LimitNP.fill(getDeviceName(), "PLUMB_HORIZON_LIMIT", "Horizon limit", kPlumbTab, IP_RW, 60,
+                 IPS_IDLE);
+
+    AtmosphereNP[0].fill("PRESSURE", "Pressure (hPa, 0: no refraction)", "%.1f", 0, 1200, 1, 0);
+    AtmosphereNP[1].fill("TEMPERATURE", "Temperature (°C)", "%.1f", -60, 60, 1, 10);
+    AtmosphereNP.fill(getDeviceName(), "PLUMB_ATMOSPHERE", "Refraction", kPlumbTab, IP_RW, 60,
+                      IPS_IDLE);
+
+    SnoopTP[0].fill("MOUNT_DEVICE", "Mount driver to compare", "");
+    SnoopTP.fill(getDeviceName(), "PLUMB_SNOOP", "Compare with", kSnoopTab, IP_RW, 60, IPS_IDLE);
+
+    MountDiffNP[0].fill("MOUNT_RA", "Mount RA (hh:mm:ss)", "%010.6m", 0, 24, 0, 0);
+    MountDiffNP[1].fill("MOUNT_DEC", "Mount Dec (dd:mm:ss)", "%010.6m", -90, 90, 0, 0);
+    MountDiffNP[2].fill("DRA_ARCSEC", "Sensors − mount, RA·cos δ (″)", "%.1f", -1e7, 1e7, 0, 0);
+    MountDiffNP[3].fill("DDEC_ARCSEC", "Sensors − mount, Dec (″)", "%.1f", -1e7, 1e7, 0, 0);
+    MountDiffNP[4].fill("SEPARATION_ARCSEC", "Separation (″)", "%.1f", 0, 1e7, 0, 0);
+    MountDiffNP.fill(getDeviceName(), "PLUMB_MOUNT_DIFF", "Mount vs sensors", kSnoopTab, IP_RO, 60,
+                     IPS_IDLE);
+
+    SimTargetNP[0].fill("HA", "Hour angle (h)", "%010.6m", -12, 12, 0, 0);
+    SimTargetNP[1].fill("DEC", "Declination (°)", "%010.6m", -90, 90, 0, 0);
+    SimTargetNP[2].fill("FLIP", "Flipped side (0/1)", "%.0f", 0, 1, 1, 0);
+    SimTargetNP[3].fill("RATE", "Slew rate (°/s)", "%.2f", 0.01, 90, 1, 5);
+    SimTargetNP.fill(getDeviceName(), "PLUMB_SIM_TARGET", "Move simulated mount", kSimTab, IP_RW,
+                     60, IPS_IDLE);
+
+    SimTruthNP[0].fill("MECH_HA", "True mechanical HA (°)", "%.5f", -180, 180, 0, 0);
+    SimTruthNP[1].fill("MECH_DEC", "True mechanical Dec (°)", "%.5f", -180, 180, 0, 0);
+    SimTruthNP.fill(getDeviceName(), "PLUMB_SIM_TRUTH", "Simulator truth", kSimTab, IP_RO, 60,
+                    IPS_IDLE);
+
+    addAuxControls();
+    setDefaultPollingPeriod(500);
+    return true;
+  }
+
+  void ISGetProperties(const char* dev) override {
+    INDI::Telescope::ISGetProperties(dev);
+    defineProperty(&BridgeTP);
+    defineProperty(&NodesNP);
+    defineProperty(&FilesTP);
+    defineProperty(&LimitNP);
+    defineProperty(&AtmosphereNP);
+    defineProperty(&SnoopTP);
+    if (!config_loaded_) {
+      config_loaded_ = true;
+      for (const char* name : {"PLUMB_BRIDGE", "PLUMB_NODES", "PLUMB_FILES", "PLUMB_HORIZON_LIMIT",
+                               "PLUMB_ATMOSPHERE", "PLUMB_SNOOP", "SIMULATION"})
+        loadConfig(true, name);
+    }
+  }
+
+  bool updateProperties() override {
+    INDI::Telescope::updateProperties();
+    if (isConnected()) {
+      defineProperty(&HorizontalNP);
+      defineProperty(&HorizonNP);
+      defineProperty(&SolutionNP);
+      defineProperty(&FlagTP);
+      defineProperty(&TubeSensorNP);
+      defineProperty(&HourSensorNP);
+      defineProperty(&MountDiffNP);
+      if (isSimulation()) {
+        defineProperty(&SimTargetNP);
+        defineProperty(&SimTruthNP);
+      }
+    } else {
+      for (INDI::Property p :
+           {INDI::Property(HorizontalNP), INDI::Property(HorizonNP), INDI::Property(SolutionNP),
+            INDI::Property(FlagTP), INDI::Property(TubeSensorNP), INDI::Property(HourSensorNP),
+            INDI::Property(MountDiffNP), INDI::Property(SimTargetNP), INDI::Property(SimTruthNP)})
+        deleteProperty(p.getName());
+    }
+    return true;
+  }
+
+  bool saveConfigItems(FILE* fp) override {
+    INDI::Telescope::saveConfigItems(fp);
+    for (INDI::Property p :
+         {INDI::Property(BridgeTP), INDI::Property(NodesNP), INDI::Property(FilesTP),
+          INDI::Property(LimitNP), INDI::Property(AtmosphereNP), INDI::Property(SnoopTP)})
+      p.save(fp);
+    if (INDI::Property sim = getProperty("SIMULATION"); sim.isValid()) sim.save(fp);
+    return true;
+  }
+
+  bool ISNewNumber(const char* dev, const char* name, double values[], char* names[],
+                   int n) override {
+    if (dev != nullptr && std::strcmp(dev, getDeviceName()) == 0) {
+      for (INDI::PropertyNumber* p :
+           {std::addressof(NodesNP), std::addressof(LimitNP), std::addressof(AtmosphereNP)}) {
+        if (!p->isNameMatch(name)) continue;
+        p->update(values, names, n);
+        p->setState(IPS_OK);
+        p->apply();
+        apply_config();
+        return true;
+      }
+      if (SimTargetNP.isNameMatch(name)) {
+        SimTargetNP.update(values, names, n);
+        return start_sim_move();
+      }
+    }
+    return INDI::Telescope::ISNewNumber(dev, name, values, names, n);
+  }
+
+  bool ISNewText(const char* dev, const char* name, char* texts[], char* names[], int n) override {
+    if (dev != nullptr && std::strcmp(dev, getDeviceName()) == 0) {
+      for (INDI::PropertyText* p : {std::addressof(BridgeTP), std::addressof(FilesTP)}) {
+        if (!p->isNameMatch(name)) continue;
+        p->update(texts, names, n);
+        p->setState(IPS_OK);
+        p->apply();
+        if (isConnected()) LOG_INFO("Reconnect for the new setting to take effect.");
+        return true;
+      }
+      if (SnoopTP.isNameMatch(name)) {
+        SnoopTP.update(texts, names, n);
+        SnoopTP.setState(IPS_OK);
+        SnoopTP.apply();
+        start_snoop();
+        return true;
+      }
+    }
+    return INDI::Telescope::ISNewText(dev, name, texts, names, n);
+  }
+
+  bool ISSnoopDevice(XMLEle* root) override {
+    const char* device = findXMLAttValu(root, "device");
+    const char* property = findXMLAttValu(root, "name");
+    const char* mount = SnoopTP[0].getText();
+    if (mount != nullptr && mount[0] != '\0' && std::strcmp(device, mount) == 0 &&
+        std::strcmp(property, "EQUATORIAL_EOD_COORD") == 0) {
+      snooped_mount(root);
+      return true;
+    }
+    return INDI::Telescope::ISSnoopDevice(root);
+  }
+
+ protected:
+  bool Connect() override {
+    std::unique_ptr<plumb::indi::PositionSource> source;
+    if (isSimulation()) {
+      SimulatedSource::Options options;
+      if (m_Location.latitude != 0) options.latitude_rad = m_Location.latitude * kDeg;
+      auto sim = std::make_unique<SimulatedSource>(options);
+      sim_ = sim.get();
+      source = std::move(sim);
+    } else {
+      LOG_ERROR(
+          "Bridge mode is not available in this build: the bridge client (src/daq) is not "
+          "linked. Enable Simulation (Options tab) to use the built-in simulated telescope.");
+      return false;
+    }
+    LOGF_INFO("Source: %s", source->describe().c_str());
+    core_ = std::make_unique<DriverCore>(std::move(source));
+    apply_config();
+    SetTimer(getCurrentPollingPeriod());
+    return true;
+  }
+
+  bool Disconnect() override {
+    core_.reset();
+    sim_ = nullptr;
+    return true;
+  }
+
+  bool Handshake() override { return true; }
+
+  bool updateLocation(double latitude, double longitude, double elevation) override {
+    if (std::abs(latitude) > 90) return false;
+    m_Location.latitude = latitude;
+    m_Location.longitude = longitude;
+    m_Location.elevation = elevation;
+    apply_config();
+    return true;
+  }
+
+  bool updateTime(ln_date* utc, double utc_offset) override {
+    INDI_UNUSED(utc_offset);  // the offset is for display; the instant is UTC
+    const double client_unix_s = (ln_get_julian_day(utc) - kUnixEpochJd) * 86400.0;
+    clock_offset_s_ = client_unix_s - system_now_unix_s();
+    LOGF_INFO("Clock set by the client: offset from the system clock %.1f s.", clock_offset_s_);
+    apply_config();
+    return true;
+  }
+
+  bool ReadScopeStatus() override {
+    if (!core_) return false;
+    const double now = system_now_unix_s();
+    const Snapshot s = core_->update(now);
+    publish_sim(now);
+    if (!s.ok) {
+      if (s.error != last_error_) LOGF_ERROR("No solution: %s", s.error.c_str());
+      last_error_ = s.error;
+      FlagTP[0].setText(plumb::indi::solution_flag_name(s.sample.flag));
+      FlagTP.setState(IPS_ALERT);
+      FlagTP.apply();
+      HorizonNP.setState(IPS_IDLE);
+      HorizonNP.apply();
+      return false;
+    }
+    last_error_.clear();
+
+    update_motion_state(s);
+    NewRaDec(s.sky.ra_rad / kHour, s.sky.dec_rad / kDeg);
+
+    HorizontalNP[0].setValue(s.sky.az_rad / kDeg);
+    HorizontalNP[1].setValue(s.sky.alt_rad / kDeg);
+    HorizontalNP.setState(IPS_OK);
+    HorizontalNP.apply();
+
+    setPierSide(s.sky.pier == PierSide::kEast   ? PIER_EAST
+                : s.sky.pier == PierSide::kWest ? PIER_WEST
+                                                : PIER_UNKNOWN);
+
+    publish_horizon(s);
+    publish_solution(s);
+    for (const SensorSample& sensor : s.sample.sensors)
+      publish_sensor(sensor.role == "hour" ? HourSensorNP : TubeSensorNP, sensor);
+    publish_mount_difference(s);
+    return true;
+  }
+
+ private:
+  void apply_config() {
+    if (!core_) return;
+    DriverConfig c = core_->config();
+    c.site.latitude_rad = m_Location.latitude * kDeg;
+    c.site.longitude_rad = m_Location.longitude * kDeg;
+    c.site.height_m = m_Location.elevation;
+    c.horizon_limit_rad = LimitNP[0].getValue() * kDeg;
+    c.horizon_hysteresis_rad = LimitNP[1].getValue() * kDeg;
+    c.atmosphere.pressure_hpa = AtmosphereNP[0].getValue();
+    c.atmosphere.temperature_c = AtmosphereNP[1].getValue();
+    c.clock_offset_s = clock_offset_s_;
+    if (plumb::Status st = core_->set_config(c); !st.ok())
+      LOGF_ERROR("Configuration not applied: %s", st.message().c_str());
+  }
+
+  void start_snoop() {
+    if (core_) core_->clear_mount_position();
+    MountDiffNP.setState(IPS_IDLE);
+    const char* mount = SnoopTP[0].getText();
+    if (mount != nullptr && mount[0] != '\0') {
+      IDSnoopDevice(mount, "EQUATORIAL_EOD_COORD");
+      LOGF_INFO("Comparing with mount driver '%s'.", mount);
+    }
+  }
+
+  void snooped_mount(XMLEle* root) {
+    double ra_h = NAN, dec_deg = NAN;
+    for (XMLEle* ep = nextXMLEle(root, 1); ep != nullptr; ep = nextXMLEle(root, 0)) {
+      const char* member = findXMLAttValu(ep, "name");
+      double v = 0;
+      if (f_scansexa(pcdataXMLEle(ep), &v) != 0) continue;
+      if (std::strcmp(member, "RA") == 0) ra_h = v;
+      if (std::strcmp(member, "DEC") == 0) dec_deg = v;
+    }
+    if (!core_ || std::isnan(ra_h) || std::isnan(dec_deg)) return;
+    core_->set_mount_position(ra_h * kHour, dec_deg * kDeg);
+  }
+
+  bool start_sim_move() {
+    if (sim_ == nullptr) {
+      SimTargetNP.setState(IPS_ALERT);
+      SimTargetNP.apply("The simulated mount exists only in simulation mode, when connected.");
+      return false;
+    }
+    const double now = system_now_unix_s();
+    sim_->set_slew_rate(SimTargetNP[3].getValue() * kDeg);
+    sim_->set_target({SimTargetNP[0].getValue() * kHour, SimTargetNP[1].getValue() * kDeg},
+                     SimTargetNP[2].getValue() >= 0.5, now);
+    SimTargetNP.setState(IPS_BUSY);
+    SimTargetNP.apply();
+    return true;
+  }
+
+  void publish_sim(double now) {
+    if (sim_ == nullptr) return;
+    const plumb::indi::MechanicalAngles truth = sim_->truth(now);
+    SimTruthNP[0].setValue(truth.ha_rad / kDeg);
+    SimTruthNP[1].setValue(truth.dec_rad / kDeg);
+    SimTruthNP.setState(IPS_OK);
+    SimTruthNP.apply();
+    if (SimTargetNP.getState() == IPS_BUSY && !sim_->moving(now)) {
+      SimTargetNP.setState(IPS_OK);
+      SimTargetNP.apply();
+    }
+  }
+
+  // The sensors see motion: Busy while the tube turns faster than a slew threshold.
+  void update_motion_state(const Snapshot& s) {
+    constexpr double kSlewingRadPerS = 0.05 * kDeg;
+    if (have_last_ && s.utc_unix_s > last_time_s_) {
+      const double sep =
+          plumb::indi::separation_rad(last_ha_rad_, last_dec_rad_, s.sky.ha_rad, s.sky.dec_rad);
+      TrackState =
+          sep / (s.utc_unix_s - last_time_s_) > kSlewingRadPerS ? SCOPE_SLEWING : SCOPE_IDLE;
+    }
+    have_last_ = true;
+    last_time_s_ = s.utc_unix_s;
+    last_ha_rad_ = s.sky.ha_rad;
+    last_dec_rad_ = s.sky.dec_rad;
+  }
+
+  void publish_horizon(const Snapshot& s) {
+    HorizonNP[0].setValue(s.sample.alt_rad / kDeg);
+    HorizonNP[1].setValue(core_->config().horizon_limit_rad / kDeg);
+    HorizonNP[2].setValue(s.horizon_margin_rad / kDeg);
+    HorizonNP.setState(s.horizon == HorizonState::kBelow   ? IPS_ALERT
+                       : s.horizon == HorizonState::kAbove ? IPS_OK
+                                                           : IPS_IDLE);
+    if (s.horizon_changed && s.horizon == HorizonState::kBelow)
+      LOGF_WARN("Horizon limit crossed: the tube is at %.2f° altitude, the limit is %.2f°.",
+                s.sample.alt_rad / kDeg, core_->config().horizon_limit_rad / kDeg);
+    else if (s.horizon_changed && s.horizon == HorizonState::kAbove)
+      LOGF_INFO("Tube above the horizon limit (%.2f° altitude).", s.sample.alt_rad / kDeg);
+    HorizonNP.apply();
+  }
+
+  void publish_solution(const Snapshot& s) {
+    SolutionNP[0].setValue(s.sky.ha_rad / kHour);
+    SolutionNP[1].setValue(s.sky.lst_rad / kHour);
+    SolutionNP[2].setValue(s.sample.mech.ha_rad / kDeg);
+    SolutionNP[3].setValue(s.sample.mech.dec_rad / kDeg);
+    SolutionNP[4].setValue(s.sample.sigma_rad * 206264.80624709636);
+    SolutionNP[5].setValue(s.sample.residual_g);
+    const bool good = s.sample.flag == SolutionFlag::kOk;
+    SolutionNP.setState(good ? IPS_OK : IPS_ALERT);
+    SolutionNP.apply();
+    FlagTP[0].setText(plumb::indi::solution_flag_name(s.sample.flag));
+    FlagTP[1].setText(core_->source().describe());
+    FlagTP.setState(good ? IPS_OK : IPS_ALERT);
+    FlagTP.apply();
+  }
+
+  void publish_sensor(INDI::PropertyNumber& p, const SensorSample& sensor) {
+    const double values[kSensorMemberCount] = {
+        double(sensor.node),    sensor.raw_g[0],        sensor.raw_g[1],        sensor.raw_g[2],
+        sensor.calibrated_g[0], sensor.calibrated_g[1], sensor.calibrated_g[2], sensor.spread_g,
+        sensor.temp_lo_c,       sensor.temp_hi_c,       sensor.norm_error};
+    for (int i = 0; i < kSensorMemberCount; ++i) p[i].setValue(values[i]);
+    p.setState(IPS_OK);
+    p.apply();
+  }
+
+  void publish_mount_difference(const Snapshot& s) {
+    if (!s.mount) return;
+    MountDiffNP[0].setValue(s.mount->mount_ra_rad / kHour);
+    MountDiffNP[1].setValue(s.mount->mount_dec_rad / kDeg);
+    MountDiffNP[2].setValue(s.mount->dra_arcsec);
+    MountDiffNP[3].setValue(s.mount->ddec_arcsec);
+    MountDiffNP[4].setValue(s.mount->separation_arcsec);
+    MountDiffNP.setState(IPS_OK);
+    MountDiffNP.apply();
+  }
+
+  std::unique_ptr<DriverCore> core_;
+  SimulatedSource* sim_ = nullptr;  // owned by core_, when in simulation mode
+  bool config_loaded_ = false;
+  double clock_offset_s_ = 0;
+  std::string last_error_;
+  bool have_last_ = false;
+  double last_time_s_ = 0, last_ha_rad_ = 0, last_dec_rad_ = 0;
+
+  INDI::PropertyNumber HorizontalNP{2};
+  INDI::PropertyNumber HorizonNP{3};
+  INDI::PropertyNumber SolutionNP{6};
+  INDI::PropertyText FlagTP{2};
+  INDI::PropertyNumber TubeSensorNP{kSensorMemberCount};
+  INDI::PropertyNumber HourSensorNP{kSensorMemberCount};
+  INDI::PropertyText BridgeTP{2};
+  INDI::PropertyNumber NodesNP{2};
+  INDI::PropertyText FilesTP{3};
+  INDI::PropertyNumber LimitNP{2};
+  INDI::PropertyNumber AtmosphereNP{2};
+  INDI::PropertyText SnoopTP{1};
+  INDI::PropertyNumber MountDiffNP{5};
+  INDI::PropertyNumber SimTargetNP{4};
+  INDI::PropertyNumber SimTruthNP{2};
+};
+
+// libindidriver's main() dispatches to every INDI::DefaultDevice that exists.
+const std::unique_ptr<PlumbTelescope> telescope = std::make_unique<PlumbTelescope>();
+
+}  // namespace
