@@ -1,0 +1,132 @@
+#include "protocol/frame.h"
+
+#include "protocol/crc16.h"
+
+namespace plumb {
+namespace protocol {
+
+size_t encode_frame(uint8_t addr, uint8_t cmd, uint8_t seq, const uint8_t* payload, uint8_t len,
+                    uint8_t* out) {
+  out[0] = addr;
+  out[1] = len;
+  out[2] = cmd;
+  out[3] = seq;
+  for (uint8_t i = 0; i < len; ++i) out[kHeaderSize + i] = payload[i];
+  const size_t body = size_t{kHeaderSize} + len;
+  put_u16(out + body, crc16(out, body));
+  return body + kCrcSize;
+}
+
+bool check_frame(const uint8_t* bytes, size_t n) {
+  if (n < kFrameOverhead || n != frame_size(bytes[1])) return false;
+  return crc16(bytes, n - kCrcSize) == get_u16(bytes + n - kCrcSize);
+}
+
+void FrameReceiver::init(uint8_t* buffer, uint8_t max_payload, uint8_t address, uint16_t commit_gap,
+                         uint16_t timeout) {
+  buf_ = buffer;
+  max_payload_ = max_payload;
+  address_ = address;
+  commit_gap_ = commit_gap;
+  timeout_ = timeout;
+  state_ = kIdle;
+  pos_ = 0;
+  counters = RxCounters{};
+}
+
+void FrameReceiver::start_frame(uint8_t addr) {
+  if (addr != address_ && addr != kAddressMulticast) {
+    state_ = kSkip;
+    return;
+  }
+  buf_[0] = addr;
+  pos_ = 1;
+  crc_ = crc16_update(kCrcInit, addr);
+  state_ = kFill;
+}
+
+void FrameReceiver::push(uint16_t word, uint16_t now) {
+  last_ = now;
+  const uint8_t byte = static_cast<uint8_t>(word);
+  if (word & kAddressFlag) {
+    const bool for_us = byte == address_ || byte == kAddressMulticast;
+    switch (state_) {
+      case kFill:
+        ++counters.short_frames;
+        start_frame(byte);
+        return;
+      case kComplete:
+        // The frame was complete and nothing followed it but a new frame: it stands.
+        ++counters.frames_ok;
+        if (for_us) ++counters.rx_overruns;
+        state_ = kReadySkip;
+        return;
+      case kReady:
+      case kReadySkip:
+        if (for_us) ++counters.rx_overruns;
+        state_ = kReadySkip;
+        return;
+      default:
+        start_frame(byte);
+        return;
+    }
+  }
+  switch (state_) {
+    case kFill:
+      break;
+    case kComplete:
+      ++counters.long_frames;
+      state_ = kSkip;
+      return;
+    default:
+      return;  // not ours, or a stray byte outside any frame
+  }
+  if (pos_ == 1 && byte > max_payload_) {
+    ++counters.long_frames;
+    state_ = kSkip;
+    return;
+  }
+  buf_[pos_++] = byte;
+  const uint8_t body = static_cast<uint8_t>(kHeaderSize + buf_[1]);
+  if (pos_ <= body) {
+    crc_ = crc16_update(crc_, byte);
+    return;
+  }
+  if (pos_ < body + kCrcSize) return;
+  if (get_u16(buf_ + body) == crc_) {
+    state_ = kComplete;
+  } else {
+    ++counters.crc_errors;
+    state_ = kSkip;
+  }
+}
+
+bool FrameReceiver::poll(uint16_t now) {
+  const uint16_t quiet = static_cast<uint16_t>(now - last_);
+  switch (state_) {
+    case kFill:
+      if (quiet > timeout_) {
+        ++counters.short_frames;
+        state_ = kIdle;
+      }
+      return false;
+    case kComplete:
+      if (quiet < commit_gap_) return false;
+      ++counters.frames_ok;
+      state_ = kReady;
+      return true;
+    case kReady:
+    case kReadySkip:
+      return true;
+    default:
+      return false;
+  }
+}
+
+void FrameReceiver::release() {
+  if (state_ == kReady) state_ = kIdle;
+  if (state_ == kReadySkip) state_ = kSkip;
+}
+
+}  // namespace protocol
+}  // namespace plumb

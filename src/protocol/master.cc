@@ -1,0 +1,336 @@
+#include "protocol/master.h"
+
+#include <cmath>
+#include <cstdio>
+#include <limits>
+
+#include "protocol/crc16.h"
+
+namespace plumb::protocol {
+namespace {
+
+Request request(uint8_t address, uint8_t cmd, uint8_t seq, std::vector<uint8_t> payload = {}) {
+  Request r;
+  r.address = address;
+  r.cmd = cmd;
+  r.seq = seq;
+  r.payload = std::move(payload);
+  return r;
+}
+
+std::string node_prefix(const ReplyFrame& f) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "node %u: %s (seq %u): ", f.address, command_name(f.cmd), f.seq);
+  return buf;
+}
+
+Status bad(const ReplyFrame& f, const std::string& what) {
+  return Status(StatusCode::kInvalidInput, node_prefix(f) + what);
+}
+
+// OK status and the expected command, else the Status to return.
+Status expect(const ReplyFrame& f, uint8_t cmd) {
+  if (f.cmd != cmd) {
+    return bad(f, std::string("expected a reply to ") + command_name(cmd));
+  }
+  return reply_status(f);
+}
+
+Status size_error(const ReplyFrame& f, size_t want) {
+  return bad(f, "payload has " + std::to_string(f.payload.size()) + " bytes after the status, " +
+                    "expected " + std::to_string(want) + "; node firmware and host disagree on " +
+                    "the protocol version");
+}
+
+}  // namespace
+
+double reply_timeout_s(size_t reply_bytes, double baud) {
+  return kMaxReplyDelayUs * 1e-6 + static_cast<double>(reply_bytes) * char_time_s(baud) + 2e-3;
+}
+
+std::vector<uint8_t> Request::bytes() const {
+  PLUMB_CHECK(payload.size() <= kMaxPayload);
+  std::vector<uint8_t> out(frame_size(static_cast<uint8_t>(payload.size())));
+  encode_frame(address, cmd, seq, payload.data(), static_cast<uint8_t>(payload.size()), out.data());
+  return out;
+}
+
+std::vector<uint16_t> Request::words() const {
+  const std::vector<uint8_t> b = bytes();
+  std::vector<uint16_t> w(b.begin(), b.end());
+  w[0] = address_word(b[0]);
+  return w;
+}
+
+Request make_identify(uint8_t address, uint8_t seq) { return request(address, kCmdIdentify, seq); }
+Request make_get_config(uint8_t address, uint8_t seq) {
+  return request(address, kCmdGetConfig, seq);
+}
+Request make_configure(uint8_t address, uint8_t seq, const Config& config, bool persist) {
+  std::vector<uint8_t> p(kConfigureRequestSize);
+  encode_configure_request({config, static_cast<uint8_t>(persist ? kConfigurePersist : 0)},
+                           p.data());
+  return request(address, kCmdConfigure, seq, std::move(p));
+}
+Request make_read_latest(uint8_t address, uint8_t seq) {
+  return request(address, kCmdReadLatest, seq);
+}
+Request make_queue_status(uint8_t address, uint8_t seq) {
+  return request(address, kCmdQueueStatus, seq);
+}
+Request make_download(uint8_t address, uint8_t seq, uint16_t cursor, uint8_t max_bins) {
+  std::vector<uint8_t> p(kDownloadRequestSize);
+  encode_download_request({cursor, max_bins}, p.data());
+  return request(address, kCmdDownload, seq, std::move(p));
+}
+Request make_set_address(uint8_t address, uint8_t seq, uint32_t uid, uint8_t new_address) {
+  std::vector<uint8_t> p(kSetAddressRequestSize);
+  encode_set_address_request({uid, new_address}, p.data());
+  return request(address, kCmdSetAddress, seq, std::move(p));
+}
+Request make_sync_start(uint8_t seq) { return request(kAddressMulticast, kCmdSyncStart, seq); }
+Request make_get_counters(uint8_t address, uint8_t seq) {
+  return request(address, kCmdGetCounters, seq);
+}
+Request make_enter_bootloader(uint8_t address, uint8_t seq) {
+  std::vector<uint8_t> p(4);
+  put_u32(p.data(), kBootMagic);
+  return request(address, kCmdEnterBootloader, seq, std::move(p));
+}
+Request make_boot_write_page(uint8_t address, uint8_t seq, uint16_t page_address,
+                             std::span<const uint8_t> page) {
+  std::vector<uint8_t> p(kBootWritePageHeader + page.size());
+  put_u16(p.data(), page_address);
+  std::copy(page.begin(), page.end(), p.begin() + kBootWritePageHeader);
+  return request(address, kCmdBootWritePage, seq, std::move(p));
+}
+Request make_boot_crc(uint8_t address, uint8_t seq, uint16_t flash_address, uint16_t length) {
+  std::vector<uint8_t> p(kBootCrcRequestSize);
+  put_u16(p.data(), flash_address);
+  put_u16(p.data() + 2, length);
+  return request(address, kCmdBootCrc, seq, std::move(p));
+}
+Request make_boot_start_app(uint8_t address, uint8_t seq, uint16_t app_length, uint16_t app_crc) {
+  std::vector<uint8_t> p(kBootStartAppRequestSize);
+  put_u16(p.data(), app_length);
+  put_u16(p.data() + 2, app_crc);
+  return request(address, kCmdBootStartApp, seq, std::move(p));
+}
+
+bool ReplyAssembler::add(uint8_t byte) {
+  bytes_.push_back(byte);
+  return complete();
+}
+bool ReplyAssembler::complete() const {
+  return bytes_.size() >= 2 && bytes_.size() >= frame_size(bytes_[1]);
+}
+bool ReplyAssembler::overlong() const {
+  return bytes_.size() >= 2 && bytes_.size() > frame_size(bytes_[1]);
+}
+
+Result<ReplyFrame> parse_reply(std::span<const uint8_t> bytes) {
+  auto fail = [](const std::string& what) {
+    return Status(StatusCode::kInvalidInput, "reply frame: " + what);
+  };
+  if (bytes.size() < kFrameOverhead) {
+    return fail("only " + std::to_string(bytes.size()) + " bytes, a frame has at least " +
+                std::to_string(kFrameOverhead) + " (truncated)");
+  }
+  const size_t want = frame_size(bytes[1]);
+  if (bytes.size() != want) {
+    return fail("byte 1 (len) says " + std::to_string(want) + " bytes in all, got " +
+                std::to_string(bytes.size()) +
+                (bytes.size() < want ? " (truncated)" : " (overlong)"));
+  }
+  const uint16_t crc = crc16(bytes.data(), want - kCrcSize);
+  const uint16_t got = get_u16(bytes.data() + want - kCrcSize);
+  if (crc != got) {
+    char buf[96];
+    std::snprintf(buf, sizeof buf, "CRC at byte %zu is 0x%04X, computed 0x%04X (corrupted)",
+                  want - kCrcSize, got, crc);
+    return fail(buf);
+  }
+  if (!(bytes[2] & kReplyFlag)) {
+    return fail("byte 2 (cmd) lacks the reply flag 0x80: this is a request, not a reply");
+  }
+  if (bytes[1] < 1) return fail("empty payload: a reply starts with a status byte");
+  ReplyFrame f;
+  f.address = bytes[0];
+  f.cmd = static_cast<uint8_t>(bytes[2] & ~kReplyFlag);
+  f.seq = bytes[3];
+  f.status = bytes[4];
+  f.payload.assign(bytes.begin() + kHeaderSize + 1, bytes.end() - kCrcSize);
+  return f;
+}
+
+Status match_reply(const Request& request, const ReplyFrame& reply) {
+  if (reply.address != request.address || reply.cmd != request.cmd || reply.seq != request.seq) {
+    char buf[160];
+    std::snprintf(buf, sizeof buf,
+                  "reply from node %u to %s seq %u does not answer the request to node %u, "
+                  "%s seq %u (a stale or foreign reply)",
+                  reply.address, command_name(reply.cmd), reply.seq, request.address,
+                  command_name(request.cmd), request.seq);
+    return Status(StatusCode::kInvalidInput, buf);
+  }
+  return Status::Ok();
+}
+
+Status reply_status(const ReplyFrame& reply) {
+  if (reply.status == kStatusOk) return Status::Ok();
+  const StatusCode code =
+      reply.status == kStatusNoData ? StatusCode::kUnavailable : StatusCode::kInvalidInput;
+  return Status(code, node_prefix(reply) + "node answered " + status_name(reply.status));
+}
+
+const char* command_name(uint8_t cmd) {
+  switch (cmd) {
+    case kCmdIdentify:
+      return "identify";
+    case kCmdGetConfig:
+      return "get-config";
+    case kCmdConfigure:
+      return "configure";
+    case kCmdReadLatest:
+      return "read-latest";
+    case kCmdQueueStatus:
+      return "queue-status";
+    case kCmdDownload:
+      return "download";
+    case kCmdSetAddress:
+      return "set-address";
+    case kCmdSyncStart:
+      return "sync-start";
+    case kCmdGetCounters:
+      return "get-counters";
+    case kCmdEnterBootloader:
+      return "enter-bootloader";
+    case kCmdBootWritePage:
+      return "boot-write-page";
+    case kCmdBootCrc:
+      return "boot-crc";
+    case kCmdBootStartApp:
+      return "boot-start-app";
+    default:
+      return cmd >= kCmdMotorFirst && cmd <= kCmdMotorLast ? "motor-command" : "unknown";
+  }
+}
+
+const char* status_name(uint8_t status) {
+  switch (status) {
+    case kStatusOk:
+      return "ok";
+    case kStatusUnknownCommand:
+      return "unknown command";
+    case kStatusBadLength:
+      return "bad payload length";
+    case kStatusBadValue:
+      return "value out of range";
+    case kStatusNoData:
+      return "no data yet";
+    case kStatusDeviceError:
+      return "accelerometer did not answer";
+    case kStatusVerifyFailed:
+      return "verify failed";
+    case kStatusBadAddress:
+      return "flash address outside the application section";
+    case kStatusEepromError:
+      return "EEPROM write failed";
+    default:
+      return "unknown status";
+  }
+}
+
+Result<IdentifyReply> parse_identify(const ReplyFrame& reply) {
+  if (Status s = expect(reply, kCmdIdentify); !s.ok()) return s;
+  IdentifyReply v;
+  if (!decode_identify(reply.payload.data(), reply.payload.size(), &v)) {
+    return size_error(reply, kIdentifySize);
+  }
+  return v;
+}
+
+Result<Config> parse_config(const ReplyFrame& reply) {
+  if (reply.cmd != kCmdGetConfig && reply.cmd != kCmdConfigure) {
+    return bad(reply, "expected a reply to get-config or configure");
+  }
+  if (Status s = reply_status(reply); !s.ok()) return s;
+  Config v;
+  if (reply.payload.size() != kConfigSize) return size_error(reply, kConfigSize);
+  if (!decode_config(reply.payload.data(), reply.payload.size(), &v)) {
+    return bad(reply, "configuration out of range");
+  }
+  return v;
+}
+
+Result<Bin> parse_read_latest(const ReplyFrame& reply) {
+  if (Status s = expect(reply, kCmdReadLatest); !s.ok()) return s;
+  Bin v;
+  if (reply.payload.size() != kBinSize) return size_error(reply, kBinSize);
+  if (!decode_bin(reply.payload.data(), reply.payload.size(), &v)) {
+    return bad(reply, "bin sample count n is 0 or above 16383");
+  }
+  return v;
+}
+
+Result<QueueStatus> parse_queue_status(const ReplyFrame& reply) {
+  if (Status s = expect(reply, kCmdQueueStatus); !s.ok()) return s;
+  QueueStatus v;
+  if (!decode_queue_status(reply.payload.data(), reply.payload.size(), &v)) {
+    return size_error(reply, kQueueStatusSize);
+  }
+  return v;
+}
+
+Result<std::vector<Bin>> parse_download(const ReplyFrame& reply) {
+  if (Status s = expect(reply, kCmdDownload); !s.ok()) return s;
+  if (reply.payload.empty()) return size_error(reply, 1);
+  const uint8_t count = reply.payload[0];
+  const size_t want = 1 + size_t{count} * kBinSize;
+  if (reply.payload.size() != want) return size_error(reply, want);
+  std::vector<Bin> bins(count);
+  for (uint8_t i = 0; i < count; ++i) {
+    if (!decode_bin(reply.payload.data() + 1 + i * kBinSize, kBinSize, &bins[i])) {
+      return bad(reply, "bin " + std::to_string(i) + ": sample count n is 0 or above 16383");
+    }
+  }
+  return bins;
+}
+
+Result<Counters> parse_counters(const ReplyFrame& reply) {
+  if (Status s = expect(reply, kCmdGetCounters); !s.ok()) return s;
+  Counters v;
+  if (!decode_counters(reply.payload.data(), reply.payload.size(), &v)) {
+    return size_error(reply, kCountersSize);
+  }
+  return v;
+}
+
+Result<uint16_t> parse_boot_crc(const ReplyFrame& reply) {
+  if (Status s = expect(reply, kCmdBootCrc); !s.ok()) return s;
+  if (reply.payload.size() != 2) return size_error(reply, 2);
+  return get_u16(reply.payload.data());
+}
+
+BinStats bin_stats(const Bin& bin) {
+  BinStats s;
+  const int64_t n = bin.n;
+  const double cpg = counts_per_g(static_cast<uint8_t>(bin_status_range(bin.status)));
+  for (int a = 0; a < 3; ++a) {
+    s.mean_counts[a] = static_cast<double>(bin.sum[a]) / static_cast<double>(n);
+    if (n > 1) {
+      // n*sumsq < 2^14 * 2^32 and sum^2 < 2^46: exact in int64.
+      const int64_t num =
+          n * static_cast<int64_t>(bin.sumsq[a]) - static_cast<int64_t>(bin.sum[a]) * bin.sum[a];
+      s.stddev_counts[a] = std::sqrt(static_cast<double>(num) / static_cast<double>(n * (n - 1)));
+    }
+    s.mean_g[a] = cpg > 0 ? s.mean_counts[a] / cpg : std::numeric_limits<double>::quiet_NaN();
+    s.stddev_g[a] = cpg > 0 ? s.stddev_counts[a] / cpg : std::numeric_limits<double>::quiet_NaN();
+  }
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  s.temp_lo_c = bin.temp_lo == kTempInvalid ? nan : bin.temp_lo / 128.0;
+  s.temp_hi_c = bin.temp_hi == kTempInvalid ? nan : bin.temp_hi / 128.0;
+  return s;
+}
+
+}  // namespace plumb::protocol

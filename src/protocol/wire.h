@@ -1,0 +1,309 @@
+// The plumb bus protocol: addresses, frame layout, commands, status codes and payloads.
+//
+// One definition shared by the node firmware (AVR, avr-g++ 5.4, -std=gnu++14, no STL, no heap,
+// no exceptions) and the host (bridge, DAQ, simulator). docs/protocol.md describes the same
+// thing byte by byte with worked examples; the tests use those examples as vectors.
+//
+// The bus is master-slave and half-duplex, with 9-bit UART words (uint16_t on the host: bit 8
+// is the address flag). A frame, in both directions, is
+//
+//   addr  len  cmd  seq  payload[len]  crc_lo  crc_hi          (len + 6 bytes)
+//
+// - addr: in a request, the destination node address, sent as the only word with bit 8 set;
+//   in a reply, the address of the node that answers, sent with bit 8 clear like every other
+//   reply byte. A reply therefore names the node that sent it.
+// - len: payload bytes (0..kMaxPayload).
+// - cmd: the command; a reply carries cmd | kReplyFlag.
+// - seq: chosen by the master, echoed by the reply, so the master matches reply to request.
+// - crc: CRC-16/CCITT-FALSE (crc16.h) over addr..payload, low byte first.
+// Every reply payload begins with a status byte (ReplyStatus below).
+//
+// Multi-byte fields are little-endian. i24 is a two's-complement 24-bit integer in 3 bytes.
+// The encoders and decoders below read and write fixed layouts at known offsets; a decoder
+// returns false when the byte count does not match the layout.
+#pragma once
+
+#include <stddef.h>
+#include <stdint.h>
+
+namespace plumb {
+namespace protocol {
+
+constexpr uint8_t kProtocolVersion = 1;
+
+// ---- Addresses -------------------------------------------------------------------------------
+constexpr uint8_t kAddressReserved = 0x00;  // never a node
+constexpr uint8_t kAddressMin = 0x01;       // node addresses are kAddressMin..kAddressMax
+constexpr uint8_t kAddressMax = 0xEF;
+constexpr uint8_t kAddressUnassigned = 0xF0;  // a node whose EEPROM holds no valid address
+constexpr uint8_t kAddressMulticast = 0xFF;   // every node acts; no node ever replies
+constexpr bool is_node_address(uint8_t a) { return a >= kAddressMin && a <= kAddressMax; }
+
+// ---- 9-bit words -----------------------------------------------------------------------------
+constexpr uint16_t kAddressFlag = 0x100;  // bit 8 of a 9-bit word: set only on a request's addr
+constexpr uint16_t address_word(uint8_t addr) { return static_cast<uint16_t>(kAddressFlag | addr); }
+constexpr uint16_t data_word(uint8_t byte) { return byte; }
+
+// ---- Frame layout ----------------------------------------------------------------------------
+constexpr uint8_t kHeaderSize = 4;  // addr, len, cmd, seq
+constexpr uint8_t kCrcSize = 2;
+constexpr uint8_t kFrameOverhead = 6;  // header + CRC
+constexpr uint8_t kMaxPayload = 249;   // so that a whole frame fits 255 bytes
+constexpr uint8_t kReplyFlag = 0x80;   // cmd | kReplyFlag in replies
+constexpr size_t frame_size(uint8_t payload_len) { return payload_len + size_t{kFrameOverhead}; }
+
+// ---- Commands --------------------------------------------------------------------------------
+// 0x01..0x1F: every node (sensor nodes; motor nodes implement Identify, SetAddress, the
+//             counters and the bootloader set too).
+// 0x20..0x2F: the bootloader.
+// 0x40..0x6F: reserved for motor-controller nodes (node type kNodeTypeMotor; a later issue).
+// 0x70..0x7F: reserved for future sensor-node commands.
+// A node answers a unicast command it does not know with kStatusUnknownCommand.
+enum Command : uint8_t {
+  kCmdIdentify = 0x01,         // -> IdentifyReply
+  kCmdGetConfig = 0x02,        // -> Config
+  kCmdConfigure = 0x03,        // ConfigureRequest -> Config (the one now in force)
+  kCmdReadLatest = 0x04,       // -> Bin (the most recent completed bin) or kStatusNoData
+  kCmdQueueStatus = 0x05,      // -> QueueStatus
+  kCmdDownload = 0x06,         // DownloadRequest -> count, then count Bins
+  kCmdSetAddress = 0x07,       // SetAddressRequest -> (status only); multicast allowed
+  kCmdSyncStart = 0x08,        // (empty) -> (status only); normally multicast
+  kCmdGetCounters = 0x09,      // -> Counters
+  kCmdEnterBootloader = 0x0A,  // u32 kBootMagic -> (status only), then reset into bootloader
+  kCmdBootWritePage = 0x20,    // u16 page byte address, kPageSize bytes -> (status only)
+  kCmdBootCrc = 0x21,          // u16 byte address, u16 length -> u16 CRC of that flash range
+  kCmdBootStartApp = 0x22,     // u16 app length, u16 app CRC -> (status only), then start app
+  kCmdMotorFirst = 0x40,       // reserved range for motor-controller nodes
+  kCmdMotorLast = 0x6F,
+};
+
+constexpr uint32_t kBootMagic = 0x544F4F42;  // "BOOT" in little-endian bytes 42 4F 4F 54
+
+// ---- Reply status (first payload byte of every reply) ----------------------------------------
+enum ReplyStatus : uint8_t {
+  kStatusOk = 0,
+  kStatusUnknownCommand = 1,  // not implemented by this node / in this mode
+  kStatusBadLength = 2,       // payload length does not match the command's layout
+  kStatusBadValue = 3,        // a field out of range (e.g. bin length 0)
+  kStatusNoData = 4,          // read-latest before the first bin completed
+  kStatusDeviceError = 5,     // the accelerometer did not answer (I2C) when (re)configured
+  kStatusVerifyFailed = 6,    // bootloader: written page / application CRC mismatch
+  kStatusBadAddress = 7,      // bootloader: page address outside the application section
+  kStatusEepromError = 8,     // EEPROM write did not read back
+};
+
+// ---- Identify --------------------------------------------------------------------------------
+constexpr uint8_t kNodeTypeSensor = 0x01;      // accelerometer sensor node
+constexpr uint8_t kNodeTypeMotor = 0x02;       // reserved: stepper-motor controller
+constexpr uint8_t kNodeTypeBootloader = 0x80;  // OR-ed into node_type while in the bootloader
+
+enum Capability : uint16_t {
+  kCapAccelOk = 1u << 0,           // MMA8453Q answered WHO_AM_I = 0x3A at start-up
+  kCapTempLoOk = 1u << 1,          // lower thermometer answered its ID check
+  kCapTempHiOk = 1u << 2,          // upper thermometer answered its ID check
+  kCapConfigFromEeprom = 1u << 3,  // EEPROM configuration valid; otherwise safe defaults
+  kCapBootloader = 1u << 4,        // a bootloader is installed (firmware upgrade possible)
+  kCapAppValid = 1u << 5,          // (bootloader) the application image passed its CRC
+  kCapWatchdogReset = 1u << 6,     // the last reset was caused by the watchdog
+};
+
+struct IdentifyReply {
+  uint8_t node_type;
+  uint8_t protocol_version;
+  uint8_t fw_major, fw_minor, fw_patch;
+  uint32_t uid;                 // unique id, programmed into EEPROM at manufacture
+  uint16_t capabilities;        // Capability bits
+  uint8_t queue_capacity;       // bins the queue holds
+  uint8_t max_request_payload;  // longest request payload this node accepts
+  uint8_t page_size;            // flash page size in bytes (bootloader page writes)
+  uint16_t app_flash_size;      // bytes of flash available to the application
+};
+constexpr uint8_t kIdentifySize = 17;
+
+// ---- Configuration ---------------------------------------------------------------------------
+// Output data rate codes are the MMA8453Q's CTRL_REG1 DR field.
+enum OdrCode : uint8_t {
+  kOdr800Hz = 0,
+  kOdr400Hz = 1,
+  kOdr200Hz = 2,
+  kOdr100Hz = 3,
+  kOdr50Hz = 4,
+  kOdr12_5Hz = 5,
+  kOdr6_25Hz = 6,
+  kOdr1_56Hz = 7,
+};
+// Range codes are the MMA8453Q's XYZ_DATA_CFG FS field: +-2 g, +-4 g, +-8 g.
+enum RangeCode : uint8_t { kRange2g = 0, kRange4g = 1, kRange8g = 2 };
+
+// Sample rate in millihertz for an ODR code (800000 for kOdr800Hz); 0 for an invalid code.
+uint32_t odr_millihertz(uint8_t odr_code);
+// Counts per g of the 10-bit output for a range code (256, 128, 64); 0 for an invalid code.
+uint16_t counts_per_g(uint8_t range_code);
+
+// The largest bin: keeps |sum| < 2^23 (i24) and sum of squares < 2^32 with samples in
+// [-512, 511].
+constexpr uint16_t kMaxBinSamples = 16383;
+
+struct Config {
+  uint8_t odr_code;      // OdrCode
+  uint8_t range_code;    // RangeCode
+  uint16_t bin_samples;  // samples per bin, 1..kMaxBinSamples
+};
+constexpr uint8_t kConfigSize = 4;
+bool config_valid(const Config& c);
+
+constexpr uint8_t kConfigurePersist = 0x01;  // ConfigureRequest.flags: also store in EEPROM
+struct ConfigureRequest {
+  Config config;
+  uint8_t flags;
+};
+constexpr uint8_t kConfigureRequestSize = 5;
+
+// ---- Bins ------------------------------------------------------------------------------------
+// A bin is `n` consecutive accelerometer samples (10-bit counts, signed) and the temperatures
+// read when it closed. Mean = sum / n; variance = (sumsq - sum^2 / n) / (n - 1): the host
+// rebuilds both exactly from integers (see docs/protocol.md).
+enum BinStatus : uint16_t {
+  kBinSaturated = 1u << 0,      // a sample hit the end of the range (-512 or +511 counts)
+  kBinI2cError = 1u << 1,       // an I2C transaction failed while this bin was collected
+  kBinOverflow = 1u << 2,       // bins were lost (queue full) between the previous and this one
+  kBinSampleOverrun = 1u << 3,  // the accelerometer overwrote a sample before it was read
+  kBinTempInvalid = 1u << 4,    // a thermometer did not answer; its field is kTempInvalid
+  kBinSync = 1u << 5,           // first bin after a synchronized start (or after power-up)
+  kBinConfigChanged = 1u << 6,  // first bin after a configuration change
+  // bits 8..9: range code of the samples; bits 10..12: ODR code.
+};
+constexpr uint16_t bin_status_range(uint16_t status) { return (status >> 8) & 0x3; }
+constexpr uint16_t bin_status_odr(uint16_t status) { return (status >> 10) & 0x7; }
+constexpr uint16_t bin_status_with_config(uint16_t flags, uint8_t range, uint8_t odr) {
+  return static_cast<uint16_t>(flags | ((range & 0x3u) << 8) | ((odr & 0x7u) << 10));
+}
+
+constexpr int16_t kTempInvalid = -32768;  // 0x8000, also the TMP117's power-on value
+
+struct Bin {
+  uint16_t seq;       // bin sequence number, +1 per completed bin (mod 2^16), lost ones too
+  uint16_t n;         // samples in the bin, 1..kMaxBinSamples
+  int32_t sum[3];     // per-axis sum of the samples (x, y, z), counts; fits i24
+  uint32_t sumsq[3];  // per-axis sum of squared samples, counts^2
+  int16_t temp_lo;    // lower thermometer, 1/128 degC (TMP117 LSB 7.8125 mdegC)
+  int16_t temp_hi;    // upper thermometer, 1/128 degC
+  uint16_t status;    // BinStatus bits, range and ODR codes
+};
+constexpr uint8_t kBinSize = 31;
+
+// ---- Queue -----------------------------------------------------------------------------------
+struct QueueStatus {
+  uint8_t fill;             // bins queued now
+  uint8_t capacity;         // bins the queue can hold
+  uint16_t oldest_seq;      // seq of the oldest queued bin (== next_seq when empty)
+  uint16_t next_seq;        // seq the bin being collected now will get
+  uint16_t overflow_count;  // bins lost because the queue was full (mod 2^16)
+};
+constexpr uint8_t kQueueStatusSize = 8;
+
+// Download: the node first releases every queued bin whose seq precedes `cursor` (modular
+// comparison: int16_t(seq - cursor) < 0), then replies with up to `max_bins` of the oldest
+// remaining bins. The master sets cursor = (last seq it stored) + 1; a retry with the same
+// cursor returns the same bins, so a lost reply never loses or duplicates a bin.
+struct DownloadRequest {
+  uint16_t cursor;
+  uint8_t max_bins;
+};
+constexpr uint8_t kDownloadRequestSize = 3;
+constexpr uint8_t kMaxBinsPerReply = 7;  // 2 + 7 * 31 = 219 payload bytes
+// Reply payload: status, count, then count bins of kBinSize bytes.
+constexpr uint8_t download_reply_size(uint8_t count) {
+  return static_cast<uint8_t>(2 + count * kBinSize);
+}
+
+// ---- Set address -----------------------------------------------------------------------------
+// Acted on only by the node whose uid matches, so it may be multicast to a bus of nodes that
+// all answer at kAddressUnassigned. Unicast: the reply comes from the old address.
+struct SetAddressRequest {
+  uint32_t uid;
+  uint8_t new_address;  // kAddressMin..kAddressMax
+};
+constexpr uint8_t kSetAddressRequestSize = 5;
+
+// ---- Counters --------------------------------------------------------------------------------
+// Wrap modulo 2^16.
+struct Counters {
+  uint16_t frames_ok;        // well-formed frames addressed to this node (or multicast)
+  uint16_t crc_errors;       // frames for this node dropped for a bad CRC
+  uint16_t short_frames;     // frames for this node cut off (new address word or timeout)
+  uint16_t long_frames;      // frames for this node longer than len says, or len too large
+  uint16_t rx_overruns;      // frames dropped because the previous one was still pending
+  uint16_t i2c_errors;       // failed I2C transactions
+  uint16_t sample_overruns;  // accelerometer samples overwritten before they were read
+  uint16_t resets;           // resets since the EEPROM was initialised (saturates)
+};
+constexpr uint8_t kCountersSize = 16;
+
+// ---- Bootloader ------------------------------------------------------------------------------
+constexpr uint8_t kBootWritePageHeader = 2;  // u16 page address, then the page bytes
+struct BootCrcRequest {
+  uint16_t address;
+  uint16_t length;
+};
+struct BootStartAppRequest {
+  uint16_t app_length;
+  uint16_t app_crc;  // crc16 of flash bytes [0, app_length)
+};
+constexpr uint8_t kBootCrcRequestSize = 4;
+constexpr uint8_t kBootStartAppRequestSize = 4;
+
+// ---- Byte helpers ----------------------------------------------------------------------------
+inline void put_u16(uint8_t* p, uint16_t v) {
+  p[0] = static_cast<uint8_t>(v);
+  p[1] = static_cast<uint8_t>(v >> 8);
+}
+inline void put_u32(uint8_t* p, uint32_t v) {
+  put_u16(p, static_cast<uint16_t>(v));
+  put_u16(p + 2, static_cast<uint16_t>(v >> 16));
+}
+inline void put_i24(uint8_t* p, int32_t v) {
+  const uint32_t u = static_cast<uint32_t>(v);
+  p[0] = static_cast<uint8_t>(u);
+  p[1] = static_cast<uint8_t>(u >> 8);
+  p[2] = static_cast<uint8_t>(u >> 16);
+}
+inline uint16_t get_u16(const uint8_t* p) {
+  return static_cast<uint16_t>(p[0] | (static_cast<uint16_t>(p[1]) << 8));
+}
+inline uint32_t get_u32(const uint8_t* p) {
+  return get_u16(p) | (static_cast<uint32_t>(get_u16(p + 2)) << 16);
+}
+inline int32_t get_i24(const uint8_t* p) {
+  uint32_t u = p[0] | (static_cast<uint32_t>(p[1]) << 8) | (static_cast<uint32_t>(p[2]) << 16);
+  if (u & 0x800000u) u |= 0xFF000000u;
+  return static_cast<int32_t>(u);
+}
+
+// ---- Payload codecs --------------------------------------------------------------------------
+// encode_*: write exactly k*Size bytes at `out`. decode_*: read from `in` of length `len`;
+// false (and `out` untouched) unless len equals the layout's size and the values are in range.
+void encode_identify(const IdentifyReply& v, uint8_t* out);
+bool decode_identify(const uint8_t* in, size_t len, IdentifyReply* out);
+void encode_config(const Config& v, uint8_t* out);
+bool decode_config(const uint8_t* in, size_t len, Config* out);
+void encode_configure_request(const ConfigureRequest& v, uint8_t* out);
+bool decode_configure_request(const uint8_t* in, size_t len, ConfigureRequest* out);
+void encode_bin(const Bin& v, uint8_t* out);
+bool decode_bin(const uint8_t* in, size_t len, Bin* out);
+void encode_queue_status(const QueueStatus& v, uint8_t* out);
+bool decode_queue_status(const uint8_t* in, size_t len, QueueStatus* out);
+void encode_download_request(const DownloadRequest& v, uint8_t* out);
+bool decode_download_request(const uint8_t* in, size_t len, DownloadRequest* out);
+void encode_set_address_request(const SetAddressRequest& v, uint8_t* out);
+bool decode_set_address_request(const uint8_t* in, size_t len, SetAddressRequest* out);
+void encode_counters(const Counters& v, uint8_t* out);
+bool decode_counters(const uint8_t* in, size_t len, Counters* out);
+
+// True when `a` comes before `b` in the modular sequence order (int16_t(a - b) < 0).
+constexpr bool seq_before(uint16_t a, uint16_t b) {
+  return static_cast<int16_t>(static_cast<uint16_t>(a - b)) < 0;
+}
+
+}  // namespace protocol
+}  // namespace plumb
