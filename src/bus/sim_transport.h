@@ -35,8 +35,7 @@ class SimTransport final : public Transport {
   void discard_input() override;
   int baud() const override { return hello_.baud; }
   std::string describe() const override { return "sim:" + path_; }
-  // Simulated seconds per real second.
-  double speed() const { return hello_.speed; }
+  double speed() const override { return hello_.speed; }
 
  private:
   SimTransport(int fd, std::string path, SimHello hello);

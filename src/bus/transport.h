@@ -45,6 +45,10 @@ class Transport {
   // Baud rate of the bus, bits per second (wire time of replies is derived from it).
   virtual int baud() const = 0;
 
+  // Simulated seconds per real second: 1 for real hardware; the simulator's speed factor for
+  // the simulated bus. Protocol times (reply delay, wire time) shrink by this factor.
+  virtual double speed() const { return 1.0; }
+
   // "serial:/dev/ttyUSB0:115200", "sim:/tmp/x.sock": for logs.
   virtual std::string describe() const = 0;
 };

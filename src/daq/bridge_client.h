@@ -1,0 +1,63 @@
+// BridgeClient: the client side of the bridge's TCP protocol (bridge_protocol.h).
+//
+// Shared by `plumb daq`, the campaign tool and the INDI driver. One request at a time per
+// client, blocking with a deadline; open several clients for parallel work (the bridge serves
+// them round-robin).
+//
+//   auto c = BridgeClient::connect("127.0.0.1:7430", token);
+//   Result<protocol::ReplyFrame> r = c.value()->call(protocol::make_identify(3, seq));
+//   if (!r.ok()) ... r.status().message(): "node 3: Identify: no reply within 7.0 ms; ..."
+#pragma once
+
+#include <chrono>
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include "core/status.h"
+#include "daq/bridge_protocol.h"
+#include "protocol/master.h"
+
+namespace plumb::daq {
+
+class BridgeClient {
+ public:
+  // "HOST:PORT" (IPv4, IPv6 in brackets, or a name). kInvalidInput for a malformed address,
+  // kUnavailable if nothing answers within `connect_timeout`.
+  static Result<std::unique_ptr<BridgeClient>> connect(
+      const std::string& host_port, std::string token = "",
+      std::chrono::milliseconds connect_timeout = std::chrono::milliseconds(3000));
+  ~BridgeClient();
+
+  // Sends one request frame to `node` and waits for the bridge's answer (any status). The
+  // bridge applies `timeout_ms` (0 = its default); this call waits that long plus a grace
+  // period for queueing. kUnavailable if the connection breaks or the answer does not come.
+  Result<BridgeAnswer> transact(uint8_t node, const std::vector<uint8_t>& frame,
+                                uint16_t timeout_ms = 0);
+
+  // The whole exchange for a protocol request: kOk with the parsed reply that matches it, or a
+  // Status whose message names the node and the command and says what went wrong
+  // (timeout, CRC error, refusal, a reply to another request).
+  // StatusCode: kUnavailable for timeouts, CRC errors and connection trouble (worth a
+  // retry), kInvalidInput for refusals and mismatches.
+  Result<protocol::ReplyFrame> call(const protocol::Request& request, uint16_t timeout_ms = 0);
+
+  // The bridge's counters as JSON text.
+  Result<std::string> statistics();
+
+  const std::string& address() const { return address_; }
+
+ private:
+  BridgeClient(int fd, std::string address, std::string token);
+  Result<BridgeAnswer> exchange(const ClientRequest& request, std::chrono::milliseconds wait);
+
+  int fd_;
+  std::string address_;
+  std::string token_;
+  uint32_t next_id_ = 1;
+};
+
+// Splits "HOST:PORT" / "[V6]:PORT". kInvalidInput with the accepted forms otherwise.
+Result<std::pair<std::string, uint16_t>> split_host_port(const std::string& host_port);
+
+}  // namespace plumb::daq
