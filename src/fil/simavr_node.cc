@@ -108,7 +108,10 @@ Result<std::unique_ptr<SimavrNode>> SimavrNode::create(const SimavrNodeOptions& 
 }
 
 SimavrNode::SimavrNode(avr_t* avr, const SimavrNodeOptions& options)
-    : avr_(avr), frequency_hz_(options.frequency_hz), stack_paint_(options.stack_paint) {
+    : avr_(avr),
+      frequency_hz_(options.frequency_hz),
+      stack_paint_(options.stack_paint),
+      twi_bus_timing_(options.twi_bus_timing) {
   avr_->frequency = frequency_hz_;
   avr_->log = LOG_WARNING;
   // simavr's default sleep waits in real time; a test wants simulated time only.
@@ -152,8 +155,9 @@ void SimavrNode::wire_up() {
   twi_irq_ = avr_io_getirq(avr_, AVR_IOCTL_TWI_GETIRQ(0), 0);
   for (avr_io_t* port = avr_->io_port; port != nullptr; port = port->next) {
     if (std::strcmp(port->kind, "twi") == 0) {
-      twsr_addr_ = reinterpret_cast<avr_twi_t*>(port)->r_twsr;
-      twcr_addr_ = reinterpret_cast<avr_twi_t*>(port)->r_twcr;
+      twi_ = reinterpret_cast<avr_twi_t*>(port);
+      twsr_addr_ = twi_->r_twsr;
+      twcr_addr_ = twi_->r_twcr;
       avr_register_io_write(avr_, twcr_addr_, on_twcr_write, this);
     }
   }
@@ -392,11 +396,32 @@ void SimavrNode::on_twi_status(avr_irq_t*, uint32_t value, void* param) {
   twsr = static_cast<uint8_t>((twsr & 0x07) | fixed);
 }
 
-void SimavrNode::on_twcr_write(avr_t* avr, uint16_t addr, uint8_t v, void*) {
+void SimavrNode::on_twcr_write(avr_t* avr, uint16_t addr, uint8_t v, void* param) {
+  auto* self = static_cast<SimavrNode*>(param);
   // TWINT is cleared by writing one to it. simavr 1.6 declares it "sticky" and leaves it set,
   // so a master that polls TWINT would read the old status at once; clear it here, after
   // simavr's own handler. simavr sets it again when the next bus state is reached.
   if (v & 0x80) avr->data[addr] &= 0x7F;
+  if (self->twi_bus_timing_) self->retime_twi_state();
+}
+
+void SimavrNode::retime_twi_state() {
+  // simavr 1.6 reaches the next TWI state after a fixed 1 µs per SCL period (0 for START);
+  // the part takes 16 + 2·TWBR·4^TWPS CPU cycles per period, 9 periods per byte (8 bits and
+  // the acknowledge) and about one for a (repeated) START. Move simavr's pending state timer
+  // to that time.
+  for (avr_cycle_timer_slot_p t = avr_->cycle_timers.timer; t != nullptr; t = t->next) {
+    if (t->param != twi_ || t->when == twi_retimed_when_) continue;
+    avr_cycle_timer_t callback = t->timer;
+    uint8_t twps = avr_->data[twsr_addr_] & 0x03;
+    uint64_t period = 16 + 2ull * avr_->data[twi_->r_twbr] * (1ull << (2 * twps));
+    uint8_t next = twi_->next_twstate;
+    uint64_t delay = (next == 0x08 || next == 0x10 ? 1 : 9) * period;
+    avr_cycle_timer_cancel(avr_, callback, twi_);
+    avr_cycle_timer_register(avr_, delay, callback, twi_);
+    twi_retimed_when_ = avr_->cycle + delay;
+    return;
+  }
 }
 
 void SimavrNode::step() {

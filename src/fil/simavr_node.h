@@ -26,8 +26,12 @@
 // the baud rate the firmware programmed in UBRR and U2X), and the hardware's receive buffer
 // holds two words: a word that arrives while two are unread is lost and counted, like a data
 // overrun on the real part. Output words are stamped with the cycle at which the firmware
-// wrote UDR and the cycle at which their stop bit leaves the wire. simavr's TWI model takes a
-// fixed 1 µs per bit whatever TWBR says (9 µs per byte), which is faster than a 400 kHz bus.
+// wrote UDR and the cycle at which their stop bit leaves the wire. TWI bytes take the time
+// TWBR and the prescaler program (simavr 1.6 itself would take a fixed 9 µs per byte).
+//
+// simavr 1.6 TWI defects the harness corrects (both fixed upstream after 1.6): TWINT stayed set
+// after the firmware wrote one to clear it, so a polling master read stale status; and the
+// status after SLA+W was that of a data byte (0x28/0x30) instead of 0x18/0x20.
 //
 // Stack depth is measured two ways: the lowest stack pointer seen after any instruction
 // (exact for pushes and calls), and the high-water mark of a pattern painted over the free
@@ -49,6 +53,7 @@ struct avr_t;
 struct avr_io_t;
 struct avr_irq_t;
 struct avr_uart_t;
+struct avr_twi_t;
 
 namespace plumb::fil {
 
@@ -85,6 +90,9 @@ struct SimavrNodeOptions {
   uint32_t frequency_hz = 7372800;
   // Byte pattern painted over free SRAM at power_on() for the stack high-water mark.
   uint8_t stack_paint = 0xA5;
+  // TWI bytes take the SCL time that TWBR/TWPS program, as on the part (9 SCL periods per
+  // byte). false keeps simavr 1.6's fixed 1 µs per period (9 µs per byte at any TWBR).
+  bool twi_bus_timing = true;
 };
 
 class SimavrNode {
@@ -116,6 +124,8 @@ class SimavrNode {
   void send(const std::vector<uint16_t>& words);
   // True when every queued word has been put on the wire.
   bool send_done() const;
+  // The cycle at which the last word put on the wire to the node ends (its stop bit).
+  uint64_t line_to_node_idle_cycle() const { return line_idle_cycle_; }
 
   // Runs for at least `cycles` CPU cycles (sleep counts). Stops early, returning false, if
   // the core crashed or stopped.
@@ -165,6 +175,7 @@ class SimavrNode {
   void step();
   void sync_rx_queue();
   void update_word_cycles();
+  void retime_twi_state();
   void schedule_next_rx(uint64_t earliest_cycle);
 
   static void on_io_reset(avr_io_t* io);
@@ -195,6 +206,9 @@ class SimavrNode {
   bool twi_after_sla_w_ = false;
   uint16_t twsr_addr_ = 0;
   uint16_t twcr_addr_ = 0;
+  avr_twi_t* twi_ = nullptr;
+  bool twi_bus_timing_;
+  uint64_t twi_retimed_when_ = 0;
 
   std::vector<uint16_t> tx_queue_;  // words waiting to go on the wire to the node
   size_t tx_next_ = 0;

@@ -24,6 +24,7 @@ class RegisterDevice : public TwiDevice {
     return true;
   }
   bool write(uint8_t byte) override {
+    if (node != nullptr) write_cycles.push_back(node->cycle());
     if (first_write_) {
       pointer_ = byte & 0x0F;
       first_write_ = false;
@@ -36,6 +37,8 @@ class RegisterDevice : public TwiDevice {
   void stop() override { ++stops; }
 
   std::array<uint8_t, 16> regs{};
+  const SimavrNode* node = nullptr;  // when set, write() records the cycle
+  std::vector<uint64_t> write_cycles;
   int starts = 0;
   int stops = 0;
 
@@ -134,6 +137,30 @@ TEST(SimavrNode, TwiReadAndWriteReachTheDevice) {
   // two transactions for the device. The write is one.
   EXPECT_EQ(dev.starts, 5);
   EXPECT_EQ(dev.stops, 5);
+}
+
+// Two bytes written back to back are one byte time apart: 9 SCL periods of 16 + 2·TWBR
+// cycles (TWBR = 1: 18 cycles) with the bus timing on; simavr's own 9 µs (66 cycles) without.
+TEST(SimavrNode, TwiBytesTakeTheProgrammedSclTime) {
+  for (bool bus_timing : {true, false}) {
+    SimavrNodeOptions options;
+    options.twi_bus_timing = bus_timing;
+    auto created = SimavrNode::create(options);
+    ASSERT_TRUE(created.ok());
+    SimavrNode& node = *created.value();
+    RegisterDevice dev(0x1C);
+    dev.node = &node;
+    node.attach(&dev);
+    ASSERT_TRUE(node.load_elf(kEchoApp).ok());
+    boot(node);
+    ASSERT_EQ(exchange(node, {0x105}, 1).size(), 1u);
+    ASSERT_EQ(exchange(node, {'W', 0x1C, 0x02, 0x55}, 1), std::vector<uint16_t>({'K'}));
+    ASSERT_EQ(dev.write_cycles.size(), 2u);
+    uint64_t gap = dev.write_cycles[1] - dev.write_cycles[0];
+    uint64_t byte_time = bus_timing ? 9 * 18 : 66;
+    EXPECT_GE(gap, byte_time) << "bus_timing " << bus_timing;
+    EXPECT_LE(gap, byte_time + 30) << "bus_timing " << bus_timing;
+  }
 }
 
 TEST(SimavrNode, ReceiveOverrunIsCountedLikeTheHardware) {
