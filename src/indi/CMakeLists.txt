@@ -21,3 +21,7 @@ if(TARGET plumb_indi_test)
   target_compile_definitions(plumb_indi_test PRIVATE
     INDI_PLUMB_EXE="$<TARGET_FILE:indi_plumb>")
 endif()
+if(TARGET plumb_indi_test)
+  # The server test computes sidereal time with libnova, a second method beside ERFA.
+  target_link_libraries(plumb_indi_test PRIVATE ${NOVA_LIBRARY})
+endif()

@@ -6,6 +6,7 @@
 // it; this file only maps their values onto INDI properties. The property layout is in
 // docs/indi.md.
 #include <libindi/indicom.h>
+#include <libindi/indidriver.h>
 #include <libindi/inditelescope.h>
 #include <libindi/lilxml.h>
 #include <libnova/julian_day.h>
@@ -158,6 +159,16 @@ class PlumbTelescope : public INDI::Telescope {
 
     addAuxControls();
     setDefaultPollingPeriod(500);
+
+    // The saved configuration is read here, before any client sees a definition, so that the
+    // first values a client receives are the saved ones.
+    load_saved(BridgeTP);
+    load_saved(NodesNP);
+    load_saved(FilesTP);
+    load_saved(LimitNP);
+    load_saved(AtmosphereNP);
+    load_saved(SnoopTP);
+    start_snoop();
     return true;
   }
 
@@ -169,12 +180,6 @@ class PlumbTelescope : public INDI::Telescope {
     defineProperty(&LimitNP);
     defineProperty(&AtmosphereNP);
     defineProperty(&SnoopTP);
-    if (!config_loaded_) {
-      config_loaded_ = true;
-      for (const char* name : {"PLUMB_BRIDGE", "PLUMB_NODES", "PLUMB_FILES", "PLUMB_HORIZON_LIMIT",
-                               "PLUMB_ATMOSPHERE", "PLUMB_SNOOP", "SIMULATION"})
-        loadConfig(true, name);
-    }
   }
 
   bool updateProperties() override {
@@ -207,7 +212,6 @@ class PlumbTelescope : public INDI::Telescope {
          {INDI::Property(BridgeTP), INDI::Property(NodesNP), INDI::Property(FilesTP),
           INDI::Property(LimitNP), INDI::Property(AtmosphereNP), INDI::Property(SnoopTP)})
       p.save(fp);
-    if (INDI::Property sim = getProperty("SIMULATION"); sim.isValid()) sim.save(fp);
     return true;
   }
 
@@ -350,6 +354,21 @@ class PlumbTelescope : public INDI::Telescope {
   }
 
  private:
+  void load_saved(INDI::PropertyText& p) {
+    char text[1024] = {0};  // paths and addresses
+    for (size_t i = 0; i < p.size(); ++i)
+      if (IUGetConfigText(getDeviceName(), p.getName(), p[i].getName(), text, sizeof text) == 0)
+        p[i].setText(text);
+  }
+
+  void load_saved(INDI::PropertyNumber& p) {
+    for (size_t i = 0; i < p.size(); ++i) {
+      double v = 0;
+      if (IUGetConfigNumber(getDeviceName(), p.getName(), p[i].getName(), &v) == 0)
+        p[i].setValue(v);
+    }
+  }
+
   void apply_config() {
     if (!core_) return;
     DriverConfig c = core_->config();
@@ -485,7 +504,6 @@ class PlumbTelescope : public INDI::Telescope {
 
   std::unique_ptr<DriverCore> core_;
   SimulatedSource* sim_ = nullptr;  // owned by core_, when in simulation mode
-  bool config_loaded_ = false;
   double clock_offset_s_ = 0;
   std::string last_error_;
   bool have_last_ = false;

@@ -1,0 +1,164 @@
+#include "indi/driver_core.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <deque>
+#include <numbers>
+
+namespace plumb::indi {
+namespace {
+
+constexpr double kPi = std::numbers::pi;
+constexpr double kDeg = kPi / 180;
+constexpr double kT0 = 1797109200.0;  // 2026-12-12T21:00:00Z
+
+// Answers with the queued results in order, then repeats the last one.
+class ScriptedSource : public PositionSource {
+ public:
+  std::deque<Result<LiveSample>> script;
+  std::vector<double> asked_at;
+
+  Result<LiveSample> read(double now_unix_s) override {
+    asked_at.push_back(now_unix_s);
+    PLUMB_CHECK(!script.empty());
+    Result<LiveSample> r = script.front();
+    if (script.size() > 1) script.pop_front();
+    return r;
+  }
+  std::string describe() const override { return "scripted"; }
+};
+
+LiveSample at_altitude(double alt_deg) {
+  LiveSample s;
+  s.mech = {0.2, 0.3};
+  s.alt_rad = alt_deg * kDeg;
+  s.flag = SolutionFlag::kOk;
+  return s;
+}
+
+struct Fixture {
+  ScriptedSource* source;
+  DriverCore core;
+  Fixture() : source(new ScriptedSource), core(std::unique_ptr<PositionSource>(source)) {}
+};
+
+TEST(DriverCore, HorizonAlarmHasHysteresis) {
+  Fixture f;
+  DriverConfig c;
+  c.horizon_limit_rad = 10 * kDeg;
+  c.horizon_hysteresis_rad = 1 * kDeg;
+  ASSERT_TRUE(f.core.set_config(c).ok());
+  // Down through the limit, jitter just above it, then clearly back up.
+  const double alts[] = {20, 10.5, 9.9, 10.4, 10.9, 9.95, 11.2, 10.2};
+  const HorizonState expected[] = {HorizonState::kAbove, HorizonState::kAbove, HorizonState::kBelow,
+                                   HorizonState::kBelow, HorizonState::kBelow, HorizonState::kBelow,
+                                   HorizonState::kAbove, HorizonState::kAbove};
+  const bool changed[] = {true, false, true, false, false, false, true, false};
+  for (size_t i = 0; i < std::size(alts); ++i) {
+    f.source->script = {at_altitude(alts[i])};
+    const Snapshot s = f.core.update(kT0 + double(i));
+    ASSERT_TRUE(s.ok) << s.error;
+    EXPECT_EQ(s.horizon, expected[i]) << "step " << i << " alt " << alts[i];
+    EXPECT_EQ(s.horizon_changed, changed[i]) << "step " << i;
+    EXPECT_NEAR(s.horizon_margin_rad, (alts[i] - 10) * kDeg, 1e-12);
+  }
+}
+
+TEST(DriverCore, StartingBetweenLimitAndHysteresisIsAbove) {
+  Fixture f;
+  DriverConfig c;
+  c.horizon_limit_rad = 10 * kDeg;
+  c.horizon_hysteresis_rad = 2 * kDeg;
+  ASSERT_TRUE(f.core.set_config(c).ok());
+  f.source->script = {at_altitude(11)};
+  EXPECT_EQ(f.core.update(kT0).horizon, HorizonState::kAbove);
+}
+
+TEST(DriverCore, SourceErrorIsReportedAndClearsTheHorizonState) {
+  Fixture f;
+  f.source->script = {at_altitude(30), Status(StatusCode::kUnavailable, "node 2 did not answer")};
+  EXPECT_EQ(f.core.update(kT0).horizon, HorizonState::kAbove);
+  const Snapshot s = f.core.update(kT0 + 1);
+  EXPECT_FALSE(s.ok);
+  EXPECT_EQ(s.error, "node 2 did not answer");
+  EXPECT_EQ(s.horizon, HorizonState::kUnknown);
+  EXPECT_TRUE(s.horizon_changed);
+}
+
+TEST(DriverCore, NoDataIsNotASolution) {
+  Fixture f;
+  LiveSample empty;
+  f.source->script = {empty};
+  const Snapshot s = f.core.update(kT0);
+  EXPECT_FALSE(s.ok);
+  EXPECT_NE(s.error.find("no solution"), std::string::npos);
+}
+
+TEST(DriverCore, ClockOffsetShiftsTheSkyNotTheSource) {
+  Fixture f;
+  DriverConfig c;
+  c.site = {47.9 * kDeg, 19 * kDeg, 0};
+  ASSERT_TRUE(f.core.set_config(c).ok());
+  f.source->script = {at_altitude(40)};
+  const Snapshot a = f.core.update(kT0);
+  c.clock_offset_s = 3600;
+  ASSERT_TRUE(f.core.set_config(c).ok());
+  const Snapshot b = f.core.update(kT0);
+  EXPECT_EQ(f.source->asked_at[1], kT0);  // the source runs on the system clock
+  EXPECT_EQ(b.utc_unix_s, kT0 + 3600);
+  // One hour later the same hour angle is 1 sidereal hour (15.041°) further east in RA.
+  const double dra = wrap_pi(b.sky.ra_rad - a.sky.ra_rad) / kDeg;
+  EXPECT_NEAR(dra, 15.0411, 1e-3);
+}
+
+TEST(DriverCore, RejectsBadConfigAndKeepsTheOldOne) {
+  Fixture f;
+  DriverConfig c;
+  c.horizon_limit_rad = 5 * kDeg;
+  ASSERT_TRUE(f.core.set_config(c).ok());
+  DriverConfig bad = c;
+  bad.site.latitude_rad = 95 * kDeg;
+  Status st = f.core.set_config(bad);
+  EXPECT_EQ(st.code(), StatusCode::kInvalidInput);
+  EXPECT_NE(st.message().find("latitude"), std::string::npos);
+  bad = c;
+  bad.horizon_hysteresis_rad = -0.1;
+  EXPECT_FALSE(f.core.set_config(bad).ok());
+  bad = c;
+  bad.atmosphere.pressure_hpa = NAN;
+  EXPECT_FALSE(f.core.set_config(bad).ok());
+  EXPECT_EQ(f.core.config().horizon_limit_rad, 5 * kDeg);
+}
+
+TEST(DriverCore, MountDifferenceAgainstAKnownOffset) {
+  Fixture f;
+  DriverConfig c;
+  c.site = {47.9 * kDeg, 19 * kDeg, 0};
+  ASSERT_TRUE(f.core.set_config(c).ok());
+  f.source->script = {at_altitude(40)};
+  Snapshot s = f.core.update(kT0);
+  EXPECT_FALSE(s.mount.has_value());
+  // The mount believes it is 100″ north and 60″/cos δ east in RA of where the sensors see.
+  const double arcsec = kDeg / 3600;
+  const double dec = s.sky.dec_rad;
+  f.core.set_mount_position(s.sky.ra_rad + 60 * arcsec / std::cos(dec), dec + 100 * arcsec);
+  s = f.core.update(kT0);
+  ASSERT_TRUE(s.mount.has_value());
+  EXPECT_NEAR(s.mount->dra_arcsec, -60, 0.01);
+  EXPECT_NEAR(s.mount->ddec_arcsec, -100, 1e-6);
+  EXPECT_NEAR(s.mount->separation_arcsec, std::hypot(60, 100), 0.05);
+  f.core.clear_mount_position();
+  EXPECT_FALSE(f.core.update(kT0).mount.has_value());
+}
+
+TEST(DriverCore, FlagNamesMatchThePointingSolveColumn) {
+  EXPECT_STREQ(solution_flag_name(SolutionFlag::kOk), "ok");
+  EXPECT_STREQ(solution_flag_name(SolutionFlag::kAmbiguous), "ambiguous");
+  EXPECT_STREQ(solution_flag_name(SolutionFlag::kOffStripe), "off-stripe");
+  EXPECT_STREQ(solution_flag_name(SolutionFlag::kInconsistent), "inconsistent");
+  EXPECT_STREQ(solution_flag_name(SolutionFlag::kNearPole), "near-pole");
+}
+
+}  // namespace
+}  // namespace plumb::indi

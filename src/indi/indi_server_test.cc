@@ -1,0 +1,381 @@
+// indi_plumb under a real indiserver, read and driven with indi_getprop / indi_setprop as any
+// INDI client would. Each test runs its own server on a free loopback port with a private
+// HOME and INDICONFIG, bounded in time, and kills the process group it started.
+#include <arpa/inet.h>
+#include <fcntl.h>
+#include <libnova/julian_day.h>
+#include <libnova/sidereal_time.h>
+#include <netinet/in.h>
+#include <signal.h>
+#include <sys/socket.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <ctime>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <numbers>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace {
+
+namespace fs = std::filesystem;
+constexpr double kPi = std::numbers::pi;
+constexpr double kDeg = kPi / 180;
+constexpr double kLatitudeDeg = 47.9;
+constexpr double kLongitudeDeg = 19.0;
+
+int free_port() {
+  const int s = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  a.sin_port = 0;
+  socklen_t len = sizeof(a);
+  if (bind(s, reinterpret_cast<sockaddr*>(&a), sizeof(a)) != 0 ||
+      getsockname(s, reinterpret_cast<sockaddr*>(&a), &len) != 0) {
+    close(s);
+    return -1;
+  }
+  close(s);
+  return ntohs(a.sin_port);
+}
+
+bool port_open(int port) {
+  const int s = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  a.sin_port = htons(port);
+  const bool ok = connect(s, reinterpret_cast<sockaddr*>(&a), sizeof(a)) == 0;
+  close(s);
+  return ok;
+}
+
+// Runs a command line, returns its standard output; the exit status goes to *status.
+std::string run(const std::string& command, int* status) {
+  std::string out;
+  FILE* p = popen(command.c_str(), "r");
+  if (p == nullptr) {
+    *status = -1;
+    return out;
+  }
+  char buf[4096];
+  size_t n = 0;
+  while ((n = fread(buf, 1, sizeof(buf), p)) > 0) out.append(buf, n);
+  *status = pclose(p);
+  return out;
+}
+
+std::string quote(const std::string& s) { return "'" + s + "'"; }
+
+// One indiserver with indi_plumb (and optionally other drivers), in its own process group.
+class IndiServer {
+ public:
+  explicit IndiServer(const fs::path& home, std::vector<std::string> extra_drivers = {})
+      : home_(home) {
+    fs::create_directories(home_);
+    port_ = free_port();
+    const std::string log = (home_ / "indiserver.log").string();
+    pid_ = fork();
+    if (pid_ == 0) {
+      setpgid(0, 0);
+      setenv("HOME", home_.c_str(), 1);
+      setenv("INDICONFIG", (home_ / "Plumb_config.xml").c_str(), 1);
+      const int fd = open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+      dup2(fd, 1);
+      dup2(fd, 2);
+      const std::string port = std::to_string(port_);
+      // -u: a private local socket; the default /tmp/indiserver is shared by every server.
+      const std::string local_socket = (home_ / "indiserver.sock").string();
+      std::vector<std::string> args = {"indiserver", "-p",         port,
+                                       "-u",         local_socket, INDI_PLUMB_EXE};
+      for (auto& d : extra_drivers) args.push_back(d);
+      std::vector<char*> argv;
+      for (auto& a : args) argv.push_back(a.data());
+      argv.push_back(nullptr);
+      execvp("indiserver", argv.data());
+      _exit(127);
+    }
+    setpgid(pid_, pid_);
+    for (int i = 0; i < 100 && !port_open(port_); ++i)
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+
+  ~IndiServer() {
+    if (pid_ <= 0) return;
+    kill(-pid_, SIGTERM);
+    for (int i = 0; i < 40; ++i) {
+      if (waitpid(pid_, nullptr, WNOHANG) == pid_) {
+        kill(-pid_, SIGKILL);  // the drivers, if any outlived the server
+        return;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    kill(-pid_, SIGKILL);
+    waitpid(pid_, nullptr, 0);
+  }
+
+  bool up() const { return pid_ > 0 && port_open(port_); }
+  std::string log() const {
+    std::ifstream f(home_ / "indiserver.log");
+    std::stringstream ss;
+    ss << f.rdbuf();
+    return ss.str();
+  }
+
+  // "device.property.element" → value for each query that answered.
+  std::map<std::string, std::string> get(const std::vector<std::string>& queries,
+                                         double timeout_s = 3) {
+    std::string cmd = "indi_getprop -p " + std::to_string(port_) + " -t " +
+                      std::to_string(int(std::ceil(timeout_s)));
+    for (auto& q : queries) cmd += " " + quote(q);
+    int status = 0;
+    std::istringstream out(run(cmd + " 2>/dev/null", &status));
+    std::map<std::string, std::string> values;
+    for (std::string line; std::getline(out, line);) {
+      const size_t eq = line.find('=');
+      if (eq != std::string::npos) values[line.substr(0, eq)] = line.substr(eq + 1);
+    }
+    return values;
+  }
+  std::string get1(const std::string& query) {
+    auto v = get({query});
+    return v.count(query) ? v[query] : "";
+  }
+  double number(const std::string& query) {
+    const std::string s = get1(query);
+    return s.empty() ? NAN : std::strtod(s.c_str(), nullptr);
+  }
+
+  bool set(const std::string& spec) {
+    int status = 0;
+    run("indi_setprop -p " + std::to_string(port_) + " " + quote(spec) + " 2>&1", &status);
+    return status == 0;
+  }
+
+  // Polls `pred` every 100 ms until it holds or `timeout_s` passes.
+  static bool wait_for(const std::function<bool()>& pred, double timeout_s) {
+    const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
+    while (std::chrono::steady_clock::now() < end) {
+      if (pred()) return true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+    return pred();
+  }
+
+  int port() const { return port_; }
+
+ private:
+  fs::path home_;
+  int port_ = -1;
+  pid_t pid_ = -1;
+};
+
+fs::path test_home(const std::string& name) {
+  const fs::path p =
+      fs::path(PLUMB_BINARY_DIR) / "indi_test_tmp" / (name + "_" + std::to_string(getpid()));
+  fs::remove_all(p);
+  return p;
+}
+
+// Brings the driver up in simulation mode at the test site, connected.
+void connect_simulated(IndiServer& server) {
+  ASSERT_TRUE(server.up()) << server.log();
+  ASSERT_TRUE(server.set("Plumb.SIMULATION.ENABLE=On"));
+  ASSERT_TRUE(server.set("Plumb.CONNECTION.CONNECT=On"));
+  ASSERT_TRUE(
+      IndiServer::wait_for([&] { return server.get1("Plumb.CONNECTION.CONNECT") == "On"; }, 5))
+      << server.log();
+  ASSERT_TRUE(server.set("Plumb.GEOGRAPHIC_COORD.LAT;LONG;ELEV=" + std::to_string(kLatitudeDeg) +
+                         ";" + std::to_string(kLongitudeDeg) + ";300"));
+}
+
+// Moves the simulated mount and waits for the move to end (PLUMB_SIM_TARGET back to Ok).
+void move_to(IndiServer& server, double ha_h, double dec_deg, bool flip = false) {
+  char spec[200];
+  std::snprintf(spec, sizeof spec, "Plumb.PLUMB_SIM_TARGET.HA;DEC;FLIP;RATE=%.6f;%.6f;%d;60", ha_h,
+                dec_deg, flip ? 1 : 0);
+  ASSERT_TRUE(server.set(spec));
+  ASSERT_TRUE(IndiServer::wait_for(
+      [&] { return server.get1("Plumb.PLUMB_SIM_TARGET._STATE") == "Ok"; }, 10));
+  // One more poll period so every property carries the final position.
+  std::this_thread::sleep_for(std::chrono::milliseconds(1200));
+}
+
+double unix_from_indi_timestamp(const std::string& ts) {
+  std::tm tm{};
+  if (strptime(ts.c_str(), "%Y-%m-%dT%H:%M:%S", &tm) == nullptr) return NAN;
+  return double(timegm(&tm));
+}
+
+// Local apparent sidereal time by libnova (a second implementation beside the driver's ERFA).
+double lst_hours_libnova(double unix_s) {
+  const double jd = 2440587.5 + unix_s / 86400.0;
+  return std::fmod(ln_get_apparent_sidereal_time(jd) + kLongitudeDeg / 15.0 + 48.0, 24.0);
+}
+
+struct Pointing {
+  double ha_h, dec_deg;
+  bool flip;
+};
+
+TEST(IndiServer, RaDecAltFollowTheSimulatedTelescope) {
+  IndiServer server(test_home("follow"));
+  connect_simulated(server);
+
+  // The sensors' accuracy: ~2e-4 g per axis per binned reading is ~41″ (docs/indi.md); the
+  // tolerance is 4× that, plus 15″ in RA for the 1 s resolution of INDI's timestamps.
+  const double tol_arcsec = 165;
+  for (const Pointing& p : {Pointing{2.0, 30.0, false}, Pointing{-3.0, -10.0, false},
+                            Pointing{0.5, 60.0, true}, Pointing{-1.0, 20.0, true}}) {
+    SCOPED_TRACE("ha " + std::to_string(p.ha_h) + " h, dec " + std::to_string(p.dec_deg));
+    move_to(server, p.ha_h, p.dec_deg, p.flip);
+    auto v = server.get({"Plumb.EQUATORIAL_EOD_COORD.RA", "Plumb.EQUATORIAL_EOD_COORD.DEC",
+                         "Plumb.EQUATORIAL_EOD_COORD._TS", "Plumb.HORIZONTAL_COORD.ALT",
+                         "Plumb.HORIZONTAL_COORD.AZ", "Plumb.TELESCOPE_PIER_SIDE.PIER_EAST",
+                         "Plumb.TELESCOPE_PIER_SIDE.PIER_WEST"});
+    ASSERT_EQ(v.size(), 7u) << server.log();
+    const double ra_h = std::stod(v["Plumb.EQUATORIAL_EOD_COORD.RA"]);
+    const double dec = std::stod(v["Plumb.EQUATORIAL_EOD_COORD.DEC"]);
+    const double t = unix_from_indi_timestamp(v["Plumb.EQUATORIAL_EOD_COORD._TS"]);
+    ASSERT_TRUE(std::isfinite(t));
+
+    // RA = LST − HA, with the LST from libnova at the property's timestamp (+0.5 s, the
+    // middle of the second it names).
+    const double expected_ra_h = lst_hours_libnova(t + 0.5) - p.ha_h;
+    const double dra_h = std::remainder(ra_h - expected_ra_h, 24.0);
+    EXPECT_LT(std::abs(dra_h) * 15 * 3600 * std::cos(p.dec_deg * kDeg), tol_arcsec + 15);
+    EXPECT_LT(std::abs(dec - p.dec_deg) * 3600, tol_arcsec);
+
+    // Altitude and azimuth from the spherical triangle, azimuth from north through east.
+    const double phi = kLatitudeDeg * kDeg, h = p.ha_h * 15 * kDeg, d = p.dec_deg * kDeg;
+    const double alt =
+        std::asin(std::sin(phi) * std::sin(d) + std::cos(phi) * std::cos(d) * std::cos(h));
+    const double az =
+        std::atan2(-std::cos(d) * std::sin(h),
+                   std::sin(d) * std::cos(phi) - std::cos(d) * std::cos(h) * std::sin(phi));
+    EXPECT_LT(std::abs(std::stod(v["Plumb.HORIZONTAL_COORD.ALT"]) - alt / kDeg) * 3600, tol_arcsec);
+    const double daz = std::remainder(std::stod(v["Plumb.HORIZONTAL_COORD.AZ"]) - az / kDeg, 360.0);
+    EXPECT_LT(std::abs(daz) * 3600 * std::cos(alt), tol_arcsec);
+
+    // Pier side: east of the pier (pointing west) when the mechanical hour angle is positive.
+    const double mech_ha = p.flip ? p.ha_h + 12 : p.ha_h;
+    const bool east = std::sin(mech_ha * 15 * kDeg) > 0;
+    EXPECT_EQ(v["Plumb.TELESCOPE_PIER_SIDE.PIER_EAST"], east ? "On" : "Off");
+    EXPECT_EQ(v["Plumb.TELESCOPE_PIER_SIDE.PIER_WEST"], east ? "Off" : "On");
+  }
+}
+
+TEST(IndiServer, HorizonAlertFiresBelowTheLimitAndClearsAboveIt) {
+  IndiServer server(test_home("horizon"));
+  connect_simulated(server);
+  ASSERT_TRUE(server.set("Plumb.PLUMB_HORIZON_LIMIT.LIMIT;HYSTERESIS=10;1"));
+
+  // On the meridian, altitude = 90° − (φ − δ).
+  auto dec_for_alt = [](double alt_deg) { return alt_deg - 90 + kLatitudeDeg; };
+  move_to(server, 0.0, dec_for_alt(30));
+  EXPECT_EQ(server.get1("Plumb.PLUMB_HORIZON._STATE"), "Ok");
+  EXPECT_NEAR(server.number("Plumb.PLUMB_HORIZON.ALT"), 30, 0.05);
+
+  move_to(server, 0.0, dec_for_alt(5));
+  EXPECT_EQ(server.get1("Plumb.PLUMB_HORIZON._STATE"), "Alert");
+  EXPECT_NEAR(server.number("Plumb.PLUMB_HORIZON.MARGIN"), -5, 0.05);
+
+  // Inside the hysteresis band the alert holds; above it, it clears.
+  move_to(server, 0.0, dec_for_alt(10.5));
+  EXPECT_EQ(server.get1("Plumb.PLUMB_HORIZON._STATE"), "Alert");
+  move_to(server, 0.0, dec_for_alt(12));
+  EXPECT_EQ(server.get1("Plumb.PLUMB_HORIZON._STATE"), "Ok");
+}
+
+TEST(IndiServer, ConfigurationIsSavedAndLoadedWithIndisConfigMechanism) {
+  const fs::path home = test_home("config");
+  {
+    IndiServer server(home);
+    ASSERT_TRUE(server.up());
+    ASSERT_TRUE(server.set("Plumb.PLUMB_BRIDGE.ADDRESS=127.0.0.1:9123"));
+    ASSERT_TRUE(server.set("Plumb.PLUMB_NODES.TUBE_NODE;HOUR_NODE=5;6"));
+    ASSERT_TRUE(
+        server.set("Plumb.PLUMB_FILES.MODEL;TUBE_CAL;HOUR_CAL=/obs/model.json;/obs/"
+                   "tube.json;/obs/hour.json"));
+    ASSERT_TRUE(server.set("Plumb.PLUMB_HORIZON_LIMIT.LIMIT=12.5"));
+    ASSERT_TRUE(server.set("Plumb.PLUMB_SNOOP.MOUNT_DEVICE=EQMod Mount"));
+    ASSERT_TRUE(server.set("Plumb.CONFIG_PROCESS.CONFIG_SAVE=On"));
+    ASSERT_TRUE(IndiServer::wait_for([&] { return fs::exists(home / "Plumb_config.xml"); }, 5));
+  }
+  std::ifstream f(home / "Plumb_config.xml");
+  std::stringstream xml;
+  xml << f.rdbuf();
+  EXPECT_NE(xml.str().find("PLUMB_BRIDGE"), std::string::npos) << xml.str();
+  EXPECT_NE(xml.str().find("127.0.0.1:9123"), std::string::npos);
+
+  IndiServer again(home);
+  ASSERT_TRUE(again.up());
+  auto v = again.get({"Plumb.PLUMB_BRIDGE.ADDRESS", "Plumb.PLUMB_NODES.TUBE_NODE",
+                      "Plumb.PLUMB_NODES.HOUR_NODE", "Plumb.PLUMB_FILES.TUBE_CAL",
+                      "Plumb.PLUMB_HORIZON_LIMIT.LIMIT", "Plumb.PLUMB_SNOOP.MOUNT_DEVICE"});
+  EXPECT_EQ(v["Plumb.PLUMB_BRIDGE.ADDRESS"], "127.0.0.1:9123");
+  EXPECT_EQ(std::stod(v["Plumb.PLUMB_NODES.TUBE_NODE"]), 5);
+  EXPECT_EQ(std::stod(v["Plumb.PLUMB_NODES.HOUR_NODE"]), 6);
+  EXPECT_EQ(v["Plumb.PLUMB_FILES.TUBE_CAL"], "/obs/tube.json");
+  EXPECT_EQ(std::stod(v["Plumb.PLUMB_HORIZON_LIMIT.LIMIT"]), 12.5);
+  EXPECT_EQ(v["Plumb.PLUMB_SNOOP.MOUNT_DEVICE"], "EQMod Mount");
+}
+
+TEST(IndiServer, ClaimsNoMotionItCannotPerform) {
+  IndiServer server(test_home("nomotion"));
+  connect_simulated(server);
+  EXPECT_EQ(server.get1("Plumb.EQUATORIAL_EOD_COORD._PERM"), "ro");
+  EXPECT_EQ(server.get1("Plumb.HORIZONTAL_COORD._PERM"), "ro");
+  // None of the motion properties a goto mount defines.
+  auto v = server.get({"Plumb.TELESCOPE_ABORT_MOTION.ABORT", "Plumb.ON_COORD_SET.SLEW",
+                       "Plumb.TELESCOPE_PARK.PARK", "Plumb.TELESCOPE_MOTION_NS.MOTION_NORTH"},
+                      1);
+  EXPECT_TRUE(v.empty());
+}
+
+TEST(IndiServer, ReportsTheDifferenceFromASnoopedMount) {
+  IndiServer server(test_home("snoop"), {"indi_simulator_telescope"});
+  connect_simulated(server);
+  ASSERT_TRUE(server.set("Telescope Simulator.CONNECTION.CONNECT=On"));
+  ASSERT_TRUE(server.set("Plumb.PLUMB_SNOOP.MOUNT_DEVICE=Telescope Simulator"));
+  move_to(server, 1.0, 40.0);
+  ASSERT_TRUE(
+      IndiServer::wait_for([&] { return server.get1("Plumb.PLUMB_MOUNT_DIFF._STATE") == "Ok"; }, 5))
+      << server.log();
+  auto v =
+      server.get({"Telescope Simulator.EQUATORIAL_EOD_COORD.RA",
+                  "Telescope Simulator.EQUATORIAL_EOD_COORD.DEC", "Plumb.EQUATORIAL_EOD_COORD.RA",
+                  "Plumb.EQUATORIAL_EOD_COORD.DEC", "Plumb.PLUMB_MOUNT_DIFF.MOUNT_RA",
+                  "Plumb.PLUMB_MOUNT_DIFF.MOUNT_DEC", "Plumb.PLUMB_MOUNT_DIFF.SEPARATION_ARCSEC"});
+  ASSERT_EQ(v.size(), 7u);
+  const double mra = std::stod(v["Telescope Simulator.EQUATORIAL_EOD_COORD.RA"]);
+  const double mdec = std::stod(v["Telescope Simulator.EQUATORIAL_EOD_COORD.DEC"]);
+  EXPECT_NEAR(std::stod(v["Plumb.PLUMB_MOUNT_DIFF.MOUNT_DEC"]), mdec, 1.0 / 3600);
+  EXPECT_NEAR(std::remainder(std::stod(v["Plumb.PLUMB_MOUNT_DIFF.MOUNT_RA"]) - mra, 24.0) * 15 *
+                  std::cos(mdec * kDeg),
+              0, 1.0 / 3600 * 60);  // the simulator may have tracked a little between reads
+  // Separation recomputed here from the two devices' own coordinates (spherical cosines).
+  const double r1 = std::stod(v["Plumb.EQUATORIAL_EOD_COORD.RA"]) * 15 * kDeg;
+  const double d1 = std::stod(v["Plumb.EQUATORIAL_EOD_COORD.DEC"]) * kDeg;
+  const double sep =
+      std::acos(std::sin(d1) * std::sin(mdec * kDeg) +
+                std::cos(d1) * std::cos(mdec * kDeg) * std::cos(r1 - mra * 15 * kDeg)) /
+      kDeg * 3600;
+  // Our RA moves 15″/s (the simulated mount does not track): allow two polls of drift.
+  EXPECT_NEAR(std::stod(v["Plumb.PLUMB_MOUNT_DIFF.SEPARATION_ARCSEC"]), sep, 30);
+}
+
+}  // namespace
