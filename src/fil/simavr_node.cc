@@ -12,6 +12,7 @@
 #include <utility>
 
 extern "C" {
+#include <simavr/avr_eeprom.h>
 #include <simavr/avr_twi.h>
 #include <simavr/avr_uart.h>
 #include <simavr/sim_avr.h>
@@ -207,6 +208,8 @@ Status SimavrNode::load_elf(const std::string& path) {
   } else {
     fw.frequency = 0;  // the crystal is the harness's option, not the image's
     avr_load_firmware(avr_, &fw);
+    last_image_.base = fw.flashbase;
+    last_image_.bytes.assign(fw.flash, fw.flash + fw.flashsize);
     symbols_.clear();
     for (uint32_t i = 0; i < fw.symbolcount; ++i) {
       symbols_.emplace_back(fw.symbol[i]->symbol, fw.symbol[i]->addr);
@@ -232,6 +235,17 @@ Status SimavrNode::load_elf(const std::string& path) {
   return status;
 }
 
+Result<SimavrNode::FlashImage> SimavrNode::read_image(const std::string& path,
+                                                      const std::string& mcu) {
+  SimavrNodeOptions options;
+  options.mcu = mcu;
+  Result<std::unique_ptr<SimavrNode>> scratch = create(options);
+  if (!scratch.ok()) return scratch.status();
+  Status s = scratch.value()->load_elf(path);
+  if (!s.ok()) return s;
+  return scratch.value()->last_image_;
+}
+
 void SimavrNode::set_reset_vector(uint32_t byte_address) {
   PLUMB_CHECK(byte_address <= avr_->flashend);
   avr_->reset_pc = byte_address;
@@ -241,6 +255,7 @@ void SimavrNode::power_on() {
   avr_reset(avr_);
   for (uint32_t a = static_end_; a <= avr_->ramend; ++a) avr_->data[a] = stack_paint_;
   min_sp_ = avr_->ramend;
+  sleep_cycles_ = 0;
 }
 
 void SimavrNode::attach(TwiDevice* device) {
@@ -425,7 +440,10 @@ void SimavrNode::retime_twi_state() {
 }
 
 void SimavrNode::step() {
+  bool asleep = avr_->state == cpu_Sleeping;
+  uint64_t before = avr_->cycle;
   avr_run(avr_);
+  if (asleep) sleep_cycles_ += avr_->cycle - before;
   uint16_t sp = avr_->data[R_SPL] | (avr_->data[R_SPH] << 8);
   if (sp < min_sp_) min_sp_ = sp;
 }
@@ -485,6 +503,26 @@ uint8_t SimavrNode::sram_byte(uint16_t data_address) const {
 }
 
 uint32_t SimavrNode::flash_size() const { return avr_->flashend + 1; }
+
+void SimavrNode::write_eeprom(uint16_t address, const std::vector<uint8_t>& bytes) {
+  PLUMB_CHECK(address + bytes.size() <= avr_->e2end + 1u);
+  std::vector<uint8_t> copy(bytes);
+  avr_eeprom_desc_t d;
+  d.ee = copy.data();
+  d.offset = address;
+  d.size = static_cast<uint32_t>(copy.size());
+  avr_ioctl(avr_, AVR_IOCTL_EEPROM_SET, &d);
+}
+
+std::vector<uint8_t> SimavrNode::read_eeprom() const {
+  avr_eeprom_desc_t d;
+  d.ee = nullptr;
+  d.offset = 0;
+  d.size = avr_->e2end + 1;
+  avr_ioctl(avr_, AVR_IOCTL_EEPROM_GET, &d);
+  if (d.ee == nullptr) return {};
+  return std::vector<uint8_t>(d.ee, d.ee + d.size);
+}
 
 Result<uint32_t> SimavrNode::symbol(const std::string& name) const {
   for (const auto& [n, a] : symbols_) {

@@ -107,6 +107,13 @@ class SimavrNode {
   // is (so an application and a bootloader can be loaded one after the other). kUnavailable
   // naming the file if it cannot be read, kInvalidInput if it is not an AVR ELF that fits.
   Status load_elf(const std::string& path);
+  // The flash bytes an ELF image holds (.text and .data initialisers) and where they go, as
+  // load_elf() would write them: e.g. the pages a bootloader upgrade sends.
+  struct FlashImage {
+    uint32_t base = 0;
+    std::vector<uint8_t> bytes;
+  };
+  static Result<FlashImage> read_image(const std::string& path, const std::string& mcu = "atmega8");
   // Where the CPU starts after a reset, in bytes: 0, or the boot section start when the
   // BOOTRST fuse is programmed (e.g. 0x1800 for a 1024-word boot section on an 8 KiB part).
   void set_reset_vector(uint32_t byte_address);
@@ -145,6 +152,8 @@ class SimavrNode {
   // Program counter in bytes.
   uint32_t pc() const;
   bool crashed() const;
+  // Cycles spent asleep (SLEEP instruction, waiting for an interrupt) since power_on().
+  uint64_t sleep_cycles() const { return sleep_cycles_; }
 
   // Stack statistics since power_on(), in bytes below the top of SRAM.
   int stack_depth_by_sp() const;     // RAMEND − lowest SP seen after an instruction
@@ -162,6 +171,10 @@ class SimavrNode {
   uint8_t flash_byte(uint32_t byte_address) const;
   uint8_t sram_byte(uint16_t data_address) const;
   uint32_t flash_size() const;
+  // EEPROM contents (persist across resets, like flash). write_eeprom() stores `bytes` from
+  // `address` on, e.g. an image from firmware::ee_make_image(); it must fit the part.
+  void write_eeprom(uint16_t address, const std::vector<uint8_t>& bytes);
+  std::vector<uint8_t> read_eeprom() const;
   // The address of a symbol of the last image loaded, if it has one.
   Result<uint32_t> symbol(const std::string& name) const;
 
@@ -227,6 +240,8 @@ class SimavrNode {
 
   uint16_t static_end_ = 0x60;
   uint16_t min_sp_ = 0xFFFF;
+  uint64_t sleep_cycles_ = 0;
+  FlashImage last_image_;
   std::vector<std::pair<std::string, uint32_t>> symbols_;
 };
 

@@ -218,5 +218,33 @@ TEST(SimavrNode, ResetVectorSelectsTheBootSectionImage) {
   EXPECT_EQ(exchange(*node, {0x105}, 1), std::vector<uint16_t>({0x100 | 'B'}));
 }
 
+TEST(SimavrNode, ReadImageMatchesWhatLoadingWrites) {
+  auto image = SimavrNode::read_image(kEchoBoot);
+  ASSERT_TRUE(image.ok()) << image.status().message();
+  EXPECT_EQ(image->base, 0x1800u);
+  ASSERT_FALSE(image->bytes.empty());
+  auto node = make_node();
+  ASSERT_TRUE(node->load_elf(kEchoBoot).ok());
+  for (size_t i = 0; i < image->bytes.size(); ++i) {
+    ASSERT_EQ(node->flash_byte(image->base + static_cast<uint32_t>(i)), image->bytes[i]) << i;
+  }
+  EXPECT_EQ(node->flash_byte(0), 0xFF);  // nothing below the boot section
+}
+
+TEST(SimavrNode, FlashAndEepromSurvivePowerOn) {
+  auto node = make_node();
+  ASSERT_TRUE(node->load_elf(kEchoApp).ok());
+  EXPECT_EQ(node->read_eeprom().size(), 512u);
+  EXPECT_EQ(node->read_eeprom()[7], 0xFF);  // erased
+  node->write_eeprom(5, {1, 2, 3});
+  boot(*node);
+  boot(*node);
+  std::vector<uint8_t> ee = node->read_eeprom();
+  EXPECT_EQ(ee[4], 0xFF);
+  EXPECT_EQ(ee[5], 1);
+  EXPECT_EQ(ee[7], 3);
+  EXPECT_EQ(exchange(*node, {0x105}, 1), std::vector<uint16_t>({0x100 | 'A'}));
+}
+
 }  // namespace
 }  // namespace plumb::fil
