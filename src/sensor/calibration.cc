@@ -1,0 +1,222 @@
+#include "sensor/calibration.h"
+
+#include <cmath>
+
+#include "sensor/gravity.h"
+
+namespace plumb::sensor {
+namespace {
+
+// Symmetric-matrix parameter p (0..5 = xx yy zz xy xz yz): the row vector u·E_p.
+inline Eigen::RowVector3d sym_basis_times(const Eigen::RowVector3d& u, int p) {
+  switch (p) {
+    case 0:
+      return {u(0), 0, 0};
+    case 1:
+      return {0, u(1), 0};
+    case 2:
+      return {0, 0, u(2)};
+    case 3:
+      return {u(1), u(0), 0};
+    case 4:
+      return {u(2), 0, u(0)};
+    default:
+      return {0, u(2), u(1)};
+  }
+}
+
+constexpr int kSymI[6] = {0, 1, 2, 0, 0, 1};
+constexpr int kSymJ[6] = {0, 1, 2, 1, 2, 2};
+
+void set_sym(Eigen::Matrix3d& m, int p, double v) {
+  m(kSymI[p], kSymJ[p]) = v;
+  m(kSymJ[p], kSymI[p]) = v;
+}
+
+}  // namespace
+
+const char* table_order_name(TableOrder order) {
+  return order == TableOrder::kAfterAffine ? "after_affine" : "before_affine";
+}
+
+Calibration::Calibration()
+    : raw_offset_(0, 0, 0),
+      raw_scale_(1, 1, 1),
+      A_(Eigen::Matrix3d::Zero()),
+      d_(0, 0, 0),
+      dA_(Eigen::Matrix3d::Zero()),
+      dd_(0, 0, 0) {}
+
+void Calibration::set_prescale(const Eigen::RowVector3d& offset, const Eigen::RowVector3d& scale) {
+  PLUMB_CHECK(scale.minCoeff() > 0);
+  raw_offset_ = offset;
+  raw_scale_ = scale;
+}
+
+void Calibration::set_tables(int n_inter, TableOrder order) {
+  PLUMB_CHECK(n_inter >= 0);
+  n_inter_ = n_inter;
+  order_ = order;
+  for (auto& t : table_) t.assign(table_size(), 0.0);
+}
+
+void Calibration::set_thermal(bool enabled, double t0_c) {
+  thermal_ = enabled;
+  t0_c_ = t0_c;
+  dA_.setZero();
+  dd_.setZero();
+}
+
+void Calibration::set_calibration_site(std::optional<Site> site) {
+  cal_site_ = site;
+  gravity_scale_ = 1;
+}
+
+Result<Calibration> Calibration::relocated(const Site& use) const {
+  if (!cal_site_)
+    return Status(StatusCode::kInvalidInput,
+                  "the calibration records no site; recalibrate with the site given");
+  Calibration out = *this;
+  out.gravity_scale_ = normal_gravity(cal_site_->latitude_rad, cal_site_->height_m) /
+                       normal_gravity(use.latitude_rad, use.height_m);
+  return out;
+}
+
+int Calibration::parameter_count() const { return 9 + 3 * table_size() + (thermal_ ? 9 : 0); }
+
+Eigen::VectorXd Calibration::parameters() const {
+  Eigen::VectorXd p(parameter_count());
+  for (int i = 0; i < 6; ++i) p(i) = A_(kSymI[i], kSymJ[i]);
+  for (int k = 0; k < 3; ++k) p(6 + k) = d_(k);
+  int n = table_size();
+  for (int k = 0; k < 3; ++k)
+    for (int m = 0; m < n; ++m) p(9 + k * n + m) = table_[k][m];
+  if (thermal_) {
+    int o = thermal_offset();
+    for (int i = 0; i < 6; ++i) p(o + i) = dA_(kSymI[i], kSymJ[i]);
+    for (int k = 0; k < 3; ++k) p(o + 6 + k) = dd_(k);
+  }
+  return p;
+}
+
+void Calibration::set_parameters(const Eigen::VectorXd& p) {
+  PLUMB_CHECK(p.size() == parameter_count());
+  for (int i = 0; i < 6; ++i) set_sym(A_, i, p(i));
+  for (int k = 0; k < 3; ++k) d_(k) = p(6 + k);
+  int n = table_size();
+  for (int k = 0; k < 3; ++k)
+    for (int m = 0; m < n; ++m) table_[k][m] = p(9 + k * n + m);
+  if (thermal_) {
+    int o = thermal_offset();
+    for (int i = 0; i < 6; ++i) set_sym(dA_, i, p(o + i));
+    for (int k = 0; k < 3; ++k) dd_(k) = p(o + 6 + k);
+  }
+}
+
+std::vector<std::string> Calibration::parameter_names() const {
+  static const char* sym[6] = {"xx", "yy", "zz", "xy", "xz", "yz"};
+  static const char* ax[3] = {"x", "y", "z"};
+  std::vector<std::string> names;
+  for (auto s : sym) names.push_back(std::string("A_") + s);
+  for (auto a : ax) names.push_back(std::string("d_") + a);
+  for (auto a : ax)
+    for (int m = -n_inter_; m <= n_inter_ && n_inter_ > 0; ++m)
+      names.push_back(std::string("C_") + a + "[" + std::to_string(m) + "]");
+  if (thermal_) {
+    for (auto s : sym) names.push_back(std::string("dA_") + s + "/dT");
+    for (auto a : ax) names.push_back(std::string("dd_") + a + "/dT");
+  }
+  return names;
+}
+
+// Eqs. 8–12: L = floor(t/Δ), clamped so that |t| > 1 extrapolates the outermost interval.
+double Calibration::table_value(int axis, double t, double* slope, int* left, double* frac) const {
+  double s = t * n_inter_;  // t / Δ
+  int l = static_cast<int>(std::floor(s));
+  if (l < -n_inter_) l = -n_inter_;
+  if (l > n_inter_ - 1) l = n_inter_ - 1;
+  double f = s - l;
+  const auto& c = table_[axis];
+  double cl = c[l + n_inter_], cr = c[l + 1 + n_inter_];
+  *slope = (cr - cl) * n_inter_;
+  *left = l + n_inter_;
+  *frac = f;
+  return cl * (1 - f) + cr * f;
+}
+
+Eigen::RowVector3d Calibration::apply_sparse(const Eigen::RowVector3d& raw, double temp_c,
+                                             SparseJacobian* jac) const {
+  Eigen::RowVector3d u = (raw - raw_offset_).cwiseQuotient(raw_scale_);
+  double dt = thermal_ ? temp_c - t0_c_ : 0.0;
+  Eigen::Matrix3d M = Eigen::Matrix3d::Identity();
+  if (thermal_) M += dt * dA_;
+  const bool tables = n_inter_ > 0;
+  const int n = table_size();
+  double slope[3] = {0, 0, 0}, frac[3] = {0, 0, 0};
+  int left[3] = {0, 0, 0};
+  Eigen::RowVector3d w;
+  Eigen::RowVector3d v;  // input of the affine step (before) or of the tables (after)
+  if (order_ == TableOrder::kAfterAffine || !tables) {
+    v = u + u * A_ + d_;
+    w = v;
+    if (tables)
+      for (int k = 0; k < 3; ++k) w(k) += table_value(k, v(k), &slope[k], &left[k], &frac[k]);
+  } else {
+    v = u;
+    for (int k = 0; k < 3; ++k) v(k) += table_value(k, u(k), &slope[k], &left[k], &frac[k]);
+    w = v + v * A_ + d_;
+  }
+  Eigen::RowVector3d out = w * M;
+  if (thermal_) out += dt * dd_;
+  out *= gravity_scale_;
+  if (!jac) return out;
+
+  const double g = gravity_scale_;
+  int c = 0;
+  auto put = [&](int index, const Eigen::RowVector3d& value) {
+    jac->index[c] = index;
+    jac->value[c] = value;
+    ++c;
+  };
+  if (order_ == TableOrder::kAfterAffine || !tables) {
+    Eigen::RowVector3d gain(1 + slope[0], 1 + slope[1], 1 + slope[2]);
+    for (int p = 0; p < 6; ++p) put(p, g * (sym_basis_times(u, p).cwiseProduct(gain) * M));
+    for (int k = 0; k < 3; ++k) put(6 + k, g * gain(k) * M.row(k));
+    if (tables)
+      for (int k = 0; k < 3; ++k) {
+        put(9 + k * n + left[k], g * (1 - frac[k]) * M.row(k));
+        put(9 + k * n + left[k] + 1, g * frac[k] * M.row(k));
+      }
+  } else {
+    Eigen::Matrix3d IA = Eigen::Matrix3d::Identity() + A_;
+    Eigen::Matrix3d IAM = IA * M;
+    for (int p = 0; p < 6; ++p) put(p, g * (sym_basis_times(v, p) * M));
+    for (int k = 0; k < 3; ++k) put(6 + k, g * M.row(k));
+    for (int k = 0; k < 3; ++k) {
+      put(9 + k * n + left[k], g * (1 - frac[k]) * IAM.row(k));
+      put(9 + k * n + left[k] + 1, g * frac[k] * IAM.row(k));
+    }
+  }
+  if (thermal_) {
+    int o = thermal_offset();
+    for (int p = 0; p < 6; ++p) put(o + p, g * dt * sym_basis_times(w, p));
+    for (int k = 0; k < 3; ++k) put(o + 6 + k, g * dt * Eigen::RowVector3d::Unit(k));
+  }
+  jac->count = c;
+  return out;
+}
+
+Eigen::RowVector3d Calibration::apply(const Eigen::RowVector3d& raw, double temp_c) const {
+  return apply_sparse(raw, temp_c, nullptr);
+}
+
+Eigen::RowVector3d Calibration::apply_with_jacobian(const Eigen::RowVector3d& raw, double temp_c,
+                                                    Eigen::MatrixXd* jac) const {
+  SparseJacobian sj;
+  Eigen::RowVector3d out = apply_sparse(raw, temp_c, &sj);
+  jac->setZero(3, parameter_count());
+  for (int i = 0; i < sj.count; ++i) jac->col(sj.index[i]) += sj.value[i].transpose();
+  return out;
+}
+
+}  // namespace plumb::sensor

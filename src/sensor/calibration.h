@@ -1,0 +1,167 @@
+// The accelerometer calibration: the model that turns a raw reading into a unit vector.
+//
+// A Calibration maps one raw three-axis reading (in any units: g at a nominal scale, or ADC
+// counts) and the sensor temperature to the specific force in units of local gravity, so that a
+// static reading has |a| = 1 (Mészáros et al. 2014, Sec. 3, Eq. 2). It is produced by
+// sensor::fit_calibration (sensor/fit.h), stored as versioned JSON (docs/formats.md,
+// "Calibration file") and applied by the DAQ, the pointing fit and `plumb apply`:
+//
+//   Result<Calibration> cal = parse_calibration_json(text);
+//   Eigen::RowVector3d a = cal->apply(raw, temp_c);   // fast, no allocation
+//
+// The model, in the order it is evaluated (docs/calibration.md has the mathematics):
+//   1. fixed per-axis pre-scaling u_k = (r_k - raw_offset_k) / raw_scale_k (from the closed-form
+//      ellipsoid start; brings any units to about ±1);
+//   2. the affine step of Eq. 3, v = u + u·A + d with A symmetric (the symmetry fixes the global
+//      rotation that spherical constraints cannot see);
+//   3. per-axis piecewise-linear tables of Eqs. 8–12 over [-1, 1] with 2·N_inter intervals,
+//      either after the affine step (the paper's order, TableOrder::kAfterAffine) or on each
+//      pre-scaled raw channel before it (TableOrder::kBeforeAffine);
+//   4. the thermal term, linear in T − T0 (Eq. 17 generalised): w + (T − T0)·(w·Ȧ + ḋ);
+//   5. the local-gravity ratio g_cal / g_use (Eq. 18) when applied at another site.
+#pragma once
+
+#include <Eigen/Core>
+#include <array>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "core/status.h"
+
+namespace plumb::sensor {
+
+enum class TableOrder {
+  kAfterAffine,   // tables act on the affine output (paper, Sec. 3.1.2)
+  kBeforeAffine,  // tables act on each pre-scaled raw channel, then the affine step
+};
+const char* table_order_name(TableOrder order);
+
+// Where a calibration was made or is used; latitude in radians (north positive), height above
+// the WGS-84 ellipsoid in metres.
+struct Site {
+  double latitude_rad = 0;
+  double height_m = 0;
+};
+
+// Statistics of the fit that produced a calibration (informational; not needed to apply it).
+struct FitStats {
+  struct Stage {
+    std::string name;  // "raw", "ellipsoid", "affine", "tables", "final"
+    double rms_g = 0;  // RMS of |a| - 1 over the points used, in g
+    int parameters = 0;
+  };
+  int points_total = 0;
+  int points_used = 0;
+  int points_rejected_outlier = 0;
+  int points_rejected_moving = 0;
+  int circle_points_used = 0;
+  std::vector<int> circle_runs_rejected;
+  std::vector<Stage> stages;
+  double noise_floor_g = 0;   // RMS radial standard error of the points (0: not reported)
+  double residual_rms_g = 0;  // final RMS of |a| - 1 over the sphere points used
+  double planar_rms_g = 0;    // final RMS of the planar residuals (0: no circles)
+  int iterations = 0;
+  double reduced_chi2 = 0;
+  double predicted_angle_rms_rad = 0;  // 1σ error of a calibrated direction from the fit
+  double predicted_angle_max_rad = 0;  // covariance, RMS and max over the points used
+  // Held-out validation used to choose N_inter: (n_inter, held-out RMS in g); -1 = not run.
+  std::vector<std::pair<int, double>> validation;
+  std::string order_choice;  // how the table order was chosen
+};
+
+class Calibration {
+ public:
+  static constexpr int kFormatVersion = 1;
+
+  // Identity calibration (raw readings already in g and perfect).
+  Calibration();
+
+  // Calibrated specific force in units of local gravity (|a| = 1 at rest). raw in the units the
+  // calibration was fitted in; temp_c in °C (ignored when the calibration has no thermal term;
+  // pass the calibration temperature t0_c() when unknown). Thread-safe, allocation-free.
+  Eigen::RowVector3d apply(const Eigen::RowVector3d& raw, double temp_c) const;
+
+  // The same as apply() with its Jacobian with respect to the parameter vector of layout():
+  // row k of *jac is d a_k / d p (dense, 3 × parameter_count()). Used by the fit and the tests.
+  Eigen::RowVector3d apply_with_jacobian(const Eigen::RowVector3d& raw, double temp_c,
+                                         Eigen::MatrixXd* jac) const;
+
+  // The same Jacobian in sparse form (at most kMaxJacobianEntries non-zero columns): entry i
+  // says d a / d p[index[i]] = value[i]. This is what the fit uses.
+  static constexpr int kMaxJacobianEntries = 24;
+  struct SparseJacobian {
+    int count = 0;
+    std::array<int, kMaxJacobianEntries> index;
+    std::array<Eigen::RowVector3d, kMaxJacobianEntries> value;
+  };
+  Eigen::RowVector3d apply_sparse(const Eigen::RowVector3d& raw, double temp_c,
+                                  SparseJacobian* jac) const;
+
+  // --- the parameter vector (fit order): A (6: xx yy zz xy xz yz), d (3), tables
+  // (3 × (2N+1), x then y then z, index m = -N..N), thermal Ȧ (6) and ḋ (3) if thermal.
+  int parameter_count() const;
+  Eigen::VectorXd parameters() const;
+  void set_parameters(const Eigen::VectorXd& p);
+  int table_offset() const { return 9; }
+  int thermal_offset() const { return 9 + 3 * table_size(); }
+  int table_size() const { return n_inter_ > 0 ? 2 * n_inter_ + 1 : 0; }
+  // Names of the parameters, e.g. "A_xx", "d_y", "C_x[-3]", "dA_xy/dT".
+  std::vector<std::string> parameter_names() const;
+
+  // --- structure
+  // Pre-scaling u = (raw − offset) / scale, per axis.
+  void set_prescale(const Eigen::RowVector3d& offset, const Eigen::RowVector3d& scale);
+  const Eigen::RowVector3d& raw_offset() const { return raw_offset_; }
+  const Eigen::RowVector3d& raw_scale() const { return raw_scale_; }
+  // Sets N_inter (0: no tables) and resets the tables to zero.
+  void set_tables(int n_inter, TableOrder order);
+  int n_inter() const { return n_inter_; }
+  TableOrder order() const { return order_; }
+  const std::array<std::vector<double>, 3>& tables() const { return table_; }
+  // Enables the thermal term with reference temperature t0_c (°C); parameters zero.
+  void set_thermal(bool enabled, double t0_c);
+  bool thermal() const { return thermal_; }
+  double t0_c() const { return t0_c_; }
+  const Eigen::Matrix3d& affine_matrix() const { return A_; }  // symmetric, dimensionless
+  const Eigen::RowVector3d& affine_offset() const { return d_; }
+  const Eigen::Matrix3d& thermal_matrix() const { return dA_; }  // per K
+  const Eigen::RowVector3d& thermal_offset_per_k() const { return dd_; }
+
+  // --- local gravity (Sec. 3.3.3)
+  void set_calibration_site(std::optional<Site> site);
+  const std::optional<Site>& calibration_site() const { return cal_site_; }
+  // A copy that reads in units of local gravity at `use`: outputs are scaled by
+  // g(calibration site) / g(use). Needs a calibration site (kInvalidInput otherwise).
+  Result<Calibration> relocated(const Site& use) const;
+  double gravity_scale() const { return gravity_scale_; }
+
+  // --- uncertainties (1σ per parameter, same layout as parameters(); empty if unknown)
+  Eigen::VectorXd sigma;
+  FitStats stats;
+
+ private:
+  double table_value(int axis, double t, double* slope, int* left, double* frac) const;
+
+  Eigen::RowVector3d raw_offset_;
+  Eigen::RowVector3d raw_scale_;
+  Eigen::Matrix3d A_;
+  Eigen::RowVector3d d_;
+  int n_inter_ = 0;
+  TableOrder order_ = TableOrder::kAfterAffine;
+  std::array<std::vector<double>, 3> table_;
+  bool thermal_ = false;
+  double t0_c_ = 20;
+  Eigen::Matrix3d dA_;
+  Eigen::RowVector3d dd_;
+  std::optional<Site> cal_site_;
+  double gravity_scale_ = 1;
+};
+
+// The calibration file (docs/formats.md): versioned JSON text.
+std::string calibration_to_json(const Calibration& cal);
+// kInvalidInput with "byte N: ..." or the offending key on malformed or inconsistent input.
+Result<Calibration> parse_calibration_json(std::string_view text);
+
+}  // namespace plumb::sensor

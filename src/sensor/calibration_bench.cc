@@ -1,0 +1,277 @@
+// Calibration accuracy and speed against the simulator's ground truth (make bench).
+//
+// For the paper-profile unit (10,000 sphere points and 4 circles of 720 points), it prints:
+// - the fit residual over the noise floor;
+// - the systematic angular error of calibrated readings on held-out noise-free points, after
+//   removing the one global rotation that no spherical calibration can see (Kabsch on the
+//   held-out set), overall and where min(|x|,|y|,|z|) < 0.05;
+// - the same across 6–26 °C with a second temperature set;
+// - the wall time of a full calibration;
+// - variants: affine only, paper order vs tables first, sequential vs joint;
+// - the real Xsens recording (/work/shared/data/xsens-static): held-out |r| − 1 on half of the
+//   static intervals, fitted on the other half, against a plain 9-parameter ellipsoid fit.
+// `--quick` runs a smaller version (for make demo).
+#include <Eigen/SVD>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include "io/csv.h"
+#include "sensor/fit.h"
+#include "sensor/static_intervals.h"
+#include "sim/rigs.h"
+#include "sim/sensor.h"
+#include "sim/simulate.h"
+
+namespace {
+
+using plumb::sensor::Calibration;
+using plumb::sensor::FitInput;
+using plumb::sensor::FitOptions;
+using plumb::sensor::Reading;
+namespace sim = plumb::sim;
+
+constexpr double kArcsec = 206264.806;
+
+std::vector<Reading> readings_from(const sim::Table& t, bool circles) {
+  std::vector<Reading> out;
+  for (size_t r = 0; r < t.rows.size(); ++r) {
+    Reading g;
+    g.raw = {t.at(r, "x"), t.at(r, "y"), t.at(r, "z")};
+    Eigen::RowVector3d s(t.at(r, "sx"), t.at(r, "sy"), t.at(r, "sz"));
+    double n = t.at(r, "n");
+    g.sigma = s / std::sqrt(n);
+    g.spread = s.norm();
+    g.temp_c = t.at(r, "temp");
+    if (circles) g.run = static_cast<int>(t.at(r, "run"));
+    out.push_back(g);
+  }
+  return out;
+}
+
+sim::Simulation run_sim(sim::RigKind kind, int points, double temp_c, uint64_t seed) {
+  sim::SimulationRequest req;
+  req.kind = kind;
+  req.points = points;
+  req.seed = seed;
+  req.temp_c = temp_c;
+  auto s = sim::simulate(req);
+  if (!s.ok()) {
+    std::fprintf(stderr, "simulate: %s\n", s.status().message().c_str());
+    std::exit(1);
+  }
+  return std::move(s).value();
+}
+
+struct Accuracy {
+  double rms_arcsec = 0;
+  double near_zero_rms_arcsec = 0;
+  double p99_arcsec = 0;
+  int near_zero = 0;
+};
+
+// Held-out, noise-free: true directions f on a fresh lattice (rotated away from the fit's),
+// raw = the sensor's exact expectation, angle between cal.apply(raw) and f after the best
+// global rotation (Kabsch), in arcsec.
+Accuracy heldout_accuracy(const Calibration& cal, const sim::SensorParams& unit,
+                          const std::vector<double>& temps, int n) {
+  sim::SensorSimulator node(unit, 1);
+  std::vector<Eigen::RowVector3d> truth, got;
+  Eigen::Matrix3d twist = sim::rotation(Eigen::Vector3d(1, 2, 3).normalized(), 0.37);
+  for (double temp : temps)
+    for (const auto& d : sim::fibonacci_sphere(n)) {
+      Eigen::RowVector3d f = d * twist.transpose();
+      truth.push_back(f);
+      got.push_back(cal.apply(node.expected_g(f, temp), temp).normalized());
+    }
+  Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
+  for (size_t i = 0; i < truth.size(); ++i) H += got[i].transpose() * truth[i];
+  Eigen::JacobiSVD<Eigen::Matrix3d> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
+  if ((svd.matrixU() * svd.matrixV().transpose()).determinant() < 0) D(2, 2) = -1;
+  Eigen::Matrix3d R = svd.matrixU() * D * svd.matrixV().transpose();  // got·R ≈ truth
+  Accuracy a;
+  double s = 0, s0 = 0;
+  std::vector<double> angles;
+  for (size_t i = 0; i < truth.size(); ++i) {
+    Eigen::RowVector3d g = got[i] * R;
+    double ang = std::atan2(g.cross(truth[i]).norm(), g.dot(truth[i]));
+    s += ang * ang;
+    angles.push_back(ang);
+    if (truth[i].cwiseAbs().minCoeff() < 0.05) {
+      s0 += ang * ang;
+      ++a.near_zero;
+    }
+  }
+  std::sort(angles.begin(), angles.end());
+  a.rms_arcsec = std::sqrt(s / truth.size()) * kArcsec;
+  a.near_zero_rms_arcsec = a.near_zero ? std::sqrt(s0 / a.near_zero) * kArcsec : 0;
+  a.p99_arcsec = angles[angles.size() * 99 / 100] * kArcsec;
+  return a;
+}
+
+double seconds_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+void print_stats(const Calibration& cal) {
+  const auto& st = cal.stats;
+  for (const auto& g : st.stages)
+    std::printf("    stage %-40s rms %.3e g (%6.1f\")  %d params\n", g.name.c_str(), g.rms_g,
+                g.rms_g * kArcsec, g.parameters);
+  std::printf("    points used %d, outliers %d, moving %d, circle points %d\n", st.points_used,
+              st.points_rejected_outlier, st.points_rejected_moving, st.circle_points_used);
+  std::printf(
+      "    noise floor %.3e g; fit residual / noise floor = %.3f; predicted angle %.1f\" "
+      "RMS\n",
+      st.noise_floor_g, st.residual_rms_g / st.noise_floor_g, st.predicted_angle_rms_rad * kArcsec);
+  for (const auto& [n, rms] : st.validation)
+    std::printf("    held-out N_inter=%d: %.4e g\n", n, rms);
+  if (!st.order_choice.empty()) std::printf("    order: %s\n", st.order_choice.c_str());
+}
+
+struct Variant {
+  const char* name;
+  FitOptions opt;
+};
+
+int run_sim_bench(bool quick) {
+  const uint64_t seed = 7;
+  const int n_sphere = quick ? 3000 : 10000;
+  const int n_circle = quick ? 360 : 720;
+  std::printf(
+      "== simulated paper-profile unit (seed %llu): %d sphere points + 4 × %d circle "
+      "points at 20 °C\n",
+      static_cast<unsigned long long>(seed), n_sphere, n_circle);
+  sim::Simulation sphere = run_sim(sim::RigKind::kSphere, n_sphere, 20, seed);
+  sim::Simulation circles = run_sim(sim::RigKind::kCircles, n_circle, 20, seed);
+  FitInput in;
+  in.sphere = readings_from(sphere.data, false);
+  in.circles = readings_from(circles.data, true);
+
+  std::vector<Variant> variants;
+  FitOptions def;
+  if (getenv("SMOOTH")) def.smoothness = atof(getenv("SMOOTH"));
+  if (getenv("NINTER")) def.n_inter = atoi(getenv("NINTER"));
+  variants.push_back({"default (auto N_inter, tables before affine, joint)", def});
+  if (!quick) {
+    FitOptions o = def;
+    o.n_inter = 100;
+    variants.push_back({"N_inter=100, tables before affine, joint", o});
+    o.order = FitOptions::Order::kAfterAffine;
+    variants.push_back({"N_inter=100, tables after affine (paper order), joint", o});
+    o.sequential = true;
+    variants.push_back({"N_inter=100, paper order, paper's sequential procedure", o});
+    o = def;
+    o.n_inter = 0;
+    variants.push_back({"affine only (Eq. 3)", o});
+  }
+  Calibration best;
+  for (size_t v = 0; v < variants.size(); ++v) {
+    auto t0 = std::chrono::steady_clock::now();
+    auto r = plumb::sensor::fit_calibration(in, variants[v].opt);
+    double wall = seconds_since(t0);
+    if (!r.ok()) {
+      std::printf("  %s: FAILED: %s\n", variants[v].name, r.status().message().c_str());
+      continue;
+    }
+    const Calibration& cal = r->calibration;
+    Accuracy acc = heldout_accuracy(cal, sphere.unit, {20}, quick ? 4000 : 20000);
+    std::printf("  %s\n", variants[v].name);
+    print_stats(cal);
+    for (const auto& m : r->messages) std::printf("    note: %s\n", m.c_str());
+    std::printf(
+        "    held-out systematic error: %.1f\" RMS, 99%% %.1f\"; min(|x|,|y|,|z|)<0.05: "
+        "%.1f\" RMS (%d points)\n",
+        acc.rms_arcsec, acc.p99_arcsec, acc.near_zero_rms_arcsec, acc.near_zero);
+    std::printf("    wall time %.3f s (one core)\n", wall);
+    if (v == 0) best = cal;
+  }
+
+  // Thermal: a second temperature set.
+  {
+    std::printf("== thermal: + %d sphere points at 8 °C; evaluated across 6–26 °C\n",
+                quick ? 1000 : 2000);
+    sim::Simulation cold = run_sim(sim::RigKind::kSphere, quick ? 1000 : 2000, 8, seed);
+    FitInput tin = in;
+    auto extra = readings_from(cold.data, false);
+    tin.sphere.insert(tin.sphere.end(), extra.begin(), extra.end());
+    auto t0 = std::chrono::steady_clock::now();
+    auto r = plumb::sensor::fit_calibration(tin, def);
+    double wall = seconds_since(t0);
+    if (!r.ok()) {
+      std::printf("  FAILED: %s\n", r.status().message().c_str());
+    } else {
+      print_stats(r->calibration);
+      std::printf("    wall time %.3f s\n", wall);
+      Accuracy all =
+          heldout_accuracy(r->calibration, sphere.unit, {6, 11, 16, 21, 26}, quick ? 1000 : 4000);
+      std::printf("    held-out 6–26 °C: %.1f\" RMS, near-zero %.1f\"\n", all.rms_arcsec,
+                  all.near_zero_rms_arcsec);
+      for (double t : {6.0, 16.0, 26.0}) {
+        Accuracy a = heldout_accuracy(r->calibration, sphere.unit, {t}, quick ? 1000 : 4000);
+        Accuracy b = heldout_accuracy(best, sphere.unit, {t}, quick ? 1000 : 4000);
+        std::printf("    at %4.1f °C: %.1f\" RMS (single-temperature calibration: %.1f\")\n", t,
+                    a.rms_arcsec, b.rms_arcsec);
+      }
+    }
+  }
+  return 0;
+}
+
+int run_xsens_bench() {
+  std::string path = "/work/shared/data/xsens-static/xsens_acc.csv";
+  std::printf("== real recording: %s\n", path.c_str());
+  plumb::io::CsvTable t;
+  try {
+    t = plumb::io::read_csv(path);
+  } catch (const std::exception& e) {
+    std::printf("  skipped: %s\n", e.what());
+    return 0;
+  }
+  plumb::sensor::Stream s;
+  size_t ct = t.require("t"), cx = t.require("x"), cy = t.require("y"), cz = t.require("z");
+  for (size_t r = 0; r < t.rows(); ++r) {
+    s.t_s.push_back(t.number(r, ct));
+    s.raw.push_back({t.number(r, cx), t.number(r, cy), t.number(r, cz)});
+  }
+  auto t0 = std::chrono::steady_clock::now();
+  auto iv = plumb::sensor::find_static_intervals(s, {});
+  if (!iv.ok()) {
+    std::printf("  intervals: %s\n", iv.status().message().c_str());
+    return 1;
+  }
+  std::printf("  %zu static intervals found (%.3f s)\n", iv->size(), seconds_since(t0));
+  FitInput fit_half, test_half_in;
+  std::vector<Reading> test_half;
+  for (size_t i = 0; i < iv->size(); ++i) {
+    ((i % 2) ? test_half : fit_half.sphere).push_back(iv.value()[i].reading);
+  }
+  for (int n_inter : {0, -1}) {
+    FitOptions o;
+    o.n_inter = n_inter;
+    auto r = plumb::sensor::fit_calibration(fit_half, o);
+    if (!r.ok()) {
+      std::printf("  fit (N_inter %d): %s\n", n_inter, r.status().message().c_str());
+      continue;
+    }
+    double in_rms = r->calibration.stats.residual_rms_g;
+    double out_rms = plumb::sensor::sphere_rms(r->calibration, test_half);
+    std::printf("  %s: in-sample %.3e, held-out %.3e (fit %zu / test %zu intervals)\n",
+                n_inter == 0 ? "9-parameter ellipsoid/affine" : "default model selection", in_rms,
+                out_rms, fit_half.sphere.size(), test_half.size());
+  }
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  bool quick = argc > 1 && std::strcmp(argv[1], "--quick") == 0;
+  int rc = run_sim_bench(quick);
+  if (!quick) rc |= run_xsens_bench();
+  return rc;
+}

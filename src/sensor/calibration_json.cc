@@ -1,0 +1,243 @@
+// The calibration file: (de)serialisation of Calibration to versioned JSON (docs/formats.md).
+#include <cmath>
+#include <nlohmann/json.hpp>
+
+#include "sensor/calibration.h"
+#include "sensor/gravity.h"
+
+namespace plumb::sensor {
+namespace {
+
+using nlohmann::json;
+
+constexpr const char* kFormatName = "plumb-calibration";
+constexpr const char* kSymNames[6] = {"xx", "yy", "zz", "xy", "xz", "yz"};
+constexpr double kRadToDeg = 57.295779513082320876798;
+
+json vec3(const Eigen::RowVector3d& v) { return json::array({v(0), v(1), v(2)}); }
+
+// Writes a parameter vector laid out as cal.parameters() into the file's structure. Used for
+// the values and, with the same layout, for their 1σ uncertainties.
+json param_blocks(const Calibration& cal, const Eigen::VectorXd& p) {
+  json out;
+  json a;
+  for (int i = 0; i < 6; ++i) a[kSymNames[i]] = p(i);
+  out["affine"] = {{"A", a}, {"d", json::array({p(6), p(7), p(8)})}};
+  if (cal.n_inter() > 0) {
+    int n = cal.table_size();
+    json t = {{"order", table_order_name(cal.order())}, {"n_inter", cal.n_inter()}};
+    const char* ax[3] = {"x", "y", "z"};
+    for (int k = 0; k < 3; ++k) {
+      json col = json::array();
+      for (int m = 0; m < n; ++m) col.push_back(p(cal.table_offset() + k * n + m));
+      t[ax[k]] = col;
+    }
+    out["tables"] = t;
+  } else {
+    out["tables"] = nullptr;
+  }
+  if (cal.thermal()) {
+    int o = cal.thermal_offset();
+    json da;
+    for (int i = 0; i < 6; ++i) da[kSymNames[i]] = p(o + i);
+    out["thermal"] = {{"t0_c", cal.t0_c()},
+                      {"dA_per_k", da},
+                      {"dd_per_k", json::array({p(o + 6), p(o + 7), p(o + 8)})}};
+  } else {
+    out["thermal"] = nullptr;
+  }
+  return out;
+}
+
+json stats_json(const FitStats& s) {
+  json st = json::array();
+  for (const auto& g : s.stages)
+    st.push_back({{"name", g.name}, {"rms_g", g.rms_g}, {"parameters", g.parameters}});
+  json val = json::array();
+  for (const auto& [n, rms] : s.validation) val.push_back({{"n_inter", n}, {"heldout_rms_g", rms}});
+  return {{"points_total", s.points_total},
+          {"points_used", s.points_used},
+          {"points_rejected_outlier", s.points_rejected_outlier},
+          {"points_rejected_moving", s.points_rejected_moving},
+          {"circle_points_used", s.circle_points_used},
+          {"circle_runs_rejected", s.circle_runs_rejected},
+          {"stages", st},
+          {"noise_floor_g", s.noise_floor_g},
+          {"residual_rms_g", s.residual_rms_g},
+          {"planar_rms_g", s.planar_rms_g},
+          {"iterations", s.iterations},
+          {"reduced_chi2", s.reduced_chi2},
+          {"predicted_angle_rms_arcsec", s.predicted_angle_rms_rad * 206264.806},
+          {"predicted_angle_max_arcsec", s.predicted_angle_max_rad * 206264.806},
+          {"validation", val},
+          {"order_choice", s.order_choice}};
+}
+
+// Reading: every accessor throws a Bad with the JSON path of the offending key.
+struct Bad {
+  std::string what;
+};
+
+const json& need(const json& j, const char* key, const std::string& path) {
+  if (!j.is_object() || !j.contains(key)) throw Bad{"missing key '" + path + key + "'"};
+  return j.at(key);
+}
+
+double num(const json& j, const std::string& path) {
+  if (!j.is_number()) throw Bad{"'" + path + "' must be a number"};
+  double v = j.get<double>();
+  if (!std::isfinite(v)) throw Bad{"'" + path + "' is not finite"};
+  return v;
+}
+
+Eigen::RowVector3d read_vec3(const json& j, const std::string& path) {
+  if (!j.is_array() || j.size() != 3) throw Bad{"'" + path + "' must be an array of 3 numbers"};
+  return {num(j[0], path + "[0]"), num(j[1], path + "[1]"), num(j[2], path + "[2]")};
+}
+
+// Fills p (layout of cal) from the structure written by param_blocks.
+void read_param_blocks(const json& j, const Calibration& cal, Eigen::VectorXd& p,
+                       const std::string& path) {
+  const json& aff = need(j, "affine", path);
+  const json& a = need(aff, "A", path + "affine.");
+  for (int i = 0; i < 6; ++i)
+    p(i) = num(need(a, kSymNames[i], path + "affine.A."), path + "affine.A." + kSymNames[i]);
+  Eigen::RowVector3d d = read_vec3(need(aff, "d", path + "affine."), path + "affine.d");
+  for (int k = 0; k < 3; ++k) p(6 + k) = d(k);
+  if (cal.n_inter() > 0) {
+    const json& t = need(j, "tables", path);
+    int n = cal.table_size();
+    const char* ax[3] = {"x", "y", "z"};
+    for (int k = 0; k < 3; ++k) {
+      std::string where = path + "tables." + ax[k];
+      const json& col = need(t, ax[k], path + "tables.");
+      if (!col.is_array() || static_cast<int>(col.size()) != n)
+        throw Bad{"'" + where + "' must be an array of 2·n_inter+1 = " + std::to_string(n) +
+                  " numbers"};
+      for (int m = 0; m < n; ++m)
+        p(cal.table_offset() + k * n + m) = num(col[m], where + "[" + std::to_string(m) + "]");
+    }
+  }
+  if (cal.thermal()) {
+    const json& th = need(j, "thermal", path);
+    const json& da = need(th, "dA_per_k", path + "thermal.");
+    int o = cal.thermal_offset();
+    for (int i = 0; i < 6; ++i)
+      p(o + i) = num(need(da, kSymNames[i], path + "thermal.dA_per_k."),
+                     path + "thermal.dA_per_k." + kSymNames[i]);
+    Eigen::RowVector3d dd =
+        read_vec3(need(th, "dd_per_k", path + "thermal."), path + "thermal.dd_per_k");
+    for (int k = 0; k < 3; ++k) p(o + 6 + k) = dd(k);
+  }
+}
+
+}  // namespace
+
+std::string calibration_to_json(const Calibration& cal) {
+  json j;
+  j["format"] = kFormatName;
+  j["version"] = Calibration::kFormatVersion;
+  j["output_units"] = "local gravity at the calibration site";
+  j["prescale"] = {{"offset", vec3(cal.raw_offset())}, {"scale", vec3(cal.raw_scale())}};
+  json blocks = param_blocks(cal, cal.parameters());
+  for (auto& [k, v] : blocks.items()) j[k] = v;
+  if (cal.calibration_site()) {
+    const Site& s = *cal.calibration_site();
+    j["site"] = {{"latitude_deg", s.latitude_rad * kRadToDeg},
+                 {"height_m", s.height_m},
+                 {"normal_gravity_m_s2", normal_gravity(s.latitude_rad, s.height_m)}};
+  } else {
+    j["site"] = nullptr;
+  }
+  if (cal.sigma.size() == cal.parameter_count())
+    j["uncertainty_1sigma"] = param_blocks(cal, cal.sigma);
+  else
+    j["uncertainty_1sigma"] = nullptr;
+  j["fit"] = stats_json(cal.stats);
+  return j.dump(2) + "\n";
+}
+
+Result<Calibration> parse_calibration_json(std::string_view text) {
+  json j;
+  try {
+    j = json::parse(text.begin(), text.end());
+  } catch (const json::parse_error& e) {
+    return Status(StatusCode::kInvalidInput,
+                  "byte " + std::to_string(e.byte) + ": not valid JSON; " + e.what());
+  }
+  try {
+    if (!j.is_object() || !j.contains("format") || j["format"] != kFormatName)
+      throw Bad{"not a plumb calibration file (key 'format' must be \"" + std::string(kFormatName) +
+                "\")"};
+    const json& ver = need(j, "version", "");
+    if (!ver.is_number_integer() || ver.get<int>() != Calibration::kFormatVersion)
+      throw Bad{"unsupported 'version' " + ver.dump() + " (this plumb reads version " +
+                std::to_string(Calibration::kFormatVersion) + ")"};
+    Calibration cal;
+    const json& pre = need(j, "prescale", "");
+    Eigen::RowVector3d off = read_vec3(need(pre, "offset", "prescale."), "prescale.offset");
+    Eigen::RowVector3d scale = read_vec3(need(pre, "scale", "prescale."), "prescale.scale");
+    if (scale.minCoeff() <= 0) throw Bad{"'prescale.scale' must be positive"};
+    cal.set_prescale(off, scale);
+    const json& tables = need(j, "tables", "");
+    if (!tables.is_null()) {
+      const json& n = need(tables, "n_inter", "tables.");
+      if (!n.is_number_integer() || n.get<int>() < 1 || n.get<int>() > 10000)
+        throw Bad{"'tables.n_inter' must be an integer in 1..10000"};
+      const json& order = need(tables, "order", "tables.");
+      TableOrder o;
+      if (order == "after_affine")
+        o = TableOrder::kAfterAffine;
+      else if (order == "before_affine")
+        o = TableOrder::kBeforeAffine;
+      else
+        throw Bad{"'tables.order' must be \"after_affine\" or \"before_affine\""};
+      cal.set_tables(n.get<int>(), o);
+    }
+    const json& thermal = need(j, "thermal", "");
+    if (!thermal.is_null())
+      cal.set_thermal(true, num(need(thermal, "t0_c", "thermal."), "thermal.t0_c"));
+    Eigen::VectorXd p(cal.parameter_count());
+    read_param_blocks(j, cal, p, "");
+    cal.set_parameters(p);
+    if (j.contains("site") && !j["site"].is_null()) {
+      const json& s = j["site"];
+      Site site;
+      site.latitude_rad = num(need(s, "latitude_deg", "site."), "site.latitude_deg") / kRadToDeg;
+      site.height_m = num(need(s, "height_m", "site."), "site.height_m");
+      if (std::abs(site.latitude_rad) > M_PI / 2) throw Bad{"'site.latitude_deg' out of ±90"};
+      cal.set_calibration_site(site);
+    }
+    if (j.contains("uncertainty_1sigma") && !j["uncertainty_1sigma"].is_null()) {
+      Eigen::VectorXd s(cal.parameter_count());
+      read_param_blocks(j["uncertainty_1sigma"], cal, s, "uncertainty_1sigma.");
+      cal.sigma = s;
+    }
+    if (j.contains("fit") && j["fit"].is_object()) {
+      const json& f = j["fit"];
+      auto get = [&](const char* k, auto& v) {
+        if (f.contains(k) && f[k].is_number()) v = f[k].get<std::decay_t<decltype(v)>>();
+      };
+      get("points_total", cal.stats.points_total);
+      get("points_used", cal.stats.points_used);
+      get("points_rejected_outlier", cal.stats.points_rejected_outlier);
+      get("points_rejected_moving", cal.stats.points_rejected_moving);
+      get("noise_floor_g", cal.stats.noise_floor_g);
+      get("residual_rms_g", cal.stats.residual_rms_g);
+      get("planar_rms_g", cal.stats.planar_rms_g);
+      double a = 0;
+      get("predicted_angle_rms_arcsec", a);
+      cal.stats.predicted_angle_rms_rad = a / 206264.806;
+      a = 0;
+      get("predicted_angle_max_arcsec", a);
+      cal.stats.predicted_angle_max_rad = a / 206264.806;
+    }
+    return cal;
+  } catch (const Bad& b) {
+    return Status(StatusCode::kInvalidInput, b.what);
+  } catch (const json::exception& e) {
+    return Status(StatusCode::kInvalidInput, std::string("malformed calibration: ") + e.what());
+  }
+}
+
+}  // namespace plumb::sensor

@@ -1,0 +1,104 @@
+// Fitting a Calibration to static readings: spherical and planar constraints (Mészáros 2014,
+// Sec. 3.1–3.3).
+//
+// Input: static readings (bin means) spread over the sphere, optionally with their standard
+// errors, temperatures, and single-axis "circle" runs. Output: a Calibration with 1σ
+// uncertainties and fit statistics, or a Status saying why not (too few points, coverage too
+// poor, no convergence).
+//
+//   FitInput in;
+//   in.sphere = {{raw, sigma, temp_c}, ...};
+//   Result<FitReport> r = fit_calibration(in, FitOptions{});
+//   if (r.ok()) use(r->calibration);
+//
+// Method (docs/calibration.md): a closed-form ellipsoid fit gives the start and brings any
+// units to about ±1; then Gauss–Newton on the spherical residuals |a|² − 1 (Eq. 7, iterated to
+// convergence, weighted by each point's standard error) fits the affine step (Eq. 3). The full
+// model (affine + per-axis tables, Eqs. 8–12, + thermal term, Eq. 17) is then fitted jointly
+// with the planar constraints of each circle run (Eqs. 13–16; its n and C are nuisance
+// parameters, |n| = 1). The table's constant and linear parts (degenerate with the affine step)
+// are fixed by gauge constraints; a weak second-difference prior carries the table across the
+// |t| < D0 region where the sphere gives no information (Sec. 3.1.2, Fig. 7) and where the
+// circles do not reach. N_inter and the table order are chosen by held-out validation unless
+// given. Outliers (bumps, a rig still moving) and circle runs whose shaft moved are rejected and
+// counted.
+#pragma once
+
+#include <Eigen/Core>
+#include <cmath>
+#include <limits>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/status.h"
+#include "sensor/calibration.h"
+
+namespace plumb::sensor {
+
+struct Reading {
+  Eigen::RowVector3d raw;             // bin mean, raw units (any)
+  Eigen::RowVector3d sigma{0, 0, 0};  // standard error of the mean, raw units; 0 = unknown
+  double temp_c = std::numeric_limits<double>::quiet_NaN();  // NaN = unknown
+  double spread = 0;  // RMS of the per-sample spread (raw units; 0 = unknown), for "moving"
+  int run = -1;       // circle run id (circles only)
+};
+
+struct FitInput {
+  std::vector<Reading> sphere;
+  std::vector<Reading> circles;  // each with its run id
+  std::optional<Site> site;      // where the calibration is made (recorded in the result)
+};
+
+struct FitOptions {
+  // N_inter of the tables: -1 chooses among n_inter_candidates by held-out validation; 0 fits
+  // the affine model only.
+  int n_inter = -1;
+  std::vector<int> n_inter_candidates = {0, 10, 25, 50, 100};
+  enum class Order { kAuto, kAfterAffine, kBeforeAffine };
+  Order order = Order::kBeforeAffine;
+  // Fit everything at once (default) or the paper's sequence (Sec. 3.2.2): affine + tables with
+  // |t| ≤ D0 fixed at zero on the sphere, then each circle's plane, then the |t| ≤ D0 entries.
+  bool sequential = false;
+  double d0 = 0.05;
+  // Thermal term: fitted when the readings' temperatures span at least this many K.
+  double min_temperature_span_k = 1.0;
+  double outlier_sigma = 5;        // robust z beyond which a point is rejected
+  double moving_spread_ratio = 5;  // spread beyond this × median: the rig was moving
+  double circle_reject_ratio = 4;  // a run's planar χ²/n over the sphere's: the shaft moved
+  // Second-difference prior of the tables: σ of C[m−1] − 2C[m] + C[m+1], in g.
+  double smoothness = 1e-4;
+  double heldout_fraction = 0.25;
+  int max_iterations = 50;
+};
+
+struct FitReport {
+  Calibration calibration;            // with sigma and stats filled in
+  std::vector<std::string> messages;  // rejected runs and other notes, one sentence each
+  std::vector<bool> sphere_used;      // per input reading
+  std::vector<bool> circles_used;
+  // Planes of the circle runs actually used: (run, n, C) in calibrated units.
+  struct Plane {
+    int run;
+    Eigen::RowVector3d n;
+    double c;
+    double rms_g;
+  };
+  std::vector<Plane> planes;
+};
+
+Result<FitReport> fit_calibration(const FitInput& input, const FitOptions& options);
+
+// Closed-form algebraic ellipsoid fit (the start of every fit): the centre c and a symmetric
+// positive-definite S with |(r − c)·S| ≈ 1 for all points. kInsufficientData with fewer than 9
+// points or when the quadric is not an ellipsoid (coverage too poor).
+struct Ellipsoid {
+  Eigen::RowVector3d center;
+  Eigen::Matrix3d shape;  // S, symmetric positive definite
+};
+Result<Ellipsoid> fit_ellipsoid(const std::vector<Eigen::RowVector3d>& points);
+
+// RMS of |cal.apply(raw, temp)| − 1 over the readings, in g.
+double sphere_rms(const Calibration& cal, const std::vector<Reading>& readings);
+
+}  // namespace plumb::sensor
