@@ -181,13 +181,15 @@ TEST(SimHello, RoundTripAndRejects) {
 
 // ---- SimBus ----
 
-// Answers "addr, n, b1..bn" addressed to it with bn..b1 (reversed).
+// Answers "addr, n, b1..bn" addressed to it with bn..b1 (reversed), starting `turnaround_s`
+// after the last request word, one character per word at `baud`.
 class ReverseNode : public SimNode {
  public:
-  explicit ReverseNode(uint8_t address) : address_(address) {}
+  ReverseNode(uint8_t address, int baud, double turnaround_s)
+      : address_(address), word_s_(word_time_s(baud)), turnaround_s_(turnaround_s) {}
   uint8_t address() const override { return address_; }
   void advance_to(double t_s) override { t_ = t_s; }
-  void on_word(Word w) override {
+  void on_word(Word w, double end_s) override {
     if (is_address(w)) {
       selected_ = word_byte(w) == address_;
       want_ = -1;
@@ -201,33 +203,38 @@ class ReverseNode : public SimNode {
     }
     got_.push_back(word_byte(w));
     if (static_cast<int>(got_.size()) == want_) {
-      tx_.assign(got_.rbegin(), got_.rend());
+      double end = end_s + turnaround_s_;
+      for (auto it = got_.rbegin(); it != got_.rend(); ++it) {
+        end += word_s_;
+        tx_.push_back({end, *it});
+      }
       selected_ = false;
-      last_request_s = t_;
     }
   }
-  std::optional<uint8_t> take_tx_byte() override {
-    if (tx_.empty()) return std::nullopt;
-    uint8_t b = tx_.front();
-    tx_.erase(tx_.begin());
-    return b;
+  std::vector<TimedWord> take_output() override {
+    std::vector<TimedWord> out;
+    while (!tx_.empty() && tx_.front().end_s <= t_) {
+      out.push_back(tx_.front());
+      tx_.erase(tx_.begin());
+    }
+    return out;
   }
-  double last_request_s = -1;
 
  private:
   uint8_t address_;
+  double word_s_;
+  double turnaround_s_;
   double t_ = 0;
   bool selected_ = false;
   int want_ = -1;
   std::vector<uint8_t> got_;
-  std::vector<uint8_t> tx_;
+  std::vector<TimedWord> tx_;
 };
 
-SimBusConfig bus_config(int baud, double speed, double turnaround_s = 50e-6) {
+SimBusConfig bus_config(int baud, double speed) {
   SimBusConfig c;
   c.baud = baud;
   c.speed = speed;
-  c.turnaround_s = turnaround_s;
   return c;
 }
 
@@ -241,8 +248,9 @@ struct RunningBus {
   SimBus bus;
   std::string path;
   std::thread thread;
-  RunningBus(SimBusConfig config, std::vector<uint8_t> addresses, const char* tag)
-      : bus(config, make_nodes(addresses)), path(temp_socket(tag)) {
+  RunningBus(SimBusConfig config, std::vector<uint8_t> addresses, const char* tag,
+             double turnaround_s = 50e-6)
+      : bus(config, make_nodes(addresses, config.baud, turnaround_s)), path(temp_socket(tag)) {
     thread = std::thread([this] { EXPECT_TRUE(bus.serve(path).ok()); });
     for (int i = 0; i < 200 && !std::filesystem::exists(path); ++i)
       std::this_thread::sleep_for(1ms);
@@ -251,9 +259,10 @@ struct RunningBus {
     bus.stop();
     thread.join();
   }
-  static std::vector<std::unique_ptr<SimNode>> make_nodes(const std::vector<uint8_t>& addrs) {
+  static std::vector<std::unique_ptr<SimNode>> make_nodes(const std::vector<uint8_t>& addrs,
+                                                          int baud, double turnaround_s) {
     std::vector<std::unique_ptr<SimNode>> nodes;
-    for (uint8_t a : addrs) nodes.push_back(std::make_unique<ReverseNode>(a));
+    for (uint8_t a : addrs) nodes.push_back(std::make_unique<ReverseNode>(a, baud, turnaround_s));
     return nodes;
   }
 };
@@ -288,7 +297,7 @@ TEST(SimBus, AddressedNodeAnswersOthersStayQuiet) {
 TEST(SimBus, ReplyTakesWireTimeAtTheBaudRate) {
   // 9600 baud: 11 bits/word = 1.146 ms per word. Request 1+1+8 words, reply 8 words:
   // 18 words = 20.6 ms on the wire, plus the turnaround.
-  RunningBus rb(bus_config(9600, 1.0, 1e-3), {5}, "timing");
+  RunningBus rb(bus_config(9600, 1.0), {5}, "timing", 1e-3);
   auto t = SimTransport::connect(rb.path);
   ASSERT_TRUE(t.ok()) << t.status().message();
   auto start = Clock::now();
@@ -301,7 +310,7 @@ TEST(SimBus, ReplyTakesWireTimeAtTheBaudRate) {
 }
 
 TEST(SimBus, SpeedFactorRunsFasterThanRealTime) {
-  RunningBus rb(bus_config(9600, 20.0, 1e-3), {5}, "speed");
+  RunningBus rb(bus_config(9600, 20.0), {5}, "speed", 1e-3);
   auto t = SimTransport::connect(rb.path);
   ASSERT_TRUE(t.ok());
   EXPECT_DOUBLE_EQ(t.value()->speed(), 20.0);

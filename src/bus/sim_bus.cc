@@ -147,7 +147,6 @@ void SimBus::run_connection(int fd, int listen_fd) {
     bool dropping = false;  // ... and that reply is being lost
   };
   std::vector<NodeState> state(nodes_.size());
-  double last_heard_s = 0;  // end of the last word the nodes heard
   int odd = -1;
   std::vector<uint8_t> out;
   uint8_t buf[2048];
@@ -187,15 +186,14 @@ void SimBus::run_connection(int fd, int listen_fd) {
           ++counters_.words_missed_while_vanished;
           continue;
         }
-        nodes_[k]->on_word(heard);
+        nodes_[k]->on_word(heard, pw.end_s);
         state[k].replying = false;
       }
-      last_heard_s = pw.end_s;
     }
     step_nodes(t);
     // Words from the nodes.
     for (size_t k = 0; k < nodes_.size(); ++k) {
-      while (std::optional<uint8_t> b = nodes_[k]->take_tx_byte()) {
+      for (const TimedWord& tw : nodes_[k]->take_output()) {
         if (!state[k].replying) {
           state[k].replying = true;
           std::uniform_real_distribution<double> u(0, 1);
@@ -206,10 +204,9 @@ void SimBus::run_connection(int fd, int listen_fd) {
             ++counters_.dropped_replies;
           }
         }
-        if (state[k].dropping || vanished(nodes_[k]->address(), t)) continue;
-        double start = std::max({t, wire_free_s_, last_heard_s + config_.turnaround_s});
-        wire_free_s_ = start + word_s;
-        to_master.push_back({maybe_corrupt(data_word(*b)), wire_free_s_});
+        if (state[k].dropping || vanished(nodes_[k]->address(), tw.end_s)) continue;
+        wire_free_s_ = std::max(tw.end_s, wire_free_s_ + word_s);
+        to_master.push_back({maybe_corrupt(tw.word), wire_free_s_});
       }
     }
     out.clear();

@@ -2,9 +2,9 @@
 //
 // It hosts N SimNodes (the host build of the node firmware fed by the sensor physics, or AVR
 // images under simavr) and carries 9-bit words between them and the master with the timing of
-// the wire: each word takes 11 bit times at the configured baud rate; a node's reply starts one
-// turnaround time after the last word it received; the master's and the nodes' words share one
-// wire and are serialised on it (collisions are not modelled: a well-behaved master waits for
+// the wire: each word takes 11 bit times at the configured baud rate; a node's words leave when
+// the node sends them (its firmware models its own reply delay); the master's and the nodes'
+// words share one wire and are serialised on it (collisions are not modelled: a well-behaved master waits for
 // the reply or its timeout). Simulated time runs at `speed` times real time, so tests can run
 // faster than real time; timings seen by the master scale by 1/speed.
 //
@@ -33,19 +33,26 @@
 
 namespace plumb::bus {
 
+// A word with the simulated time at which its stop bit ended.
+struct TimedWord {
+  double end_s = 0;
+  Word word = 0;
+};
+
 // A node as the bus sees it. Called from the SimBus thread only.
 class SimNode {
  public:
   virtual ~SimNode() = default;
-  // The node's bus address (1..254), for fault configuration and logs.
+  // The node's bus address (1..239), for fault configuration and logs.
   virtual uint8_t address() const = 0;
   // Runs the node's firmware up to simulated time `t_s` (seconds since the simulation
-  // started; never decreases): sampling, binning, processing received words.
+  // started; never decreases): sampling, binning, answering frames.
   virtual void advance_to(double t_s) = 0;
-  // A word has finished arriving at the node's UART (at the time of the last advance_to).
-  virtual void on_word(Word w) = 0;
-  // The next byte the node's UART transmits, if it has one to send.
-  virtual std::optional<uint8_t> take_tx_byte() = 0;
+  // A word whose stop bit reached the node's UART at `end_s` (<= the last advance_to time).
+  virtual void on_word(Word w, double end_s) = 0;
+  // The words the node has transmitted up to the last advance_to, oldest first, each stamped
+  // with the end of its stop bit (the node models its own reply delay and character timing).
+  virtual std::vector<TimedWord> take_output() = 0;
 };
 
 struct SimVanish {
@@ -64,7 +71,6 @@ struct SimFaults {
 struct SimBusConfig {
   int baud = 115200;
   double speed = 1.0;           // simulated seconds per real second (> 0)
-  double turnaround_s = 50e-6;  // from a node's last received word to its first reply bit
   double node_step_s = 1e-3;    // nodes are advanced at least this often (simulated time)
   SimFaults faults;
 };

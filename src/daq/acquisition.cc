@@ -1,0 +1,261 @@
+#include "daq/acquisition.h"
+
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <cstdio>
+#include <thread>
+
+#include "protocol/master.h"
+
+namespace plumb::daq {
+namespace {
+
+double system_now() {
+  return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+std::string seconds_text(double s) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.2f s", s);
+  return buf;
+}
+
+// Bin period in seconds from its sample count and the ODR code in its status; 0 if unknown.
+double bin_period_s(const protocol::Bin& b) {
+  uint32_t mhz = protocol::odr_millihertz(static_cast<uint8_t>(protocol::bin_status_odr(b.status)));
+  return mhz == 0 ? 0.0 : b.n / (mhz * 1e-3);
+}
+
+}  // namespace
+
+Result<std::vector<uint8_t>> parse_node_list(const std::string& text) {
+  std::vector<uint8_t> out;
+  size_t pos = 0;
+  auto bad = [&](const std::string& item) {
+    return Status(StatusCode::kInvalidInput,
+                  "--nodes: '" + item + "' is not a node address or range (1..239), e.g. 1,2,5-7");
+  };
+  while (pos <= text.size()) {
+    size_t comma = text.find(',', pos);
+    std::string item = text.substr(pos, comma == std::string::npos ? std::string::npos : comma - pos);
+    int lo = 0, hi = 0;
+    size_t dash = item.find('-');
+    std::string a = item.substr(0, dash), b = dash == std::string::npos ? a : item.substr(dash + 1);
+    auto r1 = std::from_chars(a.data(), a.data() + a.size(), lo);
+    auto r2 = std::from_chars(b.data(), b.data() + b.size(), hi);
+    if (item.empty() || r1.ec != std::errc() || r1.ptr != a.data() + a.size() ||
+        r2.ec != std::errc() || r2.ptr != b.data() + b.size() ||
+        !protocol::is_node_address(static_cast<uint8_t>(lo)) || lo > 255 || hi > 255 ||
+        !protocol::is_node_address(static_cast<uint8_t>(hi)) || hi < lo) {
+      return bad(item);
+    }
+    for (int n = lo; n <= hi; ++n) {
+      if (std::find(out.begin(), out.end(), n) == out.end()) out.push_back(static_cast<uint8_t>(n));
+    }
+    if (comma == std::string::npos) break;
+    pos = comma + 1;
+  }
+  return out;
+}
+
+Acquisition::Acquisition(BridgeClient& client, Storage& storage, AcquisitionOptions options)
+    : client_(client), storage_(storage), options_(std::move(options)) {
+  PLUMB_CHECK(options_.max_bins >= 1 && options_.max_bins <= protocol::kMaxBinsPerReply);
+  for (uint8_t n : options_.nodes) nodes_[n].report.node = n;
+}
+
+void Acquisition::log(const std::string& line) const {
+  if (options_.log) options_.log(line);
+}
+
+double Acquisition::now() const { return options_.now_unix ? options_.now_unix() : system_now(); }
+
+std::vector<NodeReport> Acquisition::reports() const {
+  std::vector<NodeReport> out;
+  for (const auto& [n, s] : nodes_) out.push_back(s.report);
+  return out;
+}
+
+void Acquisition::failed(NodeState& s, uint8_t node, const Status& why) {
+  ++s.report.failures;
+  s.report.last_error = why.message();
+  ++s.consecutive_failures;
+  if (s.consecutive_failures < options_.failures_before_backoff) return;
+  s.backoff_s = s.backoff_s == 0 ? options_.backoff_initial_s
+                                 : std::min(options_.backoff_max_s, 2 * s.backoff_s);
+  s.next_try_unix = now() + s.backoff_s;
+  if (s.report.answering) {
+    s.report.answering = false;
+    s.down_since_unix = now();
+    log("node " + std::to_string(node) + " stopped answering: " + why.message() +
+        "; retrying with back-off");
+    static_cast<void>(storage_.record_event(now(), node, "down", why.message()));
+  }
+}
+
+void Acquisition::succeeded(NodeState& s, uint8_t node) {
+  s.consecutive_failures = 0;
+  s.backoff_s = 0;
+  s.next_try_unix = 0;
+  if (!s.report.answering) {
+    s.report.answering = true;
+    std::string away = seconds_text(now() - s.down_since_unix);
+    log("node " + std::to_string(node) + " answers again after " + away);
+    static_cast<void>(storage_.record_event(now(), node, "up", "after " + away));
+  }
+}
+
+Status Acquisition::sync(NodeState& s, uint8_t node) {
+  Result<protocol::ReplyFrame> r = client_.call(protocol::make_queue_status(node, s.request_seq++));
+  if (!r.ok()) return r.status();
+  Result<protocol::QueueStatus> q = protocol::parse_queue_status(r.value());
+  if (!q.ok()) return q.status();
+  Result<std::optional<int64_t>> last = storage_.last_seq(node);
+  if (!last.ok()) {
+    storage_error_ = last.status();
+    return last.status();
+  }
+  if (!last.value().has_value()) {
+    // A new log: everything still queued on the node is ours.
+    s.cursor = q->oldest_seq;
+    s.next_seq = q->oldest_seq;
+  } else {
+    const int64_t stored = *last.value();
+    const uint16_t want = static_cast<uint16_t>(stored + 1);
+    // The node's queue covers [oldest, next]; `want` should lie in it (or before it: bins lost).
+    if (protocol::seq_before(q->next_seq, want)) {
+      // The node is behind what we stored: it restarted and counts from scratch.
+      log("node " + std::to_string(node) + " restarted (its seq " + std::to_string(q->next_seq) +
+          " precedes the stored " + std::to_string(want) + "); continuing after the stored bins");
+      static_cast<void>(storage_.record_event(now(), node, "restart",
+                                              "node seq went back to " +
+                                                  std::to_string(q->oldest_seq)));
+      s.cursor = q->oldest_seq;
+      s.next_seq = stored + 1;
+    } else {
+      s.cursor = want;
+      s.next_seq = stored + 1;
+    }
+  }
+  s.synced = true;
+  return Status::Ok();
+}
+
+Result<size_t> Acquisition::download(NodeState& s, uint8_t node) {
+  protocol::Request req = protocol::make_download(node, s.request_seq++, s.cursor, options_.max_bins);
+  const double sent = now();
+  Result<protocol::ReplyFrame> r = client_.call(req);
+  const double received = now();
+  if (!r.ok()) return r.status();
+  Result<std::vector<protocol::Bin>> bins = protocol::parse_download(r.value());
+  if (!bins.ok()) return bins.status();
+
+  std::vector<StoredBin> rows;
+  std::vector<Gap> gaps;
+  uint16_t cursor = s.cursor;
+  int64_t next = s.next_seq;
+  for (const protocol::Bin& b : bins.value()) {
+    if (protocol::seq_before(b.seq, cursor)) {
+      // Already acknowledged: the node should have released it. Ignore, but say so.
+      ++s.report.duplicates;
+      continue;
+    }
+    const uint16_t jump = static_cast<uint16_t>(b.seq - cursor);
+    if (jump > 0) {
+      gaps.push_back({node, next, jump,
+                      (b.status & protocol::kBinOverflow) ? "queue overflow" : "seq jump",
+                      received});
+      next += jump;
+    }
+    StoredBin row;
+    row.node = node;
+    row.seq = next;
+    row.received_unix = received;
+    row.bin = b;
+    rows.push_back(row);
+    ++next;
+    cursor = static_cast<uint16_t>(b.seq + 1);
+  }
+  // Bin times (see the header). The newest bin of a reply that emptied the queue ended within
+  // (sent - period, received].
+  if (!rows.empty()) {
+    double period = bin_period_s(rows.back().bin);
+    if (period > 0 && std::abs(period - s.period_s) > 1e-9) {
+      s.period_s = period;
+      s.have_offset = false;
+    }
+    const double seq_t = static_cast<double>(rows.back().seq) * s.period_s;
+    if (rows.size() < options_.max_bins) {
+      double lo = sent - s.period_s - seq_t, hi = received - seq_t;
+      if (!s.have_offset || std::max(lo, s.offset_lo) > std::min(hi, s.offset_hi)) {
+        s.offset_lo = lo;
+        s.offset_hi = hi;
+        s.have_offset = true;
+      } else {
+        s.offset_lo = std::max(lo, s.offset_lo);
+        s.offset_hi = std::min(hi, s.offset_hi);
+      }
+    }
+    const double offset = s.have_offset ? 0.5 * (s.offset_lo + s.offset_hi) : received - seq_t;
+    for (StoredBin& row : rows) row.t_unix = static_cast<double>(row.seq) * s.period_s + offset;
+  }
+  Result<size_t> added = storage_.store(rows, gaps);
+  if (!added.ok()) {  // cursor not advanced: nothing acknowledged
+    storage_error_ = added.status();
+    return added;
+  }
+  s.report.duplicates += rows.size() - added.value();
+  for (const Gap& g : gaps) {
+    s.report.gap_bins += static_cast<uint64_t>(g.count);
+    log("node " + std::to_string(node) + ": " + std::to_string(g.count) + " bins lost (" +
+        g.reason + "), seq " + std::to_string(g.first_seq) + ".." +
+        std::to_string(g.first_seq + g.count - 1));
+  }
+  s.cursor = cursor;
+  s.next_seq = next;
+  s.report.bins += added.value();
+  if (options_.on_bin) {
+    for (const StoredBin& row : rows) options_.on_bin(row);
+  }
+  return added.value();
+}
+
+Result<size_t> Acquisition::poll_once() {
+  size_t total = 0;
+  bool any_full = false;
+  for (auto& [node, s] : nodes_) {
+    if (s.next_try_unix > 0 && now() < s.next_try_unix) continue;
+    if (!s.synced) {
+      if (Status st = sync(s, node); !st.ok()) {
+        if (!storage_error_.ok()) return storage_error_;
+        failed(s, node, st);
+        continue;
+      }
+    }
+    Result<size_t> n = download(s, node);
+    if (!n.ok()) {
+      if (!storage_error_.ok()) return storage_error_;
+      failed(s, node, n.status());
+      continue;
+    }
+    succeeded(s, node);
+    total += n.value();
+    if (n.value() >= options_.max_bins) any_full = true;
+  }
+  if (total == 0 && !any_full && options_.idle_pause_s > 0) {
+    std::this_thread::sleep_for(std::chrono::duration<double>(options_.idle_pause_s));
+  }
+  return total;
+}
+
+Status Acquisition::run(const std::function<bool()>& stop) {
+  while (!stop()) {
+    Result<size_t> n = poll_once();
+    if (!n.ok()) return n.status();
+  }
+  return Status::Ok();
+}
+
+}  // namespace plumb::daq

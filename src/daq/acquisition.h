@@ -1,0 +1,108 @@
+// Acquisition: the DAQ's polling loop. Reads the bins of some nodes through a bridge, stores
+// each exactly once, and reports nodes that stop answering.
+//
+// Per node, round-robin: a Download request (protocol/wire.h) with cursor = the seq after the
+// last bin stored, which also acknowledges everything before it, so the node frees those bins
+// only once they are on disk (a kill -9 of the DAQ loses nothing acknowledged; after a restart
+// the cursor comes from the database). Bins come back oldest first; a jump in seq (the node's
+// queue overflowed while nobody read it) is stored as a gap. A node that fails
+// `failures_before_backoff` times in a row is reported and retried with exponential back-off;
+// the other nodes keep flowing.
+//
+// Bin times: a bin carries no clock. Its end time is estimated as seq × period + offset, with
+// period = n / ODR and the offset bracketed by every download that emptied the queue (its
+// newest bin ended after the request left minus one period, and before the reply came back);
+// the estimate is the middle of the bracket, which shrinks to the host's latency. When the
+// bracket becomes empty (the node's oscillator drifts against the host clock) it restarts.
+//
+//   Acquisition daq(client, storage, options);
+//   while (running) daq.poll_once();        // returns the bins stored in this pass
+#pragma once
+
+#include <chrono>
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "daq/bridge_client.h"
+#include "daq/storage.h"
+
+namespace plumb::daq {
+
+struct AcquisitionOptions {
+  std::vector<uint8_t> nodes;
+  uint8_t max_bins = protocol::kMaxBinsPerReply;  // per download, 1..7
+  int failures_before_backoff = 3;
+  double backoff_initial_s = 0.25;
+  double backoff_max_s = 5.0;
+  // Pause after a pass in which no node had a bin (keeps an idle bus from being saturated by
+  // empty polls; bounds the added latency).
+  double idle_pause_s = 0.004;
+  // One line per notable event (a node stops or resumes answering, a gap, a restart).
+  std::function<void(const std::string&)> log;
+  // Every bin once stored, in order per node.
+  std::function<void(const StoredBin&)> on_bin;
+  // Wall clock, seconds since 1970 (replaceable in tests).
+  std::function<double()> now_unix;
+};
+
+struct NodeReport {
+  uint8_t node = 0;
+  bool answering = true;
+  uint64_t bins = 0;         // stored by this DAQ
+  uint64_t duplicates = 0;   // received again after a lost reply and ignored
+  uint64_t gap_bins = 0;     // recorded as lost
+  uint64_t failures = 0;     // failed requests
+  std::string last_error;
+};
+
+class Acquisition {
+ public:
+  Acquisition(BridgeClient& client, Storage& storage, AcquisitionOptions options);
+
+  // One round-robin pass over the nodes that are due; the number of bins newly stored.
+  // kUnavailable only when storage fails (then nothing was acknowledged).
+  Result<size_t> poll_once();
+  // Polls until `stop()` returns true; the idle pause applies.
+  Status run(const std::function<bool()>& stop);
+
+  std::vector<NodeReport> reports() const;
+
+ private:
+  struct NodeState {
+    NodeReport report;
+    bool synced = false;      // cursor known
+    uint16_t cursor = 0;      // next wire seq wanted
+    int64_t next_seq = 0;     // unwrapped seq of `cursor`
+    uint8_t request_seq = 0;  // frame seq for requests
+    int consecutive_failures = 0;
+    double backoff_s = 0;
+    double next_try_unix = 0;
+    double down_since_unix = 0;
+    // Bin time model: t_end(seq) = seq * period_s + offset
+    double period_s = 0;
+    double offset_lo = 0, offset_hi = 0;
+    bool have_offset = false;
+  };
+
+  Status sync(NodeState& s, uint8_t node);
+  Result<size_t> download(NodeState& s, uint8_t node);
+  void failed(NodeState& s, uint8_t node, const Status& why);
+  void succeeded(NodeState& s, uint8_t node);
+  void log(const std::string& line) const;
+  double now() const;
+
+  BridgeClient& client_;
+  Storage& storage_;
+  AcquisitionOptions options_;
+  std::map<uint8_t, NodeState> nodes_;
+  Status storage_error_;  // set when the database failed: the DAQ must stop
+};
+
+// Parses "1,2,5-7" into node addresses (1..239); kInvalidInput naming the bad item.
+Result<std::vector<uint8_t>> parse_node_list(const std::string& text);
+
+}  // namespace plumb::daq
