@@ -1,0 +1,354 @@
+#include "firmware/app/node.h"
+
+#include "protocol/crc16.h"
+
+namespace plumb {
+namespace firmware {
+namespace {
+
+using namespace protocol;  // NOLINT: the wire vocabulary is used throughout
+
+bool mma_write(Node* n, uint8_t reg, uint8_t value) {
+  const uint8_t b[2] = {reg, value};
+  return hal_i2c_write(n->hal, kAccelAddress, b, 2);
+}
+
+void note_i2c_error(Node* n) {
+  ++n->i2c_errors;
+  n->acc.flags |= kBinI2cError;
+}
+
+bool probe_tmp117(Node* n, uint8_t addr7) {
+  uint8_t id[2];
+  return hal_i2c_read(n->hal, addr7, kTmpDeviceId, id, 2) && ((id[0] & 0x0F) << 8 | id[1]) == 0x117;
+}
+
+int16_t read_temp(Node* n, uint8_t addr7, uint16_t cap) {
+  uint8_t t[2];
+  if (!(n->capabilities & cap)) {
+    n->acc.flags |= kBinTempInvalid;
+    return kTempInvalid;
+  }
+  if (!hal_i2c_read(n->hal, addr7, kTmpTemp, t, 2)) {
+    note_i2c_error(n);
+    n->acc.flags |= kBinTempInvalid;
+    return kTempInvalid;
+  }
+  const int16_t v = static_cast<int16_t>((t[0] << 8) | t[1]);
+  if (v == kTempInvalid) n->acc.flags |= kBinTempInvalid;  // no conversion finished yet
+  return v;
+}
+
+void close_bin(Node* n) {
+  Bin b;
+  b.temp_lo = read_temp(n, kTempLoAddress, kCapTempLoOk);
+  b.temp_hi = read_temp(n, kTempHiAddress, kCapTempHiOk);
+  b.seq = n->next_seq++;
+  b.n = n->acc.n;
+  for (uint8_t a = 0; a < 3; ++a) {
+    b.sum[a] = n->acc.sum[a];
+    b.sumsq[a] = n->acc.sumsq[a];
+  }
+  b.status = bin_status_with_config(n->acc.flags, n->settings.config.range_code,
+                                    n->settings.config.odr_code);
+  queue_push(&n->queue, &b);  // may add kBinOverflow to b.status
+  encode_bin(b, n->latest);
+  n->have_latest = true;
+  bin_reset(&n->acc, 0);
+}
+
+void sample(Node* n) {
+  if (!(n->capabilities & kCapAccelOk)) return;
+  uint8_t r[7];
+  if (!hal_i2c_read(n->hal, kAccelAddress, kMmaStatus, r, 7)) {
+    note_i2c_error(n);
+    return;
+  }
+  if (!(r[0] & kMmaZyxdr)) return;
+  if (r[0] & kMmaZyxow) {
+    ++n->sample_overruns;
+    n->acc.flags |= kBinSampleOverrun;
+  }
+  int16_t counts[3];
+  mma8453q_decode(r + 1, counts);
+  bin_add(&n->acc, counts);
+  if (n->acc.n >= n->settings.config.bin_samples) close_bin(n);
+}
+
+// Stores the settings in EEPROM in the background (node_poll advances the write).
+void store_settings(Node* n) {
+  uint8_t b[kEeConfigSize];
+  encode_settings(n->settings, b);
+  ee_writer_start(&n->ee, kEeConfig, b, kEeConfigSize);
+}
+
+// ---- Replies ---------------------------------------------------------------------------------
+
+// Starts a reply in tx.head and returns where the payload after the status byte goes.
+uint8_t* reply_begin(Node* n, uint8_t status) {
+  uint8_t* h = n->tx.head;
+  h[0] = n->rx.address();
+  h[2] = static_cast<uint8_t>(n->rx.frame_cmd() | kReplyFlag);
+  h[3] = n->rx.frame_seq();
+  h[4] = status;
+  return h + kHeaderSize + 1;
+}
+
+// Finishes the reply: `extra` payload bytes after the status in head, then `bins` queued bins.
+void reply_send(Node* n, uint8_t extra, uint8_t bins) {
+  TxState& t = n->tx;
+  t.head_len = static_cast<uint8_t>(kHeaderSize + 1 + extra);
+  t.head[1] = static_cast<uint8_t>(1 + extra + bins * kBinSize);
+  uint16_t crc = crc16(t.head, t.head_len);
+  for (uint8_t i = 0; i < bins; ++i) crc = crc16(queue_at(&n->queue, i), kBinSize, crc);
+  put_u16(t.crc, crc);
+  t.bins = bins;
+  t.part = 0;
+  t.pos = 0;
+  t.bin = 0;
+  t.active = true;
+  hal_tx_start(n->hal);
+}
+
+void reply_status(Node* n, uint8_t status) {
+  reply_begin(n, status);
+  reply_send(n, 0, 0);
+}
+
+void handle_identify(Node* n) {
+  IdentifyReply id;
+  id.node_type = kNodeTypeSensor;
+  id.protocol_version = kProtocolVersion;
+  id.fw_major = kFwMajor;
+  id.fw_minor = kFwMinor;
+  id.fw_patch = kFwPatch;
+  id.uid = n->uid;
+  id.capabilities = n->capabilities;
+  id.queue_capacity = kQueueBins;
+  id.max_request_payload = kAppMaxPayload;
+  id.page_size = kPageSize;
+  id.app_flash_size = kBootStart;
+  encode_identify(id, reply_begin(n, kStatusOk));
+  reply_send(n, kIdentifySize, 0);
+}
+
+void reply_config(Node* n, uint8_t status) {
+  encode_config(n->settings.config, reply_begin(n, status));
+  reply_send(n, kConfigSize, 0);
+}
+
+void handle_configure(Node* n, const uint8_t* p, uint8_t len) {
+  if (len != kConfigureRequestSize) return reply_config(n, kStatusBadLength);
+  ConfigureRequest req;
+  if (!decode_configure_request(p, len, &req)) return reply_config(n, kStatusBadValue);
+  n->settings.config = req.config;
+  uint8_t status = kStatusOk;
+  if (!node_start_accel(n)) status = kStatusDeviceError;
+  if (req.flags & kConfigurePersist) store_settings(n);
+  reply_config(n, status);
+}
+
+void handle_read_latest(Node* n) {
+  if (!n->have_latest) return reply_status(n, kStatusNoData);
+  uint8_t* p = reply_begin(n, kStatusOk);
+  for (uint8_t i = 0; i < kBinSize; ++i) p[i] = n->latest[i];
+  reply_send(n, kBinSize, 0);
+}
+
+void handle_queue_status(Node* n) {
+  QueueStatus q;
+  q.fill = n->queue.count;
+  q.capacity = kQueueBins;
+  q.oldest_seq = n->queue.count ? queue_seq_at(&n->queue, 0) : n->next_seq;
+  q.next_seq = n->next_seq;
+  q.overflow_count = n->queue.overflow_count;
+  encode_queue_status(q, reply_begin(n, kStatusOk));
+  reply_send(n, kQueueStatusSize, 0);
+}
+
+void handle_download(Node* n, const uint8_t* p, uint8_t len) {
+  DownloadRequest req;
+  if (!decode_download_request(p, len, &req)) return reply_status(n, kStatusBadLength);
+  queue_release_before(&n->queue, req.cursor);
+  uint8_t k = req.max_bins;
+  if (k > kMaxBinsPerReply) k = kMaxBinsPerReply;
+  if (k > n->queue.count) k = n->queue.count;
+  reply_begin(n, kStatusOk)[0] = k;
+  reply_send(n, 1, k);
+}
+
+// A multicast for another uid, or a malformed multicast, gets nothing.
+void handle_set_address(Node* n, const uint8_t* p, uint8_t len, bool multicast) {
+  SetAddressRequest req;
+  if (!decode_set_address_request(p, len, &req)) {
+    if (!multicast)
+      reply_status(n, len != kSetAddressRequestSize ? kStatusBadLength : kStatusBadValue);
+    return;
+  }
+  if (req.uid != n->uid) {
+    if (!multicast) reply_status(n, kStatusBadValue);
+    return;
+  }
+  if (!multicast) reply_status(n, kStatusOk);  // from the old address
+  n->settings.address = req.new_address;
+  n->rx.set_address(req.new_address);
+  store_settings(n);
+}
+
+void handle_sync_start(Node* n) {
+  // Restarting the accelerometer restarts its sample clock, so the nodes' bins start within
+  // the loop jitter of each other.
+  node_start_accel(n);
+  bin_reset(&n->acc, kBinSync);
+}
+
+void handle_counters(Node* n) {
+  Counters c;
+  const RxCounters& r = n->rx.counters;
+  c.frames_ok = r.frames_ok;
+  c.crc_errors = r.crc_errors;
+  c.short_frames = r.short_frames;
+  c.long_frames = r.long_frames;
+  c.rx_overruns = r.rx_overruns;
+  c.i2c_errors = n->i2c_errors;
+  c.sample_overruns = n->sample_overruns;
+  c.resets = n->resets;
+  encode_counters(c, reply_begin(n, kStatusOk));
+  reply_send(n, kCountersSize, 0);
+}
+
+void handle_frame(Node* n) {
+  const uint8_t cmd = n->rx.frame_cmd();
+  const uint8_t len = n->rx.frame_len();
+  const uint8_t* p = n->rx.frame_payload();
+  const bool multicast = n->rx.frame_is_multicast();
+  if (cmd == kCmdSyncStart) {
+    handle_sync_start(n);
+    if (!multicast) reply_status(n, kStatusOk);
+    return;
+  }
+  if (cmd == kCmdSetAddress) return handle_set_address(n, p, len, multicast);
+  if (multicast) return;  // nothing else acts on a multicast
+  const bool empty = len == 0;
+  switch (cmd) {
+    case kCmdIdentify:
+      return empty ? handle_identify(n) : reply_status(n, kStatusBadLength);
+    case kCmdGetConfig:
+      return empty ? reply_config(n, kStatusOk) : reply_status(n, kStatusBadLength);
+    case kCmdConfigure:
+      return handle_configure(n, p, len);
+    case kCmdReadLatest:
+      return empty ? handle_read_latest(n) : reply_status(n, kStatusBadLength);
+    case kCmdQueueStatus:
+      return empty ? handle_queue_status(n) : reply_status(n, kStatusBadLength);
+    case kCmdDownload:
+      return handle_download(n, p, len);
+    case kCmdGetCounters:
+      return empty ? handle_counters(n) : reply_status(n, kStatusBadLength);
+    case kCmdEnterBootloader:
+      if (!hal_has_bootloader(n->hal)) return reply_status(n, kStatusUnknownCommand);
+      if (len != 4 || get_u32(p) != kBootMagic) return reply_status(n, kStatusBadValue);
+      n->pending = kPendingBootloader;
+      return reply_status(n, kStatusOk);
+    default:
+      return reply_status(n, kStatusUnknownCommand);
+  }
+}
+
+void service_rx(Node* n) {
+  if (n->tx.active) return;
+  uint8_t s = hal_irq_save(n->hal);
+  const bool ready = n->rx.poll(hal_ticks(n->hal));
+  hal_irq_restore(n->hal, s);
+  if (!ready) return;
+  handle_frame(n);
+  s = hal_irq_save(n->hal);
+  n->rx.release();
+  hal_irq_restore(n->hal, s);
+}
+
+}  // namespace
+
+bool node_start_accel(Node* n) {
+  uint8_t who = 0;
+  const bool ok = hal_i2c_read(n->hal, kAccelAddress, kMmaWhoAmI, &who, 1) &&
+                  who == kMmaWhoAmIValue && mma_write(n, kMmaCtrlReg1, 0) &&
+                  mma_write(n, kMmaXyzDataCfg, n->settings.config.range_code) &&
+                  mma_write(n, kMmaCtrlReg1,
+                            static_cast<uint8_t>((n->settings.config.odr_code << 3) | kMmaActive));
+  if (ok) {
+    n->capabilities |= kCapAccelOk;
+  } else {
+    n->capabilities &= static_cast<uint16_t>(~kCapAccelOk);
+    ++n->i2c_errors;
+  }
+  bin_reset(&n->acc, kBinConfigChanged);
+  return ok;
+}
+
+void node_init(Node* n, HalContext* h) {
+  n->hal = h;
+  n->uid = ee_load_uid(h);
+  n->capabilities = 0;
+  if (ee_load_settings(h, &n->settings)) n->capabilities |= kCapConfigFromEeprom;
+  if (hal_has_bootloader(h)) n->capabilities |= kCapBootloader;
+  if (hal_reset_by_watchdog(h)) n->capabilities |= kCapWatchdogReset;
+  n->resets = static_cast<uint16_t>(hal_eeprom_read(h, kEeResets) |
+                                    (hal_eeprom_read(h, kEeResets + 1) << 8));
+  if (n->resets != 0xFFFF) ++n->resets;  // erased EEPROM reads 0xFFFF: saturated
+  hal_eeprom_write(h, kEeResets, static_cast<uint8_t>(n->resets));
+  hal_eeprom_write(h, kEeResets + 1, static_cast<uint8_t>(n->resets >> 8));
+  n->next_seq = 0;
+  queue_reset(&n->queue);
+  n->have_latest = false;
+  n->i2c_errors = 0;
+  n->sample_overruns = 0;
+  n->pending = kPendingNone;
+  n->ee.len = 0;
+  n->tx.active = false;
+  n->rx.init(n->rx_buf, kAppMaxPayload, n->settings.address, kCommitGapTicks, kFrameTimeoutTicks);
+  if (probe_tmp117(n, kTempLoAddress)) n->capabilities |= kCapTempLoOk;
+  if (probe_tmp117(n, kTempHiAddress)) n->capabilities |= kCapTempHiOk;
+  node_start_accel(n);
+  bin_reset(&n->acc, kBinSync);
+}
+
+void node_poll(Node* n) {
+  hal_watchdog_kick(n->hal);
+  service_rx(n);
+  sample(n);
+  if (n->ee.len) ee_writer_step(&n->ee, n->hal);
+  if (n->pending == kPendingBootloader && !n->tx.active && hal_tx_idle(n->hal)) {
+    n->pending = kPendingNone;
+    hal_reset_to_bootloader(n->hal);
+  }
+}
+
+void node_rx_word(Node* n, uint16_t word) { n->rx.push(word, hal_ticks(n->hal)); }
+
+bool node_tx_next(Node* n, uint16_t* word) {
+  TxState& t = n->tx;
+  if (!t.active) return false;
+  uint8_t byte;
+  if (t.part == 0) {
+    byte = t.head[t.pos++];
+    if (t.pos == t.head_len) {
+      t.part = t.bins ? 1 : 2;
+      t.pos = 0;
+    }
+  } else if (t.part == 1) {
+    byte = queue_at(&n->queue, t.bin)[t.pos++];
+    if (t.pos == kBinSize) {
+      t.pos = 0;
+      if (++t.bin == t.bins) t.part = 2;
+    }
+  } else {
+    byte = t.crc[t.pos++];
+    if (t.pos == 2) t.active = false;
+  }
+  *word = byte;
+  return true;
+}
+
+}  // namespace firmware
+}  // namespace plumb

@@ -1,0 +1,233 @@
+// Unit tests of the node application's parts: binning arithmetic against a double-precision
+// reference, the MMA8453Q output decoding, the bin queue (wrap, overflow accounting, cursor
+// release), and the EEPROM records (checksum, defaults on corruption).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+#include <vector>
+
+#include "firmware/app/bin_queue.h"
+#include "firmware/app/binning.h"
+#include "firmware/app/eeprom_layout.h"
+#include "firmware/hal/host/host_hal.h"
+#include "protocol/master.h"
+
+namespace plumb::firmware {
+namespace {
+
+using protocol::Bin;
+
+Bin to_bin(const BinAccumulator& a, uint16_t seq) {
+  Bin b{};
+  b.seq = seq;
+  b.n = a.n;
+  for (int i = 0; i < 3; ++i) {
+    b.sum[i] = a.sum[i];
+    b.sumsq[i] = a.sumsq[i];
+  }
+  b.status = a.flags;
+  return b;
+}
+
+TEST(Binning, ExactAgainstDoubleReference) {
+  std::mt19937 rng(11);
+  for (int trial = 0; trial < 50; ++trial) {
+    const int n = 1 + static_cast<int>(rng() % 2000);
+    const int centre = static_cast<int>(rng() % 1000) - 500;
+    std::normal_distribution<double> noise(0.0, 1.0 + trial % 5);
+    BinAccumulator a;
+    bin_reset(&a, 0);
+    std::vector<std::array<int16_t, 3>> xs;
+    for (int i = 0; i < n; ++i) {
+      std::array<int16_t, 3> c;
+      for (int k = 0; k < 3; ++k) {
+        c[k] = static_cast<int16_t>(
+            std::clamp(static_cast<int>(std::lround(centre / (k + 1) + noise(rng))), -512, 511));
+      }
+      xs.push_back(c);
+      bin_add(&a, c.data());
+    }
+    // Through the wire encoding and the host's statistics.
+    uint8_t wire[protocol::kBinSize];
+    protocol::encode_bin(to_bin(a, 0), wire);
+    Bin back;
+    ASSERT_TRUE(protocol::decode_bin(wire, sizeof wire, &back));
+    const protocol::BinStats s = protocol::bin_stats(back);
+    for (int k = 0; k < 3; ++k) {
+      double mean = 0;
+      for (const auto& c : xs) mean += c[k];
+      mean /= n;
+      double var = 0;
+      for (const auto& c : xs) var += (c[k] - mean) * (c[k] - mean);
+      EXPECT_NEAR(s.mean_counts[k], mean, 1e-12 * (1 + std::fabs(mean))) << trial;
+      if (n > 1) {
+        EXPECT_NEAR(s.stddev_counts[k], std::sqrt(var / (n - 1)), 1e-9) << trial;
+      }
+    }
+  }
+}
+
+TEST(Binning, FullScaleAtTheLargestBinStaysExact) {
+  BinAccumulator a;
+  bin_reset(&a, 0);
+  const int16_t lo[3] = {-512, 511, 0};
+  for (int i = 0; i < protocol::kMaxBinSamples; ++i) bin_add(&a, lo);
+  EXPECT_EQ(a.sum[0], -512 * 16383);
+  EXPECT_EQ(a.sum[1], 511 * 16383);
+  EXPECT_EQ(a.sumsq[0], 512u * 512u * 16383u);
+  EXPECT_TRUE(a.flags & protocol::kBinSaturated);
+  uint8_t wire[protocol::kBinSize];
+  protocol::encode_bin(to_bin(a, 7), wire);
+  Bin back;
+  ASSERT_TRUE(protocol::decode_bin(wire, sizeof wire, &back));
+  EXPECT_EQ(back.sum[0], -512 * 16383);
+  EXPECT_EQ(back.sumsq[0], 512u * 512u * 16383u);
+  const protocol::BinStats s = protocol::bin_stats(back);
+  EXPECT_DOUBLE_EQ(s.mean_counts[0], -512.0);
+  EXPECT_DOUBLE_EQ(s.stddev_counts[0], 0.0);
+}
+
+TEST(Binning, NoSaturationFlagInsideTheRange) {
+  BinAccumulator a;
+  bin_reset(&a, 0);
+  const int16_t c[3] = {-511, 510, 3};
+  bin_add(&a, c);
+  EXPECT_FALSE(a.flags & protocol::kBinSaturated);
+}
+
+TEST(Mma8453qDecode, LeftJustifiedTenBit) {
+  const uint8_t raw[6] = {0x7F, 0xC0, 0x80, 0x00, 0xFF, 0xC0};
+  int16_t c[3];
+  mma8453q_decode(raw, c);
+  EXPECT_EQ(c[0], 511);
+  EXPECT_EQ(c[1], -512);
+  EXPECT_EQ(c[2], -1);
+  const uint8_t raw2[6] = {0x00, 0x40, 0x40, 0x00, 0x00, 0x00};
+  mma8453q_decode(raw2, c);
+  EXPECT_EQ(c[0], 1);
+  EXPECT_EQ(c[1], 256);
+  EXPECT_EQ(c[2], 0);
+}
+
+Bin seq_bin(uint16_t seq) {
+  Bin b{};
+  b.seq = seq;
+  b.n = 1;
+  b.sum[0] = seq;
+  return b;
+}
+
+TEST(BinQueue, OverflowDropsTheNewestAndFlagsTheNextQueued) {
+  BinQueue q;
+  queue_reset(&q);
+  for (uint16_t s = 0; s < kQueueBins; ++s) {
+    Bin b = seq_bin(s);
+    EXPECT_TRUE(queue_push(&q, &b));
+  }
+  Bin lost1 = seq_bin(kQueueBins), lost2 = seq_bin(kQueueBins + 1);
+  EXPECT_FALSE(queue_push(&q, &lost1));
+  EXPECT_FALSE(queue_push(&q, &lost2));
+  EXPECT_EQ(q.overflow_count, 2);
+  EXPECT_EQ(q.count, kQueueBins);
+  EXPECT_EQ(queue_seq_at(&q, 0), 0);
+  EXPECT_EQ(queue_seq_at(&q, kQueueBins - 1), kQueueBins - 1);
+  queue_release_before(&q, 3);
+  EXPECT_EQ(q.count, kQueueBins - 3);
+  Bin next = seq_bin(kQueueBins + 2);
+  ASSERT_TRUE(queue_push(&q, &next));
+  Bin back;
+  ASSERT_TRUE(protocol::decode_bin(queue_at(&q, q.count - 1), protocol::kBinSize, &back));
+  EXPECT_EQ(back.seq, kQueueBins + 2);
+  EXPECT_TRUE(back.status & protocol::kBinOverflow);
+  Bin after = seq_bin(kQueueBins + 3);
+  ASSERT_TRUE(queue_push(&q, &after));
+  ASSERT_TRUE(protocol::decode_bin(queue_at(&q, q.count - 1), protocol::kBinSize, &back));
+  EXPECT_FALSE(back.status & protocol::kBinOverflow);
+}
+
+TEST(BinQueue, WrapsAndReleasesAcrossTheSequenceWrap) {
+  BinQueue q;
+  queue_reset(&q);
+  uint16_t seq = 0xFFF0;
+  std::vector<uint16_t> expected;
+  for (int round = 0; round < 40; ++round) {
+    Bin b = seq_bin(seq);
+    ASSERT_TRUE(queue_push(&q, &b));
+    expected.push_back(seq);
+    ++seq;
+    if (q.count == kQueueBins) {
+      // Acknowledge all but the last two; a repeated cursor releases nothing more.
+      const uint16_t cursor = expected[expected.size() - 2];
+      queue_release_before(&q, cursor);
+      queue_release_before(&q, cursor);
+      ASSERT_EQ(q.count, 2);
+      EXPECT_EQ(queue_seq_at(&q, 0), cursor);
+      EXPECT_EQ(queue_seq_at(&q, 1), static_cast<uint16_t>(cursor + 1));
+    }
+  }
+  EXPECT_EQ(q.overflow_count, 0);
+  // A cursor that lies behind the queue (an old retry) releases nothing.
+  const uint8_t before = q.count;
+  queue_release_before(&q, static_cast<uint16_t>(queue_seq_at(&q, 0) - 5));
+  EXPECT_EQ(q.count, before);
+}
+
+TEST(Eeprom, SettingsRoundTripAndSurviveOnlyWithAGoodChecksum) {
+  HostHal h;
+  NodeSettings s;
+  EXPECT_FALSE(ee_load_settings(&h, &s));  // erased
+  EXPECT_EQ(s.address, protocol::kAddressUnassigned);
+  EXPECT_EQ(s.config.bin_samples, kDefaultConfig.bin_samples);
+  EXPECT_EQ(ee_load_uid(&h), kUidNone);
+
+  ASSERT_TRUE(ee_store_settings(&h, {7, {protocol::kOdr200Hz, protocol::kRange8g, 400}}));
+  ASSERT_TRUE(ee_store_uid(&h, 0x12345678));
+  NodeSettings back;
+  ASSERT_TRUE(ee_load_settings(&h, &back));
+  EXPECT_EQ(back.address, 7);
+  EXPECT_EQ(back.config.odr_code, protocol::kOdr200Hz);
+  EXPECT_EQ(back.config.range_code, protocol::kRange8g);
+  EXPECT_EQ(back.config.bin_samples, 400);
+  EXPECT_EQ(ee_load_uid(&h), 0x12345678u);
+
+  for (int i = 0; i < kEeConfigSize + 2; ++i) {
+    HostHal c = h;
+    c.eeprom[kEeConfig + i] ^= 0x10;
+    NodeSettings d;
+    EXPECT_FALSE(ee_load_settings(&c, &d)) << "byte " << i;
+    EXPECT_EQ(d.address, protocol::kAddressUnassigned);
+    EXPECT_EQ(d.config.odr_code, kDefaultConfig.odr_code);
+    EXPECT_EQ(d.config.bin_samples, kDefaultConfig.bin_samples);
+  }
+}
+
+TEST(Eeprom, OutOfRangeValuesWithAValidChecksumGiveDefaults) {
+  HostHal h;
+  uint8_t rec[kEeConfigSize] = {7, 9 /* no such ODR */, 0, 80, 0};
+  ASSERT_TRUE(ee_write_record(&h, kEeConfig, rec, kEeConfigSize));
+  NodeSettings s;
+  EXPECT_FALSE(ee_load_settings(&h, &s));
+  EXPECT_EQ(s.config.odr_code, kDefaultConfig.odr_code);
+}
+
+TEST(Eeprom, ImageMatchesTheLoaders) {
+  HostHal h;
+  ee_make_image(0xC0FFEE01, {5, {protocol::kOdr100Hz, protocol::kRange2g, 10}}, h.eeprom.data());
+  NodeSettings s;
+  ASSERT_TRUE(ee_load_settings(&h, &s));
+  EXPECT_EQ(s.address, 5);
+  EXPECT_EQ(s.config.bin_samples, 10);
+  EXPECT_EQ(ee_load_uid(&h), 0xC0FFEE01u);
+}
+
+TEST(Eeprom, WritesOnlyChangedBytes) {
+  HostHal h;
+  ASSERT_TRUE(ee_store_settings(&h, {7, kDefaultConfig}));
+  const uint64_t writes = h.eeprom_writes;
+  ASSERT_TRUE(ee_store_settings(&h, {7, kDefaultConfig}));
+  EXPECT_EQ(h.eeprom_writes, writes);
+}
+
+}  // namespace
+}  // namespace plumb::firmware

@@ -1,0 +1,87 @@
+#include "firmware/host_node.h"
+
+#include <algorithm>
+
+#include "core/status.h"
+
+namespace plumb::firmware {
+
+HostNode::HostNode(HostNodeOptions options) : options_(std::move(options)) {
+  if (!options_.temp_lo) options_.temp_lo = [](double) { return 20.0; };
+  if (!options_.temp_hi) options_.temp_hi = [](double) { return 20.0; };
+  PLUMB_CHECK(!options_.with_accel || options_.accel);
+  if (options_.with_accel)
+    accel_ = std::make_unique<VirtualMma8453q>(options_.accel, kAccelAddress);
+  if (options_.with_temp_lo) {
+    temp_lo_ = std::make_unique<VirtualTmp117>(options_.temp_lo, kTempLoAddress);
+  }
+  if (options_.with_temp_hi) {
+    temp_hi_ = std::make_unique<VirtualTmp117>(options_.temp_hi, kTempHiAddress);
+  }
+  if (accel_) hal_.i2c.attach(accel_.get());
+  if (temp_lo_) hal_.i2c.attach(temp_lo_.get());
+  if (temp_hi_) hal_.i2c.attach(temp_hi_.get());
+  if (!options_.blank_eeprom) {
+    ee_make_image(options_.uid, NodeSettings{options_.address, options_.config},
+                  hal_.eeprom.data());
+  }
+  reset();
+}
+
+void HostNode::reset() {
+  node_ = std::make_unique<Node>();
+  hal_.tx_started = false;
+  hal_.tx_idle = true;
+  hal_.reset_to_bootloader = false;
+  node_init(node_.get(), &hal_);
+}
+
+void HostNode::pump_tx() {
+  if (hal_.tx_started) {
+    hal_.tx_started = false;
+    tx_free_s_ = std::max(tx_free_s_, hal_.now_s);
+  }
+  // Pull each word when the transmitter is free for it; stamp it with its stop bit's end.
+  while (!hal_.tx_idle && tx_free_s_ <= hal_.now_s) {
+    uint16_t w;
+    hal_.in_isr = true;
+    hal_.isr_time_s = tx_free_s_;
+    const bool more = node_tx_next(node_.get(), &w);
+    hal_.in_isr = false;
+    if (!more) {
+      hal_.tx_idle = true;
+      break;
+    }
+    tx_free_s_ += char_time_s();
+    out_.push_back({tx_free_s_, w});
+  }
+}
+
+void HostNode::advance_to(double t_s) {
+  while (hal_.now_s < t_s) {
+    pump_tx();
+    const double before = hal_.now_s;
+    node_poll(node_.get());
+    ++passes_;
+    hal_.now_s = std::max(hal_.now_s, before) + hal_.loop_overhead_s;
+    pump_tx();
+  }
+}
+
+void HostNode::receive(uint16_t word, double t_s) {
+  hal_.in_isr = true;
+  hal_.isr_time_s = t_s;
+  node_rx_word(node_.get(), word);
+  hal_.in_isr = false;
+}
+
+std::vector<HostNode::TxWord> HostNode::take_output() {
+  std::vector<TxWord> done;
+  auto it = std::partition_point(out_.begin(), out_.end(),
+                                 [&](const TxWord& w) { return w.t_s <= hal_.now_s; });
+  done.assign(out_.begin(), it);
+  out_.erase(out_.begin(), it);
+  return done;
+}
+
+}  // namespace plumb::firmware

@@ -1,0 +1,93 @@
+// HostNode: one sensor node (the same application code as the AVR image) running on the host
+// in simulated time, with a virtual MMA8453Q and two virtual TMP117 thermometers on its I2C
+// bus. The bus simulator of `plumb sim` creates any number of them; tests drive one directly.
+//
+//   HostNodeOptions o;
+//   o.address = 3;
+//   o.accel = [&](double t) { return std::array<int16_t, 3>{0, 0, 256}; };  // counts, +-2 g
+//   HostNode node(o);                          // EEPROM programmed, firmware booted at t = 0
+//   node.advance_to(0.5);                      // run the firmware for half a second
+//   for (uint16_t w : request.words()) {       // words arrive one character apart
+//     t += node.char_time_s(); node.advance_to(t); node.receive(w, t);
+//   }
+//   node.advance_to(t + 0.01);
+//   for (const HostNode::TxWord& w : node.take_output()) ...   // the reply, time-stamped
+//
+// Time only moves forward, through advance_to(). Between two calls the firmware runs main-
+// loop passes whose duration is modelled (I2C bus time at 204.8 kHz, EEPROM writes, a fixed
+// CPU overhead per pass; see host_hal.h). Transmitted words leave back to back, one character
+// (11 bits at `baud`) each; a word's time stamp is the end of its stop bit.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "firmware/app/node.h"
+#include "firmware/hal/host/host_hal.h"
+#include "firmware/hal/host/virtual_devices.h"
+#include "protocol/wire.h"
+
+namespace plumb::firmware {
+
+struct HostNodeOptions {
+  uint8_t address = 1;  // programmed into EEPROM (with `config`) unless blank_eeprom
+  uint32_t uid = 0x504C0001;
+  protocol::Config config = kDefaultConfig;
+  bool blank_eeprom = false;  // start from erased EEPROM (defaults, address 0xF0)
+  double baud = 115200;
+  AccelSource accel;       // required unless !with_accel; counts at the +-2 g scale
+  TempSource temp_lo;      // defaults to a constant 20 degC
+  TempSource temp_hi;      // defaults to a constant 20 degC
+  bool with_accel = true;  // false: no device answers at the accelerometer's address
+  bool with_temp_lo = true;
+  bool with_temp_hi = true;
+};
+
+class HostNode {
+ public:
+  explicit HostNode(HostNodeOptions options);
+  HostNode(const HostNode&) = delete;
+  HostNode& operator=(const HostNode&) = delete;
+
+  double now() const { return hal_.now_s; }
+  double char_time_s() const { return 11.0 / options_.baud; }
+  // Runs the firmware until its clock reaches t_s.
+  void advance_to(double t_s);
+  // A 9-bit word (bit 8 = address flag) whose stop bit ended at t_s (<= now() is fine: the
+  // receive interrupt stamps it with t_s).
+  void receive(uint16_t word, double t_s);
+  void receive(uint16_t word) { receive(word, now()); }
+
+  struct TxWord {
+    double t_s;  // end of the stop bit
+    uint16_t word;
+  };
+  // Words transmitted up to now() since the last call.
+  std::vector<TxWord> take_output();
+  // True while the node drives the bus.
+  bool transmitting() const { return !hal_.tx_idle; }
+
+  // Power cycle: the firmware starts again from its EEPROM, as after a reset.
+  void reset();
+
+  const Node& node() const { return *node_; }
+  HostHal& hal() { return hal_; }
+  VirtualMma8453q* accel() { return accel_.get(); }
+  uint64_t loop_passes() const { return passes_; }
+
+ private:
+  void pump_tx();
+
+  HostNodeOptions options_;
+  HostHal hal_;
+  std::unique_ptr<Node> node_;
+  std::unique_ptr<VirtualMma8453q> accel_;
+  std::unique_ptr<VirtualTmp117> temp_lo_, temp_hi_;
+  std::vector<TxWord> out_;
+  double tx_free_s_ = 0;  // when the transmitter can start the next word
+  uint64_t passes_ = 0;
+};
+
+}  // namespace plumb::firmware
