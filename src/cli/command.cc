@@ -3,7 +3,9 @@
 #include <cstdio>
 #include <map>
 #include <memory>
+#include <vector>
 
+#include "core/status.h"
 #include "io/csv.h"
 
 namespace plumb::cli {
@@ -30,17 +32,34 @@ int run_main(int argc, char** argv) {
   CLI::App app{"plumb: MEMS accelerometers as an absolute position sensor for telescope mounts"};
   app.require_subcommand(1);
   app.set_version_flag("--version", "plumb 0.1.0");
-  std::map<CLI::App*, std::pair<std::string, Action>> actions;
-  for (auto& [name, entry] : registry()) {
-    CLI::App* sub = app.add_subcommand(name, entry.help);
-    actions[sub] = {name, entry.setup(*sub)};
+  // Parents first (names without a space), then "parent child" entries under their parent.
+  std::map<std::string, CLI::App*> apps;
+  std::vector<std::pair<CLI::App*, std::pair<std::string, Action>>> actions;
+  for (bool nested : {false, true}) {
+    for (auto& [name, entry] : registry()) {
+      size_t space = name.find(' ');
+      if ((space != std::string::npos) != nested) continue;
+      CLI::App* parent = &app;
+      std::string leaf = name;
+      if (nested) {
+        auto it = apps.find(name.substr(0, space));
+        PLUMB_CHECK(it != apps.end());  // a nested command needs its parent registered
+        parent = it->second;
+        leaf = name.substr(space + 1);
+      }
+      CLI::App* sub = parent->add_subcommand(leaf, entry.help);
+      apps[name] = sub;
+      actions.push_back({sub, {name, entry.setup(*sub)}});
+    }
   }
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
   }
-  for (auto& [sub, named] : actions) {
+  // The deepest parsed command runs: nested entries were added last, so search backwards.
+  for (auto it = actions.rbegin(); it != actions.rend(); ++it) {
+    auto& [sub, named] = *it;
     if (!sub->parsed()) continue;
     try {
       return named.second();

@@ -14,8 +14,11 @@
 //
 // A command reports bad input by throwing plumb::io::InputError (or CommandError) with a
 // complete message; main prints "plumb <command>: <message>" and exits with status 1.
-// Nested subcommands (`plumb pointing fit`) are added by the setup function itself with
-// app.add_subcommand(); the returned action then dispatches on which one was chosen.
+// Nested subcommands (`plumb pointing fit`) are added either by the setup function itself with
+// app.add_subcommand() (its action then dispatches on which one was chosen), or from another
+// file by registering the name "pointing campaign": such an entry becomes a subcommand of the
+// registered parent "pointing", and when it is chosen its own action runs instead of the
+// parent's.
 #pragma once
 
 #include <CLI/CLI.hpp>
