@@ -1,0 +1,114 @@
+// `plumb simulate sphere|circles|stream`: simulated rig data and its truth (docs/simulator.md).
+#include <cmath>
+#include <cstdio>
+#include <memory>
+#include <numbers>
+#include <string>
+
+#include "cli/command.h"
+#include "io/csv.h"
+#include "sim/simulate.h"
+
+namespace plumb::cli {
+namespace {
+
+struct Options {
+  std::string kind;
+  int points = 0;
+  uint64_t seed = 1;
+  double temp_c = 20.0;
+  std::string profile = "paper";
+  std::string out;
+  std::string truth;
+  double gravity = 1.0;
+  int bin = 400;
+  double rate_hz = 800.0;
+  double shaft_shift_deg = 0.0;
+  int shaft_shift_run = 1;
+  double temp_wander_c = 0.15;
+  int64_t noise_seed = -1;
+};
+
+void write_table(const std::string& path, const sim::Table& table, const std::string& comment) {
+  io::CsvWriter w(path, table.columns);
+  w.comment(comment);
+  std::vector<std::string> fields(table.columns.size());
+  for (const auto& row : table.rows) {
+    for (size_t c = 0; c < row.size(); ++c) fields[c] = io::format_number(row[c]);
+    w.row(fields);
+  }
+  w.commit();
+}
+
+int run(const Options& o) {
+  sim::SimulationRequest req;
+  req.kind = o.kind == "sphere"    ? sim::RigKind::kSphere
+             : o.kind == "circles" ? sim::RigKind::kCircles
+                                   : sim::RigKind::kStream;
+  if (o.profile != "paper" && o.profile != "ideal")
+    throw CommandError("--profile must be 'paper' or 'ideal', got '" + o.profile + "'");
+  req.profile = o.profile == "ideal" ? sim::Profile::kIdeal : sim::Profile::kPaper;
+  req.points = o.points;
+  req.seed = o.seed;
+  req.temp_c = o.temp_c;
+  req.temp_wander_c = o.temp_wander_c;
+  req.gravity = o.gravity;
+  req.bin_samples = o.bin;
+  req.stream_rate_hz = o.rate_hz;
+  req.shaft_shift_rad = o.shaft_shift_deg * std::numbers::pi / 180.0;
+  req.shaft_shift_run = o.shaft_shift_run;
+  if (o.noise_seed >= 0) req.noise_seed = static_cast<uint64_t>(o.noise_seed);
+  if (o.shaft_shift_deg != 0.0 && req.kind != sim::RigKind::kCircles)
+    throw CommandError("--shaft-shift-deg applies to 'circles' only");
+
+  Result<sim::Simulation> s = sim::simulate(req);
+  if (!s.ok()) throw CommandError(s.status().message() + "; see plumb simulate --help");
+
+  const std::string what = "plumb simulate " + o.kind + " --points " + std::to_string(o.points) +
+                           " --seed " + std::to_string(o.seed) + " --temp " +
+                           io::format_number(o.temp_c) + " --profile " + o.profile + " --gravity " +
+                           io::format_number(o.gravity);
+  if (!o.truth.empty()) write_table(o.truth, s->truth, "truth of: " + what);
+  write_table(o.out, s->data, what);
+  std::fprintf(stderr, "plumb simulate: %zu rows written to %s%s\n", s->data.rows.size(),
+               o.out.c_str(), o.truth.empty() ? "" : (", truth to " + o.truth).c_str());
+  return 0;
+}
+
+const bool registered = register_command(
+    "simulate", "simulated rig data from the sensor physics model (sphere|circles|stream)",
+    [](CLI::App& app) {
+      auto o = std::make_shared<Options>();
+      app.add_option("kind", o->kind,
+                     "sphere: two-axis rig over a near-uniform mesh; circles: single-axis rig, "
+                     "4 runs; stream: hand-held raw time series")
+          ->required()
+          ->check(CLI::IsMember({"sphere", "circles", "stream"}));
+      app.add_option("--points", o->points,
+                     "sphere: mesh points; circles: points per run; stream: static poses")
+          ->required();
+      app.add_option("--seed", o->seed, "the unit (paper profile) and, with the rest, the noise")
+          ->required();
+      app.add_option("--temp", o->temp_c, "ambient temperature, °C")->capture_default_str();
+      app.add_option("--profile", o->profile, "paper (a paper-like unit) or ideal")
+          ->capture_default_str();
+      app.add_option("--out", o->out, "output CSV ('-' for standard output)")->required();
+      app.add_option("--truth", o->truth, "truth CSV: the true specific force per row");
+      app.add_option("--gravity", o->gravity, "local gravity / standard gravity")
+          ->capture_default_str();
+      app.add_option("--bin", o->bin, "raw samples per bin (800 Hz)")->capture_default_str();
+      app.add_option("--rate", o->rate_hz, "stream output rate, Hz: 800/k")->capture_default_str();
+      app.add_option("--temp-wander", o->temp_wander_c,
+                     "amplitude of the slow ambient wander during a run, °C")
+          ->capture_default_str();
+      app.add_option("--shaft-shift-deg", o->shaft_shift_deg,
+                     "circles: fault, the shaft tilt shifts by this much halfway through a run");
+      app.add_option("--shaft-shift-run", o->shaft_shift_run, "circles: the run (1..4) it hits")
+          ->capture_default_str();
+      app.add_option("--noise-seed", o->noise_seed,
+                     "seed for the rig and noise streams (default: derived from the rest)");
+      return [o] { return run(*o); };
+    });
+
+}  // namespace
+}  // namespace plumb::cli
