@@ -1,0 +1,392 @@
+// The real node firmware (the atmega8 build of src/firmware, made by `make firmware`) under
+// simavr: identify, configure, bins against the virtual sensor's input, queue overflow
+// accounting, corrupted frames, and firmware upgrades through the bootloader, whole and cut off.
+//
+// The images are looked for in $PLUMB_FIRMWARE_DIR, then <build>/firmware, then
+// <source>/build/firmware. Missing images fail every test with a message saying to run
+// `make firmware`: a firmware-in-the-loop test that silently skipped would prove nothing.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "fil/bus_master.h"
+#include "fil/firmware_devices.h"
+#include "fil/simavr_node.h"
+#include "firmware/app/build_config.h"
+#include "firmware/app/eeprom_layout.h"
+#include "firmware/hal/host/virtual_devices.h"
+#include "protocol/crc16.h"
+#include "protocol/master.h"
+#include "sim/sensor.h"
+
+namespace plumb::fil {
+namespace {
+
+namespace fs = std::filesystem;
+namespace pr = plumb::protocol;
+namespace fw = plumb::firmware;
+
+constexpr uint8_t kNode = 5;
+constexpr uint32_t kUid = 0x504C1234;
+
+std::optional<fs::path> firmware_dir() {
+  std::vector<fs::path> candidates;
+  if (const char* env = std::getenv("PLUMB_FIRMWARE_DIR")) candidates.emplace_back(env);
+  candidates.push_back(fs::path(PLUMB_BINARY_DIR) / "firmware");
+  candidates.push_back(fs::path(PLUMB_SOURCE_DIR) / "build" / "firmware");
+  for (const fs::path& dir : candidates) {
+    if (fs::exists(dir / "node-atmega8.elf") && fs::exists(dir / "boot-atmega8.elf")) return dir;
+  }
+  return std::nullopt;
+}
+
+// The second application image, built with another patch number, for the upgrade tests.
+std::optional<fs::path> second_app(const fs::path& dir) {
+  for (const char* name : {"node-atmega8-patch1.elf", "node-atmega8-v2.elf", "node2-atmega8.elf",
+                           "node-atmega8-upgrade.elf"}) {
+    if (fs::exists(dir / name)) return dir / name;
+  }
+  return std::nullopt;
+}
+
+// A node on a bench: the real application and bootloader, a virtual MMA8453Q fed by the
+// sensor physics simulator (ideal unit, noise on) and two virtual TMP117s.
+class NodeFirmware : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    std::optional<fs::path> dir = firmware_dir();
+    ASSERT_TRUE(dir.has_value())
+        << "the atmega8 firmware images (node-atmega8.elf, boot-atmega8.elf) were not found in "
+           "$PLUMB_FIRMWARE_DIR, "
+        << PLUMB_BINARY_DIR << "/firmware or " << PLUMB_SOURCE_DIR
+        << "/build/firmware; run `make firmware` first";
+    dir_ = *dir;
+    auto created = SimavrNode::create({});
+    ASSERT_TRUE(created.ok()) << created.status().message();
+    node_ = std::move(created).value();
+
+    accel_ = std::make_unique<fw::VirtualMma8453q>(
+        [this](double) { return physics_.sample(force_g_, 21.0).counts; });
+    temp_lo_ =
+        std::make_unique<fw::VirtualTmp117>([](double) { return 21.25; }, fw::kTempLoAddress);
+    temp_hi_ =
+        std::make_unique<fw::VirtualTmp117>([](double) { return 21.125; }, fw::kTempHiAddress);
+    for (fw::I2cDevice* d :
+         std::initializer_list<fw::I2cDevice*>{accel_.get(), temp_lo_.get(), temp_hi_.get()}) {
+      adapters_.push_back(std::make_unique<FirmwareDevice>(*node_, *d));
+      node_->attach(adapters_.back().get());
+    }
+
+    uint8_t ee[512];
+    fw::ee_make_image(kUid, {kNode, fw::kDefaultConfig}, ee);
+    node_->write_eeprom(0, std::vector<uint8_t>(ee, ee + 512));
+    ASSERT_TRUE(node_->load_elf((dir_ / "node-atmega8.elf").string()).ok());
+    ASSERT_TRUE(node_->load_elf((dir_ / "boot-atmega8.elf").string()).ok());
+    node_->set_reset_vector(fw::kBootStart);  // BOOTRST programmed
+    node_->power_on();
+    master_ = std::make_unique<SimavrMaster>(*node_);
+    master_->wait_us(50000);  // start-up: bootloader check, sensor probing
+  }
+
+  pr::ReplyFrame ok(const pr::Request& request, ReplyTiming* timing = nullptr) {
+    Result<pr::ReplyFrame> r = master_->transact(request, timing);
+    EXPECT_TRUE(r.ok()) << r.status().message();
+    if (!r.ok()) return {};
+    EXPECT_EQ(r->status, pr::kStatusOk) << pr::status_name(r->status);
+    return r.value();
+  }
+
+  pr::IdentifyReply identify() {
+    Result<pr::IdentifyReply> id = pr::parse_identify(ok(pr::make_identify(kNode, seq())));
+    EXPECT_TRUE(id.ok()) << id.status().message();
+    return id.ok() ? id.value() : pr::IdentifyReply{};
+  }
+  pr::QueueStatus queue_status() {
+    Result<pr::QueueStatus> q = pr::parse_queue_status(ok(pr::make_queue_status(kNode, seq())));
+    EXPECT_TRUE(q.ok()) << q.status().message();
+    return q.ok() ? q.value() : pr::QueueStatus{};
+  }
+  pr::Counters counters() {
+    Result<pr::Counters> c = pr::parse_counters(ok(pr::make_get_counters(kNode, seq())));
+    EXPECT_TRUE(c.ok()) << c.status().message();
+    return c.ok() ? c.value() : pr::Counters{};
+  }
+  std::vector<pr::Bin> download(uint16_t cursor, uint8_t max_bins = pr::kMaxBinsPerReply) {
+    Result<std::vector<pr::Bin>> bins =
+        pr::parse_download(ok(pr::make_download(kNode, seq(), cursor, max_bins)));
+    EXPECT_TRUE(bins.ok()) << bins.status().message();
+    return bins.ok() ? bins.value() : std::vector<pr::Bin>{};
+  }
+  void configure(const pr::Config& config) {
+    Result<pr::Config> c = pr::parse_config(ok(pr::make_configure(kNode, seq(), config, false)));
+    ASSERT_TRUE(c.ok()) << c.status().message();
+    EXPECT_EQ(c->odr_code, config.odr_code);
+    EXPECT_EQ(c->range_code, config.range_code);
+    EXPECT_EQ(c->bin_samples, config.bin_samples);
+  }
+  uint8_t seq() { return master_->seq(); }
+
+  // Upgrades the application through the bootloader with `pages` of the image (all of them
+  // when -1) and returns the image.
+  SimavrNode::FlashImage upgrade(const fs::path& image_path, int pages) {
+    Result<SimavrNode::FlashImage> image = SimavrNode::read_image(image_path.string());
+    EXPECT_TRUE(image.ok()) << image.status().message();
+    if (!image.ok()) return {};
+    EXPECT_EQ(image->base, 0u);
+    std::vector<uint8_t> bytes = image->bytes;
+    bytes.resize((bytes.size() + fw::kPageSize - 1) / fw::kPageSize * fw::kPageSize, 0xFF);
+    int total = static_cast<int>(bytes.size() / fw::kPageSize);
+    int n = pages < 0 ? total : std::min(pages, total);
+    for (int p = 0; p < n; ++p) {
+      std::span<const uint8_t> page(bytes.data() + p * fw::kPageSize, fw::kPageSize);
+      ok(pr::make_boot_write_page(kNode, seq(), static_cast<uint16_t>(p * fw::kPageSize), page));
+    }
+    return image.value();
+  }
+
+  fs::path dir_;
+  std::unique_ptr<SimavrNode> node_;
+  std::unique_ptr<SimavrMaster> master_;
+  sim::SensorSimulator physics_{sim::ideal_profile(), 7};
+  Eigen::RowVector3d force_g_{0.31, -0.52, 0.79};
+  std::unique_ptr<fw::VirtualMma8453q> accel_;
+  std::unique_ptr<fw::VirtualTmp117> temp_lo_, temp_hi_;
+  std::vector<std::unique_ptr<FirmwareDevice>> adapters_;
+};
+
+TEST_F(NodeFirmware, IdentifyWithinTheProtocolTiming) {
+  ReplyTiming timing;
+  Result<pr::IdentifyReply> id = pr::parse_identify(ok(pr::make_identify(kNode, seq()), &timing));
+  ASSERT_TRUE(id.ok()) << id.status().message();
+  EXPECT_EQ(id->node_type, pr::kNodeTypeSensor);
+  EXPECT_EQ(id->protocol_version, pr::kProtocolVersion);
+  EXPECT_EQ(id->fw_major, fw::kFwMajor);
+  EXPECT_EQ(id->fw_minor, fw::kFwMinor);
+  EXPECT_EQ(id->uid, kUid);
+  uint16_t expected_caps = pr::kCapAccelOk | pr::kCapTempLoOk | pr::kCapTempHiOk |
+                           pr::kCapConfigFromEeprom | pr::kCapBootloader;
+  EXPECT_EQ(id->capabilities & expected_caps, expected_caps);
+  EXPECT_EQ(id->queue_capacity, fw::kQueueBins);
+  EXPECT_EQ(id->page_size, fw::kPageSize);
+  EXPECT_EQ(id->app_flash_size, fw::kBootStart);
+  // The promise of docs/protocol.md: the reply starts after the 2-character commit gap and
+  // within 5 ms, and its words follow without gaps longer than one character.
+  double char_us = 11e6 / 115200;
+  EXPECT_GE(timing.reply_delay_us, 2 * char_us);
+  EXPECT_LE(timing.reply_delay_us, pr::kMaxReplyDelayUs);
+  EXPECT_LE(timing.max_word_gap_us, char_us);
+  EXPECT_EQ(node_->rxb8_order_violations(), 0);
+  EXPECT_EQ(node_->rx_overruns(), 0);
+  EXPECT_FALSE(node_->crashed());
+}
+
+TEST_F(NodeFirmware, ConfigureTakesEffect) {
+  configure({pr::kOdr400Hz, pr::kRange4g, 40});
+  Result<pr::Config> now = pr::parse_config(ok(pr::make_get_config(kNode, seq())));
+  ASSERT_TRUE(now.ok());
+  EXPECT_EQ(now->odr_code, pr::kOdr400Hz);
+  EXPECT_EQ(now->range_code, pr::kRange4g);
+  EXPECT_EQ(now->bin_samples, 40);
+  // Bins made after it carry the new range and rate, and hold 40 samples of ±4 g counts
+  // (128 per g: half the ±2 g counts of the same force).
+  master_->wait_us(300000);
+  pr::QueueStatus q = queue_status();
+  std::vector<pr::Bin> bins = download(q.oldest_seq);
+  ASSERT_FALSE(bins.empty());
+  const pr::Bin& last = bins.back();
+  EXPECT_EQ(pr::bin_status_range(last.status), pr::kRange4g);
+  EXPECT_EQ(pr::bin_status_odr(last.status), pr::kOdr400Hz);
+  EXPECT_EQ(last.n, 40);
+  EXPECT_NEAR(last.sum[2] / 40.0, 0.79 * 128, 3.0);
+  // A bad configuration is refused and changes nothing.
+  Result<pr::ReplyFrame> bad =
+      master_->transact(pr::make_configure(kNode, seq(), {9, 0, 40}, false));
+  ASSERT_TRUE(bad.ok()) << bad.status().message();
+  EXPECT_EQ(bad->status, pr::kStatusBadValue);
+  now = pr::parse_config(ok(pr::make_get_config(kNode, seq())));
+  ASSERT_TRUE(now.ok());
+  EXPECT_EQ(now->odr_code, pr::kOdr400Hz);
+}
+
+// Each bin's integer sums equal the sums of exactly the samples the virtual MMA8453Q
+// delivered, consecutively, bin after bin.
+TEST_F(NodeFirmware, BinsMatchTheSamplesDeliveredExactly) {
+  configure({pr::kOdr800Hz, pr::kRange2g, 20});
+  ASSERT_TRUE(master_->multicast(pr::make_sync_start(seq())).ok());
+  master_->wait_us(120000);
+  pr::QueueStatus q = queue_status();
+  std::vector<pr::Bin> bins = download(q.oldest_seq);
+  ASSERT_GE(bins.size(), 3u);
+  const auto& samples = accel_->delivered();
+
+  auto matches = [&](const pr::Bin& b, size_t first) {
+    if (first + b.n > samples.size()) return false;
+    for (int axis = 0; axis < 3; ++axis) {
+      int64_t sum = 0;
+      uint64_t sumsq = 0;
+      for (size_t i = first; i < first + b.n; ++i) {
+        sum += samples[i][axis];
+        sumsq += static_cast<uint64_t>(samples[i][axis] * samples[i][axis]);
+      }
+      if (sum != b.sum[axis] || sumsq != b.sumsq[axis]) return false;
+    }
+    return true;
+  };
+  // Find where the first downloaded bin starts; every later bin must follow on directly.
+  std::optional<size_t> start;
+  for (size_t s = 0; s + bins[0].n <= samples.size() && !start; ++s) {
+    if (matches(bins[0], s)) start = s;
+  }
+  ASSERT_TRUE(start.has_value()) << "no run of " << bins[0].n
+                                 << " delivered samples has the first bin's sums";
+  size_t at = *start;
+  for (size_t k = 0; k < bins.size(); ++k) {
+    EXPECT_EQ(bins[k].n, 20);
+    EXPECT_TRUE(matches(bins[k], at)) << "bin " << k << " (seq " << bins[k].seq << ")";
+    if (k > 0) {
+      EXPECT_EQ(static_cast<uint16_t>(bins[k].seq - bins[k - 1].seq), 1);
+    }
+    at += bins[k].n;
+    EXPECT_EQ(bins[k].temp_lo, fw::VirtualTmp117::encode(21.25));
+    EXPECT_EQ(bins[k].temp_hi, fw::VirtualTmp117::encode(21.125));
+    EXPECT_EQ(bins[k].status & (pr::kBinI2cError | pr::kBinOverflow | pr::kBinSampleOverrun), 0);
+  }
+  // Mean and spread rebuilt from the integers agree with the physics within the noise.
+  pr::BinStats st = pr::bin_stats(bins.back());
+  Eigen::RowVector3d expected = physics_.expected_g(force_g_, 21.0);
+  for (int axis = 0; axis < 3; ++axis) {
+    EXPECT_NEAR(st.mean_g[axis], expected[axis], 5 * 0.98 / 256 / std::sqrt(20.0));
+  }
+  EXPECT_EQ(accel_->samples_overwritten(), 0u);
+}
+
+TEST_F(NodeFirmware, QueueOverflowIsAccountedAndDownloadsNeverDoubleCount) {
+  configure({pr::kOdr800Hz, pr::kRange2g, 1});  // 800 bins per second
+  pr::QueueStatus q0 = queue_status();
+  download(q0.next_seq, 0);  // release everything queued so far
+  q0 = queue_status();
+  EXPECT_EQ(q0.fill, 0);
+  master_->wait_us(60000);  // ~48 bins into a queue of kQueueBins
+  pr::QueueStatus q1 = queue_status();
+  uint16_t completed = static_cast<uint16_t>(q1.next_seq - q0.next_seq);
+  EXPECT_GT(completed, 2 * fw::kQueueBins);
+  EXPECT_EQ(q1.fill, q1.capacity);
+  EXPECT_EQ(static_cast<uint16_t>(q1.next_seq - q1.oldest_seq), q1.fill);
+  EXPECT_EQ(static_cast<uint16_t>(q1.overflow_count - q0.overflow_count),
+            static_cast<uint16_t>(completed - q1.fill));
+
+  // The oldest bins that survived are flagged: bins were lost before them.
+  std::vector<pr::Bin> first = download(q1.oldest_seq, 3);
+  ASSERT_EQ(first.size(), 3u);
+  EXPECT_NE(first[0].status & pr::kBinOverflow, 0);
+  // A retry with the same cursor returns the same bins (a lost reply loses nothing).
+  std::vector<pr::Bin> again = download(q1.oldest_seq, 3);
+  ASSERT_EQ(again.size(), 3u);
+  for (size_t i = 0; i < 3; ++i) EXPECT_EQ(again[i].seq, first[i].seq);
+  // Advancing the cursor past them releases them and never returns them again.
+  uint16_t cursor = static_cast<uint16_t>(first.back().seq + 1);
+  std::vector<pr::Bin> next = download(cursor, 3);
+  ASSERT_FALSE(next.empty());
+  EXPECT_GE(static_cast<int16_t>(next.front().seq - cursor), 0);
+}
+
+TEST_F(NodeFirmware, CorruptedAndTruncatedFramesAreIgnoredAndCounted) {
+  pr::Counters c0 = counters();
+  std::vector<uint16_t> words = pr::make_identify(kNode, seq()).words();
+  std::vector<uint16_t> corrupted = words;
+  corrupted[3] ^= 0x10;  // the sequence number: the CRC no longer matches
+  EXPECT_TRUE(master_->send_raw(corrupted, 10000).empty());
+  std::vector<uint16_t> truncated(words.begin(), words.end() - 1);
+  EXPECT_TRUE(master_->send_raw(truncated, 30000).empty());  // 20 ms frame timeout
+  pr::Counters c1 = counters();
+  EXPECT_EQ(static_cast<uint16_t>(c1.crc_errors - c0.crc_errors), 1);
+  EXPECT_EQ(static_cast<uint16_t>(c1.short_frames - c0.short_frames), 1);
+  // The node still answers a good frame.
+  EXPECT_EQ(identify().uid, kUid);
+}
+
+TEST_F(NodeFirmware, UpgradeThroughTheBootloaderRunsTheNewImage) {
+  std::optional<fs::path> second = second_app(dir_);
+  ASSERT_TRUE(second.has_value()) << "no second application image in " << dir_
+                                  << " (e.g. node-atmega8-patch1.elf); run `make firmware`";
+  ok(pr::make_enter_bootloader(kNode, seq()));
+  master_->wait_us(50000);
+  pr::IdentifyReply in_boot = identify();
+  EXPECT_NE(in_boot.node_type & pr::kNodeTypeBootloader, 0);
+
+  SimavrNode::FlashImage image = upgrade(*second, -1);
+  ASSERT_FALSE(image.bytes.empty());
+  uint16_t length = static_cast<uint16_t>(image.bytes.size());
+  uint16_t crc = pr::crc16(image.bytes.data(), image.bytes.size());
+  Result<uint16_t> node_crc = pr::parse_boot_crc(ok(pr::make_boot_crc(kNode, seq(), 0, length)));
+  ASSERT_TRUE(node_crc.ok()) << node_crc.status().message();
+  EXPECT_EQ(node_crc.value(), crc);
+  for (size_t i = 0; i < image.bytes.size(); ++i) {
+    ASSERT_EQ(node_->flash_byte(static_cast<uint32_t>(i)), image.bytes[i]) << "flash byte " << i;
+  }
+  ok(pr::make_boot_start_app(kNode, seq(), length, crc));
+  master_->wait_us(50000);
+  pr::IdentifyReply after = identify();
+  EXPECT_EQ(after.node_type, pr::kNodeTypeSensor);
+  EXPECT_EQ(after.fw_patch, 1);
+  // It also survives a power cycle: the bootloader finds the new image valid and starts it.
+  node_->power_on();
+  master_->wait_us(50000);
+  EXPECT_EQ(identify().fw_patch, 1);
+}
+
+TEST_F(NodeFirmware, UpgradeCutOffHalfwayStillBootsIntoTheBootloader) {
+  std::optional<fs::path> second = second_app(dir_);
+  ASSERT_TRUE(second.has_value()) << "no second application image in " << dir_;
+  ok(pr::make_enter_bootloader(kNode, seq()));
+  master_->wait_us(50000);
+  Result<SimavrNode::FlashImage> image = SimavrNode::read_image(second->string());
+  ASSERT_TRUE(image.ok());
+  int pages = static_cast<int>((image->bytes.size() + fw::kPageSize - 1) / fw::kPageSize);
+  upgrade(*second, pages / 2);
+  node_->power_on();  // power lost in the middle of the upgrade
+  master_->wait_us(50000);
+  pr::IdentifyReply id = identify();
+  EXPECT_NE(id.node_type & pr::kNodeTypeBootloader, 0);
+  EXPECT_EQ(id.capabilities & pr::kCapAppValid, 0);
+  // The upgrade can be completed from there.
+  upgrade(*second, -1);
+  uint16_t length = static_cast<uint16_t>(image->bytes.size());
+  ok(pr::make_boot_start_app(kNode, seq(), length,
+                             pr::crc16(image->bytes.data(), image->bytes.size())));
+  master_->wait_us(50000);
+  pr::IdentifyReply after = identify();
+  EXPECT_EQ(after.node_type, pr::kNodeTypeSensor);
+  EXPECT_EQ(after.fw_patch, 1);
+}
+
+// The worst-case stack while sampling at 800 Hz with 1-sample bins (a bin close, two
+// thermometer reads and a queue push per sample) and back-to-back downloads: the static data
+// plus that stack must fit the ATmega8535's 512 bytes of SRAM.
+TEST_F(NodeFirmware, StackFitsTheAtmega8535) {
+  configure({pr::kOdr800Hz, pr::kRange2g, 1});
+  uint16_t cursor = queue_status().oldest_seq;
+  for (int i = 0; i < 20; ++i) {
+    std::vector<pr::Bin> bins = download(cursor);
+    if (!bins.empty()) cursor = static_cast<uint16_t>(bins.back().seq + 1);
+    identify();
+  }
+  int by_paint = node_->stack_depth_by_paint();
+  int by_sp = node_->stack_depth_by_sp();
+  EXPECT_LE(by_paint, by_sp);
+  EXPECT_GT(by_sp, 0);
+  int static_bytes = node_->static_end() - 0x60;
+  RecordProperty("stack_depth_by_sp", by_sp);
+  RecordProperty("static_bytes", static_bytes);
+  EXPECT_LE(static_bytes + by_sp, 512) << "static " << static_bytes << " + stack " << by_sp;
+}
+
+}  // namespace
+}  // namespace plumb::fil
