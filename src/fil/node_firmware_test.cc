@@ -3,8 +3,9 @@
 // accounting, corrupted frames, and firmware upgrades through the bootloader, whole and cut off.
 //
 // The images are looked for in $PLUMB_FIRMWARE_DIR, then <build>/firmware, then
-// <source>/build/firmware. Missing images fail every test with a message saying to run
-// `make firmware`: a firmware-in-the-loop test that silently skipped would prove nothing.
+// <source>/build/firmware (find_firmware_images). Missing images fail every test with a message
+// saying to run `make firmware`: a firmware-in-the-loop test that silently skipped would prove
+// nothing.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -17,7 +18,7 @@
 #include <vector>
 
 #include "fil/bus_master.h"
-#include "fil/firmware_devices.h"
+#include "fil/sensor_node.h"
 #include "fil/simavr_node.h"
 #include "firmware/app/build_config.h"
 #include "firmware/app/eeprom_layout.h"
@@ -36,61 +37,28 @@ namespace fw = plumb::firmware;
 constexpr uint8_t kNode = 5;
 constexpr uint32_t kUid = 0x504C1234;
 
-std::optional<fs::path> firmware_dir() {
-  std::vector<fs::path> candidates;
-  if (const char* env = std::getenv("PLUMB_FIRMWARE_DIR")) candidates.emplace_back(env);
-  candidates.push_back(fs::path(PLUMB_BINARY_DIR) / "firmware");
-  candidates.push_back(fs::path(PLUMB_SOURCE_DIR) / "build" / "firmware");
-  for (const fs::path& dir : candidates) {
-    if (fs::exists(dir / "node-atmega8.elf") && fs::exists(dir / "boot-atmega8.elf")) return dir;
-  }
-  return std::nullopt;
-}
-
-// The second application image, built with another patch number, for the upgrade tests.
-std::optional<fs::path> second_app(const fs::path& dir) {
-  for (const char* name : {"node-atmega8-patch1.elf", "node-atmega8-v2.elf", "node2-atmega8.elf",
-                           "node-atmega8-upgrade.elf"}) {
-    if (fs::exists(dir / name)) return dir / name;
-  }
-  return std::nullopt;
-}
-
 // A node on a bench: the real application and bootloader, a virtual MMA8453Q fed by the
 // sensor physics simulator (ideal unit, noise on) and two virtual TMP117s.
 class NodeFirmware : public ::testing::Test {
  protected:
   void SetUp() override {
-    std::optional<fs::path> dir = firmware_dir();
-    ASSERT_TRUE(dir.has_value())
-        << "the atmega8 firmware images (node-atmega8.elf, boot-atmega8.elf) were not found in "
-           "$PLUMB_FIRMWARE_DIR, "
-        << PLUMB_BINARY_DIR << "/firmware or " << PLUMB_SOURCE_DIR
-        << "/build/firmware; run `make firmware` first";
-    dir_ = *dir;
-    auto created = SimavrNode::create({});
+    Result<FirmwareImages> images =
+        find_firmware_images({std::string(PLUMB_BINARY_DIR) + "/firmware",
+                              std::string(PLUMB_SOURCE_DIR) + "/build/firmware"});
+    ASSERT_TRUE(images.ok()) << images.status().message();
+    images_ = images.value();
+    SimavrSensorNodeOptions o;
+    o.images = images_;
+    o.address = kNode;
+    o.uid = kUid;
+    o.accel = [this](double) { return physics_.sample(force_g_, 21.0).counts; };
+    o.temp_lo = [](double) { return 21.25; };
+    o.temp_hi = [](double) { return 21.125; };
+    auto created = SimavrSensorNode::create(o);
     ASSERT_TRUE(created.ok()) << created.status().message();
-    node_ = std::move(created).value();
-
-    accel_ = std::make_unique<fw::VirtualMma8453q>(
-        [this](double) { return physics_.sample(force_g_, 21.0).counts; });
-    temp_lo_ =
-        std::make_unique<fw::VirtualTmp117>([](double) { return 21.25; }, fw::kTempLoAddress);
-    temp_hi_ =
-        std::make_unique<fw::VirtualTmp117>([](double) { return 21.125; }, fw::kTempHiAddress);
-    for (fw::I2cDevice* d :
-         std::initializer_list<fw::I2cDevice*>{accel_.get(), temp_lo_.get(), temp_hi_.get()}) {
-      adapters_.push_back(std::make_unique<FirmwareDevice>(*node_, *d));
-      node_->attach(adapters_.back().get());
-    }
-
-    uint8_t ee[512];
-    fw::ee_make_image(kUid, {kNode, fw::kDefaultConfig}, ee);
-    node_->write_eeprom(0, std::vector<uint8_t>(ee, ee + 512));
-    ASSERT_TRUE(node_->load_elf((dir_ / "node-atmega8.elf").string()).ok());
-    ASSERT_TRUE(node_->load_elf((dir_ / "boot-atmega8.elf").string()).ok());
-    node_->set_reset_vector(fw::kBootStart);  // BOOTRST programmed
-    node_->power_on();
+    sensor_ = std::move(created).value();
+    node_ = &sensor_->mcu();
+    accel_ = &sensor_->accel();
     master_ = std::make_unique<SimavrMaster>(*node_);
     master_->wait_us(50000);  // start-up: bootloader check, sensor probing
   }
@@ -151,14 +119,13 @@ class NodeFirmware : public ::testing::Test {
     return image.value();
   }
 
-  fs::path dir_;
-  std::unique_ptr<SimavrNode> node_;
-  std::unique_ptr<SimavrMaster> master_;
+  FirmwareImages images_;
   sim::SensorSimulator physics_{sim::ideal_profile(), 7};
   Eigen::RowVector3d force_g_{0.31, -0.52, 0.79};
-  std::unique_ptr<fw::VirtualMma8453q> accel_;
-  std::unique_ptr<fw::VirtualTmp117> temp_lo_, temp_hi_;
-  std::vector<std::unique_ptr<FirmwareDevice>> adapters_;
+  std::unique_ptr<SimavrSensorNode> sensor_;
+  SimavrNode* node_ = nullptr;
+  fw::VirtualMma8453q* accel_ = nullptr;
+  std::unique_ptr<SimavrMaster> master_;
 };
 
 TEST_F(NodeFirmware, IdentifyWithinTheProtocolTiming) {
@@ -313,15 +280,16 @@ TEST_F(NodeFirmware, CorruptedAndTruncatedFramesAreIgnoredAndCounted) {
 }
 
 TEST_F(NodeFirmware, UpgradeThroughTheBootloaderRunsTheNewImage) {
-  std::optional<fs::path> second = second_app(dir_);
-  ASSERT_TRUE(second.has_value()) << "no second application image in " << dir_
-                                  << " (e.g. node-atmega8-patch1.elf); run `make firmware`";
+  ASSERT_FALSE(images_.app_second.empty())
+      << "no second application image (node-atmega8-patch1.elf) beside " << images_.app
+      << "; run `make firmware`";
+  fs::path second = images_.app_second;
   ok(pr::make_enter_bootloader(kNode, seq()));
   master_->wait_us(50000);
   pr::IdentifyReply in_boot = identify();
   EXPECT_NE(in_boot.node_type & pr::kNodeTypeBootloader, 0);
 
-  SimavrNode::FlashImage image = upgrade(*second, -1);
+  SimavrNode::FlashImage image = upgrade(second, -1);
   ASSERT_FALSE(image.bytes.empty());
   uint16_t length = static_cast<uint16_t>(image.bytes.size());
   uint16_t crc = pr::crc16(image.bytes.data(), image.bytes.size());
@@ -343,21 +311,22 @@ TEST_F(NodeFirmware, UpgradeThroughTheBootloaderRunsTheNewImage) {
 }
 
 TEST_F(NodeFirmware, UpgradeCutOffHalfwayStillBootsIntoTheBootloader) {
-  std::optional<fs::path> second = second_app(dir_);
-  ASSERT_TRUE(second.has_value()) << "no second application image in " << dir_;
+  ASSERT_FALSE(images_.app_second.empty())
+      << "no second application image (node-atmega8-patch1.elf) beside " << images_.app;
+  fs::path second = images_.app_second;
   ok(pr::make_enter_bootloader(kNode, seq()));
   master_->wait_us(50000);
-  Result<SimavrNode::FlashImage> image = SimavrNode::read_image(second->string());
+  Result<SimavrNode::FlashImage> image = SimavrNode::read_image(second.string());
   ASSERT_TRUE(image.ok());
   int pages = static_cast<int>((image->bytes.size() + fw::kPageSize - 1) / fw::kPageSize);
-  upgrade(*second, pages / 2);
+  upgrade(second, pages / 2);
   node_->power_on();  // power lost in the middle of the upgrade
   master_->wait_us(50000);
   pr::IdentifyReply id = identify();
   EXPECT_NE(id.node_type & pr::kNodeTypeBootloader, 0);
   EXPECT_EQ(id.capabilities & pr::kCapAppValid, 0);
   // The upgrade can be completed from there.
-  upgrade(*second, -1);
+  upgrade(second, -1);
   uint16_t length = static_cast<uint16_t>(image->bytes.size());
   ok(pr::make_boot_start_app(kNode, seq(), length,
                              pr::crc16(image->bytes.data(), image->bytes.size())));

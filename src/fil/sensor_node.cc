@@ -1,0 +1,94 @@
+#include "fil/sensor_node.h"
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <utility>
+
+#include "firmware/app/eeprom_layout.h"
+
+namespace plumb::fil {
+
+namespace fs = std::filesystem;
+
+Result<FirmwareImages> find_firmware_images(const std::vector<std::string>& dirs) {
+  std::vector<std::string> candidates;
+  if (const char* env = std::getenv("PLUMB_FIRMWARE_DIR")) candidates.emplace_back(env);
+  candidates.insert(candidates.end(), dirs.begin(), dirs.end());
+  std::string looked;
+  for (const std::string& d : candidates) {
+    fs::path dir(d);
+    looked += (looked.empty() ? "" : ", ") + d;
+    if (!fs::exists(dir / "node-atmega8.elf") || !fs::exists(dir / "boot-atmega8.elf")) continue;
+    FirmwareImages images;
+    images.app = (dir / "node-atmega8.elf").string();
+    images.boot = (dir / "boot-atmega8.elf").string();
+    for (const char* name : {"node-atmega8-patch1.elf", "node-atmega8-v2.elf"}) {
+      if (fs::exists(dir / name)) {
+        images.app_second = (dir / name).string();
+        break;
+      }
+    }
+    return images;
+  }
+  return Status(StatusCode::kUnavailable,
+                "the atmega8 firmware images (node-atmega8.elf, boot-atmega8.elf) are not in " +
+                    (looked.empty() ? std::string("any directory given") : looked) +
+                    "; run `make firmware` (or set PLUMB_FIRMWARE_DIR)");
+}
+
+Result<std::unique_ptr<SimavrSensorNode>> SimavrSensorNode::create(
+    SimavrSensorNodeOptions options) {
+  PLUMB_CHECK(options.accel != nullptr);
+  Result<std::unique_ptr<SimavrNode>> mcu = SimavrNode::create(options.simavr);
+  if (!mcu.ok()) return mcu.status();
+  std::unique_ptr<SimavrSensorNode> n(new SimavrSensorNode());
+  n->options_ = std::move(options);
+  n->mcu_ = std::move(mcu).value();
+  const SimavrSensorNodeOptions& o = n->options_;
+  auto constant = [](double) { return 20.0; };
+  n->accel_ = std::make_unique<firmware::VirtualMma8453q>(o.accel, firmware::kAccelAddress);
+  n->temp_lo_ = std::make_unique<firmware::VirtualTmp117>(o.temp_lo ? o.temp_lo : constant,
+                                                          firmware::kTempLoAddress);
+  n->temp_hi_ = std::make_unique<firmware::VirtualTmp117>(o.temp_hi ? o.temp_hi : constant,
+                                                          firmware::kTempHiAddress);
+  for (firmware::I2cDevice* d : std::initializer_list<firmware::I2cDevice*>{
+           n->accel_.get(), n->temp_lo_.get(), n->temp_hi_.get()}) {
+    n->on_bus_.push_back(std::make_unique<FirmwareDevice>(*n->mcu_, *d, o.device_time_scale));
+    n->mcu_->attach(n->on_bus_.back().get());
+  }
+  if (!o.blank_eeprom) {
+    std::vector<uint8_t> ee(512);
+    firmware::ee_make_image(o.uid, {o.address, o.config}, ee.data());
+    n->mcu_->write_eeprom(0, ee);
+  }
+  for (const std::string& path : {o.images.app, o.images.boot}) {
+    if (path.empty()) continue;
+    Status s = n->mcu_->load_elf(path);
+    if (!s.ok()) return s;
+  }
+  n->mcu_->set_reset_vector(o.boot_reset ? firmware::kBootStart : 0);
+  n->mcu_->power_on();
+  return n;
+}
+
+double SimavrSensorNode::now() const {
+  return static_cast<double>(mcu_->cycle()) / mcu_->frequency_hz();
+}
+
+void SimavrSensorNode::advance_to(double t_s) {
+  uint64_t target = static_cast<uint64_t>(std::llround(t_s * mcu_->frequency_hz()));
+  if (target > mcu_->cycle()) mcu_->run_cycles(target - mcu_->cycle());
+}
+
+void SimavrSensorNode::receive(uint16_t word) { mcu_->send({word}); }
+
+std::vector<SimavrSensorNode::TxWord> SimavrSensorNode::take_output() {
+  std::vector<TxWord> out;
+  for (const UartWord& w : mcu_->take_output()) {
+    out.push_back({static_cast<double>(w.end_cycle) / mcu_->frequency_hz(), w.word});
+  }
+  return out;
+}
+
+}  // namespace plumb::fil

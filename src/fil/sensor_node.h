@@ -1,0 +1,88 @@
+// A complete sensor node in the loop: the real application and bootloader images (atmega8
+// builds) under simavr, with the firmware module's virtual MMA8453Q and two TMP117s on the TWI
+// bus, and the EEPROM programmed as at manufacture.
+//
+// Tests, benchmarks and the bus simulator (`plumb sim`, as an alternative to HostNode) use it:
+//
+//   Result<FirmwareImages> images = find_firmware_images({build_dir + "/firmware"});
+//   SimavrSensorNodeOptions o;
+//   o.images = images.value();
+//   o.address = 3;
+//   o.accel = [&](double t_s) { return physics.sample(f, 20.0).counts; };  // ±2 g counts
+//   auto node = SimavrSensorNode::create(o);     // powered on at t = 0
+//   node.value()->advance_to(0.05);              // run the firmware for 50 ms
+//
+// The HostNode-shaped calls (advance_to, receive, take_output) let a bus simulator host it the
+// same way as the host build: receive() puts a word on the node's receive line at the wire
+// pace of the baud rate the firmware programmed (a word that arrives while the line is still
+// busy follows the previous one), and output words carry the time their stop bit ends.
+#pragma once
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "core/status.h"
+#include "fil/firmware_devices.h"
+#include "fil/simavr_node.h"
+#include "firmware/app/build_config.h"
+#include "firmware/hal/host/virtual_devices.h"
+#include "protocol/wire.h"
+
+namespace plumb::fil {
+
+// The atmega8 images `make firmware` writes.
+struct FirmwareImages {
+  std::string app;         // node-atmega8.elf
+  std::string boot;        // boot-atmega8.elf
+  std::string app_second;  // a second application image (another patch number), if built
+};
+
+// Looks in $PLUMB_FIRMWARE_DIR first, then in each of `dirs`. kUnavailable, naming every
+// place looked in and saying to run `make firmware`, when no directory holds both images.
+Result<FirmwareImages> find_firmware_images(const std::vector<std::string>& dirs);
+
+struct SimavrSensorNodeOptions {
+  FirmwareImages images;
+  SimavrNodeOptions simavr;
+  bool boot_reset = true;  // BOOTRST programmed: reset enters the bootloader, which starts the app
+  uint8_t address = 1;     // programmed into EEPROM with `config` unless blank_eeprom
+  uint32_t uid = 0x504C0001;
+  protocol::Config config = firmware::kDefaultConfig;
+  bool blank_eeprom = false;
+  firmware::AccelSource accel;   // required: counts at the ±2 g scale for time t (s)
+  firmware::TempSource temp_lo;  // default: 20 °C
+  firmware::TempSource temp_hi;  // default: 20 °C
+  // Device clock / CPU clock: above 1 the sensors run faster than real time (rate tests).
+  double device_time_scale = 1.0;
+};
+
+class SimavrSensorNode {
+ public:
+  static Result<std::unique_ptr<SimavrSensorNode>> create(SimavrSensorNodeOptions options);
+
+  SimavrNode& mcu() { return *mcu_; }
+  firmware::VirtualMma8453q& accel() { return *accel_; }
+  firmware::VirtualTmp117& temp_lo() { return *temp_lo_; }
+  firmware::VirtualTmp117& temp_hi() { return *temp_hi_; }
+
+  double now() const;  // simulated seconds since creation
+  void advance_to(double t_s);
+  void receive(uint16_t word);
+  struct TxWord {
+    double t_s;  // end of the stop bit
+    uint16_t word;
+  };
+  std::vector<TxWord> take_output();
+
+ private:
+  SimavrSensorNode() = default;
+
+  SimavrSensorNodeOptions options_;
+  std::unique_ptr<SimavrNode> mcu_;
+  std::unique_ptr<firmware::VirtualMma8453q> accel_;
+  std::unique_ptr<firmware::VirtualTmp117> temp_lo_, temp_hi_;
+  std::vector<std::unique_ptr<FirmwareDevice>> on_bus_;
+};
+
+}  // namespace plumb::fil
