@@ -1,0 +1,200 @@
+#include "mount/fit.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <numbers>
+
+#include "mount/rotation.h"
+#include "sim/telescope.h"
+
+namespace plumb::mount {
+namespace {
+
+constexpr double kPi = std::numbers::pi;
+
+std::vector<Observation> observe(sim::Telescope& scope, int count, uint64_t seed, bool hour) {
+  sim::Rng rng(seed);
+  std::vector<Observation> obs;
+  for (int k = 0; k < count; ++k) {
+    double tau, delta;
+    sim::random_position(scope, rng, 20 * kPi / 180, &tau, &delta);
+    const sim::TelescopeReading r = scope.read(tau, delta);
+    Observation o;
+    o.tau_rad = tau;
+    o.delta_rad = delta;
+    o.tube_g = r.tube_g;
+    o.has_hour = hour;
+    o.hour_g = r.hour_g;
+    obs.push_back(o);
+  }
+  return obs;
+}
+
+const ParameterEstimate* find(const FitResult& f, const std::string& name) {
+  for (const ParameterEstimate& e : f.free)
+    if (e.name == name) return &e;
+  return nullptr;
+}
+
+Eigen::Matrix3d eq34() {
+  Eigen::Matrix3d A;
+  A << 0.6307, -0.7759, -0.0135, -0.3365, -0.2577, -0.9057, 0.6993, 0.5758, -0.4237;
+  return nearest_rotation(A);
+}
+
+// The golden check of the brief: synthetic observations from the paper's numbers (φ = 47.9°,
+// Eq. 34 orthonormalised, Eqs. 39-44, 23 positions, noise 2.5e-4) give back those terms.
+// The attitude A is estimated from the data; the paper's e′, g, i are T·A expressed against
+// the nominal Eq. 34 attitude.
+TEST(Fit, PaperGoldenCheckTubeOnly) {
+  sim::TelescopeConfig cfg = sim::paper_telescope();
+  sim::Telescope scope(cfg, 2014);
+  const std::vector<Observation> obs = observe(scope, 23, 7, false);
+  FitOptions opt;
+  opt.latitude_rad = cfg.truth.latitude_rad;
+  opt.reference_attitude = eq34();
+  Result<FitResult> r = fit_pointing(obs, opt);
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  const FitResult& f = r.value();
+  // Residual near the noise (23·3 channels, 6 parameters).
+  EXPECT_NEAR(f.noise_g, 2.5e-4, 0.25 * 2.5e-4);
+  // Free: A (3), b, a, d.
+  ASSERT_EQ(f.free.size(), 6u);
+  for (const char* name : {"A.x", "A.y", "A.z", "a", "b", "d"}) EXPECT_TRUE(find(f, name)) << name;
+  const struct {
+    const char* name;
+    double truth;
+  } terms[] = {{"a", -0.00091}, {"b", 0.00019}, {"d", -0.00011}};
+  for (const auto& t : terms) {
+    const ParameterEstimate* e = find(f, t.name);
+    EXPECT_LT(std::abs(e->value - t.truth), 3 * e->sigma) << t.name << " " << e->value;
+    EXPECT_LT(e->sigma, 5e-4) << t.name;
+  }
+  ASSERT_TRUE(f.has_reference_view);
+  EXPECT_LT(std::abs(f.e_prime - 0.00975), 3 * f.e_prime_sigma) << f.e_prime;
+  EXPECT_LT(std::abs(f.g - 0.00082), 3 * f.g_sigma) << f.g;
+  EXPECT_LT(std::abs(f.i + 0.00070), 3 * f.i_sigma) << f.i;
+  // The model found reproduces the truth's readings anywhere to the noise level.
+  for (double tau : {-1.0, 0.2, 1.4})
+    for (double delta : {-0.2, 0.6, 2.0})
+      EXPECT_LT((tube_reading(f.model, tau, delta) - scope.true_tube_gravity(tau, delta)).norm(),
+                6e-4);
+}
+
+TEST(Fit, PaperProcedureWithKnownAttitudeFitsTheSixTerms) {
+  sim::TelescopeConfig cfg = sim::paper_telescope();
+  sim::Telescope scope(cfg, 99);
+  const std::vector<Observation> obs = observe(scope, 23, 8, false);
+  FitOptions opt;
+  opt.latitude_rad = cfg.truth.latitude_rad;
+  opt.fixed_tube_attitude = eq34();
+  Result<FitResult> r = fit_pointing(obs, opt);
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  const FitResult& f = r.value();
+  ASSERT_EQ(f.free.size(), 6u);  // b, a, d, e, g, i: the paper's six (c′ dropped, e′ as e)
+  const struct {
+    const char* name;
+    double truth;
+  } terms[] = {{"a", -0.00091}, {"b", 0.00019}, {"d", -0.00011},
+               {"e", 0.00975},  {"g", 0.00082}, {"i", -0.00070}};
+  for (const auto& t : terms) {
+    const ParameterEstimate* e = find(f, t.name);
+    ASSERT_TRUE(e) << t.name;
+    EXPECT_LT(std::abs(e->value - t.truth), 3 * e->sigma) << t.name << " " << e->value;
+  }
+  EXPECT_NEAR(f.noise_g, 2.5e-4, 0.25 * 2.5e-4);
+}
+
+TEST(Fit, UnobservableCombinationsAreFoundAndNamed) {
+  sim::TelescopeConfig cfg = sim::paper_telescope();
+  sim::Telescope scope(cfg, 5);
+  const std::vector<Observation> obs = observe(scope, 30, 9, true);
+  FitOptions opt;
+  opt.latitude_rad = cfg.truth.latitude_rad;
+  Result<FitResult> r = fit_pointing(obs, opt);
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  const FitResult& f = r.value();
+  // 15 candidates (9 terms, 3 + 3 attitude angles); 9 observable: A, A1, b, a, d.
+  EXPECT_EQ(f.free.size(), 9u);
+  EXPECT_EQ(f.null_space_dimension, 6);
+  ASSERT_EQ(f.unobservable.size(), 6u);
+  bool vertical = false;
+  for (const Unobservable& u : f.unobservable) {
+    if (u.parameter == "c") {
+      vertical = u.why.find("local vertical") != std::string::npos;
+      // c ≡ −cot φ · a ... plus an A1 rotation (the hour sensor turns with c).
+      EXPECT_NE(u.equals.find("a"), std::string::npos) << u.equals;
+    }
+  }
+  EXPECT_TRUE(vertical);
+  for (const char* name : {"a", "b", "d"}) {
+    const ParameterEstimate* e = find(f, name);
+    ASSERT_TRUE(e);
+    EXPECT_LT(std::abs(e->value - cfg.truth.terms[term_from_letter(name)]), 3 * e->sigma) << name;
+  }
+  // Correlations are a valid correlation matrix.
+  for (int k = 0; k < f.correlation.rows(); ++k) EXPECT_NEAR(f.correlation(k, k), 1.0, 1e-12);
+  EXPECT_LE(f.correlation.cwiseAbs().maxCoeff(), 1.0 + 1e-12);
+}
+
+TEST(Fit, OutliersAreFlagged) {
+  sim::Telescope scope(sim::paper_telescope(), 6);
+  std::vector<Observation> obs = observe(scope, 25, 10, false);
+  obs[4].tube_g = (obs[4].tube_g + Eigen::RowVector3d(0, 3e-3, 0)).normalized();
+  FitOptions opt;
+  opt.latitude_rad = scope.config().truth.latitude_rad;
+  Result<FitResult> r = fit_pointing(obs, opt);
+  ASSERT_TRUE(r.ok());
+  int flagged = 0;
+  for (size_t k = 0; k < obs.size(); ++k) flagged += r->residuals[k].outlier;
+  EXPECT_TRUE(r->residuals[4].outlier);
+  EXPECT_EQ(flagged, 1);
+}
+
+TEST(Fit, BicTellsWhetherTubeFlexureIsSupported) {
+  for (double tf : {0.0, 2e-3}) {
+    sim::TelescopeConfig cfg = sim::paper_telescope();
+    cfg.truth.terms[kTermTF] = tf;
+    sim::Telescope scope(cfg, 12);
+    const std::vector<Observation> obs = observe(scope, 40, 13, false);
+    FitOptions opt;
+    opt.latitude_rad = cfg.truth.latitude_rad;
+    Result<FitResult> without = fit_pointing(obs, opt);
+    opt.candidate[kTermTF] = true;
+    Result<FitResult> with = fit_pointing(obs, opt);
+    ASSERT_TRUE(without.ok() && with.ok());
+    if (tf == 0) {
+      EXPECT_GT(with->bic, without->bic);
+    } else {
+      EXPECT_LT(with->bic, without->bic - 10);
+      const ParameterEstimate* e = find(with.value(), "tf");
+      ASSERT_TRUE(e);
+      EXPECT_LT(std::abs(e->value - tf), 3 * e->sigma);
+    }
+  }
+}
+
+TEST(Fit, BadInputIsRefused) {
+  FitOptions opt;
+  opt.latitude_rad = 0.8;
+  std::vector<Observation> obs(2);
+  EXPECT_EQ(fit_pointing(obs, opt).status().code(), StatusCode::kInsufficientData);
+  sim::Telescope scope(sim::paper_telescope(), 6);
+  obs = observe(scope, 10, 1, false);
+  obs[3].tube_g *= 100;  // raw counts given as calibrated readings
+  Result<FitResult> r = fit_pointing(obs, opt);
+  EXPECT_EQ(r.status().code(), StatusCode::kInvalidInput);
+  EXPECT_NE(r.status().message().find("observation 4"), std::string::npos);
+  // All references at one position: one direction of gravity only.
+  obs = observe(scope, 10, 1, false);
+  for (Observation& o : obs) {
+    o.tau_rad = 0.3;
+    o.delta_rad = 0.4;
+    o.tube_g = scope.read(0.3, 0.4).tube_g;
+  }
+  EXPECT_EQ(fit_pointing(obs, opt).status().code(), StatusCode::kInsufficientData);
+}
+
+}  // namespace
+}  // namespace plumb::mount
