@@ -110,38 +110,43 @@ TEST(Mma8453qDecode, LeftJustifiedTenBit) {
   EXPECT_EQ(c[2], 0);
 }
 
-Bin seq_bin(uint16_t seq) {
+struct Encoded {
+  uint8_t bytes[protocol::kBinSize];
+};
+Encoded seq_bin(uint16_t seq) {
   Bin b{};
   b.seq = seq;
   b.n = 1;
   b.sum[0] = seq;
-  return b;
+  Encoded e;
+  protocol::encode_bin(b, e.bytes);
+  return e;
 }
 
 TEST(BinQueue, OverflowDropsTheNewestAndFlagsTheNextQueued) {
   BinQueue q;
   queue_reset(&q);
   for (uint16_t s = 0; s < kQueueBins; ++s) {
-    Bin b = seq_bin(s);
-    EXPECT_TRUE(queue_push(&q, &b));
+    Encoded b = seq_bin(s);
+    EXPECT_TRUE(queue_push(&q, b.bytes));
   }
-  Bin lost1 = seq_bin(kQueueBins), lost2 = seq_bin(kQueueBins + 1);
-  EXPECT_FALSE(queue_push(&q, &lost1));
-  EXPECT_FALSE(queue_push(&q, &lost2));
+  Encoded lost1 = seq_bin(kQueueBins), lost2 = seq_bin(kQueueBins + 1);
+  EXPECT_FALSE(queue_push(&q, lost1.bytes));
+  EXPECT_FALSE(queue_push(&q, lost2.bytes));
   EXPECT_EQ(q.overflow_count, 2);
   EXPECT_EQ(q.count, kQueueBins);
   EXPECT_EQ(queue_seq_at(&q, 0), 0);
   EXPECT_EQ(queue_seq_at(&q, kQueueBins - 1), kQueueBins - 1);
   queue_release_before(&q, 3);
   EXPECT_EQ(q.count, kQueueBins - 3);
-  Bin next = seq_bin(kQueueBins + 2);
-  ASSERT_TRUE(queue_push(&q, &next));
+  Encoded next = seq_bin(kQueueBins + 2);
+  ASSERT_TRUE(queue_push(&q, next.bytes));
   Bin back;
   ASSERT_TRUE(protocol::decode_bin(queue_at(&q, q.count - 1), protocol::kBinSize, &back));
   EXPECT_EQ(back.seq, kQueueBins + 2);
   EXPECT_TRUE(back.status & protocol::kBinOverflow);
-  Bin after = seq_bin(kQueueBins + 3);
-  ASSERT_TRUE(queue_push(&q, &after));
+  Encoded after = seq_bin(kQueueBins + 3);
+  ASSERT_TRUE(queue_push(&q, after.bytes));
   ASSERT_TRUE(protocol::decode_bin(queue_at(&q, q.count - 1), protocol::kBinSize, &back));
   EXPECT_FALSE(back.status & protocol::kBinOverflow);
 }
@@ -152,8 +157,8 @@ TEST(BinQueue, WrapsAndReleasesAcrossTheSequenceWrap) {
   uint16_t seq = 0xFFF0;
   std::vector<uint16_t> expected;
   for (int round = 0; round < 40; ++round) {
-    Bin b = seq_bin(seq);
-    ASSERT_TRUE(queue_push(&q, &b));
+    Encoded b = seq_bin(seq);
+    ASSERT_TRUE(queue_push(&q, b.bytes));
     expected.push_back(seq);
     ++seq;
     if (q.count == kQueueBins) {

@@ -2,6 +2,15 @@
 
 #include "protocol/crc16.h"
 
+// On the AVR the receiver's members are reached through `this` (2-byte displacement loads);
+// inlined or cloned for a global object they become 4-byte absolute loads, which costs the
+// bootloader more flash than its 2 KiB section has.
+#ifdef __AVR__
+#define PLUMB_OUT_OF_LINE __attribute__((noinline, noclone))
+#else
+#define PLUMB_OUT_OF_LINE
+#endif
+
 namespace plumb {
 namespace protocol {
 
@@ -22,8 +31,8 @@ bool check_frame(const uint8_t* bytes, size_t n) {
   return crc16(bytes, n - kCrcSize) == get_u16(bytes + n - kCrcSize);
 }
 
-void FrameReceiver::init(uint8_t* buffer, uint8_t max_payload, uint8_t address, uint16_t commit_gap,
-                         uint16_t timeout) {
+PLUMB_OUT_OF_LINE void FrameReceiver::init(uint8_t* buffer, uint8_t max_payload, uint8_t address,
+                                           uint16_t commit_gap, uint16_t timeout) {
   buf_ = buffer;
   max_payload_ = max_payload;
   address_ = address;
@@ -31,10 +40,12 @@ void FrameReceiver::init(uint8_t* buffer, uint8_t max_payload, uint8_t address, 
   timeout_ = timeout;
   state_ = kIdle;
   pos_ = 0;
+  crc_ = 0;
+  last_ = 0;
   counters = RxCounters{};
 }
 
-void FrameReceiver::start_frame(uint8_t addr) {
+PLUMB_OUT_OF_LINE void FrameReceiver::start_frame(uint8_t addr) {
   if (addr != address_ && addr != kAddressMulticast) {
     state_ = kSkip;
     return;
@@ -45,7 +56,7 @@ void FrameReceiver::start_frame(uint8_t addr) {
   state_ = kFill;
 }
 
-void FrameReceiver::push(uint16_t word, uint16_t now) {
+PLUMB_OUT_OF_LINE void FrameReceiver::push(uint16_t word, uint16_t now) {
   last_ = now;
   const uint8_t byte = static_cast<uint8_t>(word);
   if (word & kAddressFlag) {
@@ -101,7 +112,7 @@ void FrameReceiver::push(uint16_t word, uint16_t now) {
   }
 }
 
-bool FrameReceiver::poll(uint16_t now) {
+PLUMB_OUT_OF_LINE bool FrameReceiver::poll(uint16_t now) {
   const uint16_t quiet = static_cast<uint16_t>(now - last_);
   switch (state_) {
     case kFill:

@@ -44,6 +44,7 @@ struct RxCounters {
 
 class FrameReceiver {
  public:
+  // Call init() before anything else.
   // `buffer` holds a whole frame: at least frame_size(max_payload) bytes, owned by the caller.
   // `address`: this node's address (multicast is always accepted as well). Ticks: any unit;
   // the firmware uses 1/115200 s. commit_gap: quiet ticks after a complete frame before it is
@@ -85,15 +86,17 @@ class FrameReceiver {
   };
   void start_frame(uint8_t addr);
 
-  uint8_t* buf_ = nullptr;
-  uint8_t max_payload_ = 0;
-  uint8_t address_ = 0;
-  uint8_t state_ = kIdle;
-  uint8_t pos_ = 0;
-  uint16_t crc_ = 0;
-  uint16_t last_ = 0;
-  uint16_t commit_gap_ = 0;
-  uint16_t timeout_ = 0;
+  // No default member initializers: the firmware's Node stays trivially constructible (zeroed
+  // .bss, no start-up constructor). init() sets every member.
+  uint8_t* buf_;
+  uint8_t max_payload_;
+  uint8_t address_;
+  uint8_t state_;
+  uint8_t pos_;
+  uint16_t crc_;
+  uint16_t last_;
+  uint16_t commit_gap_;
+  uint16_t timeout_;
 };
 
 }  // namespace protocol

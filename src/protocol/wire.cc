@@ -106,14 +106,19 @@ bool decode_configure_request(const uint8_t* in, size_t len, ConfigureRequest* o
   return true;
 }
 
+void encode_bin_fields(uint16_t seq, uint16_t n, const int32_t sum[3], const uint32_t sumsq[3],
+                       int16_t temp_lo, int16_t temp_hi, uint16_t status, uint8_t* out) {
+  put_u16(out + 0, seq);
+  put_u16(out + 2, n);
+  for (int a = 0; a < 3; ++a) put_i24(out + 4 + 3 * a, sum[a]);
+  for (int a = 0; a < 3; ++a) put_u32(out + 13 + 4 * a, sumsq[a]);
+  put_u16(out + 25, static_cast<uint16_t>(temp_lo));
+  put_u16(out + 27, static_cast<uint16_t>(temp_hi));
+  put_u16(out + kBinStatusOffset, status);
+}
+
 void encode_bin(const Bin& v, uint8_t* out) {
-  put_u16(out + 0, v.seq);
-  put_u16(out + 2, v.n);
-  for (int a = 0; a < 3; ++a) put_i24(out + 4 + 3 * a, v.sum[a]);
-  for (int a = 0; a < 3; ++a) put_u32(out + 13 + 4 * a, v.sumsq[a]);
-  put_u16(out + 25, static_cast<uint16_t>(v.temp_lo));
-  put_u16(out + 27, static_cast<uint16_t>(v.temp_hi));
-  put_u16(out + 29, v.status);
+  encode_bin_fields(v.seq, v.n, v.sum, v.sumsq, v.temp_lo, v.temp_hi, v.status, out);
 }
 
 bool decode_bin(const uint8_t* in, size_t len, Bin* out) {

@@ -119,6 +119,8 @@ struct IdentifyReply {
   uint16_t app_flash_size;      // bytes of flash available to the application
 };
 constexpr uint8_t kIdentifySize = 17;
+constexpr uint8_t kIdentifyUidOffset = 5;
+constexpr uint8_t kIdentifyCapsOffset = 9;  // low byte of the capabilities
 
 // ---- Configuration ---------------------------------------------------------------------------
 // Output data rate codes are the MMA8453Q's CTRL_REG1 DR field.
@@ -290,6 +292,10 @@ bool decode_config(const uint8_t* in, size_t len, Config* out);
 void encode_configure_request(const ConfigureRequest& v, uint8_t* out);
 bool decode_configure_request(const uint8_t* in, size_t len, ConfigureRequest* out);
 void encode_bin(const Bin& v, uint8_t* out);
+// The same from separate fields, for the firmware (no 34-byte Bin on an 8-bit stack).
+void encode_bin_fields(uint16_t seq, uint16_t n, const int32_t sum[3], const uint32_t sumsq[3],
+                       int16_t temp_lo, int16_t temp_hi, uint16_t status, uint8_t* out);
+constexpr uint8_t kBinStatusOffset = 29;  // where the status word sits in an encoded bin
 bool decode_bin(const uint8_t* in, size_t len, Bin* out);
 void encode_queue_status(const QueueStatus& v, uint8_t* out);
 bool decode_queue_status(const uint8_t* in, size_t len, QueueStatus* out);

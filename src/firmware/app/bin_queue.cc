@@ -10,19 +10,19 @@ void queue_reset(BinQueue* q) {
   q->overflow_pending = false;
 }
 
-bool queue_push(BinQueue* q, protocol::Bin* bin) {
+bool queue_push(BinQueue* q, uint8_t* encoded) {
   if (q->count == kQueueBins) {
     ++q->overflow_count;
     q->overflow_pending = true;
     return false;
   }
   if (q->overflow_pending) {
-    bin->status |= protocol::kBinOverflow;
+    encoded[protocol::kBinStatusOffset] |= protocol::kBinOverflow;  // low byte of the status
     q->overflow_pending = false;
   }
   uint8_t slot = static_cast<uint8_t>(q->head + q->count);
   if (slot >= kQueueBins) slot = static_cast<uint8_t>(slot - kQueueBins);
-  protocol::encode_bin(*bin, q->data[slot]);
+  for (uint8_t i = 0; i < protocol::kBinSize; ++i) q->data[slot][i] = encoded[i];
   ++q->count;
   return true;
 }

@@ -24,9 +24,10 @@ struct BinQueue {
 };
 
 void queue_reset(BinQueue* q);
-// Queues a bin. Returns false (and counts the loss) when the queue is full. Sets kBinOverflow
-// in `bin` before encoding when bins were lost since the last one queued.
-bool queue_push(BinQueue* q, protocol::Bin* bin);
+// Queues a copy of an encoded bin. Returns false (and counts the loss) when the queue is full.
+// Sets kBinOverflow in the status of `encoded` (so in the copy too) when bins were lost since
+// the last one queued.
+bool queue_push(BinQueue* q, uint8_t* encoded);
 // The i-th oldest queued bin (i < count), encoded.
 const uint8_t* queue_at(const BinQueue* q, uint8_t i);
 uint16_t queue_seq_at(const BinQueue* q, uint8_t i);

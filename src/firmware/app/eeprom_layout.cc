@@ -20,26 +20,25 @@ void encode_settings(const NodeSettings& s, uint8_t out[kEeConfigSize]) {
 }
 
 bool ee_read_record(HalContext* h, uint16_t addr, uint8_t* out, uint8_t n) {
-  for (uint8_t i = 0; i < n; ++i) out[i] = hal_eeprom_read(h, addr + i);
-  const uint16_t stored =
-      static_cast<uint16_t>(hal_eeprom_read(h, addr + n) | (hal_eeprom_read(h, addr + n + 1) << 8));
-  return crc16(out, n) == stored;
+  for (uint8_t i = 0; i < n + 2; ++i) out[i] = hal_eeprom_read(h, addr + i);
+  return crc16(out, n) == get_u16(out + n);
 }
 
 bool ee_write_record(HalContext* h, uint16_t addr, const uint8_t* data, uint8_t n) {
-  uint8_t crc[2];
-  put_u16(crc, crc16(data, n));
+  uint8_t b[kEeMaxRecord + 2];
+  for (uint8_t i = 0; i < n; ++i) b[i] = data[i];
+  put_u16(b + n, crc16(data, n));
+  bool ok = true;
   for (uint8_t i = 0; i < n + 2; ++i) {
-    const uint8_t v = i < n ? data[i] : crc[i - n];
-    if (hal_eeprom_read(h, addr + i) != v) hal_eeprom_write(h, addr + i, v);
+    if (hal_eeprom_read(h, addr + i) != b[i]) hal_eeprom_write(h, addr + i, b[i]);
     hal_watchdog_kick(h);
+    ok = ok && hal_eeprom_read(h, addr + i) == b[i];
   }
-  uint8_t back[8];
-  return n <= sizeof back && ee_read_record(h, addr, back, n);
+  return ok;
 }
 
 uint32_t ee_load_uid(HalContext* h) {
-  uint8_t b[kEeIdentitySize];
+  uint8_t b[kEeIdentitySize + 2];
   return ee_read_record(h, kEeIdentity, b, kEeIdentitySize) ? get_u32(b) : kUidNone;
 }
 
@@ -50,7 +49,7 @@ bool ee_store_uid(HalContext* h, uint32_t uid) {
 }
 
 bool ee_load_settings(HalContext* h, NodeSettings* out) {
-  uint8_t b[kEeConfigSize];
+  uint8_t b[kEeConfigSize + 2];
   NodeSettings s{};
   if (ee_read_record(h, kEeConfig, b, kEeConfigSize)) {
     s.address = b[0];

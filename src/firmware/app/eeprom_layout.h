@@ -41,9 +41,12 @@ struct NodeSettings {
 // EEPROM images.
 void encode_settings(const NodeSettings& s, uint8_t out[kEeConfigSize]);
 
-// Reads `n` bytes at `addr` and their CRC; true when the CRC matches.
+constexpr uint8_t kEeMaxRecord = kEeConfigSize;
+
+// Reads the `n` bytes at `addr` and their CRC into out[0 .. n+1]; true when the CRC matches.
 bool ee_read_record(HalContext* h, uint16_t addr, uint8_t* out, uint8_t n);
-// Writes `n` bytes and their CRC, then reads them back; true when the read-back matches.
+// Writes `n` (<= kEeMaxRecord) bytes and their CRC, reading each byte back; true when every
+// byte reads back as written.
 bool ee_write_record(HalContext* h, uint16_t addr, const uint8_t* data, uint8_t n);
 
 // The uid, or kUidNone when the identity record is invalid.

@@ -40,19 +40,13 @@ int16_t read_temp(Node* n, uint8_t addr7, uint16_t cap) {
 }
 
 void close_bin(Node* n) {
-  Bin b;
-  b.temp_lo = read_temp(n, kTempLoAddress, kCapTempLoOk);
-  b.temp_hi = read_temp(n, kTempHiAddress, kCapTempHiOk);
-  b.seq = n->next_seq++;
-  b.n = n->acc.n;
-  for (uint8_t a = 0; a < 3; ++a) {
-    b.sum[a] = n->acc.sum[a];
-    b.sumsq[a] = n->acc.sumsq[a];
-  }
-  b.status = bin_status_with_config(n->acc.flags, n->settings.config.range_code,
-                                    n->settings.config.odr_code);
-  queue_push(&n->queue, &b);  // may add kBinOverflow to b.status
-  encode_bin(b, n->latest);
+  const int16_t temp_lo = read_temp(n, kTempLoAddress, kCapTempLoOk);
+  const int16_t temp_hi = read_temp(n, kTempHiAddress, kCapTempHiOk);
+  const uint16_t status = bin_status_with_config(n->acc.flags, n->settings.config.range_code,
+                                                 n->settings.config.odr_code);
+  encode_bin_fields(n->next_seq++, n->acc.n, n->acc.sum, n->acc.sumsq, temp_lo, temp_hi, status,
+                    n->latest);
+  queue_push(&n->queue, n->latest);  // may add kBinOverflow to latest's status
   n->have_latest = true;
   bin_reset(&n->acc, 0);
 }
@@ -99,9 +93,9 @@ void reply_send(Node* n, uint8_t extra, uint8_t bins) {
   TxState& t = n->tx;
   t.head_len = static_cast<uint8_t>(kHeaderSize + 1 + extra);
   t.head[1] = static_cast<uint8_t>(1 + extra + bins * kBinSize);
-  uint16_t crc = crc16(t.head, t.head_len);
-  for (uint8_t i = 0; i < bins; ++i) crc = crc16(queue_at(&n->queue, i), kBinSize, crc);
-  put_u16(t.crc, crc);
+  // The CRC is computed as the bytes go out (node_tx_next), so a 7-bin download does not stall
+  // sampling for the 1.5 ms its CRC takes on the AVR.
+  t.crc = kCrcInit;
   t.bins = bins;
   t.part = 0;
   t.pos = 0;
@@ -343,9 +337,12 @@ bool node_tx_next(Node* n, uint16_t* word) {
       if (++t.bin == t.bins) t.part = 2;
     }
   } else {
-    byte = t.crc[t.pos++];
-    if (t.pos == 2) t.active = false;
+    byte = static_cast<uint8_t>(t.pos == 0 ? t.crc : t.crc >> 8);
+    if (++t.pos == 2) t.active = false;
+    *word = byte;
+    return true;
   }
+  t.crc = crc16_update(t.crc, byte);
   *word = byte;
   return true;
 }

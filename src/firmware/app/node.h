@@ -46,7 +46,7 @@ struct TxState {
   uint8_t head[protocol::kHeaderSize + 1 + protocol::kBinSize];
   uint8_t head_len;
   uint8_t bins;  // queued bins streamed after head (download), oldest first
-  uint8_t crc[2];
+  uint16_t crc;  // of the bytes sent so far
   uint8_t part;  // 0 head, 1 bins, 2 crc
   uint8_t pos;
   uint8_t bin;
