@@ -7,6 +7,8 @@ set -euo pipefail
 packages=(
   # toolchain
   build-essential cmake ninja-build pkg-config clang clang-format libclang-rt-14-dev
+  # scripts (firmware stack analysis)
+  python3
   # libraries
   libeigen3-dev liberfa-dev nlohmann-json3-dev libcli11-dev libasio-dev
   libsqlite3-dev sqlite3
