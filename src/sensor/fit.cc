@@ -684,15 +684,15 @@ Result<FitReport> fit_calibration(const FitInput& input, const FitOptions& opt) 
   std::vector<int> candidates;
   if (opt.n_inter >= 0) {
     candidates = {opt.n_inter};
-    if (3 * params_of(opt.n_inter) > active_points)
+    if (2 * params_of(opt.n_inter) > active_points)
       return Status(StatusCode::kInsufficientData,
                     "too few readings for N_inter = " + std::to_string(opt.n_inter) + ": " +
                         std::to_string(params_of(opt.n_inter)) + " parameters need at least " +
-                        std::to_string(3 * params_of(opt.n_inter)) + " readings; got " +
+                        std::to_string(2 * params_of(opt.n_inter)) + " readings; got " +
                         std::to_string(active_points));
   } else {
     for (int c : opt.n_inter_candidates)
-      if (3 * params_of(c) <= active_points) candidates.push_back(c);
+      if (2 * params_of(c) <= active_points) candidates.push_back(c);
     if (candidates.empty()) candidates = {0};
   }
   std::vector<TableOrder> orders;

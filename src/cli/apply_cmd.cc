@@ -1,0 +1,85 @@
+// plumb apply: calibrate the x,y,z columns of a CSV file row by row.
+#include <cmath>
+#include <cstdio>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "cli/command.h"
+#include "io/csv.h"
+#include "sensor/calibration.h"
+
+namespace plumb::cli {
+namespace {
+
+struct Options {
+  std::string cal;
+  std::string in;
+  std::string out;
+  double site_lat_deg = NAN;
+  double site_height_m = NAN;
+};
+
+int run(const Options& o) {
+  auto parsed = sensor::parse_calibration_json(io::read_text_file(o.cal));
+  if (!parsed.ok()) throw io::InputError(o.cal + ": " + parsed.status().message());
+  sensor::Calibration cal = std::move(parsed).value();
+  if (std::isnan(o.site_lat_deg) != std::isnan(o.site_height_m))
+    throw CommandError("give both --site-lat-deg and --site-height-m, or neither");
+  if (!std::isnan(o.site_lat_deg)) {
+    auto moved = cal.relocated({o.site_lat_deg * M_PI / 180, o.site_height_m});
+    if (!moved.ok()) throw CommandError(o.cal + ": " + moved.status().message());
+    cal = std::move(moved).value();
+  }
+  io::CsvTable t = io::read_csv(o.in);
+  size_t cx = t.require("x"), cy = t.require("y"), cz = t.require("z");
+  auto ct = t.find("temp");
+  if (cal.thermal() && !ct)
+    std::fprintf(stderr,
+                 "plumb apply: warning: %s has no 'temp' column; the calibration's thermal term "
+                 "is evaluated at its reference %.2f °C\n",
+                 o.in.c_str(), cal.t0_c());
+  // Every row is computed before anything is written: bad input leaves no output.
+  std::vector<std::vector<std::string>> rows;
+  rows.reserve(t.rows());
+  for (size_t r = 0; r < t.rows(); ++r) {
+    Eigen::RowVector3d raw(t.number(r, cx), t.number(r, cy), t.number(r, cz));
+    double temp = ct ? t.number(r, *ct) : cal.t0_c();
+    Eigen::RowVector3d a = cal.apply(raw, temp);
+    std::vector<std::string> fields;
+    for (size_t c = 0; c < t.columns().size(); ++c) {
+      if (c == cx)
+        fields.push_back(io::format_number(a(0)));
+      else if (c == cy)
+        fields.push_back(io::format_number(a(1)));
+      else if (c == cz)
+        fields.push_back(io::format_number(a(2)));
+      else
+        fields.push_back(t.text(r, c));
+    }
+    rows.push_back(std::move(fields));
+  }
+  io::CsvWriter w(o.out, t.columns());
+  w.comment("x,y,z calibrated with " + o.cal + " (units of local gravity)");
+  for (const auto& f : rows) w.row(f);
+  w.commit();
+  if (o.out != "-") std::fprintf(stderr, "wrote %zu rows to %s\n", rows.size(), o.out.c_str());
+  return 0;
+}
+
+const bool registered = register_command(
+    "apply", "apply a calibration to the x,y,z columns of a CSV file", [](CLI::App& app) {
+      auto o = std::make_shared<Options>();
+      app.add_option("--cal", o->cal, "calibration file (plumb calibrate)")
+          ->required()
+          ->check(CLI::ExistingFile);
+      app.add_option("--in", o->in, "input CSV with x,y,z (optional temp)")->required();
+      app.add_option("--out", o->out, "output CSV ('-' for standard output)")->required();
+      app.add_option("--site-lat-deg", o->site_lat_deg,
+                     "latitude where the readings were taken, degrees (rescales gravity)");
+      app.add_option("--site-height-m", o->site_height_m, "height there, metres");
+      return [o] { return run(*o); };
+    });
+
+}  // namespace
+}  // namespace plumb::cli

@@ -1,0 +1,192 @@
+// plumb calibrate: fit a calibration to sphere, circle and stream recordings (docs/calibration.md).
+#include <cmath>
+#include <cstdio>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "cli/command.h"
+#include "io/csv.h"
+#include "sensor/calibration.h"
+#include "sensor/fit.h"
+#include "sensor/static_intervals.h"
+
+namespace plumb::cli {
+namespace {
+
+constexpr double kArcsec = 206264.806;
+
+struct Options {
+  std::vector<std::string> sphere;
+  std::string circles;
+  std::string stream;
+  std::string out = "cal.json";
+  int n_inter = -1;
+  std::string order = "before";
+  bool sequential = false;
+  double site_lat_deg = NAN;
+  double site_height_m = NAN;
+};
+
+// Reads bin-mean readings: x,y,z required; sx,sy,sz (all three), n, temp and run optional.
+std::vector<sensor::Reading> read_readings(const std::string& path, bool circles) {
+  io::CsvTable t = io::read_csv(path);
+  size_t cx = t.require("x"), cy = t.require("y"), cz = t.require("z");
+  auto sx = t.find("sx"), sy = t.find("sy"), sz = t.find("sz"), cn = t.find("n"),
+       ct = t.find("temp");
+  std::optional<size_t> cr;
+  if (circles) cr = t.require("run");
+  if ((sx || sy || sz) && !(sx && sy && sz))
+    throw io::InputError(path +
+                         ": has some of the columns sx, sy, sz but not all three; give "
+                         "all three spreads or none");
+  std::vector<sensor::Reading> out;
+  for (size_t r = 0; r < t.rows(); ++r) {
+    sensor::Reading g;
+    g.raw = {t.number(r, cx), t.number(r, cy), t.number(r, cz)};
+    if (sx) {
+      Eigen::RowVector3d s(t.number(r, *sx), t.number(r, *sy), t.number(r, *sz));
+      if (s.minCoeff() < 0)
+        throw io::InputError(t.where(r) + ": a spread (sx, sy, sz) is negative");
+      double n = 1;
+      if (cn) {
+        n = t.number(r, *cn);
+        if (!(n >= 1)) throw io::InputError(t.where(r) + ": column 'n' must be at least 1");
+      }
+      g.sigma = s / std::sqrt(n);
+      g.spread = s.norm();
+    }
+    if (ct) g.temp_c = t.number(r, *ct);
+    if (cr) {
+      double run = t.number(r, *cr);
+      if (run != std::floor(run))
+        throw io::InputError(t.where(r) + ": column 'run' must be a whole number");
+      g.run = static_cast<int>(run);
+    }
+    out.push_back(g);
+  }
+  if (out.empty()) throw io::InputError(path + ": no data rows");
+  return out;
+}
+
+std::vector<sensor::Reading> read_stream(const std::string& path, size_t* intervals) {
+  io::CsvTable t = io::read_csv(path);
+  size_t ct = t.require("t"), cx = t.require("x"), cy = t.require("y"), cz = t.require("z");
+  auto ctemp = t.find("temp");
+  sensor::Stream s;
+  for (size_t r = 0; r < t.rows(); ++r) {
+    double time = t.number(r, ct);
+    if (r > 0 && !(time > s.t_s.back()))
+      throw io::InputError(t.where(r) + ": column 't' does not increase; sort the stream by time");
+    s.t_s.push_back(time);
+    s.raw.push_back({t.number(r, cx), t.number(r, cy), t.number(r, cz)});
+    if (ctemp) s.temp_c.push_back(t.number(r, *ctemp));
+  }
+  auto iv = sensor::find_static_intervals(s, {});
+  if (!iv.ok()) throw io::InputError(path + ": " + iv.status().message());
+  std::vector<sensor::Reading> out;
+  for (const auto& i : iv.value()) out.push_back(i.reading);
+  *intervals = out.size();
+  return out;
+}
+
+int run(const Options& o) {
+  if (o.sphere.empty() && o.stream.empty())
+    throw CommandError("give at least one --sphere FILE or a --stream FILE");
+  sensor::FitInput in;
+  std::string sources;
+  for (const auto& f : o.sphere) {
+    auto r = read_readings(f, false);
+    in.sphere.insert(in.sphere.end(), r.begin(), r.end());
+    std::printf("read %zu sphere readings from %s\n", r.size(), f.c_str());
+    sources += (sources.empty() ? "" : ", ") + f;
+  }
+  if (!o.stream.empty()) {
+    size_t n = 0;
+    auto r = read_stream(o.stream, &n);
+    in.sphere.insert(in.sphere.end(), r.begin(), r.end());
+    std::printf("found %zu static intervals in %s\n", n, o.stream.c_str());
+    sources += (sources.empty() ? "" : ", ") + o.stream;
+  }
+  if (!o.circles.empty()) {
+    in.circles = read_readings(o.circles, true);
+    std::printf("read %zu circle readings from %s\n", in.circles.size(), o.circles.c_str());
+    sources += ", " + o.circles;
+  }
+  if (std::isnan(o.site_lat_deg) != std::isnan(o.site_height_m))
+    throw CommandError("give both --site-lat-deg and --site-height-m, or neither");
+  if (!std::isnan(o.site_lat_deg)) {
+    if (std::abs(o.site_lat_deg) > 90) throw CommandError("--site-lat-deg must be within ±90");
+    in.site = sensor::Site{o.site_lat_deg * M_PI / 180, o.site_height_m};
+  }
+  sensor::FitOptions fo;
+  fo.n_inter = o.n_inter;
+  fo.sequential = o.sequential;
+  if (o.order == "auto")
+    fo.order = sensor::FitOptions::Order::kAuto;
+  else if (o.order == "after")
+    fo.order = sensor::FitOptions::Order::kAfterAffine;
+  else if (o.order == "before")
+    fo.order = sensor::FitOptions::Order::kBeforeAffine;
+  else
+    throw CommandError("--order must be before, after or auto");
+  auto r = sensor::fit_calibration(in, fo);
+  if (!r.ok()) throw CommandError("cannot calibrate from " + sources + ": " + r.status().message());
+  const sensor::Calibration& cal = r->calibration;
+  const sensor::FitStats& st = cal.stats;
+  std::printf(
+      "points: %d total, %d used (%d on circles), %d outliers rejected, %d rejected as "
+      "moving\n",
+      st.points_total, st.points_used, st.circle_points_used, st.points_rejected_outlier,
+      st.points_rejected_moving);
+  for (const auto& m : r->messages) std::printf("note: %s\n", m.c_str());
+  std::printf("model: N_inter %d (%s), thermal %s, %d parameters\n", cal.n_inter(),
+              cal.n_inter() ? sensor::table_order_name(cal.order()) : "no tables",
+              cal.thermal() ? "linear in T" : "no", cal.parameter_count());
+  for (const auto& [n, rms] : st.validation)
+    std::printf("  held-out check N_inter=%d: RMS %.3e g\n", n, rms);
+  std::printf("residual RMS of |a| - 1 by stage:\n");
+  for (const auto& g : st.stages)
+    std::printf("  %-44s %.3e g  %8.1f arcsec\n", g.name.c_str(), g.rms_g, g.rms_g * kArcsec);
+  if (st.planar_rms_g > 0) std::printf("planar residual RMS: %.3e g\n", st.planar_rms_g);
+  if (st.noise_floor_g > 0)
+    std::printf("noise floor: %.3e g (%.1f arcsec); residual / noise floor = %.3f\n",
+                st.noise_floor_g, st.noise_floor_g * kArcsec, st.residual_rms_g / st.noise_floor_g);
+  else
+    std::printf("noise floor: unknown (no sx, sy, sz columns)\n");
+  std::printf("predicted calibration error of a direction: %.1f arcsec RMS, %.1f max (1 sigma)\n",
+              st.predicted_angle_rms_rad * kArcsec, st.predicted_angle_max_rad * kArcsec);
+  io::write_file_atomic(o.out, sensor::calibration_to_json(cal));
+  std::printf("wrote %s\n", o.out.c_str());
+  return 0;
+}
+
+const bool registered = register_command(
+    "calibrate", "fit an accelerometer calibration (sphere, circles, stream recordings)",
+    [](CLI::App& app) {
+      auto o = std::make_shared<Options>();
+      app.add_option("--sphere", o->sphere,
+                     "sphere CSV (x,y,z; optional sx,sy,sz,n,temp); repeat for more files")
+          ->check(CLI::ExistingFile);
+      app.add_option("--circles", o->circles, "single-axis runs CSV (the same plus run)")
+          ->check(CLI::ExistingFile);
+      app.add_option("--stream", o->stream, "raw time series CSV (t,x,y,z; optional temp)")
+          ->check(CLI::ExistingFile);
+      app.add_option("--out", o->out, "calibration file to write")->capture_default_str();
+      app.add_option("--n-inter", o->n_inter,
+                     "table resolution N_inter (2·N_inter intervals); -1 chooses by held-out "
+                     "validation, 0 is affine only")
+          ->capture_default_str();
+      app.add_option("--order", o->order,
+                     "tables before the affine step (on each raw channel), after it (the "
+                     "paper's order), or auto (held-out validation)")
+          ->capture_default_str();
+      app.add_flag("--sequential", o->sequential,
+                   "the paper's sequential procedure instead of the joint fit");
+      app.add_option("--site-lat-deg", o->site_lat_deg, "calibration site latitude, degrees");
+      app.add_option("--site-height-m", o->site_height_m, "calibration site height, metres");
+      return [o] { return run(*o); };
+    });
+
+}  // namespace
+}  // namespace plumb::cli
