@@ -13,7 +13,8 @@ namespace {
 class FirmwareSimNode final : public SimNode {
  public:
   explicit FirmwareSimNode(const FirmwareNodeOptions& o)
-      : options_(o), sensor_(sim::paper_profile(sim::mix_seed(o.seed, 1)), sim::mix_seed(o.seed, 2)) {
+      : options_(o),
+        sensor_(sim::paper_profile(sim::mix_seed(o.seed, 1)), sim::mix_seed(o.seed, 2)) {
     sim::Rng rng(sim::mix_seed(o.seed, 3));
     Eigen::RowVector3d f(rng.normal(), rng.normal(), rng.normal());
     force_g_ = f / f.norm();

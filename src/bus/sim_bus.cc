@@ -147,6 +147,7 @@ void SimBus::run_connection(int fd, int listen_fd) {
     bool dropping = false;  // ... and that reply is being lost
   };
   std::vector<NodeState> state(nodes_.size());
+  double last_activity_s = -1;  // end of the last word on the wire
   int odd = -1;
   std::vector<uint8_t> out;
   uint8_t buf[2048];
@@ -180,6 +181,7 @@ void SimBus::run_connection(int fd, int listen_fd) {
       to_nodes.pop_front();
       step_nodes(pw.end_s);
       Word heard = maybe_corrupt(pw.word);
+      last_activity_s = pw.end_s;
       for (size_t k = 0; k < nodes_.size(); ++k) {
         if (vanished(nodes_[k]->address(), pw.end_s)) {
           std::lock_guard<std::mutex> lock(counters_mutex_);
@@ -206,6 +208,7 @@ void SimBus::run_connection(int fd, int listen_fd) {
         }
         if (state[k].dropping || vanished(nodes_[k]->address(), tw.end_s)) continue;
         wire_free_s_ = std::max(tw.end_s, wire_free_s_ + word_s);
+        last_activity_s = wire_free_s_;
         to_master.push_back({maybe_corrupt(tw.word), wire_free_s_});
       }
     }
@@ -229,7 +232,10 @@ void SimBus::run_connection(int fd, int listen_fd) {
       ::close(other);
     }
     if (stop_) return;
-    double next = t + config_.node_step_s;
+    // While the bus is busy, step the nodes every character time so that a reply leaves
+    // when the firmware sends it, not at the next coarse step.
+    const bool busy = t - last_activity_s < 0.02;
+    double next = t + (busy ? word_s : config_.node_step_s);
     if (!to_nodes.empty()) next = std::min(next, to_nodes.front().end_s);
     if (!to_master.empty()) next = std::min(next, to_master.front().end_s);
     auto wait_ns = static_cast<int64_t>((next - now_s()) / config_.speed * 1e9);

@@ -4,9 +4,9 @@
 // images under simavr) and carries 9-bit words between them and the master with the timing of
 // the wire: each word takes 11 bit times at the configured baud rate; a node's words leave when
 // the node sends them (its firmware models its own reply delay); the master's and the nodes'
-// words share one wire and are serialised on it (collisions are not modelled: a well-behaved master waits for
-// the reply or its timeout). Simulated time runs at `speed` times real time, so tests can run
-// faster than real time; timings seen by the master scale by 1/speed.
+// words share one wire and are serialised on it (collisions are not modelled: a well-behaved master
+// waits for the reply or its timeout). Simulated time runs at `speed` times real time, so tests can
+// run faster than real time; timings seen by the master scale by 1/speed.
 //
 // Faults, drawn from a seeded generator so runs repeat:
 //   corrupt_word_rate  each word on the wire, in either direction, has one of its 9 bits
@@ -70,8 +70,8 @@ struct SimFaults {
 
 struct SimBusConfig {
   int baud = 115200;
-  double speed = 1.0;           // simulated seconds per real second (> 0)
-  double node_step_s = 1e-3;    // nodes are advanced at least this often (simulated time)
+  double speed = 1.0;         // simulated seconds per real second (> 0)
+  double node_step_s = 1e-3;  // nodes are advanced at least this often (simulated time)
   SimFaults faults;
 };
 

@@ -12,8 +12,7 @@ namespace plumb::daq {
 namespace {
 
 double system_now() {
-  return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch())
-      .count();
+  return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
 }
 
 std::string seconds_text(double s) {
@@ -39,7 +38,8 @@ Result<std::vector<uint8_t>> parse_node_list(const std::string& text) {
   };
   while (pos <= text.size()) {
     size_t comma = text.find(',', pos);
-    std::string item = text.substr(pos, comma == std::string::npos ? std::string::npos : comma - pos);
+    std::string item =
+        text.substr(pos, comma == std::string::npos ? std::string::npos : comma - pos);
     int lo = 0, hi = 0;
     size_t dash = item.find('-');
     std::string a = item.substr(0, dash), b = dash == std::string::npos ? a : item.substr(dash + 1);
@@ -63,7 +63,10 @@ Result<std::vector<uint8_t>> parse_node_list(const std::string& text) {
 Acquisition::Acquisition(BridgeClient& client, Storage& storage, AcquisitionOptions options)
     : client_(client), storage_(storage), options_(std::move(options)) {
   PLUMB_CHECK(options_.max_bins >= 1 && options_.max_bins <= protocol::kMaxBinsPerReply);
-  for (uint8_t n : options_.nodes) nodes_[n].report.node = n;
+  for (uint8_t n : options_.nodes) {
+    nodes_[n].report.node = n;
+    nodes_[n].max_bins = options_.max_bins;
+  }
 }
 
 void Acquisition::log(const std::string& line) const {
@@ -81,6 +84,10 @@ std::vector<NodeReport> Acquisition::reports() const {
 void Acquisition::failed(NodeState& s, uint8_t node, const Status& why) {
   ++s.report.failures;
   s.report.last_error = why.message();
+  if (client_.last_status() == BridgeStatus::kCrcError) {
+    s.max_bins = static_cast<uint8_t>(std::max(1, s.max_bins / 2));
+    return;  // the node is there; retry at once
+  }
   ++s.consecutive_failures;
   if (s.consecutive_failures < options_.failures_before_backoff) return;
   s.backoff_s = s.backoff_s == 0 ? options_.backoff_initial_s
@@ -96,6 +103,7 @@ void Acquisition::failed(NodeState& s, uint8_t node, const Status& why) {
 }
 
 void Acquisition::succeeded(NodeState& s, uint8_t node) {
+  s.max_bins = static_cast<uint8_t>(std::min<int>(options_.max_bins, s.max_bins + 1));
   s.consecutive_failures = 0;
   s.backoff_s = 0;
   s.next_try_unix = 0;
@@ -129,9 +137,8 @@ Status Acquisition::sync(NodeState& s, uint8_t node) {
       // The node is behind what we stored: it restarted and counts from scratch.
       log("node " + std::to_string(node) + " restarted (its seq " + std::to_string(q->next_seq) +
           " precedes the stored " + std::to_string(want) + "); continuing after the stored bins");
-      static_cast<void>(storage_.record_event(now(), node, "restart",
-                                              "node seq went back to " +
-                                                  std::to_string(q->oldest_seq)));
+      static_cast<void>(storage_.record_event(
+          now(), node, "restart", "node seq went back to " + std::to_string(q->oldest_seq)));
       s.cursor = q->oldest_seq;
       s.next_seq = stored + 1;
     } else {
@@ -144,7 +151,7 @@ Status Acquisition::sync(NodeState& s, uint8_t node) {
 }
 
 Result<size_t> Acquisition::download(NodeState& s, uint8_t node) {
-  protocol::Request req = protocol::make_download(node, s.request_seq++, s.cursor, options_.max_bins);
+  protocol::Request req = protocol::make_download(node, s.request_seq++, s.cursor, s.max_bins);
   const double sent = now();
   Result<protocol::ReplyFrame> r = client_.call(req);
   const double received = now();
@@ -187,7 +194,7 @@ Result<size_t> Acquisition::download(NodeState& s, uint8_t node) {
       s.have_offset = false;
     }
     const double seq_t = static_cast<double>(rows.back().seq) * s.period_s;
-    if (rows.size() < options_.max_bins) {
+    if (rows.size() < s.max_bins) {
       double lo = sent - s.period_s - seq_t, hi = received - seq_t;
       if (!s.have_offset || std::max(lo, s.offset_lo) > std::min(hi, s.offset_hi)) {
         s.offset_lo = lo;
@@ -242,7 +249,7 @@ Result<size_t> Acquisition::poll_once() {
     }
     succeeded(s, node);
     total += n.value();
-    if (n.value() >= options_.max_bins) any_full = true;
+    if (n.value() >= s.max_bins) any_full = true;
   }
   if (total == 0 && !any_full && options_.idle_pause_s > 0) {
     std::this_thread::sleep_for(std::chrono::duration<double>(options_.idle_pause_s));

@@ -5,9 +5,12 @@
 // last bin stored, which also acknowledges everything before it, so the node frees those bins
 // only once they are on disk (a kill -9 of the DAQ loses nothing acknowledged; after a restart
 // the cursor comes from the database). Bins come back oldest first; a jump in seq (the node's
-// queue overflowed while nobody read it) is stored as a gap. A node that fails
+// queue overflowed while nobody read it) is stored as a gap. A node that stays silent
 // `failures_before_backoff` times in a row is reported and retried with exponential back-off;
-// the other nodes keep flowing.
+// the other nodes keep flowing. Corrupted replies (CRC errors) prove the node is alive: they
+// are retried at once with fewer bins per download (halved on each CRC error, grown by one
+// on each success), which keeps a noisy line moving: at 1% bad bytes a 7-bin reply (225
+// bytes) arrives intact 10% of the time, a 2-bin reply 45%.
 //
 // Bin times: a bin carries no clock. Its end time is estimated as seq × period + offset, with
 // period = n / ODR and the offset bracketed by every download that emptied the queue (its
@@ -35,7 +38,7 @@ namespace plumb::daq {
 struct AcquisitionOptions {
   std::vector<uint8_t> nodes;
   uint8_t max_bins = protocol::kMaxBinsPerReply;  // per download, 1..7
-  int failures_before_backoff = 3;
+  int failures_before_backoff = 5;                // consecutive timeouts; CRC errors never count
   double backoff_initial_s = 0.25;
   double backoff_max_s = 5.0;
   // Pause after a pass in which no node had a bin (keeps an idle bus from being saturated by
@@ -52,10 +55,10 @@ struct AcquisitionOptions {
 struct NodeReport {
   uint8_t node = 0;
   bool answering = true;
-  uint64_t bins = 0;         // stored by this DAQ
-  uint64_t duplicates = 0;   // received again after a lost reply and ignored
-  uint64_t gap_bins = 0;     // recorded as lost
-  uint64_t failures = 0;     // failed requests
+  uint64_t bins = 0;        // stored by this DAQ
+  uint64_t duplicates = 0;  // received again after a lost reply and ignored
+  uint64_t gap_bins = 0;    // recorded as lost
+  uint64_t failures = 0;    // failed requests
   std::string last_error;
 };
 
@@ -78,6 +81,7 @@ class Acquisition {
     uint16_t cursor = 0;      // next wire seq wanted
     int64_t next_seq = 0;     // unwrapped seq of `cursor`
     uint8_t request_seq = 0;  // frame seq for requests
+    uint8_t max_bins = 0;     // bins per download now (adapts to CRC errors)
     int consecutive_failures = 0;
     double backoff_s = 0;
     double next_try_unix = 0;

@@ -55,8 +55,8 @@ Result<std::pair<std::string, uint16_t>> split_host_port(const std::string& s) {
   unsigned value = 0;
   auto [end, ec] = std::from_chars(port.data(), port.data() + port.size(), value);
   if (ec != std::errc() || end != port.data() + port.size() || value > 65535) {
-    return Status(StatusCode::kInvalidInput, "address '" + s + "': port '" + port +
-                                                 "' is not a number 0..65535; " + forms);
+    return Status(StatusCode::kInvalidInput,
+                  "address '" + s + "': port '" + port + "' is not a number 0..65535; " + forms);
   }
   return std::make_pair(host, static_cast<uint16_t>(value));
 }
@@ -171,17 +171,20 @@ Result<BridgeAnswer> BridgeClient::transact(uint8_t node, const std::vector<uint
   r.frame = frame;
   // The bridge answers within its own limit (2 s at most) after queueing behind the other
   // clients' transactions; 10 s is a generous bound on both.
-  return exchange(r, std::chrono::milliseconds(10000 + timeout_ms));
+  Result<BridgeAnswer> a = exchange(r, std::chrono::milliseconds(10000 + timeout_ms));
+  last_status_ = a.ok() ? a->status : BridgeStatus::kBusError;
+  return a;
 }
 
 Result<protocol::ReplyFrame> BridgeClient::call(const protocol::Request& request,
                                                 uint16_t timeout_ms) {
-  const std::string what = "node " + std::to_string(request.address) + ": " +
-                           protocol::command_name(request.cmd) + ": ";
+  const std::string what =
+      "node " + std::to_string(request.address) + ": " + protocol::command_name(request.cmd) + ": ";
   Result<BridgeAnswer> a = transact(request.address, request.bytes(), timeout_ms);
   if (!a.ok()) return Status(StatusCode::kUnavailable, what + a.status().message());
   switch (a->status) {
-    case BridgeStatus::kOk: break;
+    case BridgeStatus::kOk:
+      break;
     case BridgeStatus::kTimeout:
     case BridgeStatus::kCrcError:
     case BridgeStatus::kBusy:

@@ -42,6 +42,10 @@ class BridgeClient {
   // retry), kInvalidInput for refusals and mismatches.
   Result<protocol::ReplyFrame> call(const protocol::Request& request, uint16_t timeout_ms = 0);
 
+  // The bridge's status for the last call() or transact() (kBusError when the connection
+  // failed): lets a caller tell a corrupted reply (the node is alive) from silence.
+  BridgeStatus last_status() const { return last_status_; }
+
   // The bridge's counters as JSON text.
   Result<std::string> statistics();
 
@@ -55,6 +59,7 @@ class BridgeClient {
   std::string address_;
   std::string token_;
   uint32_t next_id_ = 1;
+  BridgeStatus last_status_ = BridgeStatus::kOk;
 };
 
 // Splits "HOST:PORT" / "[V6]:PORT". kInvalidInput with the accepted forms otherwise.

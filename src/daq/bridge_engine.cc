@@ -79,9 +79,14 @@ BridgeAnswer TransactionEngine::execute(std::span<const uint8_t> frame,
         ++c.ok;
         c.reply_bytes += a.data.size();
         break;
-      case BridgeStatus::kTimeout: ++c.timeouts; break;
-      case BridgeStatus::kCrcError: ++c.crc_errors; break;
-      default: break;
+      case BridgeStatus::kTimeout:
+        ++c.timeouts;
+        break;
+      case BridgeStatus::kCrcError:
+        ++c.crc_errors;
+        break;
+      default:
+        break;
     }
     return a;
   };
@@ -101,8 +106,8 @@ BridgeAnswer TransactionEngine::execute(std::span<const uint8_t> frame,
                         ? t0 + std::min<Clock::duration>(timeout, seconds(timing_.max_timeout_s))
                         : t0 + seconds(timing_.max_timeout_s);
   auto deadline = std::min(
-      hard, t0 + seconds(request_wire_s + protocol::kMaxReplyDelayUs * 1e-6 / speed +
-                         timing_.margin_s));
+      hard,
+      t0 + seconds(request_wire_s + protocol::kMaxReplyDelayUs * 1e-6 / speed + timing_.margin_s));
   protocol::ReplyAssembler reply;
   bool ninth_bit_error = false;
   std::vector<bus::Word> got;
@@ -122,24 +127,23 @@ BridgeAnswer TransactionEngine::execute(std::span<const uint8_t> frame,
   if (!reply.complete()) {
     wait_quiet();
     if (reply.bytes().empty()) {
-      return finish(answer(BridgeStatus::kTimeout,
-                           who + "no reply within " + ms_text(waited_s) +
-                               "; is the node powered, addressed " + std::to_string(node) +
-                               " and on the bus?"));
+      return finish(answer(BridgeStatus::kTimeout, who + "no reply within " + ms_text(waited_s) +
+                                                       "; is the node powered, addressed " +
+                                                       std::to_string(node) + " and on the bus?"));
     }
-    return finish(answer(BridgeStatus::kTimeout,
-                         who + "reply cut off after " + std::to_string(reply.bytes().size()) +
-                             " bytes (" + ms_text(waited_s) + ")"));
+    return finish(answer(BridgeStatus::kTimeout, who + "reply cut off after " +
+                                                     std::to_string(reply.bytes().size()) +
+                                                     " bytes (" + ms_text(waited_s) + ")"));
   }
   // Words after the complete frame (an overlong or corrupted reply) are drained by wait_quiet
   // only when something went wrong; a good frame leaves nothing behind.
   const std::vector<uint8_t>& bytes = reply.bytes();
   if (ninth_bit_error || !protocol::check_frame(bytes.data(), bytes.size())) {
     wait_quiet();
-    return finish(answer(BridgeStatus::kCrcError,
-                         who + (ninth_bit_error ? "reply had a word with the 9th bit set"
-                                                : "reply failed its CRC") +
-                             " (" + std::to_string(bytes.size()) + " bytes)"));
+    return finish(answer(
+        BridgeStatus::kCrcError,
+        who + (ninth_bit_error ? "reply had a word with the 9th bit set" : "reply failed its CRC") +
+            " (" + std::to_string(bytes.size()) + " bytes)"));
   }
   BridgeAnswer ok;
   ok.data = bytes;

@@ -66,13 +66,20 @@ Status malformed(const char* what, size_t offset, const char* field) {
 
 const char* bridge_status_name(BridgeStatus s) {
   switch (s) {
-    case BridgeStatus::kOk: return "ok";
-    case BridgeStatus::kTimeout: return "timeout";
-    case BridgeStatus::kCrcError: return "crc-error";
-    case BridgeStatus::kRefused: return "refused";
-    case BridgeStatus::kBusy: return "busy";
-    case BridgeStatus::kBusError: return "bus-error";
-    case BridgeStatus::kBadRequest: return "bad-request";
+    case BridgeStatus::kOk:
+      return "ok";
+    case BridgeStatus::kTimeout:
+      return "timeout";
+    case BridgeStatus::kCrcError:
+      return "crc-error";
+    case BridgeStatus::kRefused:
+      return "refused";
+    case BridgeStatus::kBusy:
+      return "busy";
+    case BridgeStatus::kBusError:
+      return "bus-error";
+    case BridgeStatus::kBadRequest:
+      return "bad-request";
   }
   return "unknown";
 }

@@ -234,8 +234,7 @@ void BridgeServer::Impl::accept() {
     auto session = std::make_shared<Session>(*this, std::move(socket));
     session->start();
     if (sessions.load() > options.max_clients) {
-      session->refuse_and_close("the bridge already serves " +
-                                std::to_string(options.max_clients) +
+      session->refuse_and_close("the bridge already serves " + std::to_string(options.max_clients) +
                                 " clients; try again later");
     }
     accept();
@@ -248,8 +247,7 @@ std::string BridgeServer::Impl::stats() const {
   j["baud"] = transport->baud();
   j["speed"] = transport->speed();
   j["clients"] = sessions.load();
-  j["uptime_s"] =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  j["uptime_s"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   NodeCounters total;
   nlohmann::json nodes = nlohmann::json::object();
   for (const auto& [node, c] : engine.counters()) {
@@ -282,8 +280,8 @@ Result<std::unique_ptr<BridgeServer>> BridgeServer::create(
   }
   auto impl = std::make_unique<Impl>(std::move(transport), std::move(options));
   asio::error_code ec;
-  std::string host = impl->options.listen_host == "localhost" ? "127.0.0.1"
-                                                              : impl->options.listen_host;
+  std::string host =
+      impl->options.listen_host == "localhost" ? "127.0.0.1" : impl->options.listen_host;
   asio::ip::address addr = asio::ip::make_address(host, ec);
   if (ec) {
     return Status(StatusCode::kInvalidInput,
@@ -308,8 +306,8 @@ BridgeServer::~BridgeServer() { stop(); }
 uint16_t BridgeServer::port() const { return impl_->acceptor.local_endpoint().port(); }
 
 void BridgeServer::run() {
-  impl_->log("bridge on " + impl_->options.listen_host + ":" + std::to_string(port()) +
-             ", bus " + impl_->transport->describe() +
+  impl_->log("bridge on " + impl_->options.listen_host + ":" + std::to_string(port()) + ", bus " +
+             impl_->transport->describe() +
              (impl_->options.token.empty() ? "" : ", token required") +
              (impl_->options.allow_upgrade ? ", firmware upgrades allowed" : ""));
   std::thread bus([this] { impl_->scheduler.run(); });

@@ -34,10 +34,10 @@ inline constexpr int kStorageSchemaVersion = 1;
 
 struct StoredBin {
   uint8_t node = 0;
-  int64_t seq = 0;       // unwrapped sequence number (wire seq = seq mod 2^16)
-  double t_unix = 0;     // estimated end of the bin, seconds since 1970 (UTC)
+  int64_t seq = 0;           // unwrapped sequence number (wire seq = seq mod 2^16)
+  double t_unix = 0;         // estimated end of the bin, seconds since 1970 (UTC)
   double received_unix = 0;  // when the DAQ received it
-  protocol::Bin bin{};   // the integers as the node sent them
+  protocol::Bin bin{};       // the integers as the node sent them
 };
 
 struct Gap {
@@ -56,7 +56,8 @@ class Storage {
  public:
   // Opens or creates the database; kUnavailable with the path and SQLite's reason on failure,
   // kInvalidInput if the file has another schema version.
-  static Result<std::unique_ptr<Storage>> open(const std::string& path, StorageOptions options = {});
+  static Result<std::unique_ptr<Storage>> open(const std::string& path,
+                                               StorageOptions options = {});
   ~Storage();
   Storage(const Storage&) = delete;
   Storage& operator=(const Storage&) = delete;

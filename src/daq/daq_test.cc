@@ -1,0 +1,467 @@
+#include <fcntl.h>
+#include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <nlohmann/json.hpp>
+
+#include "daq/acquisition.h"
+#include "daq/bridge_client.h"
+#include "daq/bridge_engine.h"
+#include "daq/bridge_protocol.h"
+#include "daq/daq_test_support.h"
+#include "daq/storage.h"
+#include "protocol/master.h"
+
+namespace plumb::daq {
+namespace {
+
+using namespace std::chrono_literals;
+using testing::SimRig;
+
+// Faster than real time, with room for a loaded machine: a node's queue (8 bins, 0.8 s)
+// lasts 0.2 s of real time at speed 4.
+bus::SimBusConfig fast_bus(double speed = 4.0) {
+  bus::SimBusConfig c;
+  c.baud = 115200;
+  c.speed = speed;
+  return c;
+}
+
+// ---- bridge_protocol ----
+
+TEST(BridgeProtocol, RequestRoundTrip) {
+  ClientRequest r;
+  r.id = 0x01020304;
+  r.token = "s3cret";
+  r.node = 7;
+  r.timeout_ms = 250;
+  r.frame = protocol::make_identify(7, 9).bytes();
+  std::vector<uint8_t> wire = encode_request(r);
+  // Length prefix: version, kind, id(4), token_len, token(6), node, timeout(2), frame_len(2),
+  // frame(6) = 24 bytes.
+  ASSERT_EQ(wire.size(), 4u + 24u);
+  EXPECT_EQ(wire[0], 24);
+  EXPECT_EQ(wire[4], kBridgeProtocolVersion);
+  EXPECT_EQ(wire[6], 0x04);  // id, little-endian
+  auto back = decode_request(std::span<const uint8_t>(wire).subspan(4));
+  ASSERT_TRUE(back.ok()) << back.status().message();
+  EXPECT_EQ(back->id, r.id);
+  EXPECT_EQ(back->token, "s3cret");
+  EXPECT_EQ(back->node, 7);
+  EXPECT_EQ(back->timeout_ms, 250);
+  EXPECT_EQ(back->frame, r.frame);
+}
+
+TEST(BridgeProtocol, AnswerRoundTripAndMalformedBodies) {
+  BridgeAnswer a;
+  a.status = BridgeStatus::kCrcError;
+  a.id = 77;
+  a.data = {1, 2, 3};
+  std::vector<uint8_t> wire = encode_answer(a);
+  auto back = decode_answer(std::span<const uint8_t>(wire).subspan(4));
+  ASSERT_TRUE(back.ok());
+  EXPECT_EQ(back->status, BridgeStatus::kCrcError);
+  EXPECT_EQ(back->data, a.data);
+
+  std::vector<uint8_t> body(wire.begin() + 4, wire.end() - 1);  // truncated data
+  auto bad = decode_answer(body);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.status().message().find("malformed bridge answer"), std::string::npos);
+
+  std::vector<uint8_t> v2 = {2, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0};
+  auto old = decode_request(v2);
+  ASSERT_FALSE(old.ok());
+  EXPECT_NE(old.status().message().find("version 2"), std::string::npos);
+
+  std::array<uint8_t, 4> huge = {0xFF, 0xFF, 0, 0};
+  EXPECT_FALSE(decode_length(huge).ok());
+}
+
+TEST(BridgeClient, SplitsHostPort) {
+  auto a = split_host_port("127.0.0.1:7430");
+  ASSERT_TRUE(a.ok());
+  EXPECT_EQ(a->first, "127.0.0.1");
+  EXPECT_EQ(a->second, 7430);
+  auto b = split_host_port("[::1]:80");
+  ASSERT_TRUE(b.ok());
+  EXPECT_EQ(b->first, "::1");
+  EXPECT_FALSE(split_host_port("localhost").ok());
+  EXPECT_FALSE(split_host_port("h:99999").ok());
+}
+
+TEST(BridgeServer, LoopbackRuleAndUpgradeCommands) {
+  EXPECT_TRUE(is_loopback_host("127.0.0.1"));
+  EXPECT_TRUE(is_loopback_host("127.5.0.1"));
+  EXPECT_TRUE(is_loopback_host("::1"));
+  EXPECT_TRUE(is_loopback_host("localhost"));
+  EXPECT_FALSE(is_loopback_host("0.0.0.0"));
+  EXPECT_FALSE(is_loopback_host("192.168.1.10"));
+  EXPECT_TRUE(is_upgrade_command(protocol::kCmdEnterBootloader));
+  EXPECT_TRUE(is_upgrade_command(protocol::kCmdBootWritePage));
+  EXPECT_FALSE(is_upgrade_command(protocol::kCmdDownload));
+}
+
+// ---- scheduler fairness with a fake transport ----
+
+// Answers every request with a canned, valid reply after a fixed delay; records what it sent.
+class FakeTransport : public bus::Transport {
+ public:
+  Status send(std::span<const bus::Word> words) override {
+    sent.push_back(bus::word_byte(words[0]));
+    std::vector<uint8_t> frame;
+    for (bus::Word w : words) frame.push_back(bus::word_byte(w));
+    uint8_t payload[1] = {0};
+    uint8_t out[16];
+    size_t n = protocol::encode_frame(frame[0], frame[2] | protocol::kReplyFlag, frame[3], payload,
+                                      1, out);
+    pending.assign(out, out + n);
+    return Status::Ok();
+  }
+  Result<size_t> receive(std::vector<bus::Word>& out, bus::Clock::time_point) override {
+    for (uint8_t b : pending) out.push_back(b);
+    size_t n = pending.size();
+    pending.clear();
+    return n;
+  }
+  void discard_input() override {}
+  int baud() const override { return 115200; }
+  std::string describe() const override { return "fake"; }
+  std::vector<uint8_t> sent;
+  std::vector<uint8_t> pending;
+};
+
+TEST(BusScheduler, ServesClientsRoundRobin) {
+  FakeTransport fake;
+  TransactionEngine engine(fake, {});
+  BusScheduler scheduler(engine, 4);
+  uint64_t a = scheduler.add_client(), b = scheduler.add_client();
+  std::vector<uint32_t> done;
+  auto job = [&](uint8_t node, uint32_t id) {
+    BusScheduler::Job j;
+    j.id = id;
+    j.frame = protocol::make_identify(node, 0).bytes();
+    j.done = [&done, &scheduler](BridgeAnswer ans) {
+      done.push_back(ans.id);
+      if (done.size() == 6) scheduler.stop();
+    };
+    return j;
+  };
+  for (uint32_t i = 1; i <= 4; ++i) {
+    auto j = job(1, i);
+    ASSERT_TRUE(scheduler.submit(a, j));
+  }
+  auto full = job(1, 5);
+  EXPECT_FALSE(scheduler.submit(a, full));  // bounded queue
+  for (uint32_t i = 11; i <= 12; ++i) {
+    auto j = job(2, i);
+    ASSERT_TRUE(scheduler.submit(b, j));
+  }
+  scheduler.run();
+  EXPECT_EQ(done, (std::vector<uint32_t>{1, 11, 2, 12, 3, 4}));
+}
+
+TEST(BusScheduler, RemovedClientLosesQueuedJobs) {
+  FakeTransport fake;
+  TransactionEngine engine(fake, {});
+  BusScheduler scheduler(engine, 8);
+  uint64_t a = scheduler.add_client(), b = scheduler.add_client();
+  int a_done = 0;
+  for (int i = 0; i < 3; ++i) {
+    BusScheduler::Job j;
+    j.frame = protocol::make_identify(1, 0).bytes();
+    j.done = [&](BridgeAnswer) { ++a_done; };
+    ASSERT_TRUE(scheduler.submit(a, j));
+  }
+  scheduler.remove_client(a);
+  BusScheduler::Job j;
+  j.frame = protocol::make_identify(2, 0).bytes();
+  j.done = [&](BridgeAnswer) { scheduler.stop(); };
+  ASSERT_TRUE(scheduler.submit(b, j));
+  scheduler.run();
+  EXPECT_EQ(a_done, 0);
+  EXPECT_EQ(fake.sent, (std::vector<uint8_t>{2}));
+}
+
+// ---- storage ----
+
+StoredBin make_bin(uint8_t node, int64_t seq) {
+  StoredBin b;
+  b.node = node;
+  b.seq = seq;
+  b.t_unix = 1.7e9 + static_cast<double>(seq) * 0.1;
+  b.received_unix = b.t_unix + 0.01;
+  b.bin.seq = static_cast<uint16_t>(seq);
+  b.bin.n = 80;
+  b.bin.sum[2] = 80 * 256;
+  b.bin.sumsq[2] = 80 * 256 * 256;
+  b.bin.temp_lo = 20 * 128;
+  b.bin.temp_hi = protocol::kTempInvalid;
+  b.bin.status = protocol::bin_status_with_config(0, protocol::kRange2g, protocol::kOdr800Hz);
+  return b;
+}
+
+TEST(Storage, EveryBinExactlyOnceAcrossReopen) {
+  std::string path = testing::temp_path("store") + ".db";
+  {
+    auto db = Storage::open(path);
+    ASSERT_TRUE(db.ok()) << db.status().message();
+    EXPECT_FALSE(db.value()->last_seq(1).value().has_value());
+    std::vector<StoredBin> bins = {make_bin(1, 10), make_bin(1, 11), make_bin(2, 5)};
+    auto added = db.value()->store(bins, {});
+    ASSERT_TRUE(added.ok());
+    EXPECT_EQ(added.value(), 3u);
+    std::vector<StoredBin> again = {make_bin(1, 11), make_bin(1, 12)};
+    std::vector<Gap> gaps = {{1, 13, 4, "queue overflow", 1.7e9}};
+    added = db.value()->store(again, gaps);
+    ASSERT_TRUE(added.ok());
+    EXPECT_EQ(added.value(), 1u);  // 11 was already there
+  }
+  auto db = Storage::open(path);
+  ASSERT_TRUE(db.ok());
+  EXPECT_EQ(db.value()->last_seq(1).value().value(), 16);  // the gap's end counts
+  EXPECT_EQ(db.value()->last_seq(2).value().value(), 5);
+  auto bins = db.value()->bins(1);
+  ASSERT_TRUE(bins.ok());
+  ASSERT_EQ(bins->size(), 3u);
+  EXPECT_EQ(bins.value()[2].seq, 12);
+  EXPECT_TRUE(testing::same_bin(bins.value()[2].bin, make_bin(1, 12).bin));
+  auto gaps = db.value()->gaps(1);
+  ASSERT_EQ(gaps->size(), 1u);
+  EXPECT_EQ(gaps.value()[0].count, 4);
+  EXPECT_EQ(gaps.value()[0].reason, "queue overflow");
+  std::filesystem::remove(path);
+}
+
+TEST(Storage, RefusesAnotherSchemaVersion) {
+  std::string path = testing::temp_path("schema") + ".db";
+  {
+    auto db = Storage::open(path);
+    ASSERT_TRUE(db.ok());
+  }
+  std::string cmd =
+      "sqlite3 " + path + " \"UPDATE meta SET value='99' WHERE key='schema_version'\"";
+  ASSERT_EQ(std::system(cmd.c_str()), 0);
+  auto db = Storage::open(path);
+  ASSERT_FALSE(db.ok());
+  EXPECT_NE(db.status().message().find("schema version 99"), std::string::npos);
+  std::filesystem::remove(path);
+}
+
+TEST(Storage, UnwritablePathNamesIt) {
+  auto db = Storage::open("/proc/plumb-no/log.db");
+  ASSERT_FALSE(db.ok());
+  EXPECT_NE(db.status().message().find("/proc/plumb-no/log.db"), std::string::npos);
+}
+
+// ---- the bridge on a simulated bus of firmware nodes ----
+
+TEST(Bridge, IdentifiesNodesAndReportsTimeouts) {
+  SimRig rig({1, 2}, fast_bus());
+  auto c = BridgeClient::connect(rig.address());
+  ASSERT_TRUE(c.ok()) << c.status().message();
+  auto r = c.value()->call(protocol::make_identify(2, 5));
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  auto id = protocol::parse_identify(r.value());
+  ASSERT_TRUE(id.ok()) << id.status().message();
+  EXPECT_EQ(id->node_type, protocol::kNodeTypeSensor);
+  EXPECT_EQ(id->uid, 0x504C0002u);
+
+  auto none = c.value()->call(protocol::make_identify(9, 6));
+  ASSERT_FALSE(none.ok());
+  EXPECT_EQ(none.status().code(), StatusCode::kUnavailable);
+  EXPECT_NE(none.status().message().find("node 9: identify: timeout: node 9: no reply within"),
+            std::string::npos)
+      << none.status().message();
+
+  auto multi = c.value()->call(protocol::make_sync_start(7));
+  EXPECT_TRUE(multi.ok()) << multi.status().message();
+
+  auto stats = c.value()->statistics();
+  ASSERT_TRUE(stats.ok());
+  auto j = nlohmann::json::parse(stats.value());
+  EXPECT_EQ(j["nodes"]["2"]["ok"], 1);
+  EXPECT_EQ(j["nodes"]["9"]["timeouts"], 1);
+  EXPECT_EQ(j["nodes"]["255"]["multicasts"], 1);
+  EXPECT_EQ(j["baud"], 115200);
+}
+
+TEST(Bridge, RefusesUpgradesAndBadFrames) {
+  SimRig rig({1}, fast_bus());
+  auto c = BridgeClient::connect(rig.address());
+  ASSERT_TRUE(c.ok());
+  auto up = c.value()->call(protocol::make_enter_bootloader(1, 1));
+  ASSERT_FALSE(up.ok());
+  EXPECT_NE(up.status().message().find("refused: firmware-upgrade command"), std::string::npos)
+      << up.status().message();
+  EXPECT_NE(up.status().message().find("--allow-upgrade"), std::string::npos);
+
+  std::vector<uint8_t> frame = protocol::make_identify(1, 1).bytes();
+  frame.back() ^= 0x01;
+  auto bad = c.value()->transact(1, frame);
+  ASSERT_TRUE(bad.ok());
+  EXPECT_EQ(bad->status, BridgeStatus::kBadRequest);
+  EXPECT_NE(bad->text().find("wrong CRC"), std::string::npos);
+  auto mismatch = c.value()->transact(2, protocol::make_identify(1, 1).bytes());
+  ASSERT_TRUE(mismatch.ok());
+  EXPECT_EQ(mismatch->status, BridgeStatus::kBadRequest);
+  // The connection still works after refusals.
+  EXPECT_TRUE(c.value()->call(protocol::make_identify(1, 2)).ok());
+}
+
+TEST(Bridge, TokenIsRequiredWhenConfiguredAndOffLoopback) {
+  BridgeOptions off;
+  off.listen_host = "0.0.0.0";
+  auto refused = BridgeServer::create(std::make_unique<FakeTransport>(), off);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_NE(refused.status().message().find("needs a shared token"), std::string::npos);
+
+  BridgeOptions with_token;
+  with_token.token = "letmein";
+  SimRig rig({1}, fast_bus(), with_token);
+  auto anon = BridgeClient::connect(rig.address());
+  ASSERT_TRUE(anon.ok());
+  auto r = anon.value()->call(protocol::make_identify(1, 1));
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("wrong or missing token"), std::string::npos);
+  auto good = BridgeClient::connect(rig.address(), "letmein");
+  ASSERT_TRUE(good.ok());
+  EXPECT_TRUE(good.value()->call(protocol::make_identify(1, 2)).ok());
+}
+
+TEST(Bridge, ClientVanishingMidTransactionHarmsNobody) {
+  SimRig rig({1, 2}, fast_bus(1.0));
+  auto steady = BridgeClient::connect(rig.address());
+  ASSERT_TRUE(steady.ok());
+  for (int round = 0; round < 5; ++round) {
+    // A raw client pipelines requests to an absent node (each waits for its timeout) and a
+    // slow download, then disconnects without reading.
+    int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in addr{};
+    addr.sin_family = AF_INET;
+    addr.sin_port = htons(rig.server().port());
+    addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    ASSERT_EQ(::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr), 0);
+    for (int i = 0; i < 3; ++i) {
+      ClientRequest q;
+      q.id = static_cast<uint32_t>(i + 1);
+      q.node = i == 2 ? 1 : 9;
+      q.frame = i == 2 ? protocol::make_download(1, 0, 0, 7).bytes()
+                       : protocol::make_identify(9, 0).bytes();
+      auto bytes = encode_request(q);
+      ASSERT_EQ(::send(fd, bytes.data(), bytes.size(), MSG_NOSIGNAL),
+                static_cast<ssize_t>(bytes.size()));
+    }
+    std::this_thread::sleep_for(2ms);
+    ::close(fd);
+    auto r = steady.value()->call(protocol::make_identify(2, static_cast<uint8_t>(round)));
+    ASSERT_TRUE(r.ok()) << "round " << round << ": " << r.status().message();
+  }
+}
+
+// ---- acquisition end to end (in process) ----
+
+struct AcquisitionRun {
+  size_t stored = 0;
+  size_t truth = 0;
+  size_t mismatched = 0;
+  size_t missing_without_gap = 0;
+  size_t gap_bins = 0;
+};
+
+// Runs a DAQ on `nodes` for `sim_s` simulated seconds and checks storage against the truth.
+AcquisitionRun run_acquisition(SimRig& rig, std::vector<uint8_t> nodes, double sim_s,
+                               const std::string& db_path, AcquisitionOptions o = {}) {
+  AcquisitionRun out;
+  auto c = BridgeClient::connect(rig.address());
+  PLUMB_CHECK(c.ok());
+  auto db = Storage::open(db_path, {.synchronous_full = false});
+  PLUMB_CHECK(db.ok());
+  o.nodes = nodes;
+  o.log = [](const std::string& line) { std::fprintf(stderr, "daq: %s\n", line.c_str()); };
+  Acquisition daq(*c.value(), *db.value(), o);
+  Status st = daq.run([&] { return rig.bus().now_s() >= sim_s; });
+  EXPECT_TRUE(st.ok()) << st.message();
+  // Drain what is left, then compare.
+  for (int i = 0; i < 5; ++i) static_cast<void>(daq.poll_once());
+  auto truth = rig.truth();
+  auto bins = db.value()->bins().value();
+  auto gaps = db.value()->gaps().value();
+  out.stored = bins.size();
+  for (const Gap& g : gaps) out.gap_bins += static_cast<size_t>(g.count);
+  std::map<std::pair<int, int64_t>, const StoredBin*> by_key;
+  for (const StoredBin& b : bins) by_key[{b.node, b.seq}] = &b;
+  for (const StoredBin& b : bins) {
+    auto t = truth[b.node].find(b.bin.seq);
+    if (t == truth[b.node].end() || !testing::same_bin(t->second.bin, b.bin)) ++out.mismatched;
+  }
+  for (uint8_t n : nodes) {
+    const auto& tn = truth[n];
+    if (tn.empty()) continue;
+    // Every truth bin from the first stored one to the last stored one is stored or in a gap.
+    int64_t first = -1, last = -1;
+    for (const StoredBin& b : bins) {
+      if (b.node != n) continue;
+      if (first < 0) first = b.seq;
+      last = b.seq;
+    }
+    for (int64_t s = first; s >= 0 && s <= last; ++s) {
+      if (by_key.count({n, s})) continue;
+      bool in_gap = false;
+      for (const Gap& g : gaps) {
+        in_gap |= g.node == n && s >= g.first_seq && s < g.first_seq + g.count;
+      }
+      if (!in_gap) ++out.missing_without_gap;
+    }
+    out.truth += tn.size();
+  }
+  return out;
+}
+
+TEST(Acquisition, StoresEveryBinOfTwoNodesExactly) {
+  SimRig rig({1, 2}, fast_bus());
+  AcquisitionRun r = run_acquisition(rig, {1, 2}, 6.0, testing::temp_path("acq") + ".db");
+  // 2 nodes x 10 bins/s x ~6 s.
+  EXPECT_GT(r.stored, 100u);
+  EXPECT_EQ(r.mismatched, 0u);
+  EXPECT_EQ(r.missing_without_gap, 0u);
+  EXPECT_EQ(r.gap_bins, 0u);
+  EXPECT_GE(r.stored + 4, r.truth);  // at most the bins closed in the last moments are unread
+}
+
+TEST(Acquisition, CorruptedAndDroppedRepliesNeverReachStorage) {
+  bus::SimBusConfig config = fast_bus(2.0);
+  config.faults.corrupt_word_rate = 0.01;
+  config.faults.drop_reply_rate = 0.01;
+  config.faults.seed = 99;
+  SimRig rig({1, 2}, config);
+  AcquisitionRun r = run_acquisition(rig, {1, 2}, 6.0, testing::temp_path("acq-faults") + ".db");
+  EXPECT_GT(r.stored, 100u);
+  EXPECT_EQ(r.mismatched, 0u);
+  EXPECT_EQ(r.missing_without_gap, 0u);
+  EXPECT_GT(rig.bus().counters().corrupted_words, 10u);
+}
+
+TEST(Acquisition, VanishedNodeIsRetriedAndItsLostBinsAreGaps) {
+  bus::SimBusConfig config = fast_bus();
+  // Node 2 leaves for 4 s: its queue (8 bins, 0.8 s) overflows.
+  config.faults.vanish.push_back({2, 2.0, 4.0});
+  SimRig rig({1, 2}, config);
+  std::string path = testing::temp_path("acq-vanish") + ".db";
+  AcquisitionOptions o;
+  o.backoff_max_s = 0.25;  // real seconds: 1 simulated second at speed 4
+  AcquisitionRun r = run_acquisition(rig, {1, 2}, 10.0, path, o);
+  EXPECT_EQ(r.mismatched, 0u);
+  EXPECT_EQ(r.missing_without_gap, 0u);
+  EXPECT_GT(r.gap_bins, 0u);
+  auto db = Storage::open(path);
+  // Node 1 kept flowing: about 10 bins per simulated second.
+  EXPECT_GT(db.value()->bins(1).value().size(), 85u);
+  // Before (2 s) and after (4 s, less up to 1 s of back-off and the 8 bins queued) its
+  // absence.
+  EXPECT_GT(db.value()->bins(2).value().size(), 45u);
+}
+
+}  // namespace
+}  // namespace plumb::daq
