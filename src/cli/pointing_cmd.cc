@@ -1,0 +1,391 @@
+// plumb pointing fit | solve | horizon: the mount model from reference positions, and the
+// telescope's pointing and altitude from calibrated readings (docs/pointing.md).
+#include <cmath>
+#include <cstdio>
+#include <memory>
+#include <numbers>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "astro/observed.h"
+#include "cli/command.h"
+#include "io/csv.h"
+#include "mount/fit.h"
+#include "mount/horizon.h"
+#include "mount/model.h"
+#include "mount/rotation.h"
+#include "mount/solve.h"
+#include "sensor/calibration.h"
+
+namespace plumb::cli {
+namespace {
+
+constexpr double kDeg = std::numbers::pi / 180.0;
+constexpr double kArcsec = kDeg / 3600.0;
+
+struct FitOpts {
+  double latitude_deg = NAN;
+  std::string obs;
+  std::string cal, cal_hour;
+  std::string out;
+  std::string site;
+  double pressure_hpa = -1;
+  double temperature_c = 10;
+  std::vector<std::string> extra;
+};
+
+struct SolveOpts {
+  std::string model, in, out;
+  double noise_g = 0;
+};
+
+struct HorizonOpts {
+  std::string model, in, out = "-";
+  double limit_deg = NAN;
+  double hysteresis_deg = 0.5;
+  double slew_rate_deg_s = 0, slew_accel_deg_s2 = 0, lever_arm_m = 0;
+};
+
+std::optional<sensor::Calibration> load_calibration(const std::string& path) {
+  if (path.empty()) return std::nullopt;
+  auto parsed = sensor::parse_calibration_json(io::read_text_file(path));
+  if (!parsed.ok()) throw io::InputError(path + ": " + parsed.status().message());
+  return std::move(parsed).value();
+}
+
+mount::MountModel load_model(const std::string& path) {
+  auto parsed = mount::parse_model_json(io::read_text_file(path));
+  if (!parsed.ok()) throw io::InputError(path + ": " + parsed.status().message());
+  return std::move(parsed).value();
+}
+
+// The three columns `names` of row r, or nullopt when the table has none of them.
+struct Triple {
+  size_t c[3];
+};
+std::optional<Triple> find_triple(const io::CsvTable& t, const char* a, const char* b,
+                                  const char* c) {
+  auto x = t.find(a), y = t.find(b), z = t.find(c);
+  if (!x && !y && !z) return std::nullopt;
+  if (!(x && y && z))
+    throw io::InputError(t.path() + ": has some of the columns " + a + ", " + b + ", " + c +
+                         " but not all three; give all three or none");
+  return Triple{{*x, *y, *z}};
+}
+
+Eigen::RowVector3d read_triple(const io::CsvTable& t, size_t r, const Triple& k) {
+  return {t.number(r, k.c[0]), t.number(r, k.c[1]), t.number(r, k.c[2])};
+}
+
+void check_unit(const io::CsvTable& t, size_t r, const Eigen::RowVector3d& a, const char* what,
+                bool calibrated_here) {
+  const double n = a.norm();
+  if (n < 0.8 || n > 1.2)
+    throw io::InputError(t.where(r) + ": the " + what +
+                         " reading has |a| = " + io::format_number(n, 4) + " g, far from 1 g; " +
+                         (calibrated_here ? "is this the right calibration file?"
+                                          : "give raw readings with --cal, or calibrated ones"));
+}
+
+astro::Site parse_site(const std::string& text) {
+  double lon, lat, h;
+  int used = 0;
+  if (std::sscanf(text.c_str(), "%lf,%lf,%lf%n", &lon, &lat, &h, &used) != 3 ||
+      used != static_cast<int>(text.size()) || std::abs(lat) > 90 || std::abs(lon) > 360)
+    throw CommandError("--site '" + text + "': expected LON_DEG,LAT_DEG,HEIGHT_M, e.g. " +
+                       "19.894,47.917,940");
+  return {lon * kDeg, lat * kDeg, h};
+}
+
+std::string fmt(double v, int digits = 4) { return io::format_number(v, digits); }
+
+void print_fit(const mount::FitResult& f, const mount::FitResult* without) {
+  std::printf("fitted parameters (%d observations, %d channels, %d iterations):\n",
+              f.model.fit.observations, f.channels, f.iterations);
+  std::printf("  %-6s %-6s %14s %12s\n", "name", "TPOINT", "value [\"]", "sigma [\"]");
+  for (const mount::ParameterEstimate& e : f.free)
+    std::printf("  %-6s %-6s %14.2f %12.2f\n", e.name.c_str(), e.tpoint.c_str(), e.value / kArcsec,
+                e.sigma / kArcsec);
+  std::printf(
+      "  (A.*, A1.*: corrections to the tube and hour-axis sensor attitudes, radians "
+      "as arcsec)\n");
+  if (!f.unobservable.empty()) {
+    std::printf("unobservable, fixed at 0 by the gauge (SVD null space dimension %d):\n",
+                f.null_space_dimension);
+    for (const mount::Unobservable& u : f.unobservable)
+      std::printf("  %s = %s: %s\n", u.parameter.c_str(), u.equals.c_str(), u.why.c_str());
+  }
+  std::printf("correlations |r| > 0.8:");
+  bool any = false;
+  for (int a = 0; a < f.correlation.rows(); ++a)
+    for (int b = a + 1; b < f.correlation.cols(); ++b)
+      if (std::abs(f.correlation(a, b)) > 0.8) {
+        std::printf(" %s/%s %.2f", f.free[a].name.c_str(), f.free[b].name.c_str(),
+                    f.correlation(a, b));
+        any = true;
+      }
+  std::printf("%s\n", any ? "" : " none");
+  std::printf("residual: RMS %.3g g = %.1f\" per channel; noise estimate %.3g g = %.1f\"\n",
+              f.rms_g, f.rms_g / kArcsec, f.noise_g, f.noise_g / kArcsec);
+  std::printf("BIC %.2f\n", f.bic);
+  if (without)
+    std::printf("BIC without the extra terms %.2f: the data %s them (ΔBIC = %.2f)\n", without->bic,
+                f.bic < without->bic - 2 ? "support" : "do not support", f.bic - without->bic);
+  std::printf("per observation (residual in arcsec):\n");
+  for (size_t k = 0; k < f.residuals.size(); ++k) {
+    const mount::ObservationResidual& r = f.residuals[k];
+    std::printf("  %3zu tube %7.1f", k + 1, r.tube_arcsec);
+    if (f.model.has_hour_sensor) std::printf("  hour %7.1f", r.hour_arcsec);
+    std::printf("%s\n", r.outlier ? "  OUTLIER" : "");
+  }
+}
+
+int run_fit(const FitOpts& o) {
+  if (!(std::abs(o.latitude_deg) < 89)) throw CommandError("--latitude must be within ±89 degrees");
+  const std::optional<sensor::Calibration> cal = load_calibration(o.cal);
+  const std::optional<sensor::Calibration> cal_hour = load_calibration(o.cal_hour);
+  io::CsvTable t = io::read_csv(o.obs);
+  if (t.rows() == 0) throw io::InputError(o.obs + ": no data rows");
+  const Triple tube = *[&] {
+    auto k = find_triple(t, "ax", "ay", "az");
+    if (!k) t.require("ax");
+    return k;
+  }();
+  const std::optional<Triple> hour = find_triple(t, "hx", "hy", "hz");
+  if (!hour && cal_hour)
+    throw CommandError("--cal-hour given but " + o.obs + " has no hx,hy,hz columns");
+  auto c_ha = t.find("ha_deg"), c_dec = t.find("dec_deg");
+  auto c_ra = t.find("ra_j2000_deg"), c_dec2 = t.find("dec_j2000_deg"), c_utc = t.find("utc");
+  auto c_pier = t.find("pier"), c_temp = t.find("temp"), c_htemp = t.find("htemp");
+  const bool encoders = c_ha || c_dec;
+  if (encoders) {
+    t.require("ha_deg");
+    t.require("dec_deg");
+  } else {
+    if (!c_ra && !c_dec2 && !c_utc)
+      throw io::InputError(o.obs + ": needs the columns ha_deg,dec_deg (encoders) or " +
+                           "ra_j2000_deg,dec_j2000_deg,utc (astrometry)");
+    t.require("ra_j2000_deg");
+    t.require("dec_j2000_deg");
+    t.require("utc");
+    if (o.site.empty())
+      throw CommandError(o.obs + " gives J2000 places: --site LON_DEG,LAT_DEG,HEIGHT_M is needed");
+  }
+  std::optional<astro::Site> site;
+  if (!o.site.empty()) site = parse_site(o.site);
+  astro::Weather weather;
+  weather.pressure_hpa = o.pressure_hpa;
+  weather.temperature_c = o.temperature_c;
+
+  std::vector<mount::Observation> obs;
+  for (size_t r = 0; r < t.rows(); ++r) {
+    mount::Observation ob;
+    if (encoders) {
+      ob.tau_rad = t.number(r, *c_ha) * kDeg;
+      ob.delta_rad = t.number(r, *c_dec) * kDeg;
+    } else {
+      astro::Star star;
+      star.ra_rad = t.number(r, *c_ra) * kDeg;
+      star.dec_rad = t.number(r, *c_dec2) * kDeg;
+      if (std::abs(star.dec_rad) > std::numbers::pi / 2)
+        throw io::InputError(t.where(r) + ": column 'dec_j2000_deg' must be within ±90");
+      Result<astro::UtcJd> utc = astro::parse_utc(t.text(r, *c_utc));
+      if (!utc.ok()) throw io::InputError(t.where(r) + ": column 'utc': " + utc.status().message());
+      Result<astro::ObservedPlace> p = astro::observed_place(star, utc.value(), *site, weather);
+      if (!p.ok()) throw io::InputError(t.where(r) + ": " + p.status().message());
+      ob.tau_rad = p->ha_rad;
+      ob.delta_rad = p->dec_rad;
+    }
+    if (c_pier) {
+      const std::string& side = t.text(r, *c_pier);
+      if (side == "flipped") {
+        ob.tau_rad = mount::wrap_pi(ob.tau_rad + std::numbers::pi);
+        ob.delta_rad = mount::wrap_pi(std::numbers::pi - ob.delta_rad);
+      } else if (side != "normal") {
+        throw io::InputError(t.where(r) + ": column 'pier' is '" + side +
+                             "'; write normal (|mechanical δ| ≤ 90°) or flipped");
+      }
+    }
+    ob.tube_g = read_triple(t, r, tube);
+    if (cal) ob.tube_g = cal->apply(ob.tube_g, c_temp ? t.number(r, *c_temp) : cal->t0_c());
+    check_unit(t, r, ob.tube_g, "tube", cal.has_value());
+    if (hour) {
+      ob.has_hour = true;
+      ob.hour_g = read_triple(t, r, *hour);
+      if (cal_hour)
+        ob.hour_g = cal_hour->apply(ob.hour_g, c_htemp ? t.number(r, *c_htemp) : cal_hour->t0_c());
+      check_unit(t, r, ob.hour_g, "hour-axis", cal_hour.has_value());
+    }
+    obs.push_back(ob);
+  }
+
+  mount::FitOptions opt;
+  opt.latitude_rad = o.latitude_deg * kDeg;
+  for (const std::string& e : o.extra) {
+    const int k = mount::term_from_letter(e);
+    if (k < 0 || !mount::term_info(k).extra)
+      throw CommandError("--extra '" + e + "': the optional terms are: tf");
+    opt.candidate[k] = true;
+  }
+  Result<mount::FitResult> fit = mount::fit_pointing(obs, opt);
+  if (!fit.ok()) throw CommandError(o.obs + ": " + fit.status().message());
+  std::optional<mount::FitResult> without;
+  if (!o.extra.empty()) {
+    mount::FitOptions base = opt;
+    for (int k = 0; k < mount::kTermCount; ++k)
+      if (mount::term_info(k).extra) base.candidate[k] = false;
+    Result<mount::FitResult> b = mount::fit_pointing(obs, base);
+    if (b.ok()) without = std::move(b).value();
+  }
+  print_fit(fit.value(), without ? &*without : nullptr);
+  io::write_file_atomic(o.out, mount::model_to_json(fit->model));
+  std::printf("model written to %s\n", o.out.c_str());
+  return 0;
+}
+
+int run_solve(const SolveOpts& o) {
+  const mount::MountModel model = load_model(o.model);
+  mount::SolveOptions so;
+  so.noise_g = o.noise_g;
+  const mount::Solver solver(model, so);
+  io::CsvTable t = io::read_csv(o.in);
+  const std::optional<Triple> tube = find_triple(t, "ax", "ay", "az");
+  if (!tube) t.require("ax");
+  const std::optional<Triple> hour = find_triple(t, "hx", "hy", "hz");
+  auto c_hint = t.find("ha_hint_deg");
+  const std::vector<std::string> added = {"ha_deg", "dec_deg", "alt_deg", "sigma_arcsec", "flag"};
+  for (const std::string& name : added)
+    if (t.find(name))
+      throw io::InputError(o.in + ": already has a column '" + name +
+                           "', which solve writes; rename it (e.g. true_" + name + ")");
+  if (hour && !model.has_hour_sensor)
+    std::fprintf(stderr,
+                 "plumb pointing solve: warning: %s has hx,hy,hz but %s has no hour-axis "
+                 "sensor; they are ignored\n",
+                 o.in.c_str(), o.model.c_str());
+  std::vector<std::string> columns = t.columns();
+  columns.insert(columns.end(), added.begin(), added.end());
+  std::vector<std::vector<std::string>> rows;
+  int counts[5] = {0, 0, 0, 0, 0};
+  for (size_t r = 0; r < t.rows(); ++r) {
+    const Eigen::RowVector3d a = read_triple(t, r, *tube);
+    if (a.norm() < 0.5 || a.norm() > 1.5)
+      throw io::InputError(t.where(r) + ": the tube reading has |a| = " + fmt(a.norm()) +
+                           " g; solve takes calibrated readings (plumb apply)");
+    Eigen::RowVector3d h;
+    if (hour) h = read_triple(t, r, *hour);
+    double hint = 0;
+    if (c_hint) hint = t.number(r, *c_hint) * kDeg;
+    const mount::Solution s = solver.solve(a, hour ? &h : nullptr, c_hint ? &hint : nullptr);
+    std::vector<std::string> fields;
+    for (size_t c = 0; c < t.columns().size(); ++c) fields.push_back(t.text(r, c));
+    fields.push_back(fmt(s.ha_rad / kDeg, 9));
+    fields.push_back(fmt(s.dec_rad / kDeg, 9));
+    fields.push_back(fmt(s.alt_rad / kDeg, 9));
+    fields.push_back(fmt(s.sigma_rad / kArcsec, 4));
+    fields.push_back(mount::flag_name(s.flag));
+    ++counts[static_cast<int>(s.flag)];
+    rows.push_back(std::move(fields));
+  }
+  io::CsvWriter w(o.out, columns);
+  w.comment("plumb pointing solve --model " + o.model +
+            ": ha_deg/dec_deg are the mechanical "
+            "angles (|dec| > 90: flipped side)");
+  for (const auto& row : rows) w.row(row);
+  w.commit();
+  std::fprintf(stderr,
+               "plumb pointing solve: %zu rows: %d ok, %d ambiguous, %d off-stripe, %d "
+               "inconsistent, %d near-pole\n",
+               t.rows(), counts[0], counts[1], counts[2], counts[3], counts[4]);
+  return 0;
+}
+
+int run_horizon(const HorizonOpts& o) {
+  if (!(std::abs(o.limit_deg) < 90)) throw CommandError("--limit must be within ±90 degrees");
+  if (o.hysteresis_deg < 0 || o.lever_arm_m < 0)
+    throw CommandError("--hysteresis and --lever-arm must not be negative");
+  const mount::MountModel model = load_model(o.model);
+  const mount::Solver solver(model);
+  const double margin =
+      mount::slew_error_rad({o.slew_rate_deg_s * kDeg, o.slew_accel_deg_s2 * kDeg, o.lever_arm_m});
+  mount::HorizonLimit guard(o.limit_deg * kDeg, o.hysteresis_deg * kDeg, margin);
+  io::CsvTable t = io::read_csv(o.in);
+  const std::optional<Triple> tube = find_triple(t, "ax", "ay", "az");
+  if (!tube) t.require("ax");
+  for (const char* name : {"alt_deg", "violated"})
+    if (t.find(name))
+      throw io::InputError(o.in + ": already has a column '" + std::string(name) + "'; rename it");
+  std::vector<std::string> columns = t.columns();
+  columns.push_back("alt_deg");
+  columns.push_back("violated");
+  io::CsvWriter w(o.out, columns);
+  w.comment("limit " + fmt(o.limit_deg) + " deg, hysteresis " + fmt(o.hysteresis_deg) +
+            " deg, slew margin " + fmt(margin / kArcsec) + " arcsec, reading noise " +
+            fmt(model.noise_g / kArcsec) + " arcsec counted 3 times");
+  int violated = 0;
+  for (size_t r = 0; r < t.rows(); ++r) {
+    const Eigen::RowVector3d a = read_triple(t, r, *tube);
+    if (a.norm() < 0.5 || a.norm() > 1.5)
+      throw io::InputError(t.where(r) + ": the tube reading has |a| = " + fmt(a.norm()) +
+                           " g; horizon takes calibrated readings (plumb apply)");
+    const double alt = solver.altitude_from_tube(a);
+    const bool v = guard.update(alt, model.noise_g);
+    violated += v;
+    std::vector<std::string> fields;
+    for (size_t c = 0; c < t.columns().size(); ++c) fields.push_back(t.text(r, c));
+    fields.push_back(fmt(alt / kDeg, 9));
+    fields.push_back(v ? "1" : "0");
+    w.row(fields);
+  }
+  w.commit();
+  std::fprintf(stderr, "plumb pointing horizon: %d of %zu rows violate the limit\n", violated,
+               t.rows());
+  return 0;
+}
+
+const bool registered = register_command(
+    "pointing", "fit the mount model; solve readings for pointing and altitude", [](CLI::App& app) {
+      app.require_subcommand(1);
+      auto fo = std::make_shared<FitOpts>();
+      CLI::App* fit = app.add_subcommand("fit", "fit the mount model to reference positions");
+      fit->add_option("--latitude", fo->latitude_deg, "site latitude, degrees north")->required();
+      fit->add_option("--obs", fo->obs,
+                      "observations CSV: ha_deg,dec_deg (or ra_j2000_deg,dec_j2000_deg,utc), "
+                      "ax,ay,az [,hx,hy,hz] [,pier]")
+          ->required();
+      fit->add_option("--cal", fo->cal, "tube sensor calibration (readings are raw)");
+      fit->add_option("--cal-hour", fo->cal_hour, "hour-axis sensor calibration");
+      fit->add_option("--out", fo->out, "model file to write")->required();
+      fit->add_option("--site", fo->site, "LON_DEG,LAT_DEG,HEIGHT_M (for J2000 references)");
+      fit->add_option("--pressure", fo->pressure_hpa,
+                      "hPa for refraction (default: standard atmosphere at the height)");
+      fit->add_option("--temperature", fo->temperature_c, "°C for refraction (default 10)");
+      fit->add_option("--extra", fo->extra, "optional terms to try (tf); BIC tells if supported");
+      auto so = std::make_shared<SolveOpts>();
+      CLI::App* solve = app.add_subcommand("solve", "hour angle, declination, altitude per row");
+      solve->add_option("--model", so->model, "model file")->required();
+      solve->add_option("--in", so->in, "CSV with ax,ay,az [,hx,hy,hz] [,ha_hint_deg]")->required();
+      solve->add_option("--out", so->out, "output CSV ('-': standard output)")->required();
+      solve->add_option("--noise-g", so->noise_g,
+                        "per-axis noise of a reading, g (default: the model's)");
+      auto ho = std::make_shared<HorizonOpts>();
+      CLI::App* hz = app.add_subcommand("horizon", "altitude per row against a limit");
+      hz->add_option("--model", ho->model, "model file")->required();
+      hz->add_option("--in", ho->in, "CSV with ax,ay,az (calibrated)")->required();
+      hz->add_option("--limit", ho->limit_deg, "lowest allowed altitude, degrees")->required();
+      hz->add_option("--hysteresis", ho->hysteresis_deg, "degrees (default 0.5)");
+      hz->add_option("--slew-rate", ho->slew_rate_deg_s, "fastest axis rate, deg/s");
+      hz->add_option("--slew-accel", ho->slew_accel_deg_s2, "axis acceleration, deg/s²");
+      hz->add_option("--lever-arm", ho->lever_arm_m, "sensor distance from the axis, m");
+      hz->add_option("--out", ho->out, "output CSV (default '-': standard output)");
+      return [=]() -> int {
+        if (fit->parsed()) return run_fit(*fo);
+        if (solve->parsed()) return run_solve(*so);
+        if (hz->parsed()) return run_horizon(*ho);
+        return 2;
+      };
+    });
+
+}  // namespace
+}  // namespace plumb::cli
