@@ -1,0 +1,267 @@
+// End-to-end tests of `plumb pointing fit | solve | horizon` on synthetic files. The readings
+// are made here from Eq. 45 (the ideal mount, independent of src/mount) turned by fixed sensor
+// attitudes, with a small deterministic perturbation standing in for noise.
+#include <gtest/gtest.h>
+
+#include <array>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#include <sys/wait.h>
+
+#include "io/csv.h"
+
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+constexpr double kDeg = kPi / 180;
+constexpr double kLat = 47.9;
+
+using Vec = std::array<double, 3>;
+using Mat = std::array<Vec, 3>;
+
+// Row vector times matrix.
+Vec mul(const Vec& v, const Mat& m) {
+  Vec r{0, 0, 0};
+  for (int j = 0; j < 3; ++j)
+    for (int k = 0; k < 3; ++k) r[j] += v[k] * m[k][j];
+  return r;
+}
+
+// A fixed rotation: about x by 0.4, then about z by 1.1 (row-vector convention).
+Mat attitude(double ax, double az) {
+  const double c1 = std::cos(ax), s1 = std::sin(ax), c2 = std::cos(az), s2 = std::sin(az);
+  const Mat rx{{{1, 0, 0}, {0, c1, s1}, {0, -s1, c1}}};
+  const Mat rz{{{c2, s2, 0}, {-s2, c2, 0}, {0, 0, 1}}};
+  Mat m{};
+  for (int i = 0; i < 3; ++i) m[i] = mul(rx[i], rz);
+  return m;
+}
+
+const Mat kTube = attitude(0.4, 1.1);
+const Mat kHour = attitude(-0.2, 0.3);
+
+// Eq. 45 and the hour-axis reading (cos φ cos τ, cos φ sin τ, sin φ).
+Vec tube(double tau, double delta) {
+  const double p = kLat * kDeg;
+  const Vec u{std::cos(p) * std::cos(tau) * std::cos(delta) + std::sin(p) * std::sin(delta),
+              std::cos(p) * std::sin(tau),
+              -std::cos(p) * std::cos(tau) * std::sin(delta) + std::sin(p) * std::cos(delta)};
+  return mul(u, kTube);
+}
+Vec hour(double tau) {
+  const double p = kLat * kDeg;
+  return mul(Vec{std::cos(p) * std::cos(tau), std::cos(p) * std::sin(tau), std::sin(p)}, kHour);
+}
+
+double wiggle(int k, int axis) { return 2e-5 * std::sin(12.9898 * k + 78.233 * axis); }
+
+std::string dir() {
+  static std::string d = [] {
+    std::string path = std::string(PLUMB_BINARY_DIR) + "/pointing_cmd_test";
+    std::system(("mkdir -p " + path).c_str());
+    return path;
+  }();
+  return d;
+}
+
+void write(const std::string& path, const std::string& text) { std::ofstream(path) << text; }
+
+std::string slurp(const std::string& path) {
+  std::ifstream f(path);
+  std::stringstream s;
+  s << f.rdbuf();
+  return s.str();
+}
+
+// Runs plumb with `args`; returns the exit status, stdout+stderr in *out.
+int plumb(const std::string& args, std::string* out) {
+  const std::string log = dir() + "/last.log";
+  const int rc = std::system((std::string(PLUMB_EXE) + " " + args + " > " + log + " 2>&1").c_str());
+  *out = slurp(log);
+  return WEXITSTATUS(rc);
+}
+
+std::string obs_csv(bool with_hour) {
+  std::string s = std::string("ha_deg,dec_deg,ax,ay,az") + (with_hour ? ",hx,hy,hz" : "") + "\n";
+  int k = 0;
+  for (double ha : {-75.0, -40.0, -10.0, 20.0, 55.0, 80.0})
+    for (double dec : {-20.0, 15.0, 50.0, 130.0}) {
+      const Vec a = tube(ha * kDeg, dec * kDeg);
+      char line[400];
+      std::snprintf(line, sizeof line, "%.6f,%.6f,%.9f,%.9f,%.9f", ha, dec, a[0] + wiggle(k, 0),
+                    a[1] + wiggle(k, 1), a[2] + wiggle(k, 2));
+      s += line;
+      if (with_hour) {
+        const Vec h = hour(ha * kDeg);
+        std::snprintf(line, sizeof line, ",%.9f,%.9f,%.9f", h[0] + wiggle(k, 3),
+                      h[1] + wiggle(k, 4), h[2] + wiggle(k, 5));
+        s += line;
+      }
+      s += "\n";
+      ++k;
+    }
+  return s;
+}
+
+TEST(PointingCmd, FitThenSolveRecoversHeldOutPositions) {
+  write(dir() + "/obs.csv", obs_csv(true));
+  std::string out;
+  ASSERT_EQ(plumb("pointing fit --latitude 47.9 --obs " + dir() + "/obs.csv --out " + dir() +
+                      "/model.json",
+                  &out),
+            0)
+      << out;
+  EXPECT_NE(out.find("local vertical"), std::string::npos) << out;
+  EXPECT_NE(out.find("residual: RMS"), std::string::npos);
+  EXPECT_NE(slurp(dir() + "/model.json").find("\"plumb-mount-model\""), std::string::npos);
+
+  // Held-out positions, both sides of the pier, with a passed-through column.
+  std::string in = "id,ax,ay,az,hx,hy,hz\n";
+  const double truth[][2] = {{-60, 30}, {5, -10}, {35, 70}, {-25, 140}, {70, 10}};
+  for (int k = 0; k < 5; ++k) {
+    const Vec a = tube(truth[k][0] * kDeg, truth[k][1] * kDeg), h = hour(truth[k][0] * kDeg);
+    char line[300];
+    std::snprintf(line, sizeof line, "p%d,%.9f,%.9f,%.9f,%.9f,%.9f,%.9f\n", k, a[0], a[1], a[2],
+                  h[0], h[1], h[2]);
+    in += line;
+  }
+  write(dir() + "/in.csv", in);
+  ASSERT_EQ(plumb("pointing solve --model " + dir() + "/model.json --in " + dir() +
+                      "/in.csv --out " + dir() + "/solved.csv",
+                  &out),
+            0)
+      << out;
+  plumb::io::CsvTable t = plumb::io::read_csv(dir() + "/solved.csv");
+  ASSERT_EQ(t.rows(), 5u);
+  const size_t ha = t.require("ha_deg"), dec = t.require("dec_deg"), flag = t.require("flag"),
+               id = t.require("id"), sigma = t.require("sigma_arcsec");
+  t.require("alt_deg");
+  for (size_t r = 0; r < 5; ++r) {
+    EXPECT_EQ(t.text(r, id), "p" + std::to_string(r));
+    EXPECT_EQ(t.text(r, flag), "ok");
+    EXPECT_NEAR(t.number(r, ha), truth[r][0], 0.01) << r;
+    EXPECT_NEAR(t.number(r, dec), truth[r][1], 0.01) << r;
+    EXPECT_GT(t.number(r, sigma), 0);
+  }
+}
+
+TEST(PointingCmd, TubeOnlyIsAmbiguousWithoutAHint) {
+  write(dir() + "/obs_tube.csv", obs_csv(false));
+  std::string out;
+  ASSERT_EQ(plumb("pointing fit --latitude 47.9 --obs " + dir() + "/obs_tube.csv --out " + dir() +
+                      "/model_tube.json",
+                  &out),
+            0)
+      << out;
+  const Vec a = tube(30 * kDeg, 20 * kDeg);
+  char text[300];
+  std::snprintf(text, sizeof text, "ax,ay,az,ha_hint_deg\n%.9f,%.9f,%.9f,25\n", a[0], a[1], a[2]);
+  write(dir() + "/hint.csv", text);
+  std::snprintf(text, sizeof text, "ax,ay,az\n%.9f,%.9f,%.9f\n", a[0], a[1], a[2]);
+  write(dir() + "/nohint.csv", text);
+  ASSERT_EQ(plumb("pointing solve --model " + dir() + "/model_tube.json --in " + dir() +
+                      "/nohint.csv --out " + dir() + "/nohint_out.csv",
+                  &out),
+            0);
+  plumb::io::CsvTable t = plumb::io::read_csv(dir() + "/nohint_out.csv");
+  EXPECT_EQ(t.text(0, t.require("flag")), "ambiguous");
+  ASSERT_EQ(plumb("pointing solve --model " + dir() + "/model_tube.json --in " + dir() +
+                      "/hint.csv --out " + dir() + "/hint_out.csv",
+                  &out),
+            0);
+  t = plumb::io::read_csv(dir() + "/hint_out.csv");
+  EXPECT_EQ(t.text(0, t.require("flag")), "ok");
+  EXPECT_NEAR(t.number(0, t.require("ha_deg")), 30, 0.01);
+  EXPECT_NEAR(t.number(0, t.require("dec_deg")), 20, 0.01);
+}
+
+TEST(PointingCmd, HorizonWithHysteresis) {
+  write(dir() + "/obs_h.csv", obs_csv(true));
+  std::string out;
+  ASSERT_EQ(plumb("pointing fit --latitude 47.9 --obs " + dir() + "/obs_h.csv --out " + dir() +
+                      "/model_h.json",
+                  &out),
+            0);
+  // Going down through the horizon on the meridian's west side and back up: altitudes from
+  // sin h = sin φ sin δ + cos φ cos δ cos τ at δ = 0.
+  std::string in = "ax,ay,az\n";
+  for (double ha : {60.0, 75.0, 85.0, 75.0, 70.0, 60.0}) {
+    const Vec a = tube(ha * kDeg, 0);
+    char line[200];
+    std::snprintf(line, sizeof line, "%.9f,%.9f,%.9f\n", a[0], a[1], a[2]);
+    in += line;
+  }
+  write(dir() + "/track.csv", in);
+  ASSERT_EQ(plumb("pointing horizon --model " + dir() + "/model_h.json --in " + dir() +
+                      "/track.csv --limit 8 --hysteresis 2 --out " + dir() + "/track_out.csv",
+                  &out),
+            0)
+      << out;
+  plumb::io::CsvTable t = plumb::io::read_csv(dir() + "/track_out.csv");
+  const size_t alt = t.require("alt_deg"), v = t.require("violated");
+  const double expected_alt_75 = std::asin(std::cos(kLat * kDeg) * std::cos(75 * kDeg)) / kDeg;
+  EXPECT_NEAR(t.number(1, alt), expected_alt_75, 0.01);     // ≈ 10.0°
+  const char* expected[] = {"0", "0", "1", "1", "0", "0"};  // 75° back up: 10.0 < 8 + 2 + 3σ
+  for (size_t r = 0; r < 6; ++r)
+    EXPECT_EQ(t.text(r, v), expected[r]) << r << " " << t.number(r, alt);
+}
+
+TEST(PointingCmd, BadInputNamesFileAndLine) {
+  std::string out;
+  write(dir() + "/nocol.csv", "ha_deg,dec_deg,ax,ay\n1,2,0,0\n");
+  EXPECT_EQ(
+      plumb("pointing fit --latitude 47.9 --obs " + dir() + "/nocol.csv --out " + dir() + "/x.json",
+            &out),
+      1);
+  EXPECT_NE(out.find("nocol.csv"), std::string::npos) << out;
+  EXPECT_NE(out.find("az"), std::string::npos) << out;
+
+  std::string text = obs_csv(false);
+  text.replace(text.find("\n", text.find("\n") + 1) + 1, 3, "nan");  // row 2's ha_deg
+  write(dir() + "/nan.csv", text);
+  EXPECT_EQ(
+      plumb("pointing fit --latitude 47.9 --obs " + dir() + "/nan.csv --out " + dir() + "/x.json",
+            &out),
+      1);
+  EXPECT_NE(out.find("nan.csv:3"), std::string::npos) << out;
+
+  write(dir() + "/raw.csv", "ha_deg,dec_deg,ax,ay,az\n0,0,100,200,300\n");
+  EXPECT_EQ(
+      plumb("pointing fit --latitude 47.9 --obs " + dir() + "/raw.csv --out " + dir() + "/x.json",
+            &out),
+      1);
+  EXPECT_NE(out.find("raw.csv:2"), std::string::npos) << out;
+
+  write(dir() + "/astro.csv", "ra_j2000_deg,dec_j2000_deg,utc,ax,ay,az\n10,20,yesterday,0,0,1\n");
+  EXPECT_EQ(plumb("pointing fit --latitude 47.9 --obs " + dir() +
+                      "/astro.csv --site 19,47.9,900 "
+                      "--out " +
+                      dir() + "/x.json",
+                  &out),
+            1);
+  EXPECT_NE(out.find("astro.csv:2"), std::string::npos) << out;
+  EXPECT_NE(out.find("utc"), std::string::npos) << out;
+  EXPECT_EQ(
+      plumb("pointing fit --latitude 47.9 --obs " + dir() + "/astro.csv --out " + dir() + "/x.json",
+            &out),
+      1);
+  EXPECT_NE(out.find("--site"), std::string::npos) << out;
+
+  write(dir() + "/bad_model.json", "{\"format\": \"plumb-mount-model\", \"version\": 7}");
+  write(dir() + "/one.csv", "ax,ay,az\n0,0,1\n");
+  EXPECT_EQ(plumb("pointing solve --model " + dir() + "/bad_model.json --in " + dir() +
+                      "/one.csv --out " + dir() + "/o.csv",
+                  &out),
+            1);
+  EXPECT_NE(out.find("bad_model.json"), std::string::npos) << out;
+  EXPECT_NE(out.find("version"), std::string::npos) << out;
+  // Nothing was written.
+  EXPECT_EQ(slurp(dir() + "/o.csv"), "");
+}
+
+}  // namespace
