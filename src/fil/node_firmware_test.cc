@@ -36,6 +36,9 @@ namespace fw = plumb::firmware;
 
 constexpr uint8_t kNode = 5;
 constexpr uint32_t kUid = 0x504C1234;
+// Power-on to the application listening: the bootloader's CRC over the application image
+// takes most of it (about 85 ms at 7.3728 MHz, measured in fil_bench).
+constexpr double kBootUs = 150000;
 
 // A node on a bench: the real application and bootloader, a virtual MMA8453Q fed by the
 // sensor physics simulator (ideal unit, noise on) and two virtual TMP117s.
@@ -60,7 +63,9 @@ class NodeFirmware : public ::testing::Test {
     node_ = &sensor_->mcu();
     accel_ = &sensor_->accel();
     master_ = std::make_unique<SimavrMaster>(*node_);
-    master_->wait_us(50000);  // start-up: bootloader check, sensor probing
+    master_->wait_us(kBootUs);  // start-up: bootloader CRC check of the application, sensor probing
+    ASSERT_FALSE(node_->crashed()) << "pc 0x" << std::hex << node_->pc() << ": "
+                                   << (node_->log().empty() ? "" : node_->log().back());
   }
 
   pr::ReplyFrame ok(const pr::Request& request, ReplyTiming* timing = nullptr) {
@@ -234,34 +239,45 @@ TEST_F(NodeFirmware, BinsMatchTheSamplesDeliveredExactly) {
   EXPECT_EQ(accel_->samples_overwritten(), 0u);
 }
 
+// A full queue drops new bins, never queued ones (docs/protocol.md), counts each loss, and
+// flags the next bin queued; its seq shows how many were lost.
 TEST_F(NodeFirmware, QueueOverflowIsAccountedAndDownloadsNeverDoubleCount) {
   configure({pr::kOdr800Hz, pr::kRange2g, 1});  // 800 bins per second
   pr::QueueStatus q0 = queue_status();
   download(q0.next_seq, 0);  // release everything queued so far
   q0 = queue_status();
-  EXPECT_EQ(q0.fill, 0);
   master_->wait_us(60000);  // ~48 bins into a queue of kQueueBins
   pr::QueueStatus q1 = queue_status();
   uint16_t completed = static_cast<uint16_t>(q1.next_seq - q0.next_seq);
   EXPECT_GT(completed, 2 * fw::kQueueBins);
   EXPECT_EQ(q1.fill, q1.capacity);
-  EXPECT_EQ(static_cast<uint16_t>(q1.next_seq - q1.oldest_seq), q1.fill);
+  EXPECT_EQ(q1.oldest_seq, q0.oldest_seq);  // nothing queued was overwritten
+  // Every bin completed since q0 is either queued or counted as lost.
   EXPECT_EQ(static_cast<uint16_t>(q1.overflow_count - q0.overflow_count),
-            static_cast<uint16_t>(completed - q1.fill));
+            static_cast<uint16_t>(q0.fill + completed - q1.fill));
 
-  // The oldest bins that survived are flagged: bins were lost before them.
   std::vector<pr::Bin> first = download(q1.oldest_seq, 3);
   ASSERT_EQ(first.size(), 3u);
-  EXPECT_NE(first[0].status & pr::kBinOverflow, 0);
+  for (size_t i = 0; i < 3; ++i) {
+    EXPECT_EQ(first[i].seq, static_cast<uint16_t>(q1.oldest_seq + i));
+    EXPECT_EQ(first[i].status & pr::kBinOverflow, 0);
+  }
   // A retry with the same cursor returns the same bins (a lost reply loses nothing).
   std::vector<pr::Bin> again = download(q1.oldest_seq, 3);
   ASSERT_EQ(again.size(), 3u);
   for (size_t i = 0; i < 3; ++i) EXPECT_EQ(again[i].seq, first[i].seq);
-  // Advancing the cursor past them releases them and never returns them again.
-  uint16_t cursor = static_cast<uint16_t>(first.back().seq + 1);
-  std::vector<pr::Bin> next = download(cursor, 3);
-  ASSERT_FALSE(next.empty());
-  EXPECT_GE(static_cast<int16_t>(next.front().seq - cursor), 0);
+  // Releasing all the queued bins makes room; the first bin queued after the losses carries
+  // the overflow flag, and the gap in seq before it is exactly the number lost.
+  uint16_t after_kept = static_cast<uint16_t>(q1.oldest_seq + q1.fill);
+  download(after_kept, 0);
+  master_->wait_us(3000);
+  pr::QueueStatus q2 = queue_status();
+  std::vector<pr::Bin> fresh = download(q2.oldest_seq, 3);
+  ASSERT_FALSE(fresh.empty());
+  EXPECT_NE(fresh[0].status & pr::kBinOverflow, 0);
+  EXPECT_EQ(static_cast<uint16_t>(fresh[0].seq - after_kept),
+            static_cast<uint16_t>(q2.overflow_count - q0.overflow_count));
+  for (size_t i = 1; i < fresh.size(); ++i) EXPECT_EQ(fresh[i].status & pr::kBinOverflow, 0);
 }
 
 TEST_F(NodeFirmware, CorruptedAndTruncatedFramesAreIgnoredAndCounted) {
@@ -285,7 +301,7 @@ TEST_F(NodeFirmware, UpgradeThroughTheBootloaderRunsTheNewImage) {
       << "; run `make firmware`";
   fs::path second = images_.app_second;
   ok(pr::make_enter_bootloader(kNode, seq()));
-  master_->wait_us(50000);
+  master_->wait_us(kBootUs);
   pr::IdentifyReply in_boot = identify();
   EXPECT_NE(in_boot.node_type & pr::kNodeTypeBootloader, 0);
 
@@ -300,13 +316,13 @@ TEST_F(NodeFirmware, UpgradeThroughTheBootloaderRunsTheNewImage) {
     ASSERT_EQ(node_->flash_byte(static_cast<uint32_t>(i)), image.bytes[i]) << "flash byte " << i;
   }
   ok(pr::make_boot_start_app(kNode, seq(), length, crc));
-  master_->wait_us(50000);
+  master_->wait_us(kBootUs);
   pr::IdentifyReply after = identify();
   EXPECT_EQ(after.node_type, pr::kNodeTypeSensor);
   EXPECT_EQ(after.fw_patch, 1);
   // It also survives a power cycle: the bootloader finds the new image valid and starts it.
   node_->power_on();
-  master_->wait_us(50000);
+  master_->wait_us(kBootUs);
   EXPECT_EQ(identify().fw_patch, 1);
 }
 
@@ -315,13 +331,13 @@ TEST_F(NodeFirmware, UpgradeCutOffHalfwayStillBootsIntoTheBootloader) {
       << "no second application image (node-atmega8-patch1.elf) beside " << images_.app;
   fs::path second = images_.app_second;
   ok(pr::make_enter_bootloader(kNode, seq()));
-  master_->wait_us(50000);
+  master_->wait_us(kBootUs);
   Result<SimavrNode::FlashImage> image = SimavrNode::read_image(second.string());
   ASSERT_TRUE(image.ok());
   int pages = static_cast<int>((image->bytes.size() + fw::kPageSize - 1) / fw::kPageSize);
   upgrade(second, pages / 2);
   node_->power_on();  // power lost in the middle of the upgrade
-  master_->wait_us(50000);
+  master_->wait_us(kBootUs);
   pr::IdentifyReply id = identify();
   EXPECT_NE(id.node_type & pr::kNodeTypeBootloader, 0);
   EXPECT_EQ(id.capabilities & pr::kCapAppValid, 0);
@@ -330,7 +346,7 @@ TEST_F(NodeFirmware, UpgradeCutOffHalfwayStillBootsIntoTheBootloader) {
   uint16_t length = static_cast<uint16_t>(image->bytes.size());
   ok(pr::make_boot_start_app(kNode, seq(), length,
                              pr::crc16(image->bytes.data(), image->bytes.size())));
-  master_->wait_us(50000);
+  master_->wait_us(kBootUs);
   pr::IdentifyReply after = identify();
   EXPECT_EQ(after.node_type, pr::kNodeTypeSensor);
   EXPECT_EQ(after.fw_patch, 1);

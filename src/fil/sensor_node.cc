@@ -6,6 +6,7 @@
 #include <utility>
 
 #include "firmware/app/eeprom_layout.h"
+#include "protocol/crc16.h"
 
 namespace plumb::fil {
 
@@ -60,6 +61,16 @@ Result<std::unique_ptr<SimavrSensorNode>> SimavrSensorNode::create(
   if (!o.blank_eeprom) {
     std::vector<uint8_t> ee(512);
     firmware::ee_make_image(o.uid, {o.address, o.config}, ee.data());
+    if (o.app_record && !o.images.app.empty()) {
+      // The boot record the production programmer writes beside the application: its length
+      // and CRC, which the bootloader checks before starting it (eeprom_layout.h).
+      Result<SimavrNode::FlashImage> app = SimavrNode::read_image(o.images.app, o.simavr.mcu);
+      if (!app.ok()) return app.status();
+      uint8_t* r = ee.data() + firmware::kEeBoot;
+      protocol::put_u16(r, static_cast<uint16_t>(app->bytes.size()));
+      protocol::put_u16(r + 2, protocol::crc16(app->bytes.data(), app->bytes.size()));
+      protocol::put_u16(r + firmware::kEeBootSize, protocol::crc16(r, firmware::kEeBootSize));
+    }
     n->mcu_->write_eeprom(0, ee);
   }
   for (const std::string& path : {o.images.app, o.images.boot}) {

@@ -50,6 +50,9 @@ struct SimavrSensorNodeOptions {
   uint32_t uid = 0x504C0001;
   protocol::Config config = firmware::kDefaultConfig;
   bool blank_eeprom = false;
+  // Also write the EEPROM boot record (length and CRC of the application image) that marks
+  // the application valid; without it the bootloader stays in control.
+  bool app_record = true;
   firmware::AccelSource accel;   // required: counts at the ±2 g scale for time t (s)
   firmware::TempSource temp_lo;  // default: 20 °C
   firmware::TempSource temp_hi;  // default: 20 °C

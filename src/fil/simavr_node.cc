@@ -15,6 +15,7 @@ extern "C" {
 #include <simavr/avr_eeprom.h>
 #include <simavr/avr_twi.h>
 #include <simavr/avr_uart.h>
+#include <simavr/avr_watchdog.h>
 #include <simavr/sim_avr.h>
 #include <simavr/sim_elf.h>
 #include <simavr/sim_io.h>
@@ -152,6 +153,7 @@ void SimavrNode::wire_up() {
   if (uart_->ubrrh.reg == uart_->r_ucsrc) {
     avr_register_io_write(avr_, uart_->r_ucsrc, on_ubrrh_ucsrc_write, this);
   }
+  avr_register_io_write(avr_, uart_->r_ucsrb, on_ucsrb_write, this);
 
   twi_irq_ = avr_io_getirq(avr_, AVR_IOCTL_TWI_GETIRQ(0), 0);
   for (avr_io_t* port = avr_->io_port; port != nullptr; port = port->next) {
@@ -160,6 +162,12 @@ void SimavrNode::wire_up() {
       twsr_addr_ = twi_->r_twsr;
       twcr_addr_ = twi_->r_twcr;
       avr_register_io_write(avr_, twcr_addr_, on_twcr_write, this);
+    }
+  }
+  for (avr_io_t* port = avr_->io_port; port != nullptr; port = port->next) {
+    if (std::strcmp(port->kind, "watchdog") == 0) {
+      watchdog_ = reinterpret_cast<avr_watchdog_t*>(port);
+      avr_register_io_write(avr_, watchdog_->wde.reg, on_wdtcr_write, this);
     }
   }
   if (twi_irq_ != nullptr) {
@@ -180,6 +188,7 @@ void SimavrNode::on_reset() {
   // simavr has emptied its receive FIFO, cancelled every cycle timer and cleared the I/O
   // registers; the receiver is off until the firmware enables it again.
   rx_fifo_.clear();
+  watchdog_prescaler_ = 0xFF;  // unknown until the firmware writes WDTCR
   ubrrh_ = 0;
   ucsrc_ = 0x86;
   update_word_cycles();
@@ -224,7 +233,8 @@ Status SimavrNode::load_elf(const std::string& path) {
       }
     }
     if (end == 0) end = 0x60 + fw.datasize + fw.bsssize;
-    static_end_ = static_cast<uint16_t>(end);
+    // Application and bootloader share the SRAM: paint above the larger static area.
+    static_end_ = std::max(static_end_, static_cast<uint16_t>(end));
   }
   std::free(fw.flash);
   std::free(fw.eeprom);
@@ -327,6 +337,42 @@ uint8_t SimavrNode::on_ucsrb_read(avr_t* avr, uint16_t addr, void* param) {
   return avr->data[addr];
 }
 
+void SimavrNode::on_ucsrb_write(avr_t* avr, uint16_t, uint8_t, void* param) {
+  // On the part an interrupt fires whenever its flag and its enable bit are both set. simavr
+  // 1.6 queues an interrupt only when the flag is raised while enabled, so a transmit-complete
+  // flag raised before TXCIE is set (the usual RS485 hand-over: last byte out of UDR, then
+  // TXCIE) would never interrupt. Raise it here, after simavr's own UCSRB handler.
+  auto* self = static_cast<SimavrNode*>(param);
+  avr_int_vector_t& txc = self->uart_->txc;
+  if (avr_regbit_get(avr, txc.enable) && avr_regbit_get(avr, txc.raised) && !txc.pending) {
+    avr_raise_interrupt(avr, &txc);
+  }
+}
+
+void SimavrNode::on_wdtcr_write(avr_t* avr, uint16_t, uint8_t, void* param) {
+  // A new prescaler takes effect at once on the part. simavr 1.6 compares the prescaler with
+  // itself after storing it, so a timeout changed while the watchdog runs (the bootloader's
+  // wdt_enable(2 s) after a watchdog reset, the application's wdt_enable(15 ms) to reset into
+  // the bootloader) kept the old one. Re-arm the timeout with the new period from now:
+  // avr-libc's wdt_enable() resets the watchdog just before it changes the prescaler.
+  auto* self = static_cast<SimavrNode*>(param);
+  avr_watchdog_t* wd = self->watchdog_;
+  uint8_t wdp = avr_regbit_get_array(avr, wd->wdp, 4);
+  bool changed = wdp != self->watchdog_prescaler_;
+  self->watchdog_prescaler_ = wdp;
+  if (!changed || avr_regbit_get(avr, wd->wdce)) return;
+  if (!avr_regbit_get(avr, wd->wde) && !avr_regbit_get(avr, wd->watchdog.enable)) return;
+  // The watchdog's timeout is its latest timer; the other one clears WDCE 4 cycles on.
+  avr_cycle_timer_slot_p timeout = nullptr;
+  for (avr_cycle_timer_slot_p t = avr->cycle_timers.timer; t != nullptr; t = t->next) {
+    if (t->param == wd && (timeout == nullptr || t->when > timeout->when)) timeout = t;
+  }
+  if (timeout == nullptr) return;
+  avr_cycle_timer_t callback = timeout->timer;
+  avr_cycle_timer_cancel(avr, callback, wd);
+  avr_cycle_timer_register(avr, wd->cycle_count, callback, wd);
+}
+
 void SimavrNode::on_ubrrh_ucsrc_write(avr_t* avr, uint16_t addr, uint8_t v, void* param) {
   auto* self = static_cast<SimavrNode*>(param);
   if (v & 0x80) {
@@ -418,6 +464,11 @@ void SimavrNode::on_twcr_write(avr_t* avr, uint16_t addr, uint8_t v, void* param
   // simavr's own handler. simavr sets it again when the next bus state is reached.
   if (v & 0x80) avr->data[addr] &= 0x7F;
   if (self->twi_bus_timing_) self->retime_twi_state();
+  // As for TXC (on_ucsrb_write): TWIE set while TWINT is already set must interrupt.
+  avr_int_vector_t& twi = self->twi_->twi;
+  if (avr_regbit_get(avr, twi.enable) && avr_regbit_get(avr, twi.raised) && !twi.pending) {
+    avr_raise_interrupt(avr, &twi);
+  }
 }
 
 void SimavrNode::retime_twi_state() {

@@ -31,7 +31,11 @@
 //
 // simavr 1.6 TWI defects the harness corrects (both fixed upstream after 1.6): TWINT stayed set
 // after the firmware wrote one to clear it, so a polling master read stale status; and the
-// status after SLA+W was that of a data byte (0x28/0x30) instead of 0x18/0x20.
+// status after SLA+W was that of a data byte (0x28/0x30) instead of 0x18/0x20. And generally,
+// an interrupt whose flag was raised while its enable bit was clear never fires once the bit
+// is set (simavr queues interrupts only at the moment of raising); the harness raises TXC and
+// TWINT again when the firmware sets TXCIE or TWIE over a set flag. A watchdog prescaler
+// changed while the watchdog runs is applied at once (simavr 1.6 kept the old timeout).
 //
 // Stack depth is measured two ways: the lowest stack pointer seen after any instruction
 // (exact for pushes and calls), and the high-water mark of a pattern painted over the free
@@ -54,6 +58,7 @@ struct avr_io_t;
 struct avr_irq_t;
 struct avr_uart_t;
 struct avr_twi_t;
+struct avr_watchdog_t;
 
 namespace plumb::fil {
 
@@ -118,8 +123,8 @@ class SimavrNode {
   // BOOTRST fuse is programmed (e.g. 0x1800 for a 1024-word boot section on an 8 KiB part).
   void set_reset_vector(uint32_t byte_address);
 
-  // Power-on reset: clears the I/O registers, paints SRAM above the static data of the last
-  // image loaded with the pattern, resets the stack statistics and starts at the reset vector.
+  // Power-on reset: clears the I/O registers, paints SRAM above the static data of the
+  // images loaded with the pattern, resets the stack statistics and starts at the reset vector.
   // Flash and EEPROM keep their contents, as on the real part.
   void power_on();
 
@@ -158,7 +163,7 @@ class SimavrNode {
   // Stack statistics since power_on(), in bytes below the top of SRAM.
   int stack_depth_by_sp() const;     // RAMEND − lowest SP seen after an instruction
   int stack_depth_by_paint() const;  // RAMEND + 1 − lowest painted byte overwritten
-  // First SRAM address above the static data (.data, .bss, .noinit) of the last image.
+  // First SRAM address above the static data (.data, .bss, .noinit) of every image loaded.
   uint16_t static_end() const { return static_end_; }
   uint16_t ram_end() const;
 
@@ -198,6 +203,8 @@ class SimavrNode {
   static void on_twi_status(avr_irq_t* irq, uint32_t value, void* param);
   static void on_twcr_write(avr_t* avr, uint16_t addr, uint8_t v, void* param);
   static uint8_t on_ucsrb_read(avr_t* avr, uint16_t addr, void* param);
+  static void on_wdtcr_write(avr_t* avr, uint16_t addr, uint8_t v, void* param);
+  static void on_ucsrb_write(avr_t* avr, uint16_t addr, uint8_t v, void* param);
   static void on_ubrrh_ucsrc_write(avr_t* avr, uint16_t addr, uint8_t v, void* param);
 
   struct RxEntry {
@@ -220,6 +227,8 @@ class SimavrNode {
   uint16_t twsr_addr_ = 0;
   uint16_t twcr_addr_ = 0;
   avr_twi_t* twi_ = nullptr;
+  avr_watchdog_t* watchdog_ = nullptr;
+  uint8_t watchdog_prescaler_ = 0xFF;
   bool twi_bus_timing_;
   uint64_t twi_retimed_when_ = 0;
 
