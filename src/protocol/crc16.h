@@ -5,8 +5,7 @@
 // of the frame before it, starting with the address byte, and is sent low byte first.
 //
 // Freestanding: compiled by avr-g++ 5.4 (-std=gnu++14) into the firmware and by the host
-// compiler. The implementation uses a 16-entry nibble table (32 bytes of flash) as a compromise
-// between the bitwise loop (slow on an 8-bit core) and a 512-byte table (too much flash).
+// compiler. Table-free byte-wise implementation (crc16.cc).
 #pragma once
 
 #include <stddef.h>

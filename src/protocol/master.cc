@@ -44,8 +44,9 @@ Status size_error(const ReplyFrame& f, size_t want) {
 
 }  // namespace
 
-double reply_timeout_s(size_t reply_bytes, double baud) {
-  return kMaxReplyDelayUs * 1e-6 + static_cast<double>(reply_bytes) * char_time_s(baud) + 2e-3;
+double reply_timeout_s(size_t reply_bytes, double baud, uint8_t cmd) {
+  return max_reply_delay_us(cmd) * 1e-6 + static_cast<double>(reply_bytes) * char_time_s(baud) +
+         2e-3;
 }
 
 std::vector<uint8_t> Request::bytes() const {

@@ -13,9 +13,10 @@
 //   if (f.ok()) s = match_reply(r, *f);                // node 3, command 0x06, same seq
 //   Result<std::vector<Bin>> bins = parse_download(*f);
 //
-// Timing (docs/protocol.md): a node starts its reply within kMaxReplyDelayUs of the end of the
-// request's last byte and sends the rest without gaps longer than one character; after a
-// multicast the master waits kMulticastSettleUs before the next frame.
+// Timing (docs/protocol.md): a node starts its reply within max_reply_delay_us(cmd) of the end
+// of the request's last byte (5 ms; 150 ms for the bootloader's flash commands) and sends the
+// rest without gaps longer than one character; after a multicast the master waits
+// kMulticastSettleUs before the next frame.
 #pragma once
 
 #include <array>
@@ -31,12 +32,22 @@
 namespace plumb::protocol {
 
 constexpr uint32_t kMaxReplyDelayUs = 5000;
+// The bootloader's flash commands (boot-write-page, boot-crc, boot-start-app) erase, write or
+// checksum flash before they answer: up to 6 KiB at ~14 us per byte, or a page erase and write
+// (9 ms) plus the EEPROM boot record (6 bytes at 8.5 ms) on the first page.
+constexpr uint32_t kMaxBootReplyDelayUs = 150000;
 constexpr uint32_t kMulticastSettleUs = 5000;
+// The reply delay the node guarantees for a command: kMaxBootReplyDelayUs for the bootloader's
+// flash commands, kMaxReplyDelayUs for everything else.
+constexpr uint32_t max_reply_delay_us(uint8_t cmd) {
+  return cmd >= kCmdBootWritePage && cmd <= kCmdBootStartApp ? kMaxBootReplyDelayUs
+                                                             : kMaxReplyDelayUs;
+}
 // UART character time for 9-bit words (start + 9 data + stop bits).
 constexpr double char_time_s(double baud) { return 11.0 / baud; }
-// A safe reply timeout for a reply of `reply_bytes` at `baud`: the guaranteed delay, the
-// bytes' wire time, and a 2 ms margin for the bridge's own latency.
-double reply_timeout_s(size_t reply_bytes, double baud);
+// A safe reply timeout for a reply of `reply_bytes` to `cmd` at `baud`: the guaranteed delay,
+// the bytes' wire time, and a 2 ms margin for the bridge's own latency.
+double reply_timeout_s(size_t reply_bytes, double baud, uint8_t cmd = kCmdIdentify);
 
 struct Request {
   uint8_t address = 0;

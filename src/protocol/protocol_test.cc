@@ -71,6 +71,26 @@ TEST(Crc16, StandardCheckValue) {
   EXPECT_EQ(crc16(s, 0), 0xFFFF);
 }
 
+// The bitwise definition (docs/protocol.md), as a second method.
+uint16_t crc_bitwise(const uint8_t* p, size_t n) {
+  uint16_t c = 0xFFFF;
+  for (size_t i = 0; i < n; ++i) {
+    c ^= static_cast<uint16_t>(p[i] << 8);
+    for (int k = 0; k < 8; ++k)
+      c = (c & 0x8000) ? static_cast<uint16_t>((c << 1) ^ 0x1021) : static_cast<uint16_t>(c << 1);
+  }
+  return c;
+}
+
+TEST(Crc16, AgreesWithTheBitwiseDefinition) {
+  std::mt19937 rng(3);
+  for (int trial = 0; trial < 1000; ++trial) {
+    std::vector<uint8_t> b(rng() % 300);
+    for (uint8_t& v : b) v = static_cast<uint8_t>(rng());
+    ASSERT_EQ(crc16(b.data(), b.size()), crc_bitwise(b.data(), b.size())) << trial;
+  }
+}
+
 TEST(Crc16, IncrementalEqualsWhole) {
   const uint8_t s[] = {0x03, 0x00, 0x01, 0x11};
   uint16_t c = kCrcInit;

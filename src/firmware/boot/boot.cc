@@ -53,11 +53,14 @@ const uint8_t kIdentify[kIdentifySize] PROGMEM = {kNodeTypeSensor | kNodeTypeBoo
 FrameReceiver g_rx;
 uint8_t g_buf[kFrameOverhead + kBootMaxPayload];
 uint8_t g_reply[kHeaderSize + 1 + kIdentifySize + kCrcSize];
-bool g_record_valid;  // the EEPROM boot record is currently valid
+bool g_record_valid;  // the application was valid at reset and no page was written since
 
 uint16_t flash_crc(uint16_t addr, uint16_t len) {
   uint16_t crc = kCrcInit;
   for (uint16_t i = 0; i < len; ++i) {
+    // 6 KiB take about 60 ms; keep the watchdog quiet whatever timeout is still armed (after
+    // the application's 15 ms reset into the bootloader, for instance).
+    wdt_reset();
     crc = crc16_update(crc, pgm_read_byte(static_cast<uint16_t>(addr + i)));
   }
   return crc;
@@ -135,7 +138,9 @@ void handle() {
       uint8_t* out = g_reply + kHeaderSize + 1;
       memcpy_P(out, kIdentify, kIdentifySize);
       put_u32(out + kIdentifyUidOffset, ee_load_uid(nullptr));
-      if (app_valid()) out[kIdentifyCapsOffset] |= kCapAppValid;
+      // As found at reset (the flash CRC takes 85 ms, longer than identify may); false after
+      // the first page write.
+      if (g_record_valid) out[kIdentifyCapsOffset] |= kCapAppValid;
       return reply(kStatusOk, kIdentifySize);
     }
     case kCmdEnterBootloader:
