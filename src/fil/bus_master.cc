@@ -29,18 +29,20 @@ Result<protocol::ReplyFrame> SimavrMaster::transact(const protocol::Request& req
   uint64_t word = node_.word_cycles();
   // The reply must begin within kMaxReplyDelayUs and continue without long gaps; allow a
   // generous margin here and check the promise separately through `timing`.
-  uint64_t deadline = request_end + cycles(protocol::kMaxReplyDelayUs) + 4 * word;
+  uint64_t timeout = reply_timeout_us_ > 0 ? cycles(reply_timeout_us_)
+                                           : cycles(protocol::kMaxReplyDelayUs) + 4 * word;
+  uint64_t deadline = request_end + timeout;
   bool done = node_.run_until(
       [&] {
         const auto& out = node_.output();
         while (seen < out.size()) {
           assembler.add(static_cast<uint8_t>(out[seen].word));
-          deadline = out[seen].end_cycle + cycles(protocol::kMaxReplyDelayUs) + 4 * word;
+          deadline = out[seen].end_cycle + timeout;
           ++seen;
         }
         return assembler.complete() || node_.cycle() > deadline;
       },
-      cycles(2e6));
+      (deadline > node_.cycle() ? deadline - node_.cycle() : 0) + 1000 * word);
   std::vector<UartWord> out = node_.take_output();
   if (!done || !assembler.complete()) {
     return Status(StatusCode::kUnavailable, "node " + std::to_string(request.address) + ": " +

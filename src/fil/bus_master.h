@@ -36,6 +36,10 @@ class SimavrMaster {
   // A fresh sequence number (0, 1, 2, ... mod 256).
   uint8_t seq() { return seq_++; }
 
+  // How long transact() waits for the first reply word after the request and between reply
+  // words. Default: the protocol's kMaxReplyDelayUs plus four character times.
+  void set_reply_timeout_us(double us) { reply_timeout_us_ = us; }
+
   // Sends a unicast request and returns the node's reply, checked against the request.
   // kUnavailable when no complete reply arrives within the protocol's timeout (the message
   // says how many bytes did arrive); kInvalidInput for a malformed or mismatched reply.
@@ -57,6 +61,7 @@ class SimavrMaster {
 
   SimavrNode& node_;
   uint8_t seq_ = 0;
+  double reply_timeout_us_ = 0;  // 0: the protocol's default
 };
 
 }  // namespace plumb::fil

@@ -106,6 +106,15 @@ class NodeFirmware : public ::testing::Test {
   }
   uint8_t seq() { return master_->seq(); }
 
+  // Resets the node into its bootloader. The bootloader's identify, boot-crc and start-app
+  // compute a CRC over the application first (tens of ms; see BootloaderRepliesWithin...),
+  // so the master waits longer for its replies here.
+  void enter_bootloader() {
+    ok(pr::make_enter_bootloader(kNode, seq()));
+    master_->wait_us(kBootUs);
+    master_->set_reply_timeout_us(300000);
+  }
+
   // Upgrades the application through the bootloader with `pages` of the image (all of them
   // when -1) and returns the image.
   SimavrNode::FlashImage upgrade(const fs::path& image_path, int pages) {
@@ -300,8 +309,7 @@ TEST_F(NodeFirmware, UpgradeThroughTheBootloaderRunsTheNewImage) {
       << "no second application image (node-atmega8-patch1.elf) beside " << images_.app
       << "; run `make firmware`";
   fs::path second = images_.app_second;
-  ok(pr::make_enter_bootloader(kNode, seq()));
-  master_->wait_us(kBootUs);
+  enter_bootloader();
   pr::IdentifyReply in_boot = identify();
   EXPECT_NE(in_boot.node_type & pr::kNodeTypeBootloader, 0);
 
@@ -330,8 +338,7 @@ TEST_F(NodeFirmware, UpgradeCutOffHalfwayStillBootsIntoTheBootloader) {
   ASSERT_FALSE(images_.app_second.empty())
       << "no second application image (node-atmega8-patch1.elf) beside " << images_.app;
   fs::path second = images_.app_second;
-  ok(pr::make_enter_bootloader(kNode, seq()));
-  master_->wait_us(kBootUs);
+  enter_bootloader();
   Result<SimavrNode::FlashImage> image = SimavrNode::read_image(second.string());
   ASSERT_TRUE(image.ok());
   int pages = static_cast<int>((image->bytes.size() + fw::kPageSize - 1) / fw::kPageSize);
@@ -350,6 +357,22 @@ TEST_F(NodeFirmware, UpgradeCutOffHalfwayStillBootsIntoTheBootloader) {
   pr::IdentifyReply after = identify();
   EXPECT_EQ(after.node_type, pr::kNodeTypeSensor);
   EXPECT_EQ(after.fw_patch, 1);
+}
+
+// docs/protocol.md promises the first reply byte within kMaxReplyDelayUs (5 ms) of the
+// request, from the bootloader too.
+TEST_F(NodeFirmware, BootloaderRepliesWithinTheProtocolTiming) {
+  enter_bootloader();
+  for (const pr::Request& r :
+       {pr::make_identify(kNode, seq()), pr::make_get_counters(kNode, seq())}) {
+    ReplyTiming timing;
+    Result<pr::ReplyFrame> reply = master_->transact(r, &timing);
+    ASSERT_TRUE(reply.ok()) << reply.status().message();
+    EXPECT_LE(timing.reply_delay_us, pr::kMaxReplyDelayUs)
+        << "bootloader " << pr::command_name(r.cmd) << ": first reply byte "
+        << timing.reply_delay_us / 1000 << " ms after the request";
+    EXPECT_LE(timing.max_word_gap_us, 11e6 / 115200);
+  }
 }
 
 // The worst-case stack while sampling at 800 Hz with 1-sample bins (a bin close, two
