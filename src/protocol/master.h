@@ -33,7 +33,8 @@ namespace plumb::protocol {
 
 constexpr uint32_t kMaxReplyDelayUs = 5000;
 // The bootloader's flash commands (boot-write-page, boot-crc, boot-start-app) erase, write or
-// checksum flash before they answer: up to 6 KiB at ~14 us per byte, or a page erase and write
+// checksum flash before they answer: up to 6 KiB at ~10 us per byte (measured under simavr:
+// 4870 bytes in 40-60 ms), or a page erase and write
 // (9 ms) plus the EEPROM boot record (6 bytes at 8.5 ms) on the first page.
 constexpr uint32_t kMaxBootReplyDelayUs = 150000;
 constexpr uint32_t kMulticastSettleUs = 5000;
