@@ -46,6 +46,12 @@ constexpr uint32_t max_reply_delay_us(uint8_t cmd) {
 }
 // UART character time for 9-bit words (start + 9 data + stop bits).
 constexpr double char_time_s(double baud) { return 11.0 / baud; }
+// Commands that change the node's firmware (enter-bootloader and the bootloader's flash
+// commands): the bridge refuses them unless it was started to allow upgrades.
+constexpr bool is_upgrade_command(uint8_t cmd) {
+  return cmd == kCmdEnterBootloader || (cmd >= kCmdBootWritePage && cmd <= kCmdBootStartApp);
+}
+
 // A safe reply timeout for a reply of `reply_bytes` to `cmd` at `baud`: the guaranteed delay,
 // the bytes' wire time, and a 2 ms margin for the bridge's own latency.
 double reply_timeout_s(size_t reply_bytes, double baud, uint8_t cmd = kCmdIdentify);

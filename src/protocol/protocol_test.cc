@@ -261,6 +261,21 @@ TEST(Replies, MalformedAreRejectedWithTheReason) {
   EXPECT_FALSE(parse_config(f.value()).ok());                         // wrong command
 }
 
+TEST(Timing, BootFlashCommandsGetTheLongerBound) {
+  EXPECT_EQ(max_reply_delay_us(kCmdIdentify), kMaxReplyDelayUs);
+  EXPECT_EQ(max_reply_delay_us(kCmdDownload), kMaxReplyDelayUs);
+  EXPECT_EQ(max_reply_delay_us(kCmdEnterBootloader), kMaxReplyDelayUs);
+  EXPECT_EQ(max_reply_delay_us(kCmdBootWritePage), kMaxBootReplyDelayUs);
+  EXPECT_EQ(max_reply_delay_us(kCmdBootCrc), kMaxBootReplyDelayUs);
+  EXPECT_EQ(max_reply_delay_us(kCmdBootStartApp), kMaxBootReplyDelayUs);
+  // 38 bytes at 115200 baud: 5 ms + 3.63 ms + 2 ms.
+  EXPECT_NEAR(reply_timeout_s(38, 115200), 0.005 + 38 * 11 / 115200.0 + 0.002, 1e-12);
+  EXPECT_TRUE(is_upgrade_command(kCmdEnterBootloader));
+  EXPECT_TRUE(is_upgrade_command(kCmdBootStartApp));
+  EXPECT_FALSE(is_upgrade_command(kCmdConfigure));
+  EXPECT_FALSE(is_upgrade_command(kCmdSetAddress));
+}
+
 TEST(ReplyAssembler, CompletesAtLenPlusSix) {
   ReplyAssembler a;
   for (size_t i = 0; i + 1 < kConfigureReply.size(); ++i) EXPECT_FALSE(a.add(kConfigureReply[i]));
