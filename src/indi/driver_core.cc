@@ -43,7 +43,9 @@ const char* horizon_state_name(HorizonState state) {
   return "unknown";
 }
 
-DriverCore::DriverCore(std::unique_ptr<PositionSource> source) : source_(std::move(source)) {
+DriverCore::DriverCore(std::unique_ptr<PositionSource> source)
+    : source_(std::move(source)),
+      horizon_limit_(config_.horizon_limit_rad, config_.horizon_hysteresis_rad) {
   PLUMB_CHECK(source_ != nullptr);
 }
 
@@ -62,10 +64,22 @@ Status DriverCore::set_config(const DriverConfig& c) {
     return {StatusCode::kInvalidInput, "pressure must be ≥ 0 hPa (0: no refraction)"};
   if (!finite(c.clock_offset_s) || !finite(c.pier_unknown_band_rad))
     return {StatusCode::kInvalidInput, "clock offset must be a finite number of seconds"};
+  if (!finite(c.slew_rate_rad_s) || !finite(c.slew_accel_rad_s2) || !finite(c.lever_arm_m) ||
+      c.lever_arm_m < 0)
+    return {StatusCode::kInvalidInput,
+            "slew rate, acceleration and lever arm (≥ 0) must be finite"};
   const bool limit_moved = c.horizon_limit_rad != config_.horizon_limit_rad ||
-                           c.horizon_hysteresis_rad != config_.horizon_hysteresis_rad;
+                           c.horizon_hysteresis_rad != config_.horizon_hysteresis_rad ||
+                           c.slew_rate_rad_s != config_.slew_rate_rad_s ||
+                           c.slew_accel_rad_s2 != config_.slew_accel_rad_s2 ||
+                           c.lever_arm_m != config_.lever_arm_m;
   config_ = c;
-  if (limit_moved) horizon_ = HorizonState::kUnknown;  // re-decided on the next reading
+  if (limit_moved) {
+    const double margin =
+        mount::slew_error_rad({c.slew_rate_rad_s, c.slew_accel_rad_s2, c.lever_arm_m});
+    horizon_limit_ = mount::HorizonLimit(c.horizon_limit_rad, c.horizon_hysteresis_rad, margin);
+    horizon_ = HorizonState::kUnknown;  // re-decided on the next reading
+  }
   return Status::Ok();
 }
 
@@ -96,17 +110,14 @@ Snapshot DriverCore::update(double system_now_unix_s) {
     return s;
   }
   s.ok = true;
-  s.sky = to_sky(s.sample.mech, config_.site, s.utc_unix_s, config_.atmosphere,
-                 config_.pier_unknown_band_rad);
+  s.sky = to_sky(s.sample.pointing, pier_side(s.sample.mech, config_.pier_unknown_band_rad),
+                 config_.site, s.utc_unix_s, config_.atmosphere);
 
-  // Hysteresis: below the limit raises the alarm; it clears only above limit + hysteresis.
   const double alt = s.sample.alt_rad;
-  s.horizon_margin_rad = alt - config_.horizon_limit_rad;
-  if (alt < config_.horizon_limit_rad)
-    horizon_ = HorizonState::kBelow;
-  else if (alt >= config_.horizon_limit_rad + config_.horizon_hysteresis_rad ||
-           horizon_ == HorizonState::kUnknown)
-    horizon_ = HorizonState::kAbove;
+  const bool tripped = horizon_limit_.update(alt, s.sample.sigma_rad);
+  horizon_ = tripped ? HorizonState::kBelow : HorizonState::kAbove;
+  s.horizon_trip_rad = horizon_limit_.trip_altitude_rad(s.sample.sigma_rad);
+  s.horizon_margin_rad = alt - s.horizon_trip_rad;
   s.horizon = horizon_;
   s.horizon_changed = before != horizon_;
 

@@ -11,10 +11,10 @@
 //   if (s.ok) publish(s.sky.ra_rad, ...); else show(s.error);
 //   if (s.horizon == HorizonState::kBelow) alert();
 //
-// The horizon limit has hysteresis: the alarm is raised when the altitude drops below the
-// limit and cleared only when it is back above limit + hysteresis, so noise near the limit does
-// not make the alarm flicker. Altitude is the sensors' own (Eq. 50), never derived from a
-// clock or a site that might be wrong.
+// The horizon limit is mount::HorizonLimit (Sec. 4.4): the alarm is raised when the altitude
+// drops below the trip altitude (limit + slew margin + 3σ) and cleared only when it is back
+// above trip + hysteresis, so noise near the limit does not make the alarm flicker. Altitude is
+// the sensors' own (Eq. 50), never derived from a clock or a site that might be wrong.
 #pragma once
 
 #include <memory>
@@ -23,6 +23,7 @@
 
 #include "indi/sky.h"
 #include "indi/source.h"
+#include "mount/horizon.h"
 
 namespace plumb::indi {
 
@@ -31,6 +32,11 @@ struct DriverConfig {
   Atmosphere atmosphere;
   double horizon_limit_rad = 0;  // altitude below which the alarm is raised
   double horizon_hysteresis_rad = 0.5 * 0.0174532925199432958;  // must be ≥ 0
+  // The slew the margin is made for (mount::slew_error_rad): fastest axis rate, rad/s; its
+  // acceleration, rad/s²; the sensor's distance from that axis, m. Zero: no margin.
+  double slew_rate_rad_s = 0;
+  double slew_accel_rad_s2 = 0;
+  double lever_arm_m = 0;
   double clock_offset_s = 0;  // UTC set by the client minus the system clock, seconds
   double pier_unknown_band_rad = 0.0174532925199432958;  // see to_sky_axes
 };
@@ -55,7 +61,8 @@ struct Snapshot {
   SkyPosition sky;        // JNow RA/Dec, Az/Alt, pier side, LST
   HorizonState horizon = HorizonState::kUnknown;
   bool horizon_changed = false;   // the state differs from the previous update's
-  double horizon_margin_rad = 0;  // sensor altitude − limit (negative below the limit)
+  double horizon_margin_rad = 0;  // sensor altitude − trip altitude (negative: tripped)
+  double horizon_trip_rad = 0;    // the altitude below which the alarm is raised
   std::optional<MountDifference> mount;
 };
 
@@ -81,6 +88,7 @@ class DriverCore {
  private:
   std::unique_ptr<PositionSource> source_;
   DriverConfig config_;
+  mount::HorizonLimit horizon_limit_;
   HorizonState horizon_ = HorizonState::kUnknown;
   std::optional<HaDec> mount_radec_;  // ra in ha_rad, dec in dec_rad
 };

@@ -32,6 +32,7 @@ class ScriptedSource : public PositionSource {
 LiveSample at_altitude(double alt_deg) {
   LiveSample s;
   s.mech = {0.2, 0.3};
+  s.pointing = {0.2, 0.3};
   s.alt_rad = alt_deg * kDeg;
   s.flag = SolutionFlag::kOk;
   return s;

@@ -84,8 +84,9 @@ class PlumbTelescope : public INDI::Telescope {
                       IP_RO, 60, IPS_IDLE);
 
     HorizonNP[0].fill("ALT", "Sensor altitude (°)", "%.4f", -90, 90, 0, 0);
-    HorizonNP[1].fill("LIMIT", "Limit (°)", "%.4f", -90, 90, 0, 0);
-    HorizonNP[2].fill("MARGIN", "Margin (°)", "%.4f", -180, 180, 0, 0);
+    HorizonNP[1].fill("LIMIT", "Trip altitude (°): limit + slew margin + 3σ", "%.4f", -90, 90, 0,
+                      0);
+    HorizonNP[2].fill("MARGIN", "Altitude above the trip (°)", "%.4f", -180, 180, 0, 0);
     HorizonNP.fill(getDeviceName(), "PLUMB_HORIZON", "Horizon limit", MAIN_CONTROL_TAB, IP_RO, 60,
                    IPS_IDLE);
 
@@ -126,6 +127,9 @@ class PlumbTelescope : public INDI::Telescope {
 
     LimitNP[0].fill("LIMIT", "Horizon limit (°)", "%.3f", -90, 90, 0.5, 10);
     LimitNP[1].fill("HYSTERESIS", "Hysteresis (°)", "%.3f", 0, 30, 0.1, 0.5);
+    LimitNP[2].fill("SLEW_RATE", "Fastest slew (°/s)", "%.2f", 0, 90, 0.5, 0);
+    LimitNP[3].fill("SLEW_ACCEL", "Slew acceleration (°/s²)", "%.2f", 0, 360, 0.5, 0);
+    LimitNP[4].fill("LEVER_ARM", "Sensor to axis (m)", "%.2f", 0, 20, 0.1, 0);
     LimitNP.fill(getDeviceName(), "PLUMB_HORIZON_LIMIT", "Horizon limit", kPlumbTab, IP_RW, 60,
                  IPS_IDLE);
 
@@ -145,8 +149,8 @@ class PlumbTelescope : public INDI::Telescope {
     MountDiffNP.fill(getDeviceName(), "PLUMB_MOUNT_DIFF", "Mount vs sensors", kSnoopTab, IP_RO, 60,
                      IPS_IDLE);
 
-    SimTargetNP[0].fill("HA", "Hour angle (h)", "%010.6m", -12, 12, 0, 0);
-    SimTargetNP[1].fill("DEC", "Declination (°)", "%010.6m", -90, 90, 0, 0);
+    SimTargetNP[0].fill("HA", "Point at hour angle (h)", "%010.6m", -12, 12, 0, 0);
+    SimTargetNP[1].fill("DEC", "Point at declination (°)", "%010.6m", -90, 90, 0, 0);
     SimTargetNP[2].fill("FLIP", "Flipped side (0/1)", "%.0f", 0, 1, 1, 0);
     SimTargetNP[3].fill("RATE", "Slew rate (°/s)", "%.2f", 0.01, 90, 1, 5);
     SimTargetNP.fill(getDeviceName(), "PLUMB_SIM_TARGET", "Move simulated mount", kSimTab, IP_RW,
@@ -154,6 +158,8 @@ class PlumbTelescope : public INDI::Telescope {
 
     SimTruthNP[0].fill("MECH_HA", "True mechanical HA (°)", "%.5f", -180, 180, 0, 0);
     SimTruthNP[1].fill("MECH_DEC", "True mechanical Dec (°)", "%.5f", -180, 180, 0, 0);
+    SimTruthNP[2].fill("HA", "True pointing HA (hh:mm:ss)", "%010.6m", -12, 12, 0, 0);
+    SimTruthNP[3].fill("DEC", "True pointing Dec (dd:mm:ss)", "%010.6m", -90, 90, 0, 0);
     SimTruthNP.fill(getDeviceName(), "PLUMB_SIM_TRUTH", "Simulator truth", kSimTab, IP_RO, 60,
                     IPS_IDLE);
 
@@ -377,6 +383,9 @@ class PlumbTelescope : public INDI::Telescope {
     c.site.height_m = m_Location.elevation;
     c.horizon_limit_rad = LimitNP[0].getValue() * kDeg;
     c.horizon_hysteresis_rad = LimitNP[1].getValue() * kDeg;
+    c.slew_rate_rad_s = LimitNP[2].getValue() * kDeg;
+    c.slew_accel_rad_s2 = LimitNP[3].getValue() * kDeg;
+    c.lever_arm_m = LimitNP[4].getValue();
     c.atmosphere.pressure_hpa = AtmosphereNP[0].getValue();
     c.atmosphere.temperature_c = AtmosphereNP[1].getValue();
     c.clock_offset_s = clock_offset_s_;
@@ -415,8 +424,14 @@ class PlumbTelescope : public INDI::Telescope {
     }
     const double now = system_now_unix_s();
     sim_->set_slew_rate(SimTargetNP[3].getValue() * kDeg);
-    sim_->set_target({SimTargetNP[0].getValue() * kHour, SimTargetNP[1].getValue() * kDeg},
-                     SimTargetNP[2].getValue() >= 0.5, now);
+    const plumb::Result<plumb::indi::MechanicalAngles> target =
+        sim_->set_target({SimTargetNP[0].getValue() * kHour, SimTargetNP[1].getValue() * kDeg},
+                         SimTargetNP[2].getValue() >= 0.5, now);
+    if (!target.ok()) {
+      SimTargetNP.setState(IPS_ALERT);
+      SimTargetNP.apply("%s", target.status().message().c_str());
+      return false;
+    }
     SimTargetNP.setState(IPS_BUSY);
     SimTargetNP.apply();
     return true;
@@ -427,6 +442,9 @@ class PlumbTelescope : public INDI::Telescope {
     const plumb::indi::MechanicalAngles truth = sim_->truth(now);
     SimTruthNP[0].setValue(truth.ha_rad / kDeg);
     SimTruthNP[1].setValue(truth.dec_rad / kDeg);
+    const plumb::indi::HaDec pointing = sim_->true_pointing(now);
+    SimTruthNP[2].setValue(pointing.ha_rad / kHour);
+    SimTruthNP[3].setValue(pointing.dec_rad / kDeg);
     SimTruthNP.setState(IPS_OK);
     SimTruthNP.apply();
     if (SimTargetNP.getState() == IPS_BUSY && !sim_->moving(now)) {
@@ -452,7 +470,7 @@ class PlumbTelescope : public INDI::Telescope {
 
   void publish_horizon(const Snapshot& s) {
     HorizonNP[0].setValue(s.sample.alt_rad / kDeg);
-    HorizonNP[1].setValue(core_->config().horizon_limit_rad / kDeg);
+    HorizonNP[1].setValue(s.horizon_trip_rad / kDeg);
     HorizonNP[2].setValue(s.horizon_margin_rad / kDeg);
     HorizonNP.setState(s.horizon == HorizonState::kBelow   ? IPS_ALERT
                        : s.horizon == HorizonState::kAbove ? IPS_OK
@@ -518,12 +536,12 @@ class PlumbTelescope : public INDI::Telescope {
   INDI::PropertyText BridgeTP{2};
   INDI::PropertyNumber NodesNP{2};
   INDI::PropertyText FilesTP{3};
-  INDI::PropertyNumber LimitNP{2};
+  INDI::PropertyNumber LimitNP{5};
   INDI::PropertyNumber AtmosphereNP{2};
   INDI::PropertyText SnoopTP{1};
   INDI::PropertyNumber MountDiffNP{5};
   INDI::PropertyNumber SimTargetNP{4};
-  INDI::PropertyNumber SimTruthNP{2};
+  INDI::PropertyNumber SimTruthNP{4};
 };
 
 // libindidriver's main() dispatches to every INDI::DefaultDevice that exists.

@@ -1,6 +1,6 @@
 #include "indi/sim_source.h"
 
-#include <erfa.h>
+#include "indi/pointing.h"
 
 #include <algorithm>
 #include <cmath>
@@ -19,10 +19,27 @@ double approach(double from, double to, double step, bool wraps) {
   return wraps ? wrap_pi(next) : next;
 }
 
+sim::TelescopeConfig telescope_config(const SimulatedSource::Options& o) {
+  sim::TelescopeConfig c = sim::paper_telescope();
+  if (o.model) {
+    c.truth = *o.model;
+  } else {
+    c.truth.latitude_rad = o.latitude_rad;
+  }
+  c.tube_noise_g = o.noise_g;
+  c.hour_noise_g = o.noise_g;
+  c.truth.noise_g = o.noise_g;
+  return c;
+}
+
 }  // namespace
 
 SimulatedSource::SimulatedSource(const Options& options)
-    : options_(options), position_(options.start), target_(options.start) {
+    : options_(options),
+      telescope_(telescope_config(options), options.seed),
+      solver_(telescope_.config().truth, sensor::Calibration(), sensor::Calibration()),
+      position_(options.start),
+      target_(options.start) {
   PLUMB_CHECK(options.slew_rate_rad_s > 0);
 }
 
@@ -37,13 +54,12 @@ void SimulatedSource::advance(double now_unix_s) {
   last_time_s_ = now_unix_s;
 }
 
-MechanicalAngles SimulatedSource::set_target(const HaDec& sky, bool flipped, double now_unix_s) {
+Result<MechanicalAngles> SimulatedSource::set_target(const HaDec& sky, bool flipped,
+                                                     double now_unix_s) {
   advance(now_unix_s);
-  if (flipped)
-    target_ = {wrap_pi(sky.ha_rad + kPi), wrap_pi(kPi - sky.dec_rad)};
-  else
-    target_ = {wrap_pi(sky.ha_rad), sky.dec_rad};
-  return target_;
+  Result<MechanicalAngles> m = mechanical_for(true_model(), sky, flipped);
+  if (m.ok()) target_ = m.value();
+  return m;
 }
 
 void SimulatedSource::stop(double now_unix_s) {
@@ -61,6 +77,10 @@ MechanicalAngles SimulatedSource::truth(double now_unix_s) {
   return position_;
 }
 
+HaDec SimulatedSource::true_pointing(double now_unix_s) {
+  return pointing_of(true_model(), truth(now_unix_s));
+}
+
 bool SimulatedSource::moving(double now_unix_s) {
   advance(now_unix_s);
   return position_.ha_rad != target_.ha_rad || position_.dec_rad != target_.dec_rad;
@@ -68,16 +88,21 @@ bool SimulatedSource::moving(double now_unix_s) {
 
 Result<LiveSample> SimulatedSource::read(double now_unix_s) {
   advance(now_unix_s);
-  // Interim until src/sim/telescope and src/mount land: the true angles, no sensor model.
-  LiveSample s;
-  s.mech = position_;
-  const SkyAxes sky = to_sky_axes(position_);
-  double az = 0, alt = 0;
-  eraHd2ae(sky.ha_rad, sky.dec_rad, options_.latitude_rad, &az, &alt);
-  s.alt_rad = alt;
-  s.flag = SolutionFlag::kOk;
-  s.time_unix_s = now_unix_s;
-  return s;
+  const sim::TelescopeReading r = telescope_.read(position_.ha_rad, position_.dec_rad);
+  auto sample = [&](const char* role, int node, const Eigen::RowVector3d& g) {
+    SensorSample s;
+    s.role = role;
+    s.node = node;
+    for (int k = 0; k < 3; ++k) s.raw_g[k] = g[k];  // calibrated already: identity calibration
+    s.temp_lo_c = options_.ambient_c;
+    s.temp_hi_c = options_.ambient_c;
+    s.time_unix_s = now_unix_s;
+    return s;
+  };
+  const SensorSample tube = sample("tube", options_.tube_node, r.tube_g);
+  if (!telescope_.config().truth.has_hour_sensor) return solver_.solve(tube, nullptr);
+  const SensorSample hour = sample("hour", options_.hour_node, r.hour_g);
+  return solver_.solve(tube, &hour);
 }
 
 std::string SimulatedSource::describe() const {

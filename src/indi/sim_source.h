@@ -1,6 +1,12 @@
 // A simulated telescope as a PositionSource, in-process and without a bus: for `indi_plumb` in
 // INDI's simulation mode, for demos and for the driver's tests.
 //
+// The truth is sim::Telescope (src/sim/telescope.h): the paper's mount (Sec. 4.3) or a given
+// model, two sensors with white noise on their calibrated readings. The readings go through
+// the same LiveSolver as the bridge mode's, given the true model (a perfectly fitted one), so
+// what comes out differs from the truth by the sensor noise only. The thermometers read a set
+// ambient temperature; the bin spread is not modelled (0).
+//
 // The mount stands still unless told to move (it does not track): set_target() starts a
 // "slew" in which each mechanical axis turns towards its target at a fixed rate, as a real
 // mount's motors would. read() advances the motion to the wall-clock time it is given and
@@ -13,26 +19,38 @@
 #pragma once
 
 #include <cstdint>
+#include <optional>
 #include <string>
 
+#include "indi/live_solver.h"
 #include "indi/source.h"
+#include "mount/model.h"
+#include "sim/telescope.h"
 
 namespace plumb::indi {
 
 class SimulatedSource : public PositionSource {
  public:
   struct Options {
-    double latitude_rad = 47.9 * 0.0174532925199432958;  // the mount's (paper: 47.9°)
+    // The true mount; nullopt takes sim::paper_telescope() at `latitude_rad`.
+    std::optional<mount::MountModel> model;
+    double latitude_rad = 47.9 * 0.0174532925199432958;
+    double noise_g = 2e-4;  // per-axis 1σ of one binned calibrated reading, g
+    double ambient_c = 10;  // what both thermometers of both sensors read, °C
     double slew_rate_rad_s = 5.0 * 0.0174532925199432958;
     MechanicalAngles start{0.0, 0.0};  // mechanical angles at start
     uint64_t seed = 1;
+    int tube_node = 1;  // node ids shown with the readings
+    int hour_node = 2;
   };
 
   explicit SimulatedSource(const Options& options);
 
-  // Starts a move to the sky hour angle / declination (radians, west positive) on the normal
-  // side (|δ_mech| ≤ 90°) or on the flipped side of the pier. Returns the mechanical target.
-  MechanicalAngles set_target(const HaDec& sky, bool flipped, double now_unix_s);
+  // Starts a move that points the optical axis of the true (misaligned) mount at the observed
+  // hour angle / declination `sky` (radians, west positive), on the normal side of the pier or
+  // the flipped one. Returns the mechanical target, or kNotConverged next to the pole (then
+  // nothing moves).
+  Result<MechanicalAngles> set_target(const HaDec& sky, bool flipped, double now_unix_s);
   // Stops at the current position.
   void stop(double now_unix_s);
   // Degrees per second of each axis; must be > 0.
@@ -40,6 +58,9 @@ class SimulatedSource : public PositionSource {
 
   // True mechanical position at `now_unix_s` (advances the motion).
   MechanicalAngles truth(double now_unix_s);
+  // Where the true mount points then: observed hour angle and declination of the optical axis.
+  HaDec true_pointing(double now_unix_s);
+  const mount::MountModel& true_model() const { return telescope_.config().truth; }
   bool moving(double now_unix_s);
 
   Result<LiveSample> read(double now_unix_s) override;
@@ -49,6 +70,8 @@ class SimulatedSource : public PositionSource {
   void advance(double now_unix_s);
 
   Options options_;
+  sim::Telescope telescope_;
+  LiveSolver solver_;
   MechanicalAngles position_;
   MechanicalAngles target_;
   double last_time_s_ = -1;  // no time seen yet

@@ -5,62 +5,99 @@
 #include <cmath>
 #include <numbers>
 
+#include "indi/pointing.h"
+
 namespace plumb::indi {
 namespace {
 
 constexpr double kPi = std::numbers::pi;
 constexpr double kDeg = kPi / 180;
+constexpr double kArcsec = kDeg / 3600;
 constexpr double kT0 = 1797109200.0;
 
-TEST(SimulatedSource, SlewTakesTheLongerAxisOverTheRate) {
+// A perfectly aligned mount: mechanical angles are sky angles.
+SimulatedSource::Options ideal_options() {
   SimulatedSource::Options o;
+  mount::MountModel m;
+  m.latitude_rad = 47.9 * kDeg;
+  m.has_hour_sensor = true;
+  o.model = m;
+  return o;
+}
+
+TEST(SimulatedSource, SlewTakesTheLongerAxisOverTheRate) {
+  SimulatedSource::Options o = ideal_options();
   o.slew_rate_rad_s = 2 * kDeg;
   SimulatedSource sim(o);
   sim.truth(kT0);
-  sim.set_target({30 * kDeg, 10 * kDeg}, false, kT0);
+  ASSERT_TRUE(sim.set_target({30 * kDeg, 10 * kDeg}, false, kT0).ok());
   const MechanicalAngles mid = sim.truth(kT0 + 5);
   EXPECT_NEAR(mid.ha_rad, 10 * kDeg, 1e-9);
   EXPECT_NEAR(mid.dec_rad, 10 * kDeg, 1e-9);  // the shorter axis has arrived
   EXPECT_TRUE(sim.moving(kT0 + 14.9));
   EXPECT_FALSE(sim.moving(kT0 + 15.0 + 1e-6));
   const MechanicalAngles end = sim.truth(kT0 + 20);
-  EXPECT_DOUBLE_EQ(end.ha_rad, 30 * kDeg);
-  EXPECT_DOUBLE_EQ(end.dec_rad, 10 * kDeg);
-}
-
-TEST(SimulatedSource, FlippedTargetPointsTheSameWay) {
-  SimulatedSource::Options o;
-  o.slew_rate_rad_s = 1000;  // instant
-  SimulatedSource sim(o);
-  sim.truth(kT0);
-  const MechanicalAngles t = sim.set_target({-40 * kDeg, 25 * kDeg}, true, kT0);
-  EXPECT_GT(std::abs(t.dec_rad), kPi / 2);
-  const SkyAxes sky = to_sky_axes(sim.truth(kT0 + 1));
-  EXPECT_NEAR(sky.ha_rad, -40 * kDeg, 1e-12);
-  EXPECT_NEAR(sky.dec_rad, 25 * kDeg, 1e-12);
-  EXPECT_EQ(sky.pier, PierSide::kEast);  // flipped while pointing east
+  EXPECT_NEAR(end.ha_rad, 30 * kDeg, 1e-12);
+  EXPECT_NEAR(end.dec_rad, 10 * kDeg, 1e-12);
 }
 
 TEST(SimulatedSource, HourAxisTakesTheShortWayRound) {
-  SimulatedSource::Options o;
+  SimulatedSource::Options o = ideal_options();
   o.start = {170 * kDeg, 0};
   o.slew_rate_rad_s = 1 * kDeg;
   SimulatedSource sim(o);
   sim.truth(kT0);
-  sim.set_target({-170 * kDeg, 0}, false, kT0);
+  ASSERT_TRUE(sim.set_target({-170 * kDeg, 0}, false, kT0).ok());
   EXPECT_NEAR(wrap_pi(sim.truth(kT0 + 10).ha_rad - kPi), 0, 1e-9);
   EXPECT_FALSE(sim.moving(kT0 + 20 + 1e-6));
 }
 
-TEST(SimulatedSource, ReadsGiveAnAltitudeConsistentWithThePointing) {
-  SimulatedSource::Options o;
-  o.start = {0, 0};
+TEST(SimulatedSource, TheMisalignedMountPointsWhereItWasSent) {
+  SimulatedSource::Options o;  // the paper's telescope, misaligned
+  o.slew_rate_rad_s = 1000;
   SimulatedSource sim(o);
-  const Result<LiveSample> r = sim.read(kT0);
-  ASSERT_TRUE(r.ok());
-  EXPECT_EQ(r->flag, SolutionFlag::kOk);
-  // Meridian, equator: altitude 90° − φ.
-  EXPECT_NEAR(r->alt_rad, kPi / 2 - o.latitude_rad, 2e-3);
+  sim.truth(kT0);
+  double t = kT0;
+  for (bool flip : {false, true}) {
+    ASSERT_TRUE(sim.set_target({-40 * kDeg, 25 * kDeg}, flip, t).ok());
+    t += 1;
+    const HaDec p = sim.true_pointing(t);
+    EXPECT_NEAR(p.ha_rad, -40 * kDeg, 1e-9);
+    EXPECT_NEAR(p.dec_rad, 25 * kDeg, 1e-9);
+    // Pointing east: west of the pier normally, east of it when flipped.
+    EXPECT_EQ(pier_side(sim.truth(t)), flip ? PierSide::kEast : PierSide::kWest);
+    EXPECT_EQ(std::abs(sim.truth(t).dec_rad) > kPi / 2, flip);
+  }
+}
+
+TEST(SimulatedSource, SolutionsScatterAroundTheTruthByTheSensorNoise) {
+  SimulatedSource::Options o;
+  o.slew_rate_rad_s = 1000;
+  o.seed = 11;
+  SimulatedSource sim(o);
+  sim.truth(kT0);
+  ASSERT_TRUE(sim.set_target({1.0, 0.5}, false, kT0).ok());
+  const HaDec truth = sim.true_pointing(kT0 + 1);
+  double sum2 = 0, sigma2 = 0;
+  const int n = 400;
+  for (int i = 0; i < n; ++i) {
+    const Result<LiveSample> r = sim.read(kT0 + 1 + i);
+    ASSERT_TRUE(r.ok());
+    ASSERT_EQ(r->flag, SolutionFlag::kOk);
+    ASSERT_EQ(r->sensors.size(), 2u);
+    const double e =
+        separation_rad(r->pointing.ha_rad, r->pointing.dec_rad, truth.ha_rad, truth.dec_rad);
+    sum2 += e * e;
+    sigma2 += r->sigma_rad * r->sigma_rad;
+    EXPECT_NEAR(r->sensors[0].norm_error, 0, 1e-3);
+    EXPECT_EQ(r->sensors[0].temp_lo_c, o.ambient_c);
+  }
+  // The scatter is what the solver's own 1σ says it is (within sampling error and the
+  // non-Gaussian tail of a 2-D error), and it is not zero: the noise is really there.
+  const double rms = std::sqrt(sum2 / n), predicted = std::sqrt(sigma2 / n);
+  EXPECT_GT(rms, 0.75 * predicted) << rms / kArcsec << "″ vs " << predicted / kArcsec << "″";
+  EXPECT_LT(rms, 1.25 * predicted) << rms / kArcsec << "″ vs " << predicted / kArcsec << "″";
+  EXPECT_GT(predicted, 0.5 * o.noise_g);
 }
 
 }  // namespace

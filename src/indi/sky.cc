@@ -48,6 +48,12 @@ double wrap_pi(double angle_rad) {
   return a;
 }
 
+PierSide pier_side(const MechanicalAngles& mech, double unknown_band_rad) {
+  const double s = std::sin(mech.ha_rad);
+  if (std::abs(s) <= std::sin(unknown_band_rad)) return PierSide::kUnknown;
+  return s > 0 ? PierSide::kEast : PierSide::kWest;
+}
+
 SkyAxes to_sky_axes(const MechanicalAngles& mech, double unknown_band_rad) {
   SkyAxes sky;
   const double tau = wrap_pi(mech.ha_rad);
@@ -59,24 +65,19 @@ SkyAxes to_sky_axes(const MechanicalAngles& mech, double unknown_band_rad) {
     sky.ha_rad = wrap_pi(tau + kPi);
     sky.dec_rad = wrap_pi(kPi - delta);  // in [−π/2, π/2] since |δ| > π/2
   }
-  const double s = std::sin(tau);
-  if (std::abs(s) <= std::sin(unknown_band_rad))
-    sky.pier = PierSide::kUnknown;
-  else
-    sky.pier = s > 0 ? PierSide::kEast : PierSide::kWest;
+  sky.pier = pier_side(mech, unknown_band_rad);
   return sky;
 }
 
-SkyPosition to_sky(const MechanicalAngles& mech, const Site& site, double utc_unix_s,
-                   const Atmosphere& atmosphere, double pier_unknown_band_rad) {
-  const SkyAxes axes = to_sky_axes(mech, pier_unknown_band_rad);
+SkyPosition to_sky(const HaDec& pointing, PierSide pier, const Site& site, double utc_unix_s,
+                   const Atmosphere& atmosphere) {
   const JulianDates jd = julian_dates(utc_unix_s);
   SkyPosition p;
-  p.ha_rad = axes.ha_rad;
-  p.pier = axes.pier;
+  p.ha_rad = wrap_pi(pointing.ha_rad);
+  p.pier = pier;
 
   double ri = 0, di = 0;
-  (void)eraAtoi13("H", axes.ha_rad, axes.dec_rad, jd.utc1, jd.utc2, /*dut1=*/0.0,
+  (void)eraAtoi13("H", p.ha_rad, pointing.dec_rad, jd.utc1, jd.utc2, /*dut1=*/0.0,
                   site.longitude_rad, site.latitude_rad, site.height_m, /*xp=*/0.0, /*yp=*/0.0,
                   atmosphere.pressure_hpa, atmosphere.temperature_c, atmosphere.relative_humidity,
                   atmosphere.wavelength_um, &ri, &di);
@@ -85,7 +86,7 @@ SkyPosition to_sky(const MechanicalAngles& mech, const Site& site, double utc_un
   p.dec_rad = di;
 
   double az = 0, alt = 0;
-  eraHd2ae(axes.ha_rad, axes.dec_rad, site.latitude_rad, &az, &alt);
+  eraHd2ae(p.ha_rad, pointing.dec_rad, site.latitude_rad, &az, &alt);
   p.az_rad = az;
   p.alt_rad = alt;
   p.lst_rad = eraAnp(eraGst06a(jd.utc1, jd.utc2, jd.tt1, jd.tt2) + site.longitude_rad);

@@ -1,10 +1,11 @@
-// From the mount's mechanical axes to what an INDI client expects: JNow RA/Dec, Az/Alt, pier side.
+// From where the tube points to what an INDI client expects: JNow RA/Dec, Az/Alt, pier side.
 //
 // The pointing solver (src/mount) answers in the mount's own angles: the mechanical hour angle
 // τ and declination δ of a German equatorial mount, δ over (−π, π] so that both sides of the
-// pier are distinct. This file turns one such answer, at one instant, into the sky:
+// pier are distinct; pointing.h turns them into the observed hour angle and declination of the
+// optical axis. This file turns that direction, at one instant, into the sky:
 //
-//   SkyPosition p = to_sky(mech, site, time, atmosphere);
+//   SkyPosition p = to_sky(pointing, pier_side(mech), site, time, atmosphere);
 //   // p.ra_rad, p.dec_rad: apparent place, true equator and equinox of date ("JNow", what
 //   //                      INDI's EQUATORIAL_EOD_COORD carries)
 //   // p.az_rad, p.alt_rad: observed place of the tube's axis (the sensors' own frame)
@@ -47,6 +48,9 @@ struct SkyAxes {
 // is unknown within `unknown_band_rad` of τ_mech = 0 or π, where the counterweight is level and
 // the mount may be on either side. This assumes the mount model's mechanical zero puts the tube
 // at the east end of the declination axis at τ = 0 (see docs/indi.md).
+PierSide pier_side(const MechanicalAngles& mech, double unknown_band_rad = 0);
+
+// The ideal mount's (no misalignment) sky angles and pier side.
 SkyAxes to_sky_axes(const MechanicalAngles& mech, double unknown_band_rad = 0);
 
 // The observing site (INDI's GEOGRAPHIC_COORD, in radians here).
@@ -74,16 +78,18 @@ struct SkyPosition {
   PierSide pier = PierSide::kUnknown;
 };
 
-// UTC as seconds since the Unix epoch (leap seconds as ERFA handles them).
-SkyPosition to_sky(const MechanicalAngles& mech, const Site& site, double utc_unix_s,
-                   const Atmosphere& atmosphere, double pier_unknown_band_rad = 0);
-
-// The observed hour angle and declination that point at a JNow place: the inverse of to_sky,
-// used by the simulator mode and by the mount-difference check. Radians.
+// The observed (topocentric, refracted) hour angle and declination of a direction. Radians.
 struct HaDec {
-  double ha_rad = 0;
-  double dec_rad = 0;
+  double ha_rad = 0;   // west positive, (−π, π]
+  double dec_rad = 0;  // [−π/2, π/2]
 };
+
+// `pointing`: observed hour angle and declination of the optical axis. UTC as seconds since the
+// Unix epoch (leap seconds as ERFA handles them).
+SkyPosition to_sky(const HaDec& pointing, PierSide pier, const Site& site, double utc_unix_s,
+                   const Atmosphere& atmosphere);
+
+// The observed hour angle and declination of a JNow place: the inverse of to_sky. Radians.
 HaDec jnow_to_observed(double ra_rad, double dec_rad, const Site& site, double utc_unix_s,
                        const Atmosphere& atmosphere);
 

@@ -57,7 +57,7 @@ TEST(SkyAxes, PierSideUnknownWhileTheCounterweightIsLevel) {
 TEST(ToSky, RaIsSiderealTimeMinusHourAngle) {
   const Site site{47.9 * kDeg, 19.0 * kDeg, 300};
   for (double ha : {-2.0, -0.3, 0.0, 1.1, 3.0}) {
-    const SkyPosition p = to_sky({ha, 0.35}, site, kT0, Atmosphere{});
+    const SkyPosition p = to_sky({ha, 0.35}, PierSide::kUnknown, site, kT0, Atmosphere{});
     const double expected_ra = gmst_iau1982_rad(kT0) + site.longitude_rad - ha;
     // Equation of the equinoxes (≤ 18″) plus diurnal aberration (≤ 0.3″).
     EXPECT_NEAR(wrap_pi(p.ra_rad - expected_ra), 0, 19 * kArcsec) << ha;
@@ -72,26 +72,26 @@ TEST(ToSky, HorizontalCoordinatesAzimuthFromNorthThroughEast) {
   const double lat = 47.9 * kDeg;
   const Site site{lat, 0, 0};
   // On the meridian south of the zenith: azimuth 180°, altitude 90° − (φ − δ).
-  SkyPosition p = to_sky({0.0, 0.2}, site, kT0, Atmosphere{});
+  SkyPosition p = to_sky({0.0, 0.2}, PierSide::kUnknown, site, kT0, Atmosphere{});
   EXPECT_NEAR(p.az_rad, kPi, 1e-9);
   EXPECT_NEAR(p.alt_rad, kPi / 2 - (lat - 0.2), 1e-9);
   // Six hours east on the equator: rising in the east, on the horizon.
-  p = to_sky({-kPi / 2, 0.0}, site, kT0, Atmosphere{});
+  p = to_sky({-kPi / 2, 0.0}, PierSide::kUnknown, site, kT0, Atmosphere{});
   EXPECT_NEAR(p.az_rad, kPi / 2, 1e-9);
   EXPECT_NEAR(p.alt_rad, 0, 1e-9);
   // The celestial pole: altitude = latitude, azimuth north.
-  p = to_sky({0.3, kPi / 2 - 1e-9}, site, kT0, Atmosphere{});
+  p = to_sky({0.3, kPi / 2 - 1e-9}, PierSide::kUnknown, site, kT0, Atmosphere{});
   EXPECT_NEAR(p.alt_rad, lat, 1e-6);
 }
 
 TEST(ToSky, RefractionMovesTheStarBelowTheTube) {
   const Site site{47.9 * kDeg, 19.0 * kDeg, 300};
-  const MechanicalAngles mech{0.0, 47.9 * kDeg - 45 * kDeg};  // on the meridian at 45° altitude
-  const SkyPosition vacuum = to_sky(mech, site, kT0, Atmosphere{});
+  const HaDec mech{0.0, 47.9 * kDeg - 45 * kDeg};  // on the meridian at 45° altitude
+  const SkyPosition vacuum = to_sky(mech, PierSide::kUnknown, site, kT0, Atmosphere{});
   Atmosphere air;
   air.pressure_hpa = 1000;
   air.temperature_c = 10;
-  const SkyPosition refracted = to_sky(mech, site, kT0, air);
+  const SkyPosition refracted = to_sky(mech, PierSide::kUnknown, site, kT0, air);
   // The tube looks at the refracted (raised) image: the star is lower, i.e. further south on
   // the meridian, by the refraction at 45° (≈ 58″ at 1000 hPa, 10 °C).
   const double shift = (vacuum.dec_rad - refracted.dec_rad) / kArcsec;
@@ -107,7 +107,7 @@ TEST(ToSky, ObservedRoundTrip) {
   int checked = 0;
   for (double ha : {-1.5, 0.2, 2.0}) {
     for (double dec : {-1.2, -0.4, 0.3}) {
-      const SkyPosition p = to_sky({ha, dec}, site, kT0, air);
+      const SkyPosition p = to_sky({ha, dec}, PierSide::kUnknown, site, kT0, air);
       // ERFA's refraction model inverts to better than 0.05″ only well above the horizon.
       if (p.alt_rad < 15 * kDeg) continue;
       ++checked;

@@ -40,6 +40,7 @@ const char* solution_flag_name(SolutionFlag flag);
 
 struct LiveSample {
   MechanicalAngles mech;  // from the solver
+  HaDec pointing;         // observed hour angle and declination of the optical axis
   double alt_rad = 0;     // altitude of the optical axis from the sensors (Eq. 50)
   double sigma_rad = 0;   // 1σ pointing uncertainty of this solution, radians
   double residual_g = 0;  // RMS residual of the solve over the channels used, g

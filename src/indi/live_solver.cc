@@ -1,0 +1,73 @@
+#include "indi/live_solver.h"
+
+#include "indi/pointing.h"
+
+#include <cmath>
+#include <utility>
+
+namespace plumb::indi {
+
+SolutionFlag to_solution_flag(mount::Flag flag) {
+  switch (flag) {
+    case mount::Flag::kOk:
+      return SolutionFlag::kOk;
+    case mount::Flag::kAmbiguous:
+      return SolutionFlag::kAmbiguous;
+    case mount::Flag::kOffStripe:
+      return SolutionFlag::kOffStripe;
+    case mount::Flag::kInconsistent:
+      return SolutionFlag::kInconsistent;
+    case mount::Flag::kNearPole:
+      return SolutionFlag::kNearPole;
+  }
+  return SolutionFlag::kNoData;
+}
+
+LiveSolver::LiveSolver(const mount::MountModel& model, sensor::Calibration tube_cal,
+                       std::optional<sensor::Calibration> hour_cal)
+    : solver_(model), tube_cal_(std::move(tube_cal)), hour_cal_(std::move(hour_cal)) {}
+
+void LiveSolver::calibrate(SensorSample& s, const sensor::Calibration& cal) const {
+  const Eigen::RowVector3d raw(s.raw_g[0], s.raw_g[1], s.raw_g[2]);
+  // The chip's temperature is between the two thermometers (Sec. 3.3.2); a missing one (NaN)
+  // leaves the other, and with neither the calibration's own reference temperature is used.
+  double temp_c = cal.t0_c();
+  if (std::isfinite(s.temp_lo_c) && std::isfinite(s.temp_hi_c))
+    temp_c = 0.5 * (s.temp_lo_c + s.temp_hi_c);
+  else if (std::isfinite(s.temp_lo_c))
+    temp_c = s.temp_lo_c;
+  else if (std::isfinite(s.temp_hi_c))
+    temp_c = s.temp_hi_c;
+  const Eigen::RowVector3d a = cal.apply(raw, temp_c);
+  for (int k = 0; k < 3; ++k) s.calibrated_g[k] = a[k];
+  s.norm_error = a.norm() - 1;
+}
+
+LiveSample LiveSolver::solve(SensorSample tube, const SensorSample* hour) const {
+  LiveSample out;
+  calibrate(tube, tube_cal_);
+  const Eigen::RowVector3d tube_g(tube.calibrated_g[0], tube.calibrated_g[1], tube.calibrated_g[2]);
+  out.time_unix_s = tube.time_unix_s;
+  out.sensors.push_back(tube);
+
+  Eigen::RowVector3d hour_g;
+  const Eigen::RowVector3d* hour_used = nullptr;
+  if (hour != nullptr) {
+    SensorSample h = *hour;
+    calibrate(h, hour_cal_ ? *hour_cal_ : sensor::Calibration());
+    hour_g = Eigen::RowVector3d(h.calibrated_g[0], h.calibrated_g[1], h.calibrated_g[2]);
+    if (solver_.model().has_hour_sensor) hour_used = &hour_g;
+    out.sensors.push_back(h);
+  }
+
+  const mount::Solution s = solver_.solve(tube_g, hour_used);
+  out.mech = {s.ha_rad, s.dec_rad};
+  out.pointing = pointing_of(solver_.model(), out.mech);
+  out.alt_rad = solver_.altitude_from_tube(tube_g);
+  out.sigma_rad = s.sigma_rad;
+  out.residual_g = s.residual_g;
+  out.flag = to_solution_flag(s.flag);
+  return out;
+}
+
+}  // namespace plumb::indi
