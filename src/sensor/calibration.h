@@ -10,8 +10,8 @@
 //   Eigen::RowVector3d a = cal->apply(raw, temp_c);   // fast, no allocation
 //
 // The model, in the order it is evaluated (docs/calibration.md has the mathematics):
-//   1. fixed per-axis pre-scaling u_k = (r_k - raw_offset_k) / raw_scale_k (from the closed-form
-//      ellipsoid start; brings any units to about ±1);
+//   1. fixed pre-scaling u_k = (r_k - raw_offset_k) / raw_scale_k (from the closed-form
+//      ellipsoid start, one scale for all axes; brings any units to about ±1);
 //   2. the affine step of Eq. 3, v = u + u·A + d with A symmetric (the symmetry fixes the global
 //      rotation that spherical constraints cannot see);
 //   3. per-axis piecewise-linear tables of Eqs. 8–12 over [-1, 1] with 2·N_inter intervals,

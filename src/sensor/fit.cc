@@ -485,12 +485,15 @@ Result<FitReport> fit_calibration(const FitInput& input, const FitOptions& opt) 
     if (!moving[i]) raws.push_back(r.raw);
   }
 
-  // Start: the closed-form ellipsoid, split into a per-axis pre-scale and a symmetric affine
-  // step (the rotation of the polar decomposition is the gauge that no sphere can see).
+  // Start: the closed-form ellipsoid, split into a pre-scale and a symmetric affine step (the
+  // rotation of the polar decomposition is the gauge that no sphere can see).
   Result<Ellipsoid> ell = fit_ellipsoid(raws);
   if (!ell.ok()) return ell.status();
-  Eigen::RowVector3d scale;
-  for (int k = 0; k < 3; ++k) scale(k) = 1 / ell->shape.col(k).norm();
+  // One common scale for all axes: with it the symmetric A of Eq. 3 is the same gauge as the
+  // paper's (a per-axis scale would tilt the frame by a second-order rotation).
+  double common = 0;
+  for (int k = 0; k < 3; ++k) common += 1 / ell->shape.col(k).norm() / 3;
+  Eigen::RowVector3d scale = Eigen::RowVector3d::Constant(common);
   Eigen::Matrix3d K = scale.asDiagonal() * ell->shape;  // u·K = (r − c)·S
   Eigen::Matrix3d IA = sqrtm_spd(K * K.transpose());
   Calibration start;

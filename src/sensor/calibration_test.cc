@@ -1,0 +1,197 @@
+#include "sensor/calibration.h"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Dense>
+#include <cmath>
+#include <random>
+
+#include "sensor/gravity.h"
+
+namespace plumb::sensor {
+namespace {
+
+// A calibration with every part switched on and non-trivial parameters.
+Calibration busy_calibration(TableOrder order, bool thermal) {
+  Calibration c;
+  c.set_prescale({0.02, -0.01, 0.005}, {1.01, 0.99, 1.003});
+  c.set_tables(7, order);
+  c.set_thermal(thermal, 21.5);
+  std::mt19937 rng(5);
+  std::normal_distribution<double> n(0, 1);
+  Eigen::VectorXd p(c.parameter_count());
+  for (int i = 0; i < p.size(); ++i) p(i) = 3e-3 * n(rng);
+  if (thermal) p.tail(9) *= 0.05;
+  c.set_parameters(p);
+  return c;
+}
+
+TEST(Calibration, IdentityByDefault) {
+  Calibration c;
+  Eigen::RowVector3d r(0.3, -0.4, 0.866);
+  EXPECT_LT((c.apply(r, 20) - r).norm(), 1e-15);
+}
+
+TEST(Calibration, ParametersRoundTrip) {
+  Calibration c = busy_calibration(TableOrder::kBeforeAffine, true);
+  Eigen::VectorXd p = c.parameters();
+  Calibration d = c;
+  d.set_parameters(p);
+  EXPECT_EQ((d.parameters() - p).norm(), 0);
+  EXPECT_EQ(static_cast<int>(c.parameter_names().size()), c.parameter_count());
+  EXPECT_EQ(c.parameter_names()[9], "C_x[-7]");
+}
+
+// Eqs. 8–12: a table with one non-zero node is a hat function of height C around m·Δ.
+TEST(Calibration, TableIsPiecewiseLinearAsEq8) {
+  Calibration c;
+  c.set_tables(4, TableOrder::kAfterAffine);  // Δ = 0.25
+  Eigen::VectorXd p = c.parameters();
+  p(c.table_offset() + 4 + 2) = 0.01;  // C_x[+2], node at x = 0.5
+  c.set_parameters(p);
+  EXPECT_NEAR(c.apply({0.5, 0, 0}, 0)(0), 0.51, 1e-15);
+  EXPECT_NEAR(c.apply({0.625, 0, 0}, 0)(0), 0.625 + 0.005, 1e-15);
+  EXPECT_NEAR(c.apply({0.25, 0, 0}, 0)(0), 0.25, 1e-15);
+  EXPECT_NEAR(c.apply({0.8, 0, 0}, 0)(0), 0.8, 1e-15);
+}
+
+void check_jacobian(const Calibration& c, double temp) {
+  Eigen::RowVector3d raw(0.37, -0.52, 0.77);
+  Eigen::MatrixXd J;
+  Eigen::RowVector3d a = c.apply_with_jacobian(raw, temp, &J);
+  EXPECT_LT((a - c.apply(raw, temp)).norm(), 1e-15);
+  Eigen::VectorXd p = c.parameters();
+  for (int i = 0; i < p.size(); ++i) {
+    const double h = 1e-6;
+    Calibration cp = c, cm = c;
+    Eigen::VectorXd q = p;
+    q(i) += h;
+    cp.set_parameters(q);
+    q(i) -= 2 * h;
+    cm.set_parameters(q);
+    Eigen::RowVector3d num = (cp.apply(raw, temp) - cm.apply(raw, temp)) / (2 * h);
+    EXPECT_LT((num.transpose() - J.col(i)).norm(), 1e-8) << c.parameter_names()[i];
+  }
+}
+
+TEST(Calibration, JacobianMatchesFiniteDifferencesTablesAfterAffine) {
+  check_jacobian(busy_calibration(TableOrder::kAfterAffine, true), 9.0);
+}
+
+TEST(Calibration, JacobianMatchesFiniteDifferencesTablesBeforeAffine) {
+  check_jacobian(busy_calibration(TableOrder::kBeforeAffine, true), 30.0);
+  check_jacobian(busy_calibration(TableOrder::kBeforeAffine, false), 30.0);
+}
+
+TEST(Calibration, JacobianAtTableEdges) {
+  Calibration c = busy_calibration(TableOrder::kAfterAffine, false);
+  Eigen::MatrixXd J;
+  // Beyond ±1 the outermost interval extrapolates: still linear in the parameters.
+  for (double x : {-1.2, -1.0, 1.0, 1.3}) {
+    Eigen::RowVector3d raw(x, 0.1, -0.2);
+    c.apply_with_jacobian(raw, 20, &J);
+    EXPECT_TRUE(J.allFinite());
+  }
+}
+
+TEST(CalibrationJson, RoundTripGivesTheSameReadings) {
+  for (TableOrder order : {TableOrder::kAfterAffine, TableOrder::kBeforeAffine}) {
+    Calibration c = busy_calibration(order, true);
+    c.set_calibration_site(Site{0.83, 410});
+    c.sigma = Eigen::VectorXd::Constant(c.parameter_count(), 1e-5);
+    c.stats.points_used = 1234;
+    std::string text = calibration_to_json(c);
+    Result<Calibration> back = parse_calibration_json(text);
+    ASSERT_TRUE(back.ok()) << back.status().message();
+    EXPECT_EQ(back->order(), order);
+    EXPECT_EQ(back->n_inter(), 7);
+    EXPECT_TRUE(back->thermal());
+    EXPECT_EQ(back->stats.points_used, 1234);
+    ASSERT_EQ(back->sigma.size(), c.parameter_count());
+    EXPECT_NEAR(back->calibration_site()->latitude_rad, 0.83, 1e-15);
+    for (Eigen::RowVector3d raw :
+         {Eigen::RowVector3d(0.1, 0.2, 0.97), Eigen::RowVector3d(-0.7, 0.7, 0.05)})
+      EXPECT_LT((back->apply(raw, 12.5) - c.apply(raw, 12.5)).norm(), 1e-15);
+    EXPECT_EQ(calibration_to_json(back.value()), text);
+  }
+}
+
+TEST(CalibrationJson, BadInputSaysWhatAndWhere) {
+  Calibration c = busy_calibration(TableOrder::kAfterAffine, false);
+  std::string good = calibration_to_json(c);
+  auto bad = parse_calibration_json("{\"format\": \"plumb-calibration\", ");
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.status().message().find("byte "), std::string::npos);
+
+  std::string v2 = good;
+  v2.replace(v2.find("\"version\": 1"), 12, "\"version\": 9");
+  bad = parse_calibration_json(v2);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.status().message().find("unsupported 'version' 9"), std::string::npos);
+
+  std::string short_table = good;
+  size_t at = short_table.find("\"x\": [") + 6;
+  short_table.erase(at, short_table.find(',', at) - at + 1);  // drop C_x[-7]
+  bad = parse_calibration_json(short_table);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.status().message().find("'tables.x' must be an array of 2·n_inter+1 = 15"),
+            std::string::npos)
+      << bad.status().message();
+
+  std::string no_d = good;
+  no_d.replace(no_d.find("\"d\":"), 4, "\"e\":");
+  bad = parse_calibration_json(no_d);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.status().message().find("missing key 'affine.d'"), std::string::npos)
+      << bad.status().message();
+
+  bad = parse_calibration_json("{\"format\": \"something-else\"}");
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.status().message().find("not a plumb calibration file"), std::string::npos);
+}
+
+// Golden values: WGS-84 normal gravity on the ellipsoid at the equator and the pole
+// (NIMA TR8350.2 Table 3.4: γe = 9.7803253359, γp = 9.8321849378 m/s²).
+TEST(Gravity, SomiglianaGoldenValues) {
+  EXPECT_NEAR(normal_gravity_on_ellipsoid(0), 9.7803253359, 1e-10);
+  EXPECT_NEAR(normal_gravity_on_ellipsoid(M_PI / 2), 9.8321849378, 1e-9);
+  EXPECT_NEAR(normal_gravity_on_ellipsoid(-M_PI / 2), 9.8321849378, 1e-9);
+  // A second method: the series γe·(1 + 0.0053024 sin²φ − 0.0000058 sin²2φ) (International
+  // Gravity Formula 1980), good to ~1e-6 relative.
+  for (double deg : {15.0, 30.0, 45.0, 60.0, 75.0}) {
+    double p = deg * M_PI / 180;
+    double series = 9.7803253359 * (1 + 0.0053024 * std::pow(std::sin(p), 2) -
+                                    0.0000058 * std::pow(std::sin(2 * p), 2));
+    EXPECT_NEAR(normal_gravity_on_ellipsoid(p), series, 2e-5) << deg;
+  }
+}
+
+TEST(Gravity, FreeAirMatchesEq18ToFirstOrder) {
+  double lat = 47.9 * M_PI / 180;
+  double g0 = normal_gravity(lat, 0), g1 = normal_gravity(lat, 100);
+  // Eq. 18: Δg/g = −2Δh/R ≈ −3.1e-5 for 100 m.
+  EXPECT_NEAR((g1 - g0) / g0, -2 * 100 / 6371000.0, 1.5e-7);
+  // Sec. 3.3.3: going 100 km north gives ≈ +5e-5 "on average" (over latitudes 0–90°).
+  double sum = 0;
+  for (int d = 0; d < 90; ++d) {
+    double p = (d + 0.5) * M_PI / 180;
+    sum += normal_gravity(p + 100e3 / 6371e3, 0) / normal_gravity(p, 0) - 1;
+  }
+  EXPECT_NEAR(sum / 90, 5e-5, 0.7e-5);
+}
+
+TEST(Gravity, RelocatedScalesByTheRatioOfNormalGravity) {
+  Calibration c;
+  EXPECT_FALSE(c.relocated(Site{0, 0}).ok());
+  c.set_calibration_site(Site{47.9 * M_PI / 180, 0});
+  Result<Calibration> eq = c.relocated(Site{0, 0});
+  ASSERT_TRUE(eq.ok());
+  Eigen::RowVector3d r(0, 0, 1);
+  // Gravity is weaker at the equator: the same force reads larger in local units there.
+  double expect = normal_gravity(47.9 * M_PI / 180, 0) / normal_gravity(0, 0);
+  EXPECT_NEAR(eq->apply(r, 20).norm(), expect, 1e-15);
+  EXPECT_GT(expect, 1.0);
+}
+
+}  // namespace
+}  // namespace plumb::sensor
