@@ -1,0 +1,142 @@
+// The campaign runner: drives motor nodes through a list of positions, reads every sensor at
+// each one after the mechanics have settled, and appends the readings to resumable CSV files.
+//
+// A Plan is a list of steps; each step gives the microstep target of every motor and the
+// plan's own columns (the mesh point's direction, the circle run, the telescope position). At
+// each step the runner
+//   1. starts every motor towards its target (motor-move) and polls motor-status until no
+//      motor is moving or settling (protocol/motor.h);
+//   2. multicasts sync-start, so that every sensor node drops its partial bin and starts a
+//      fresh one together: the first bin after it (flagged "sync") holds only samples taken
+//      at rest;
+//   3. downloads that bin from every sensor (and, if the plan asks, the astrometry node's
+//      sky-position);
+//   4. appends one row per sensor to that sensor's file and fsyncs it.
+// Files: `<stem>-node<ID>.csv` per sensor (docs/formats.md, "Campaign files"); each row starts
+// with the step index `point`. Restarting the same plan with the same files resumes: a point
+// present in every sensor's file is done and skipped; rows of a point that only some files
+// hold (a run killed between two writes) and a torn last line are cut off first. Nothing
+// already recorded is rewritten. A different plan on the same files is refused.
+//
+//   Link link(client);                                   // a daq::BridgeClient
+//   Plan plan = sphere_plan(mesh, motors, link);         // or circles_plan / pointing_plan
+//   CampaignOptions o;  o.sensors = {11, 12};  o.stem = "out/sphere";
+//   Result<CampaignReport> r = run_campaign(link, plan, o);
+#pragma once
+
+#include <Eigen/Core>
+#include <atomic>
+#include <cstdint>
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "campaign/scene.h"
+#include "core/status.h"
+#include "daq/bridge_client.h"
+#include "protocol/master.h"
+#include "protocol/motor.h"
+
+namespace plumb::campaign {
+
+// Request/reply with the nodes through the bridge: sequence numbers and retries of
+// transient failures (timeouts, CRC errors).
+class Link {
+ public:
+  explicit Link(daq::BridgeClient& client, int retries = 4) : client_(client), retries_(retries) {}
+
+  Result<protocol::ReplyFrame> call(protocol::Request request);
+  Status sync_start();
+  Result<protocol::MotorStatus> motor_status(uint8_t node);
+  Result<protocol::MotorStatus> motor_move(uint8_t node, int32_t target);
+  Result<protocol::MotorStatus> motor_home(uint8_t node);
+  Result<protocol::MotorConfig> motor_config(uint8_t node);
+  Result<protocol::MotorConfig> motor_configure(uint8_t node, const protocol::MotorConfig& c);
+  Status configure_bins(uint8_t node, uint16_t bin_samples);
+  Result<protocol::QueueStatus> queue_status(uint8_t node);
+  Result<std::vector<protocol::Bin>> download(uint8_t node, uint16_t cursor);
+  Result<protocol::SkyPositionRad> sky_position(uint8_t node);
+
+  // Homes every motor that is not homed yet and waits until all are at rest.
+  Status home_all(const std::vector<uint8_t>& motors);
+  // Starts every motor towards its target, then waits until none is moving or settling.
+  Status move_and_settle(const std::vector<uint8_t>& motors, const std::vector<int32_t>& targets,
+                         double timeout_s = 600);
+  // Sync-start, then the first complete bin after it from each sensor (in that order).
+  Result<std::vector<protocol::Bin>> read_static(const std::vector<uint8_t>& sensors,
+                                                 double timeout_s = 60);
+
+ private:
+  daq::BridgeClient& client_;
+  int retries_;
+  uint8_t seq_ = 1;
+};
+
+// One step of a plan.
+struct PlanStep {
+  std::vector<int32_t> targets;    // per motor, microsteps
+  std::vector<std::string> extra;  // values of Plan::columns
+};
+
+struct Plan {
+  std::string kind;  // "sphere", "circles", "pointing": recorded in the files
+  std::vector<uint8_t> motors;
+  std::vector<std::string> columns;  // the plan's own columns (after `point`)
+  std::vector<PlanStep> steps;
+  std::optional<uint8_t> astrometry;  // read sky-position at every step (columns ha_deg, dec_deg)
+  std::string signature;              // identifies the plan: a resumed run must match it
+};
+
+// Sphere (two-axis rig): `mesh` directions in the platform frame; the inverse kinematics of
+// the differential (sim::TwoAxisRig::angles_for) gives the gear angles, the motors' own
+// configuration (steps per output revolution) the microsteps.
+Plan sphere_plan(const std::vector<Eigen::RowVector3d>& mesh, const std::vector<uint8_t>& motors,
+                 const std::vector<protocol::MotorConfig>& configs);
+// Circles (single-axis rig): motors = {shaft, holder}; for each of the four holder attitudes,
+// `steps_per_circle` shaft positions over one revolution.
+Plan circles_plan(int steps_per_circle, const std::vector<uint8_t>& motors,
+                  const std::vector<protocol::MotorConfig>& configs);
+// Pointing: motors = {hour axis, declination axis}; positions (τ, δ) in radians.
+Plan pointing_plan(const std::vector<std::pair<double, double>>& positions,
+                   const std::vector<uint8_t>& motors,
+                   const std::vector<protocol::MotorConfig>& configs, uint8_t astrometry);
+// The paper's 23 reference positions: both sides of the pier, above `min_alt_rad` at
+// latitude `latitude_rad`, spread over the sky (deterministic).
+std::vector<std::pair<double, double>> reference_positions(int count, double latitude_rad,
+                                                           double min_alt_rad);
+
+struct Progress {
+  size_t done = 0;  // steps complete (including those found in the files)
+  size_t total = 0;
+  size_t resumed = 0;    // steps found already complete at the start
+  double elapsed_s = 0;  // real time since this run started
+  double eta_s = 0;      // remaining, from this run's pace (0 until one step is done)
+};
+
+struct CampaignOptions {
+  std::vector<uint8_t> sensors;
+  std::string stem;            // files `<stem>-node<ID>.csv`
+  uint16_t bin_samples = 400;  // configured on every sensor before the first step
+  std::function<void(const Progress&)> progress;
+  // In simulation: the truth of a bin (adds columns gx, gy, gz: the true specific force in
+  // the sensor frame, standard g, and for the scope true_ha_deg, true_dec_deg).
+  std::function<std::optional<BinTruth>(uint8_t node, uint16_t seq)> truth;
+  const std::atomic<bool>* stop = nullptr;  // set to stop after the current step
+  size_t max_steps = 0;                     // stop after this many new steps (0 = all)
+};
+
+struct CampaignReport {
+  size_t steps_total = 0;
+  size_t steps_resumed = 0;
+  size_t steps_done_now = 0;
+  bool stopped = false;  // by `stop` or `max_steps`
+  std::vector<std::string> files;
+};
+
+// The file of one sensor.
+std::string campaign_file(const std::string& stem, uint8_t sensor);
+
+Result<CampaignReport> run_campaign(Link& link, const Plan& plan, const CampaignOptions& options);
+
+}  // namespace plumb::campaign

@@ -1,0 +1,371 @@
+#include "campaign/scene.h"
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+#include <set>
+
+#include "campaign/motor_node.h"
+#include "firmware/host_node.h"
+#include "mount/rotation.h"
+#include "protocol/motor.h"
+#include "sim/random.h"
+#include "sim/rigs.h"
+#include "sim/sensor.h"
+
+namespace plumb::campaign {
+namespace {
+
+Eigen::Matrix3d random_rotation(sim::Rng& rng) {
+  Eigen::Quaterniond q(rng.normal(), rng.normal(), rng.normal(), rng.normal());
+  return q.normalized().toRotationMatrix();
+}
+
+Eigen::Matrix3d small_rotation(sim::Rng& rng, double sigma_rad) {
+  const Eigen::Vector3d w(rng.normal() * sigma_rad, rng.normal() * sigma_rad,
+                          rng.normal() * sigma_rad);
+  return w.norm() == 0 ? Eigen::Matrix3d::Identity() : sim::rotation(w.normalized(), w.norm());
+}
+
+// A sensor node: the host build of the node firmware whose virtual MMA8453Q samples a
+// simulated unit (sim::SensorSimulator) at the force the scene gives for that instant.
+class SceneSensorNode final : public bus::SimNode {
+ public:
+  SceneSensorNode(Scene* scene, size_t index, uint8_t address, uint64_t unit_seed,
+                  uint64_t noise_seed, int baud, uint16_t bin_samples)
+      : scene_(scene),
+        index_(index),
+        address_(address),
+        sensor_(sim::paper_profile(unit_seed), noise_seed) {
+    const double half_gradient = 0.5 * sensor_.params().thermo_gradient_c;
+    firmware::HostNodeOptions h;
+    h.address = address;
+    h.uid = 0x504C0000u + address;
+    h.baud = baud;
+    h.config = firmware::kDefaultConfig;
+    h.config.bin_samples = bin_samples;
+    h.accel = [this](double t) {
+      last_f_ = scene_->force(index_, t);
+      if (!have_first_) {
+        first_f_ = last_f_;
+        first_pose_ = scene_->pose(t);
+        have_first_ = true;
+      }
+      return sensor_.sample(last_f_, scene_temperature_c(t)).counts;
+    };
+    h.temp_lo = [half_gradient](double t) { return scene_temperature_c(t) - half_gradient; };
+    h.temp_hi = [half_gradient](double t) { return scene_temperature_c(t) + half_gradient; };
+    node_ = std::make_unique<firmware::HostNode>(h);
+    last_next_seq_ = node_->node().next_seq;
+  }
+
+  uint8_t address() const override { return address_; }
+
+  void advance_to(double t_s) override {
+    node_->advance_to(t_s);
+    const firmware::Node& n = node_->node();
+    if (n.next_seq != last_next_seq_ && n.have_latest) {
+      last_next_seq_ = n.next_seq;
+      protocol::Bin b;
+      if (protocol::decode_bin(n.latest, protocol::kBinSize, &b)) {
+        BinTruth truth;
+        truth.f_start_g = first_f_;
+        truth.f_end_g = last_f_;
+        truth.t_end_s = node_->now();
+        truth.temp_c = scene_temperature_c(truth.t_end_s);
+        const auto end_pose = scene_->pose(truth.t_end_s);
+        if (first_pose_ && end_pose) {
+          truth.has_pose = true;
+          truth.ha_start_rad = first_pose_->first;
+          truth.dec_start_rad = first_pose_->second;
+          truth.ha_end_rad = end_pose->first;
+          truth.dec_end_rad = end_pose->second;
+        }
+        scene_->record_bin(address_, b.seq, truth);
+      }
+      have_first_ = false;
+    }
+  }
+
+  void on_word(bus::Word w, double end_s) override { node_->receive(w, end_s); }
+
+  std::vector<bus::TimedWord> take_output() override {
+    std::vector<bus::TimedWord> out;
+    for (const firmware::HostNode::TxWord& w : node_->take_output()) out.push_back({w.t_s, w.word});
+    return out;
+  }
+
+ private:
+  Scene* scene_;
+  size_t index_;
+  uint8_t address_;
+  sim::SensorSimulator sensor_;
+  std::unique_ptr<firmware::HostNode> node_;
+  uint16_t last_next_seq_ = 0;
+  Eigen::RowVector3d last_f_ = Eigen::RowVector3d::Zero();
+  Eigen::RowVector3d first_f_ = Eigen::RowVector3d::Zero();
+  bool have_first_ = false;
+  std::optional<std::pair<double, double>> first_pose_;
+};
+
+// The astrometry node: answers sky-position with the two axes' true angles plus noise.
+class AstrometryNode final : public bus::SimNode {
+ public:
+  AstrometryNode(uint8_t address, const MotorNode* ha, const MotorNode* dec, double sigma_rad,
+                 uint64_t seed, double baud)
+      : address_(address), ha_(ha), dec_(dec), sigma_(sigma_rad), rng_(seed), baud_(baud) {
+    init_receiver(&rx_, rx_buf_, 8, address, baud);
+  }
+  uint8_t address() const override { return address_; }
+  void advance_to(double t_s) override {
+    now_s_ = t_s;
+    if (!rx_.poll(receiver_ticks(t_s))) return;
+    using namespace protocol;
+    const uint8_t cmd = rx_.frame_cmd(), seq = rx_.frame_seq(), len = rx_.frame_len();
+    const bool multicast = rx_.frame_is_multicast();
+    rx_.release();
+    if (multicast) return;
+    uint8_t out[kIdentifySize];
+    uint8_t status = kStatusOk, out_len = 0;
+    if (len != 0 && (cmd == kCmdIdentify || cmd == kCmdSkyPosition)) {
+      status = kStatusBadLength;
+    } else if (cmd == kCmdIdentify) {
+      IdentifyReply id{};
+      id.node_type = kNodeTypeAstrometry;
+      id.protocol_version = kProtocolVersion;
+      id.fw_major = 1;
+      id.uid = 0x41530000u + address_;
+      id.max_request_payload = 8;
+      encode_identify(id, out);
+      out_len = kIdentifySize;
+    } else if (cmd == kCmdSkyPosition) {
+      const double ha = mount::wrap_pi(ha_->output_angle_at(t_s) + sigma_ * rng_.normal());
+      const double dec = mount::wrap_pi(dec_->output_angle_at(t_s) + sigma_ * rng_.normal());
+      encode_sky_position({static_cast<int32_t>(std::lround(ha * 1e8)),
+                           static_cast<int32_t>(std::lround(dec * 1e8))},
+                          out);
+      out_len = kSkyPositionSize;
+    } else {
+      status = kStatusUnknownCommand;
+    }
+    queue_reply(address_, cmd, seq, status, out, status == kStatusOk ? out_len : 0, t_s, 2e-3,
+                baud_, &tx_free_s_, &out_);
+  }
+  void on_word(bus::Word w, double end_s) override { rx_.push(w, receiver_ticks(end_s)); }
+  std::vector<bus::TimedWord> take_output() override { return take_words_until(&out_, now_s_); }
+
+ private:
+  uint8_t address_;
+  const MotorNode* ha_;
+  const MotorNode* dec_;
+  double sigma_;
+  sim::Rng rng_;
+  double baud_;
+  protocol::FrameReceiver rx_;
+  uint8_t rx_buf_[16] = {};
+  std::vector<bus::TimedWord> out_;
+  double tx_free_s_ = 0;
+  double now_s_ = 0;
+};
+
+MotorNodeParams motor_params(uint8_t address, const SceneOptions& o, double start_rad) {
+  MotorNodeParams p;
+  p.address = address;
+  p.uid = 0x4D540000u + address;
+  p.baud = o.baud;
+  p.start_rad = start_rad;
+  return p;
+}
+
+class Rig2Scene final : public Scene {
+ public:
+  explicit Rig2Scene(const SceneOptions& o) : Scene(o), rig_({}, sim::mix_seed(o.seed, 11)) {
+    sim::Rng rng(sim::mix_seed(o.seed, 12));
+    for (size_t k = 0; k < o.sensors.size(); ++k) {
+      mounts_.push_back(k == 0 ? rig_.mount() : small_rotation(rng, 1e-2) * rig_.mount());
+    }
+    add_motor(o.motors[0], motor_params(o.motors[0], o, 0.4));
+    add_motor(o.motors[1], motor_params(o.motors[1], o, -0.2));
+    add_sensors();
+  }
+  Eigen::RowVector3d force(size_t k, double t) const override {
+    const sim::RigAngles a{motors_[0]->output_angle_at(t), motors_[1]->output_angle_at(t)};
+    const Eigen::RowVector3d f0 = rig_.specific_force(a, options_.gravity);
+    return k == 0 ? f0 : Eigen::RowVector3d(f0 * rig_.mount().transpose() * mounts_[k]);
+  }
+
+ private:
+  sim::TwoAxisRig rig_;
+  std::vector<Eigen::Matrix3d> mounts_;
+};
+
+class Rig1Scene final : public Scene {
+ public:
+  explicit Rig1Scene(const SceneOptions& o) : Scene(o) {
+    for (uint8_t a : o.sensors)
+      rigs_.emplace_back(sim::SingleAxisRigParams{}, sim::mix_seed(o.seed, a));
+    add_motor(o.motors[0], motor_params(o.motors[0], o, 0.25));
+    MotorNodeParams holder = motor_params(o.motors[1], o, 0.0);
+    // Position k = attitude k + 1: one "microstep" per attitude, turned slowly (a hand or a
+    // small servo), no backlash or ringing that the shaft would not also have.
+    holder.config = {4, 100, 1, 2, 200, 0};
+    holder.backlash_rad = 0;
+    holder.ring_rad = 0;
+    holder.homing_speed = 1;
+    add_motor(o.motors[1], holder);
+    add_sensors();
+  }
+  Eigen::RowVector3d force(size_t k, double t) const override {
+    const int run = std::clamp(motors_[1]->status().position, 0, 3) + 1;
+    return rigs_[k].specific_force(run, motors_[0]->output_angle_at(t), options_.gravity, false);
+  }
+
+ private:
+  std::vector<sim::SingleAxisRig> rigs_;
+};
+
+class ScopeScene final : public Scene {
+ public:
+  explicit ScopeScene(const SceneOptions& o) : Scene(o) {
+    sim::Rng rng(sim::mix_seed(o.seed, 21));
+    model_.latitude_rad = 47.5 * std::numbers::pi / 180;
+    for (int t = mount::kTermA; t <= mount::kTermI; ++t) model_.terms[t] = 2e-3 * rng.normal();
+    model_.tube_attitude = random_rotation(rng);
+    model_.has_hour_sensor = true;
+    model_.hour_attitude = random_rotation(rng);
+    MotorNodeParams ha = motor_params(o.motors[0], o, 0.2);
+    MotorNodeParams dec = motor_params(o.motors[1], o, 0.3);
+    // A worm-driven mount: 144:1 reduction, 2 °/s at most.
+    for (MotorNodeParams* p : {&ha, &dec}) {
+      p->config = {3200, 14400, 25600, 25600, 600, 0};
+      p->backlash_rad = 1e-4;
+      p->ring_rad = 3e-5;
+      p->ring_tau_s = 0.1;
+      p->ring_hz = 4;
+      p->homing_speed = 25600;
+    }
+    MotorNode* m_ha = add_motor(o.motors[0], ha);
+    MotorNode* m_dec = add_motor(o.motors[1], dec);
+    add_sensors();
+    nodes_.push_back(std::make_unique<AstrometryNode>(
+        o.astrometry, m_ha, m_dec, o.astrometry_sigma_rad, sim::mix_seed(o.seed, 22), o.baud));
+  }
+  const mount::MountModel* scope_model() const override { return &model_; }
+  std::optional<std::pair<double, double>> pose(double t) const override {
+    return std::make_pair(motors_[0]->output_angle_at(t), motors_[1]->output_angle_at(t));
+  }
+  Eigen::RowVector3d force(size_t k, double t) const override {
+    const double tau = motors_[0]->output_angle_at(t);
+    if (k == 1) return options_.gravity * mount::hour_reading(model_, tau);
+    return options_.gravity * mount::tube_reading(model_, tau, motors_[1]->output_angle_at(t));
+  }
+
+ private:
+  mount::MountModel model_;
+};
+
+class StaticScene final : public Scene {
+ public:
+  explicit StaticScene(const SceneOptions& o) : Scene(o) {
+    sim::Rng rng(sim::mix_seed(o.seed, 31));
+    for (size_t k = 0; k < o.sensors.size(); ++k) {
+      forces_.push_back(o.gravity * Eigen::RowVector3d(0, 0, 1) * random_rotation(rng));
+    }
+    add_sensors();
+  }
+  Eigen::RowVector3d force(size_t k, double) const override { return forces_[k]; }
+
+ private:
+  std::vector<Eigen::RowVector3d> forces_;
+};
+
+}  // namespace
+
+double scene_temperature_c(double t_s) {
+  return 20.0 + 0.3 * std::sin(2 * std::numbers::pi * t_s / 900.0);
+}
+
+std::vector<std::unique_ptr<bus::SimNode>> Scene::take_nodes() { return std::move(nodes_); }
+
+void Scene::add_sensors() {
+  for (size_t k = 0; k < options_.sensors.size(); ++k) {
+    const uint8_t a = options_.sensors[k];
+    const uint64_t unit = sim::mix_seed(options_.units_seed, a);
+    nodes_.push_back(std::make_unique<SceneSensorNode>(this, k, a, sim::mix_seed(unit, 1),
+                                                       sim::mix_seed(options_.seed, 100 + a),
+                                                       options_.baud, options_.bin_samples));
+  }
+}
+
+MotorNode* Scene::add_motor(uint8_t address, const MotorNodeParams& params) {
+  PLUMB_CHECK(params.address == address);
+  auto node = std::make_unique<MotorNode>(params);
+  MotorNode* raw = node.get();
+  motors_.push_back(raw);
+  nodes_.push_back(std::move(node));
+  return raw;
+}
+
+void Scene::record_bin(uint8_t address, uint16_t seq, const BinTruth& truth) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  auto& m = truth_[address];
+  m[seq] = truth;
+  if (m.size() > 4096) m.erase(m.begin());
+}
+
+std::optional<BinTruth> Scene::truth(uint8_t address, uint16_t seq) const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  auto node = truth_.find(address);
+  if (node == truth_.end()) return std::nullopt;
+  auto it = node->second.find(seq);
+  if (it == node->second.end()) return std::nullopt;
+  return it->second;
+}
+
+Result<std::unique_ptr<Scene>> make_scene(const SceneOptions& o) {
+  auto bad = [](const std::string& what) { return Status(StatusCode::kInvalidInput, what); };
+  std::set<uint8_t> seen;
+  std::vector<uint8_t> all = o.motors;
+  all.insert(all.end(), o.sensors.begin(), o.sensors.end());
+  if (o.kind == "scope") all.push_back(o.astrometry);
+  for (uint8_t a : all) {
+    if (!protocol::is_node_address(a)) {
+      return bad("scene " + o.kind + ": node address " + std::to_string(a) + " is outside 1..239");
+    }
+    if (!seen.insert(a).second) {
+      return bad("scene " + o.kind + ": node address " + std::to_string(a) +
+                 " is used twice; give every motor, sensor and the astrometry node its own");
+    }
+  }
+  auto need = [&](size_t motors, size_t min_sensors, size_t max_sensors) -> Status {
+    if (o.motors.size() != motors || o.sensors.size() < min_sensors ||
+        o.sensors.size() > max_sensors) {
+      return bad("scene " + o.kind + " needs " + std::to_string(motors) + " motor(s) and " +
+                 (min_sensors == max_sensors ? std::to_string(min_sensors)
+                                             : "at least " + std::to_string(min_sensors)) +
+                 " sensor(s); got " + std::to_string(o.motors.size()) + " and " +
+                 std::to_string(o.sensors.size()));
+    }
+    return Status::Ok();
+  };
+  if (o.kind == "rig2") {
+    if (Status s = need(2, 1, 64); !s.ok()) return s;
+    return std::unique_ptr<Scene>(new Rig2Scene(o));
+  }
+  if (o.kind == "rig1") {
+    if (Status s = need(2, 1, 64); !s.ok()) return s;
+    return std::unique_ptr<Scene>(new Rig1Scene(o));
+  }
+  if (o.kind == "scope") {
+    if (Status s = need(2, 2, 2); !s.ok()) return s;
+    return std::unique_ptr<Scene>(new ScopeScene(o));
+  }
+  if (o.kind == "static") {
+    if (Status s = need(0, 1, 64); !s.ok()) return s;
+    return std::unique_ptr<Scene>(new StaticScene(o));
+  }
+  return bad("unknown scene '" + o.kind + "'; use rig2, rig1, scope or static");
+}
+
+}  // namespace plumb::campaign

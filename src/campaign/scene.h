@@ -1,0 +1,116 @@
+// Scenes: the physical world behind the simulated bus of `plumb sim` and of the campaign
+// tool's in-process mode. A scene builds the bus nodes of one setup (motor nodes, sensor nodes
+// running the host build of the firmware, an astrometry node) wired to one model of the
+// mechanics, so that every sensor's true specific force follows from the motors' true output
+// angles at each simulated instant (motor angles → attitude → gravity in the sensor frame).
+//
+//   rig2   the two-axis differential rig (sim::TwoAxisRig, Sec. 3.1.1): motors[0], motors[1]
+//          drive the two bevel gears α1, α2; every sensor sits on the platform with its own
+//          small mounting rotation.
+//   rig1   the single-axis rig (sim::SingleAxisRig, Sec. 3.2.1): motors[0] turns the shaft;
+//          motors[1] is the holder: its position 0..3 (microsteps) is the attitude of the
+//          holder (runs 1..4). On hardware the operator turns the holder when prompted; in
+//          simulation moving this node does it.
+//   scope  an equatorial mount at latitude 47.5° with misalignment terms a..i drawn from the
+//          seed (mount::MountModel): motors[0] = hour axis τ, motors[1] = declination axis δ;
+//          sensors[0] on the tube (attitude A), sensors[1] on the hour axis (A1). The
+//          centripetal term of a slew (Sec. 4.4) is not modelled. The astrometry node (address
+//          `astrometry`) answers sky-position (protocol/motor.h) with the true (τ, δ) plus
+//          astrometric noise.
+//   static every sensor at rest in a fixed random attitude.
+// The sensor units are drawn from (units_seed, address): the same address is the same unit in
+// every scene, so a unit calibrated on the rigs is the unit later mounted on the telescope.
+//
+//   SceneOptions o;  o.kind = "rig2";  o.motors = {21, 22};  o.sensors = {11, 12, 13};
+//   auto scene = make_scene(o);                    // Result<std::unique_ptr<Scene>>
+//   SimBus bus(cfg, scene.value()->take_nodes());  // the scene outlives the bus
+//   scene.value()->truth(11, seq)                  // what bin `seq` of node 11 really saw
+//
+// Threading: nodes run on the SimBus thread; truth() and the model accessors may be called
+// from any thread.
+#pragma once
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "bus/sim_bus.h"
+#include "core/status.h"
+#include "mount/model.h"
+
+namespace plumb::campaign {
+
+class MotorNode;
+
+struct SceneOptions {
+  std::string kind = "rig2";  // rig2 | rig1 | scope | static
+  std::vector<uint8_t> motors;
+  std::vector<uint8_t> sensors;
+  uint8_t astrometry = 30;  // scope only
+  uint64_t seed = 1;        // the mechanics (rig imperfections, mount terms) and noise
+  uint64_t units_seed = 7;  // the sensor units: unit of address k = f(units_seed, k)
+  int baud = 115200;
+  uint16_t bin_samples = 400;
+  double gravity = 1.0;                            // local gravity / standard gravity
+  double astrometry_sigma_rad = 1.0 / 206264.806;  // 1″ per coordinate
+};
+
+// What one bin really saw: the specific force in the sensor frame (standard g) at the
+// bin's first and last sample, and the chip temperature at its end.
+struct BinTruth {
+  Eigen::RowVector3d f_start_g = Eigen::RowVector3d::Zero();
+  Eigen::RowVector3d f_end_g = Eigen::RowVector3d::Zero();
+  double t_end_s = 0;
+  double temp_c = 0;
+  // Scope only: the true mechanical (τ, δ), radians, at the bin's first and last sample.
+  bool has_pose = false;
+  double ha_start_rad = 0, dec_start_rad = 0, ha_end_rad = 0, dec_end_rad = 0;
+};
+
+class Scene {
+ public:
+  virtual ~Scene() = default;
+  // The bus nodes, once. The scene keeps pointers to them: it must outlive the bus.
+  std::vector<std::unique_ptr<bus::SimNode>> take_nodes();
+  // Truth for a bin that node `address` closed (by its wire seq); nullopt if unknown (the
+  // last 4096 bins of each node are kept).
+  std::optional<BinTruth> truth(uint8_t address, uint16_t seq) const;
+  // Scope only: the true mount model (latitude, terms, attitudes) the scene follows.
+  virtual const mount::MountModel* scope_model() const { return nullptr; }
+  const SceneOptions& options() const { return options_; }
+
+  // Called by the scene's sensor nodes (SimBus thread).
+  virtual Eigen::RowVector3d force(size_t sensor_index, double t_s) const = 0;
+  // Scope only: the true (τ, δ) at t_s (SimBus thread; the recent past or now).
+  virtual std::optional<std::pair<double, double>> pose(double) const { return std::nullopt; }
+  void record_bin(uint8_t address, uint16_t seq, const BinTruth& truth);
+
+ protected:
+  explicit Scene(SceneOptions options) : options_(std::move(options)) {}
+  void add_sensors();
+  MotorNode* add_motor(uint8_t address, const struct MotorNodeParams& params);
+
+  SceneOptions options_;
+  std::vector<std::unique_ptr<bus::SimNode>> nodes_;
+  std::vector<MotorNode*> motors_;
+
+ private:
+  mutable std::mutex mutex_;
+  std::map<uint8_t, std::map<uint16_t, BinTruth>> truth_;
+};
+
+// Builds a scene; kInvalidInput naming the option when the kind is unknown or the number of
+// motors or sensors does not fit it (rig2: 2 motors, >= 1 sensor; rig1: 2 motors (shaft,
+// holder), >= 1 sensor; scope: 2 motors, 2 sensors; static: no motors, >= 1 sensor), or
+// when addresses repeat or leave 1..239.
+Result<std::unique_ptr<Scene>> make_scene(const SceneOptions& options);
+
+// The chip temperature of every simulated unit, °C: 20 + 0.3 sin(2π t / 900 s).
+double scene_temperature_c(double t_s);
+
+}  // namespace plumb::campaign
