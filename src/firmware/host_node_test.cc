@@ -213,7 +213,7 @@ TEST(HostNode, PersistedConfigurationSurvivesAReset) {
   EXPECT_EQ(c.value().bin_samples, 100);
   Result<Counters> k = parse_counters(call(node, make_get_counters(3, 3)));
   ASSERT_TRUE(k.ok());
-  EXPECT_EQ(k.value().resets, 0xFFFF) << "the erased counter reads as saturated";
+  EXPECT_EQ(k.value().resets, 2);  // power-up and the reset
 }
 
 TEST(HostNode, PowerLossWhileStoringGivesSafeDefaults) {

@@ -100,6 +100,7 @@ void ee_make_image(uint32_t uid, const NodeSettings& s, uint8_t image[512]) {
   put_u16(image + kEeIdentity + kEeIdentitySize, crc16(image + kEeIdentity, kEeIdentitySize));
   encode_settings(s, image + kEeConfig);
   put_u16(image + kEeConfig + kEeConfigSize, crc16(image + kEeConfig, kEeConfigSize));
+  put_u16(image + kEeResets, 0);
 }
 
 }  // namespace firmware

@@ -72,7 +72,8 @@ void ee_writer_start(EeWriter* w, uint16_t addr, const uint8_t* data, uint8_t n)
 // Advances the write; true while bytes remain.
 bool ee_writer_step(EeWriter* w, HalContext* h);
 
-// Builds a whole 512-byte EEPROM image with identity and settings (host tools, simulators).
+// Builds a whole 512-byte EEPROM image with identity and settings and the reset counter at 0
+// (host tools, simulators); the boot record stays erased.
 void ee_make_image(uint32_t uid, const NodeSettings& s, uint8_t image[512]);
 
 }  // namespace firmware
