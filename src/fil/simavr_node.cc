@@ -1,6 +1,8 @@
 #include "fil/simavr_node.h"
 
 #include <elf.h>
+#include <fcntl.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cstdarg>
@@ -99,7 +101,19 @@ Result<std::unique_ptr<SimavrNode>> SimavrNode::create(const SimavrNodeOptions& 
     return Status(StatusCode::kInvalidInput,
                   "simavr has no core named '" + options.mcu + "'; use e.g. atmega8");
   }
-  avr_init(avr);
+  {
+    // simavr 1.6 printf()s "skipping PORTA for core atmega8" while it builds the core; a
+    // library must not write to the program's standard output.
+    std::fflush(stdout);
+    int saved = dup(STDOUT_FILENO);
+    int null = open("/dev/null", O_WRONLY);
+    if (saved >= 0 && null >= 0) dup2(null, STDOUT_FILENO);
+    avr_init(avr);
+    std::fflush(stdout);
+    if (saved >= 0 && null >= 0) dup2(saved, STDOUT_FILENO);
+    if (null >= 0) close(null);
+    if (saved >= 0) close(saved);
+  }
   std::unique_ptr<SimavrNode> node(new SimavrNode(avr, options));
   node->wire_up();
   if (node->uart_ == nullptr || node->twi_irq_ == nullptr) {
@@ -520,6 +534,12 @@ bool SimavrNode::run_until(const std::function<bool()>& done, uint64_t max_cycle
     step();
   }
   return true;
+}
+
+void SimavrNode::restart_stack_measurement() {
+  uint16_t sp = avr_->data[R_SPL] | (avr_->data[R_SPH] << 8);
+  for (uint32_t a = static_end_; a <= sp; ++a) avr_->data[a] = stack_paint_;
+  min_sp_ = sp;
 }
 
 std::vector<UartWord> SimavrNode::take_output() { return std::exchange(output_, {}); }

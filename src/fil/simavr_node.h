@@ -163,6 +163,10 @@ class SimavrNode {
   // Stack statistics since power_on(), in bytes below the top of SRAM.
   int stack_depth_by_sp() const;     // RAMEND − lowest SP seen after an instruction
   int stack_depth_by_paint() const;  // RAMEND + 1 − lowest painted byte overwritten
+  // Starts both measurements again from now: paints the free SRAM below the current stack
+  // pointer and forgets the lowest stack pointer seen (e.g. to measure the bootloader alone
+  // after the application reset into it).
+  void restart_stack_measurement();
   // First SRAM address above the static data (.data, .bss, .noinit) of every image loaded.
   uint16_t static_end() const { return static_end_; }
   uint16_t ram_end() const;
