@@ -106,10 +106,16 @@ Eigen::Matrix3d nearest_rotation(const Eigen::Matrix3d& M) {
 }
 
 double wrap_pi(double angle_rad) {
-  constexpr double two_pi = 2.0 * std::numbers::pi;
+  constexpr double pi = std::numbers::pi, two_pi = 2.0 * std::numbers::pi;
+  // The common case (within one turn) without fmod, which is slow on the solver's hot path.
+  if (angle_rad > -3 * pi && angle_rad <= 3 * pi) {
+    if (angle_rad > pi) return angle_rad - two_pi;
+    if (angle_rad <= -pi) return angle_rad + two_pi;
+    return angle_rad;
+  }
   double a = std::fmod(angle_rad, two_pi);
-  if (a <= -std::numbers::pi) a += two_pi;
-  if (a > std::numbers::pi) a -= two_pi;
+  if (a <= -pi) a += two_pi;
+  if (a > pi) a -= two_pi;
   return a;
 }
 

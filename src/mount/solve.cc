@@ -15,10 +15,9 @@ struct AxesEval {
   Eigen::RowVector3d y, dy_dtau, dy_ddelta;
 };
 
-AxesEval evaluate(const Eigen::RowVector3d& u, const Eigen::Matrix3d& X, double tau, double delta) {
+AxesEval evaluate(const Eigen::RowVector3d& u, const Eigen::Matrix3d& X, double st, double ct,
+                  double sd, double cd) {
   AxesEval e;
-  const double st = std::sin(tau), ct = std::cos(tau);
-  const double sd = std::sin(delta), cd = std::cos(delta);
   e.p << u(0) * ct - u(1) * st, u(0) * st + u(1) * ct, u(2);
   e.dp << -u(0) * st - u(1) * ct, u(0) * ct - u(1) * st, 0.0;
   const Eigen::RowVector3d w = e.p * X;
@@ -30,13 +29,28 @@ AxesEval evaluate(const Eigen::RowVector3d& u, const Eigen::Matrix3d& X, double 
   return e;
 }
 
-// δ from the unit vector z once τ is known (Eqs. 47-49 generalised).
-double dec_for(const Eigen::RowVector3d& u, const Eigen::Matrix3d& X, double tau,
-               const Eigen::RowVector3d& z) {
-  const double st = std::sin(tau), ct = std::cos(tau);
-  const Eigen::RowVector3d p(u(0) * ct - u(1) * st, u(0) * st + u(1) * ct, u(2));
+AxesEval evaluate(const Eigen::RowVector3d& u, const Eigen::Matrix3d& X, double tau, double delta) {
+  return evaluate(u, X, std::sin(tau), std::cos(tau), std::sin(delta), std::cos(delta));
+}
+
+// δ (with its sine and cosine) from the unit vector z once τ is known (Eqs. 47-49
+// generalised): (z_x, z_z) is (w_x, w_z) turned by δ, w = u'·Pt(τ)·X.
+struct Branch {
+  double st, ct, delta, sd, cd;
+};
+Branch branch_for(const Eigen::RowVector3d& u, const Eigen::Matrix3d& X, double tau,
+                  const Eigen::RowVector3d& z) {
+  Branch b;
+  b.st = std::sin(tau);
+  b.ct = std::cos(tau);
+  const Eigen::RowVector3d p(u(0) * b.ct - u(1) * b.st, u(0) * b.st + u(1) * b.ct, u(2));
   const Eigen::RowVector3d w = p * X;
-  return std::atan2(w(2) * z(0) - w(0) * z(2), w(0) * z(0) + w(2) * z(2));
+  const double ys = w(2) * z(0) - w(0) * z(2), xs = w(0) * z(0) + w(2) * z(2);
+  b.delta = std::atan2(ys, xs);
+  const double r = std::hypot(xs, ys);
+  b.sd = r > 0 ? ys / r : 0.0;
+  b.cd = r > 0 ? xs / r : 1.0;
+  return b;
 }
 
 double angle_distance(double a, double b) { return std::abs(wrap_pi(a - b)); }
@@ -135,7 +149,8 @@ Solution Solver::solve(const Eigen::RowVector3d& tube_g, const Eigen::RowVector3
     tau = tau2;
     other = tau1;
   }
-  double delta = dec_for(u_, X_, tau, zu);
+  const Branch first = branch_for(u_, X_, tau, zu);
+  double delta = first.delta;
 
   // Refine on the channels used: Gauss-Newton on (τ, δ). For the tube alone the start is
   // already the maximum-likelihood point; one pass gives the residual and the Jacobian.
@@ -143,7 +158,8 @@ Solution Solver::solve(const Eigen::RowVector3d& tube_g, const Eigen::RowVector3
   AxesEval e;
   Eigen::Matrix2d normal;
   for (int it = 0; it < iterations; ++it) {
-    e = evaluate(u_, X_, tau, delta);
+    e = it == 0 ? evaluate(u_, X_, first.st, first.ct, first.sd, first.cd)
+                : evaluate(u_, X_, tau, delta);
     Eigen::Vector2d grad;
     const Eigen::RowVector3d r = z - e.y;
     normal << e.dy_dtau.squaredNorm(), e.dy_dtau.dot(e.dy_ddelta), e.dy_dtau.dot(e.dy_ddelta),
@@ -185,10 +201,10 @@ Solution Solver::solve(const Eigen::RowVector3d& tube_g, const Eigen::RowVector3
   s.chi2 = rss / (sigma_ * sigma_);
   s.dof = channels - 2;
   s.residual_g = std::sqrt(rss / channels);
-  if (!use_hour) {
+  if (!have_ref) {
     s.has_alternative = true;
     s.alt_ha_rad = other;
-    s.alt_dec_rad = dec_for(u_, X_, other, zu);
+    s.alt_dec_rad = branch_for(u_, X_, other, zu).delta;
   }
 
   // The verdict, most serious first.
@@ -199,7 +215,9 @@ Solution Solver::solve(const Eigen::RowVector3d& tube_g, const Eigen::RowVector3
     s.flag = Flag::kOffStripe;
   } else if (s.chi2 > chi2_limit) {
     s.flag = Flag::kInconsistent;
-  } else if (!use_hour && ha_hint_rad == nullptr && !branches_merge) {
+  } else if (!use_hour && !branches_merge &&
+             (ha_hint_rad == nullptr ||
+              angle_distance(other, *ha_hint_rad) < options_.hint_tolerance_rad)) {
     s.flag = Flag::kAmbiguous;
   } else if (std::abs(cd) < std::sin(options_.near_pole_rad)) {
     s.flag = Flag::kNearPole;

@@ -19,7 +19,8 @@
 // Verdicts (Flag): off-stripe when no (τ, δ) gives the tube reading (|z_y − γ| > R + 5σ, the
 // stripe of Sec. 4.4); inconsistent when χ² of the residual exceeds the 1e-6 false-alarm level
 // (a loose or tampered sensor, a calibration gone bad, or an acceleration); ambiguous when only
-// the tube sensor is given, no hint, and the two branches differ by more than 3σ; near-pole
+// the tube sensor is given, with no hint or a hint that does not tell the two branches apart
+// (both within hint_tolerance_rad), and the branches differ by more than 3σ; near-pole
 // when the optical axis is within near_pole_rad of the celestial pole, where hour angle has no
 // meaning. The numbers are filled in for every flag so that a caller can show them, marked.
 #pragma once
@@ -40,6 +41,9 @@ struct SolveOptions {
   double chi2_limit_joint = 33.38;  // 4 degrees of freedom, false alarm 1e-6
   double stripe_tolerance_sigma = 5;
   double near_pole_rad = 0.5 * 3.14159265358979323846 / 180.0;
+  // How far a τ hint may be off: with a hint, the answer is ambiguous when the other branch
+  // of Eq. 46 is also within this of the hint (and the branches have not merged).
+  double hint_tolerance_rad = 10 * 3.14159265358979323846 / 180.0;
   int max_iterations = 8;
 };
 
@@ -54,7 +58,7 @@ struct Solution {
   double chi2 = 0;                                       // Σ r² / σ² over the channels used
   int dof = 0;                                           // channels − 2
   double residual_g = 0;                                 // RMS residual per channel, g
-  bool has_alternative = false;  // the other branch of Eq. 46 (tube sensor alone)
+  bool has_alternative = false;  // the other branch of Eq. 46 (tube alone, no hint)
   double alt_ha_rad = 0;
   double alt_dec_rad = 0;
 };
