@@ -30,19 +30,22 @@ firmware: $(FW_IMAGES) $(FW_IMAGES:.elf=.hex)
 
 $(FW_OUT)/node-%.elf: $(FW_APP_SRC) $(FW_HEADERS) mk/firmware.mk
 	@mkdir -p $(FW_OUT)
-	$(AVR_CXX) -mmcu=$* $(AVR_CXXFLAGS) $(FW_APP_SRC) -Wl,--gc-sections -o $@
+	@echo "avr-g++ $@"
+	@$(AVR_CXX) -mmcu=$* $(AVR_CXXFLAGS) $(FW_APP_SRC) -Wl,--gc-sections -o $@
 
 $(FW_OUT)/node-atmega8-v2.elf: $(FW_APP_SRC) $(FW_HEADERS) mk/firmware.mk
 	@mkdir -p $(FW_OUT)
-	$(AVR_CXX) -mmcu=atmega8 $(AVR_CXXFLAGS) -DPLUMB_FW_PATCH=1 $(FW_APP_SRC) -Wl,--gc-sections -o $@
+	@echo "avr-g++ $@"
+	@$(AVR_CXX) -mmcu=atmega8 $(AVR_CXXFLAGS) -DPLUMB_FW_PATCH=1 $(FW_APP_SRC) -Wl,--gc-sections -o $@
 
 $(FW_OUT)/boot-%.elf: $(FW_BOOT_SRC) $(FW_HEADERS) mk/firmware.mk
 	@mkdir -p $(FW_OUT)
-	$(AVR_CXX) -mmcu=$* $(AVR_CXXFLAGS) $(FW_BOOT_SRC) -nostartfiles -Wl,--gc-sections \
+	@echo "avr-g++ $@"
+	@$(AVR_CXX) -mmcu=$* $(AVR_CXXFLAGS) $(FW_BOOT_SRC) -nostartfiles -Wl,--gc-sections \
 	  -Wl,--section-start=.text=$(FW_BOOT_START) -o $@
 
 $(FW_OUT)/%.hex: $(FW_OUT)/%.elf
-	avr-objcopy -O ihex -R .eeprom $< $@
+	@avr-objcopy -O ihex -R .eeprom $< $@
 
 firmware-check: firmware
 	@bash src/firmware/tools/size_check.sh $(FW_OUT) $(FW_BOOT_START)
@@ -51,12 +54,15 @@ FUZZ_OUT := $(BUILD)/fuzz
 $(FUZZ_OUT)/frame_fuzz: src/protocol/frame_fuzz_main.cc src/protocol/frame.cc src/protocol/crc16.cc \
     src/protocol/wire.cc src/protocol/master.cc src/core/status.cc $(wildcard src/protocol/*.h)
 	@mkdir -p $(FUZZ_OUT)
-	clang++ -std=c++20 -O1 -g -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all \
+	@echo "clang++ (libFuzzer) $@"
+	@clang++ -std=c++20 -O1 -g -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all \
 	  -Isrc $(filter %.cc,$^) -o $@
 
 fuzz-frames: $(FUZZ_OUT)/frame_fuzz
 	@mkdir -p $(FUZZ_OUT)/corpus
-	$(FUZZ_OUT)/frame_fuzz -runs=200000 -max_len=600 -seed=1 $(FUZZ_OUT)/corpus 2>&1 | tail -3
+	@$(FUZZ_OUT)/frame_fuzz -runs=200000 -max_len=600 -seed=1 $(FUZZ_OUT)/corpus \
+	  > $(FUZZ_OUT)/frame_fuzz.log 2>&1 || { tail -40 $(FUZZ_OUT)/frame_fuzz.log; exit 1; }
+	@echo "fuzz-frames: $$(grep '^Done' $(FUZZ_OUT)/frame_fuzz.log) (log: $(FUZZ_OUT)/frame_fuzz.log)"
 
 BUILD_STEPS += firmware
 TEST_STEPS += firmware-check fuzz-frames
