@@ -359,6 +359,36 @@ TEST_F(NodeFirmware, UpgradeCutOffHalfwayStillBootsIntoTheBootloader) {
   EXPECT_EQ(after.fw_patch, 1);
 }
 
+// The HostNode-shaped calls a bus simulator uses: words handed over with their wire times,
+// the reply taken with its times.
+TEST_F(NodeFirmware, HostNodeShapedCallsCarryARequestAndItsReply) {
+  pr::Request request = pr::make_identify(kNode, seq());
+  double t = sensor_->now() + 0.001;
+  double char_s = 11.0 / 115200;
+  for (uint16_t w : request.words()) {
+    t += char_s;
+    sensor_->receive(w, t);
+  }
+  sensor_->advance_to(t + 0.01);
+  std::vector<SimavrSensorNode::TxWord> out = sensor_->take_output();
+  ASSERT_FALSE(out.empty());
+  std::vector<uint8_t> bytes;
+  for (size_t i = 0; i < out.size(); ++i) {
+    bytes.push_back(static_cast<uint8_t>(out[i].word));
+    if (i > 0) {
+      EXPECT_GE(out[i].t_s - out[i - 1].t_s, char_s * 0.999);
+    }
+  }
+  EXPECT_GT(out.front().t_s, t);
+  EXPECT_LT(out.front().t_s, t + pr::kMaxReplyDelayUs * 1e-6 + char_s);
+  Result<pr::ReplyFrame> reply = pr::parse_reply(bytes);
+  ASSERT_TRUE(reply.ok()) << reply.status().message();
+  EXPECT_TRUE(pr::match_reply(request, reply.value()).ok());
+  Result<pr::IdentifyReply> id = pr::parse_identify(reply.value());
+  ASSERT_TRUE(id.ok());
+  EXPECT_EQ(id->uid, kUid);
+}
+
 // docs/protocol.md promises the first reply byte within kMaxReplyDelayUs (5 ms) of the
 // request, from the bootloader too.
 TEST_F(NodeFirmware, BootloaderRepliesWithinTheProtocolTiming) {

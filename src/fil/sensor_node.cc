@@ -94,6 +94,12 @@ void SimavrSensorNode::advance_to(double t_s) {
 
 void SimavrSensorNode::receive(uint16_t word) { mcu_->send({word}); }
 
+void SimavrSensorNode::receive(uint16_t word, double t_s) {
+  double start_s = t_s - static_cast<double>(mcu_->word_cycles()) / mcu_->frequency_hz();
+  if (start_s > now()) advance_to(start_s);
+  mcu_->send({word});
+}
+
 std::vector<SimavrSensorNode::TxWord> SimavrSensorNode::take_output() {
   std::vector<TxWord> out;
   for (const UartWord& w : mcu_->take_output()) {

@@ -15,7 +15,9 @@
 // The HostNode-shaped calls (advance_to, receive, take_output) let a bus simulator host it the
 // same way as the host build: receive() puts a word on the node's receive line at the wire
 // pace of the baud rate the firmware programmed (a word that arrives while the line is still
-// busy follows the previous one), and output words carry the time their stop bit ends.
+// busy follows the previous one), and output words carry the time their stop bit ends. Unlike
+// HostNode, the node's timing is the real image's, cycle by cycle, at about 1.3x real time on
+// one core (fil_bench): a few simavr nodes fit a real-time bus simulation, not dozens.
 #pragma once
 
 #include <memory>
@@ -71,6 +73,10 @@ class SimavrSensorNode {
 
   double now() const;  // simulated seconds since creation
   void advance_to(double t_s);
+  // A 9-bit word whose stop bit ends at t_s on the wire (HostNode's convention). The node is
+  // first run up to the word's start bit if that lies ahead; a word whose start has already
+  // passed goes on the wire now (at most one word time late).
+  void receive(uint16_t word, double t_s);
   void receive(uint16_t word);
   struct TxWord {
     double t_s;  // end of the stop bit
