@@ -63,6 +63,8 @@ class Link {
   // Starts every motor towards its target, then waits until none is moving or settling.
   Status move_and_settle(const std::vector<uint8_t>& motors, const std::vector<int32_t>& targets,
                          double timeout_s = 600);
+  // Polls motor-status until none of `motors` is moving or settling.
+  Status wait_settled(const std::vector<uint8_t>& motors, double timeout_s);
   // Sync-start, then the first complete bin after it from each sensor (in that order).
   Result<std::vector<protocol::Bin>> read_static(const std::vector<uint8_t>& sensors,
                                                  double timeout_s = 60);

@@ -1,0 +1,181 @@
+// The campaign runner against the in-process simulated observatory: readings match the
+// scene's truth, the inverse kinematics reaches the commanded directions, and an interrupted
+// campaign resumes without losing or duplicating a point.
+#include "campaign/runner.h"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <numbers>
+
+#include "campaign/local_observatory.h"
+#include "io/csv.h"
+#include "sim/rigs.h"
+
+namespace plumb::campaign {
+namespace {
+
+std::string temp_stem(const std::string& tag) {
+  const auto dir =
+      std::filesystem::temp_directory_path() / ("plumb-campaign-test-" + std::to_string(getpid()));
+  std::filesystem::create_directories(dir);
+  return (dir / tag).string();
+}
+
+SceneOptions rig2_options() {
+  SceneOptions s;
+  s.kind = "rig2";
+  s.motors = {21, 22};
+  s.sensors = {11, 12};
+  s.bin_samples = 200;
+  return s;
+}
+
+std::vector<protocol::MotorConfig> configs(Link& link, const std::vector<uint8_t>& motors) {
+  std::vector<protocol::MotorConfig> out;
+  for (uint8_t m : motors) {
+    auto c = link.motor_config(m);
+    EXPECT_TRUE(c.ok()) << c.status().message();
+    out.push_back(c.value());
+  }
+  return out;
+}
+
+TEST(RigKinematics, InverseThenForwardIsIdentity) {
+  for (const Eigen::RowVector3d& d : sim::fibonacci_sphere(200)) {
+    const sim::RigAngles a = sim::TwoAxisRig::angles_for(d);
+    EXPECT_LT((sim::TwoAxisRig::ideal_direction(a) - d).norm(), 1e-12);
+  }
+}
+
+TEST(Runner, SphereReadingsFollowTheCommandedDirections) {
+  auto obs = LocalObservatory::start(rig2_options(), 40.0);
+  ASSERT_TRUE(obs.ok()) << obs.status().message();
+  Link link(obs.value()->client());
+  const auto mesh = sim::fibonacci_sphere(12);
+  Plan plan = sphere_plan(mesh, {21, 22}, configs(link, {21, 22}));
+  CampaignOptions o;
+  o.sensors = {11, 12};
+  o.stem = temp_stem("sphere");
+  o.bin_samples = 200;
+  Scene* scene = &obs.value()->scene();
+  o.truth = [scene](uint8_t n, uint16_t seq) { return scene->truth(n, seq); };
+  std::filesystem::remove(campaign_file(o.stem, 11));
+  std::filesystem::remove(campaign_file(o.stem, 12));
+  auto r = run_campaign(link, plan, o);
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  EXPECT_EQ(r->steps_done_now, mesh.size());
+  io::CsvTable t = io::read_csv(campaign_file(o.stem, 11));
+  ASSERT_EQ(t.rows(), mesh.size());
+  const size_t gx = t.require("gx"), x = t.require("x"), dx = t.require("dir_x");
+  for (size_t row = 0; row < t.rows(); ++row) {
+    const Eigen::RowVector3d g(t.number(row, gx), t.number(row, gx + 1), t.number(row, gx + 2));
+    const Eigen::RowVector3d raw(t.number(row, x), t.number(row, x + 1), t.number(row, x + 2));
+    const Eigen::RowVector3d dir(t.number(row, dx), t.number(row, dx + 1), t.number(row, dx + 2));
+    // The reading is the true force through an uncalibrated unit: within a few % of it.
+    EXPECT_LT((raw - g).norm(), 0.08) << "row " << row;
+    // The true force is the commanded direction up to the rig's and the mounting's small
+    // errors (≈ 1e-2 rad) and backlash (2e-3 rad per gear).
+    EXPECT_LT((g - dir).norm(), 0.05) << "row " << row;
+    // At rest: the bin saw the same force at its start and end.
+    auto truth = scene->truth(11, static_cast<uint16_t>(t.number(row, t.require("seq"))));
+    ASSERT_TRUE(truth);
+    EXPECT_LT((truth->f_start_g - truth->f_end_g).norm(), 1e-5) << "rig moved during the bin";
+  }
+}
+
+TEST(Runner, ResumeLosesAndDuplicatesNothing) {
+  const auto mesh = sim::fibonacci_sphere(10);
+  CampaignOptions o;
+  o.sensors = {11, 12};
+  o.stem = temp_stem("resume");
+  o.bin_samples = 100;
+  std::filesystem::remove(campaign_file(o.stem, 11));
+  std::filesystem::remove(campaign_file(o.stem, 12));
+  {
+    auto obs = LocalObservatory::start(rig2_options(), 40.0);
+    ASSERT_TRUE(obs.ok());
+    Link link(obs.value()->client());
+    Plan plan = sphere_plan(mesh, {21, 22}, configs(link, {21, 22}));
+    o.max_steps = 4;
+    auto r = run_campaign(link, plan, o);
+    ASSERT_TRUE(r.ok()) << r.status().message();
+    EXPECT_TRUE(r->stopped);
+    EXPECT_EQ(r->steps_done_now, 4u);
+  }
+  // A kill between the two sensors' writes: node 11's file has point 4, node 12's has not,
+  // and node 12's last line is torn.
+  {
+    std::ofstream a(campaign_file(o.stem, 11), std::ios::app);
+    a << "4,0,0,1,0,0,0.1,0.2,0.3,0,0,0,400,20,20,20,99,1,2\n";
+    std::ofstream b(campaign_file(o.stem, 12), std::ios::app);
+    b << "4,0,0,1,0.1";
+  }
+  {
+    auto obs = LocalObservatory::start(rig2_options(), 40.0);
+    ASSERT_TRUE(obs.ok());
+    Link link(obs.value()->client());
+    Plan plan = sphere_plan(mesh, {21, 22}, configs(link, {21, 22}));
+    o.max_steps = 0;
+    auto r = run_campaign(link, plan, o);
+    ASSERT_TRUE(r.ok()) << r.status().message();
+    EXPECT_EQ(r->steps_resumed, 4u);
+    EXPECT_EQ(r->steps_done_now, mesh.size() - 4);
+  }
+  for (uint8_t node : {11, 12}) {
+    io::CsvTable t = io::read_csv(campaign_file(o.stem, node));
+    ASSERT_EQ(t.rows(), mesh.size()) << "node " << int(node);
+    const size_t p = t.require("point");
+    for (size_t row = 0; row < t.rows(); ++row) {
+      EXPECT_EQ(t.number(row, p), static_cast<double>(row));
+    }
+    // The fake row of point 4 was replaced by a real reading.
+    EXPECT_NE(t.text(4, t.require("seq")), "99");
+  }
+  // A different plan on the same files is refused.
+  {
+    auto obs = LocalObservatory::start(rig2_options(), 40.0);
+    ASSERT_TRUE(obs.ok());
+    Link link(obs.value()->client());
+    Plan other = sphere_plan(sim::fibonacci_sphere(11), {21, 22}, configs(link, {21, 22}));
+    auto r = run_campaign(link, other, o);
+    ASSERT_FALSE(r.ok());
+    EXPECT_NE(r.status().message().find("another campaign"), std::string::npos)
+        << r.status().message();
+  }
+}
+
+TEST(Scenes, RefuseBadShapes) {
+  SceneOptions s = rig2_options();
+  s.motors = {21};
+  auto r = make_scene(s);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("needs 2 motor"), std::string::npos);
+  s = rig2_options();
+  s.sensors = {11, 21};
+  r = make_scene(s);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("used twice"), std::string::npos);
+  s.kind = "moon";
+  EXPECT_FALSE(make_scene(s).ok());
+}
+
+TEST(ReferencePositions, AboveTheHorizonOnBothSides) {
+  const double phi = 47.5 * std::numbers::pi / 180;
+  auto pos = reference_positions(23, phi, 20 * std::numbers::pi / 180);
+  ASSERT_EQ(pos.size(), 23u);
+  mount::MountModel ideal;
+  ideal.latitude_rad = phi;
+  int flipped = 0;
+  for (auto [tau, delta] : pos) {
+    EXPECT_GT(mount::altitude(ideal, tau, delta), 20 * std::numbers::pi / 180);
+    if (std::abs(delta) > std::numbers::pi / 2) ++flipped;
+  }
+  EXPECT_EQ(flipped, 11);
+}
+
+}  // namespace
+}  // namespace plumb::campaign
