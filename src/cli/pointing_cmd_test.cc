@@ -211,6 +211,56 @@ TEST(PointingCmd, HorizonWithHysteresis) {
     EXPECT_EQ(t.text(r, v), expected[r]) << r << " " << t.number(r, alt);
 }
 
+// --cal / --cal-hour: the readings are raw (counts with an offset) and are calibrated first.
+// The calibration here is a pure pre-scale, (raw − offset)/scale, so the calibrated readings
+// are exactly those of obs_csv and the fitted model must solve the calibrated test rows.
+TEST(PointingCmd, FitCalibratesRawReadings) {
+  const std::string cal =
+      "{\"format\": \"plumb-calibration\", \"version\": 1, \"prescale\": {\"offset\": [3, -2, 5], "
+      "\"scale\": [256, 256, 256]}, \"tables\": null, \"thermal\": null, \"affine\": {\"A\": "
+      "{\"xx\": 0, \"yy\": 0, \"zz\": 0, \"xy\": 0, \"xz\": 0, \"yz\": 0}, \"d\": [0, 0, 0]}}";
+  write(dir() + "/cal.json", cal);
+  std::string raw = "ha_deg,dec_deg,ax,ay,az,hx,hy,hz\n";
+  for (double ha : {-70.0, -30.0, 10.0, 45.0, 75.0})
+    for (double dec : {-15.0, 25.0, 60.0, 120.0}) {
+      const Vec a = tube(ha * kDeg, dec * kDeg), h = hour(ha * kDeg);
+      char line[400];
+      std::snprintf(line, sizeof line, "%g,%g,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f\n", ha, dec,
+                    256 * a[0] + 3, 256 * a[1] - 2, 256 * a[2] + 5, 256 * h[0] + 3, 256 * h[1] - 2,
+                    256 * h[2] + 5);
+      raw += line;
+    }
+  write(dir() + "/raw_obs.csv", raw);
+  std::string out;
+  ASSERT_EQ(
+      plumb("pointing fit --latitude 47.9 --obs " + dir() + "/raw_obs.csv --cal " + dir() +
+                "/cal.json --cal-hour " + dir() + "/cal.json --out " + dir() + "/model_cal.json",
+            &out),
+      0)
+      << out;
+  const Vec a = tube(-50 * kDeg, 40 * kDeg), h = hour(-50 * kDeg);
+  char text[300];
+  std::snprintf(text, sizeof text, "ax,ay,az,hx,hy,hz\n%.9f,%.9f,%.9f,%.9f,%.9f,%.9f\n", a[0], a[1],
+                a[2], h[0], h[1], h[2]);
+  write(dir() + "/cal_in.csv", text);
+  ASSERT_EQ(plumb("pointing solve --model " + dir() + "/model_cal.json --in " + dir() +
+                      "/cal_in.csv --out " + dir() + "/cal_out.csv",
+                  &out),
+            0)
+      << out;
+  plumb::io::CsvTable t = plumb::io::read_csv(dir() + "/cal_out.csv");
+  EXPECT_EQ(t.text(0, t.require("flag")), "ok");
+  EXPECT_NEAR(t.number(0, t.require("ha_deg")), -50, 1e-3);
+  EXPECT_NEAR(t.number(0, t.require("dec_deg")), 40, 1e-3);
+  // Without --cal the same raw file is refused, naming the first row.
+  EXPECT_EQ(plumb("pointing fit --latitude 47.9 --obs " + dir() + "/raw_obs.csv --out " + dir() +
+                      "/x.json",
+                  &out),
+            1);
+  EXPECT_NE(out.find("raw_obs.csv:2"), std::string::npos) << out;
+  EXPECT_NE(out.find("--cal"), std::string::npos) << out;
+}
+
 TEST(PointingCmd, BadInputNamesFileAndLine) {
   std::string out;
   write(dir() + "/nocol.csv", "ha_deg,dec_deg,ax,ay\n1,2,0,0\n");
