@@ -69,6 +69,9 @@ void HostNode::advance_to(double t_s) {
 }
 
 void HostNode::receive(uint16_t word, double t_s) {
+  // A word from the future: run the firmware up to its arrival first, so the receiver's quiet
+  // time never runs backwards.
+  if (t_s > hal_.now_s) advance_to(t_s);
   hal_.in_isr = true;
   hal_.isr_time_s = t_s;
   node_rx_word(node_.get(), word);

@@ -55,8 +55,8 @@ class HostNode {
   double char_time_s() const { return 11.0 / options_.baud; }
   // Runs the firmware until its clock reaches t_s.
   void advance_to(double t_s);
-  // A 9-bit word (bit 8 = address flag) whose stop bit ended at t_s (<= now() is fine: the
-  // receive interrupt stamps it with t_s).
+  // A 9-bit word (bit 8 = address flag) whose stop bit ended at t_s. t_s <= now() is fine (the
+  // receive interrupt stamps it with t_s); a later t_s first advances the node to it.
   void receive(uint16_t word, double t_s);
   void receive(uint16_t word) { receive(word, now()); }
 

@@ -424,6 +424,19 @@ TEST(HostNode, ReplyStartsWithinTheGuaranteedDelay) {
   std::printf("reply delay (host model): %.0f..%.0f us\n", best * 1e6, worst * 1e6);
 }
 
+TEST(HostNode, WordsStampedAheadOfTheNodeClockAreTakenInOrder) {
+  HostNode node(options());
+  node.advance_to(0.05);
+  double t = node.now();
+  for (uint16_t w : make_identify(3, 1).words()) node.receive(w, t += node.char_time_s());
+  node.advance_to(t + 0.01);
+  std::vector<uint8_t> bytes;
+  for (const auto& w : node.take_output()) bytes.push_back(static_cast<uint8_t>(w.word));
+  Result<ReplyFrame> f = parse_reply(bytes);
+  ASSERT_TRUE(f.ok()) << f.status().message();
+  EXPECT_TRUE(parse_identify(f.value()).ok());
+}
+
 TEST(HostNode, ManyNodesShareOneProcess) {
   std::vector<std::unique_ptr<HostNode>> nodes;
   for (uint8_t a = 1; a <= 4; ++a) {
