@@ -16,10 +16,15 @@
 #include <cstring>
 #include <memory>
 #include <numbers>
+#include <optional>
 #include <string>
 
+#include "indi/bridge_source.h"
 #include "indi/driver_core.h"
 #include "indi/sim_source.h"
+#include "io/csv.h"
+#include "mount/model.h"
+#include "sensor/calibration.h"
 
 namespace {
 
@@ -276,21 +281,14 @@ class PlumbTelescope : public INDI::Telescope {
 
  protected:
   bool Connect() override {
-    std::unique_ptr<plumb::indi::PositionSource> source;
-    if (isSimulation()) {
-      SimulatedSource::Options options;
-      if (m_Location.latitude != 0) options.latitude_rad = m_Location.latitude * kDeg;
-      auto sim = std::make_unique<SimulatedSource>(options);
-      sim_ = sim.get();
-      source = std::move(sim);
-    } else {
-      LOG_ERROR(
-          "Bridge mode is not available in this build: the bridge client (src/daq) is not "
-          "linked. Enable Simulation (Options tab) to use the built-in simulated telescope.");
+    plumb::Result<std::unique_ptr<plumb::indi::PositionSource>> source =
+        isSimulation() ? make_simulated_source() : make_bridge_source();
+    if (!source.ok()) {
+      LOGF_ERROR("Not connected: %s", source.status().message().c_str());
       return false;
     }
-    LOGF_INFO("Source: %s", source->describe().c_str());
-    core_ = std::make_unique<DriverCore>(std::move(source));
+    LOGF_INFO("Source: %s", source.value()->describe().c_str());
+    core_ = std::make_unique<DriverCore>(std::move(source).value());
     apply_config();
     SetTimer(getCurrentPollingPeriod());
     return true;
@@ -373,6 +371,90 @@ class PlumbTelescope : public INDI::Telescope {
       if (IUGetConfigNumber(getDeviceName(), p.getName(), p[i].getName(), &v) == 0)
         p[i].setValue(v);
     }
+  }
+
+  // The text of a file named in PLUMB_FILES, or a Status naming the file and what is wrong.
+  static plumb::Result<std::string> read_file(const char* what, const char* path) {
+    try {
+      return plumb::io::read_text_file(path);
+    } catch (const plumb::io::InputError& e) {
+      return plumb::Status(plumb::StatusCode::kInvalidInput,
+                           std::string(what) + ": " + e.what() + " (set it in Plumb → Files)");
+    }
+  }
+
+  plumb::Result<plumb::mount::MountModel> load_model() {
+    const char* path = FilesTP[0].getText();
+    plumb::Result<std::string> text = read_file("mount model", path);
+    if (!text.ok()) return text.status();
+    plumb::Result<plumb::mount::MountModel> m = plumb::mount::parse_model_json(text.value());
+    if (!m.ok())
+      return plumb::Status(m.status().code(), std::string(path) + ": " + m.status().message());
+    return m;
+  }
+
+  // An empty path is the identity calibration (readings already calibrated, in g).
+  plumb::Result<plumb::sensor::Calibration> load_calibration(const char* what, const char* path) {
+    if (path == nullptr || path[0] == '\0') {
+      LOGF_WARN("No %s file: its readings are used as if calibrated.", what);
+      return plumb::sensor::Calibration();
+    }
+    plumb::Result<std::string> text = read_file(what, path);
+    if (!text.ok()) return text.status();
+    plumb::Result<plumb::sensor::Calibration> cal =
+        plumb::sensor::parse_calibration_json(text.value());
+    if (!cal.ok())
+      return plumb::Status(cal.status().code(), std::string(path) + ": " + cal.status().message());
+    // Eq. 18: a calibration made elsewhere reads in units of gravity here once relocated.
+    if (cal->calibration_site() && m_Location.latitude != 0) {
+      plumb::Result<plumb::sensor::Calibration> here =
+          cal->relocated({m_Location.latitude * kDeg, m_Location.elevation});
+      if (here.ok()) return here;
+    }
+    return cal;
+  }
+
+  plumb::Result<std::unique_ptr<plumb::indi::PositionSource>> make_simulated_source() {
+    SimulatedSource::Options options;
+    if (m_Location.latitude != 0) options.latitude_rad = m_Location.latitude * kDeg;
+    options.tube_node = int(NodesNP[0].getValue());
+    options.hour_node = int(NodesNP[1].getValue());
+    if (FilesTP[0].getText() != nullptr && FilesTP[0].getText()[0] != '\0') {
+      plumb::Result<plumb::mount::MountModel> model = load_model();
+      if (!model.ok()) return model.status();
+      options.model = model.value();
+    }
+    auto sim = std::make_unique<SimulatedSource>(options);
+    sim_ = sim.get();
+    return std::unique_ptr<plumb::indi::PositionSource>(std::move(sim));
+  }
+
+  plumb::Result<std::unique_ptr<plumb::indi::PositionSource>> make_bridge_source() {
+    plumb::Result<plumb::mount::MountModel> model = load_model();
+    if (!model.ok()) return model.status();
+    plumb::Result<plumb::sensor::Calibration> tube_cal =
+        load_calibration("tube calibration", FilesTP[1].getText());
+    if (!tube_cal.ok()) return tube_cal.status();
+    const int tube_node = int(NodesNP[0].getValue());
+    int hour_node = int(NodesNP[1].getValue());
+    std::optional<plumb::sensor::Calibration> hour_cal;
+    if (hour_node > 0) {
+      plumb::Result<plumb::sensor::Calibration> c =
+          load_calibration("hour-axis calibration", FilesTP[2].getText());
+      if (!c.ok()) return c.status();
+      hour_cal = c.value();
+    }
+    if (hour_node > 0 && !model->has_hour_sensor) {
+      LOGF_WARN("The model has no hour-axis sensor: node %d is shown but not solved with.",
+                hour_node);
+    }
+    auto reader =
+        plumb::indi::BridgeNodeReader::connect(BridgeTP[0].getText(), BridgeTP[1].getText());
+    if (!reader.ok()) return reader.status();
+    sim_ = nullptr;
+    return std::unique_ptr<plumb::indi::PositionSource>(std::make_unique<plumb::indi::BridgeSource>(
+        std::move(reader).value(), tube_node, hour_node,
+        plumb::indi::LiveSolver(model.value(), tube_cal.value(), hour_cal)));
   }
 
   void apply_config() {
