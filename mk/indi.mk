@@ -1,0 +1,6 @@
+# INDI driver: `make demo` shows indi_plumb under indiserver in simulation mode.
+# (Its tests, including the indiserver ones, run in ctest as plumb_indi_test.)
+.PHONY: indi-demo
+DEMO_STEPS += indi-demo
+indi-demo: build
+	@bash src/indi/indi_demo.sh $(BUILD)

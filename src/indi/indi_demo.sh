@@ -1,0 +1,45 @@
+#!/usr/bin/env bash
+# make demo step: indi_plumb under indiserver in simulation mode, read like any INDI client.
+# Moves the simulated telescope to three places (the last one below the horizon limit) and
+# prints what a client sees. Private port, HOME and INDICONFIG; everything it starts is stopped.
+set -euo pipefail
+
+build=${1:-build}
+driver="$build/indi_plumb"
+[[ -x "$driver" ]] || { echo "indi-demo: $driver not built" >&2; exit 1; }
+
+work=$(mktemp -d)
+port=$((20000 + RANDOM % 40000))  # private; a clash fails the first indi_getprop loudly
+export HOME="$work" INDICONFIG="$work/Plumb_config.xml"
+setsid indiserver -p "$port" -u "$work/indiserver.sock" "$driver" >"$work/indiserver.log" 2>&1 &
+server=$!
+cleanup() { kill -TERM -- "-$server" 2>/dev/null || true; wait "$server" 2>/dev/null || true; rm -rf "$work"; }
+trap cleanup EXIT
+
+for _ in $(seq 50); do indi_getprop -p "$port" -t 1 "Plumb.CONNECTION.CONNECT" >/dev/null 2>&1 && break; sleep 0.1; done
+set_() { indi_setprop -p "$port" "$1"; }
+get_() { indi_getprop -p "$port" -t 3 "$@"; }
+
+set_ "Plumb.SIMULATION.ENABLE=On"
+set_ "Plumb.CONNECTION.CONNECT=On"
+sleep 0.5
+set_ "Plumb.GEOGRAPHIC_COORD.LAT;LONG;ELEV=47.9;19.0;300"
+set_ "Plumb.PLUMB_HORIZON_LIMIT.LIMIT;HYSTERESIS=10;1"
+
+show() {
+  get_ Plumb.EQUATORIAL_EOD_COORD.RA Plumb.EQUATORIAL_EOD_COORD.DEC Plumb.HORIZONTAL_COORD.ALT \
+       Plumb.HORIZONTAL_COORD.AZ Plumb.TELESCOPE_PIER_SIDE.PIER_EAST Plumb.PLUMB_HORIZON._STATE \
+       Plumb.PLUMB_SOLUTION.SIGMA_ARCSEC Plumb.PLUMB_STATUS.FLAG Plumb.PLUMB_SIM_TRUTH.HA \
+       Plumb.PLUMB_SIM_TRUTH.DEC | sed 's/^/    /'
+}
+for target in "2;30;0" "-3;-10;1" "0;-35;0"; do
+  IFS=';' read -r ha dec flip <<<"$target"
+  echo "indi-demo: simulated mount to HA ${ha} h, Dec ${dec}°, flipped=${flip}"
+  set_ "Plumb.PLUMB_SIM_TARGET.HA;DEC;FLIP;RATE=${ha};${dec};${flip};30"
+  for _ in $(seq 100); do
+    [[ $(get_ -1 Plumb.PLUMB_SIM_TARGET._STATE) == Ok ]] && break
+    sleep 0.1
+  done
+  sleep 1
+  show
+done
