@@ -29,8 +29,9 @@ Result<protocol::ReplyFrame> SimavrMaster::transact(const protocol::Request& req
   uint64_t word = node_.word_cycles();
   // The reply must begin within kMaxReplyDelayUs and continue without long gaps; allow a
   // generous margin here and check the promise separately through `timing`.
-  uint64_t timeout = reply_timeout_us_ > 0 ? cycles(reply_timeout_us_)
-                                           : cycles(protocol::kMaxReplyDelayUs) + 4 * word;
+  uint64_t timeout = reply_timeout_us_ > 0
+                         ? cycles(reply_timeout_us_)
+                         : cycles(protocol::max_reply_delay_us(request.cmd)) + 4 * word;
   uint64_t deadline = request_end + timeout;
   bool done = node_.run_until(
       [&] {

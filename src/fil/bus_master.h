@@ -5,8 +5,8 @@
 // (or the protocol's reply timeout passes), and checks the reply with the protocol's master
 // side (parse_reply, match_reply). It also measures what the protocol promises about timing
 // (docs/protocol.md): the delay from the end of the request's last word to the start of the
-// reply's first word (at most kMaxReplyDelayUs) and the longest gap between reply words (at
-// most one character time).
+// reply's first word (at most max_reply_delay_us(cmd)) and the longest gap between reply words
+// (at most one character time).
 //
 //   SimavrMaster master(*node);
 //   Result<protocol::ReplyFrame> r = master.transact(protocol::make_identify(5, master.seq()));
@@ -37,7 +37,7 @@ class SimavrMaster {
   uint8_t seq() { return seq_++; }
 
   // How long transact() waits for the first reply word after the request and between reply
-  // words. Default: the protocol's kMaxReplyDelayUs plus four character times.
+  // words. Default (0): the protocol's max_reply_delay_us(cmd) plus four character times.
   void set_reply_timeout_us(double us) { reply_timeout_us_ = us; }
 
   // Sends a unicast request and returns the node's reply, checked against the request.

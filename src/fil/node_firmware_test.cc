@@ -106,13 +106,10 @@ class NodeFirmware : public ::testing::Test {
   }
   uint8_t seq() { return master_->seq(); }
 
-  // Resets the node into its bootloader. The bootloader's identify, boot-crc and start-app
-  // compute a CRC over the application first (tens of ms; see BootloaderRepliesWithin...),
-  // so the master waits longer for its replies here.
+  // Resets the node into its bootloader and waits for it to listen.
   void enter_bootloader() {
     ok(pr::make_enter_bootloader(kNode, seq()));
     master_->wait_us(kBootUs);
-    master_->set_reply_timeout_us(300000);
   }
 
   // Upgrades the application through the bootloader with `pages` of the image (all of them
@@ -200,10 +197,17 @@ TEST_F(NodeFirmware, ConfigureTakesEffect) {
 // delivered, consecutively, bin after bin.
 TEST_F(NodeFirmware, BinsMatchTheSamplesDeliveredExactly) {
   configure({pr::kOdr800Hz, pr::kRange2g, 20});
+  download(queue_status().next_seq, 0);  // release the bins of the old configuration
   ASSERT_TRUE(master_->multicast(pr::make_sync_start(seq())).ok());
   master_->wait_us(120000);
   pr::QueueStatus q = queue_status();
-  std::vector<pr::Bin> bins = download(q.oldest_seq);
+  std::vector<pr::Bin> queued = download(q.oldest_seq);
+  // A bin may have closed between the release and the synchronized start: start from the
+  // first bin flagged as the first after the sync.
+  auto sync = std::find_if(queued.begin(), queued.end(),
+                           [](const pr::Bin& b) { return (b.status & pr::kBinSync) != 0; });
+  ASSERT_NE(sync, queued.end()) << "no bin carries the sync flag";
+  std::vector<pr::Bin> bins(sync, queued.end());
   ASSERT_GE(bins.size(), 3u);
   const auto& samples = accel_->delivered();
 
@@ -389,16 +393,20 @@ TEST_F(NodeFirmware, HostNodeShapedCallsCarryARequestAndItsReply) {
   EXPECT_EQ(id->uid, kUid);
 }
 
-// docs/protocol.md promises the first reply byte within kMaxReplyDelayUs (5 ms) of the
-// request, from the bootloader too.
+// docs/protocol.md promises the first reply byte within max_reply_delay_us(cmd) of the
+// request (5 ms; 150 ms for the bootloader's flash commands), from the bootloader too.
 TEST_F(NodeFirmware, BootloaderRepliesWithinTheProtocolTiming) {
   enter_bootloader();
-  for (const pr::Request& r :
-       {pr::make_identify(kNode, seq()), pr::make_get_counters(kNode, seq())}) {
+  Result<SimavrNode::FlashImage> image = SimavrNode::read_image(images_.app);
+  ASSERT_TRUE(image.ok());
+  uint16_t length = static_cast<uint16_t>(image->bytes.size());
+  master_->set_reply_timeout_us(1e6);  // measure beyond the promise
+  for (const pr::Request& r : {pr::make_identify(kNode, seq()), pr::make_get_counters(kNode, seq()),
+                               pr::make_boot_crc(kNode, seq(), 0, length)}) {
     ReplyTiming timing;
     Result<pr::ReplyFrame> reply = master_->transact(r, &timing);
     ASSERT_TRUE(reply.ok()) << reply.status().message();
-    EXPECT_LE(timing.reply_delay_us, pr::kMaxReplyDelayUs)
+    EXPECT_LE(timing.reply_delay_us, pr::max_reply_delay_us(r.cmd))
         << "bootloader " << pr::command_name(r.cmd) << ": first reply byte "
         << timing.reply_delay_us / 1000 << " ms after the request";
     EXPECT_LE(timing.max_word_gap_us, 11e6 / 115200);
