@@ -159,6 +159,11 @@ int main() {
         static_cast<double>(mcu.cycle()) / mcu.frequency_hz(), mcu.stack_depth_by_sp(),
         mcu.stack_depth_by_paint());
     std::printf(
+        "busiest scenario: %llu of %llu samples overwritten before they were read (a bin "
+        "close and two thermometer reads for every sample)\n",
+        static_cast<unsigned long long>(node->accel().samples_overwritten()),
+        static_cast<unsigned long long>(node->accel().samples_taken()));
+    std::printf(
         "static RAM: %d bytes (atmega8 image), %d bytes (atmega8535 image); "
         "static + stack = %d of the ATmega8535's 512 bytes\n",
         app_static_8, app_static_8535,
