@@ -34,8 +34,9 @@ namespace plumb::sim {
 Eigen::Matrix3d rotation(const Eigen::Vector3d& axis_unit, double angle_rad);
 
 // n near-uniform unit vectors (Fibonacci / golden-angle lattice), ordered from z = −1 to
-// z = +1 along a spiral. Its Delaunay triangulation is a near-homogeneous triangle mesh with
-// nearest-neighbour distances ≈ √(8π / (√3·n))·(1 ± a few %). n ≥ 1.
+// z = +1 along a spiral. Its Delaunay triangulation is a near-homogeneous triangle mesh: the
+// nearest-neighbour distance is ≈ 0.89·√(8π / (√3·n)) (0.89 of an ideal hexagonal packing)
+// with a spread of ~1.3 % RMS (measured for n = 2000 in rigs_test.cc). n ≥ 1.
 std::vector<Eigen::RowVector3d> fibonacci_sphere(int n);
 
 // The class-I geodesic (icosahedral) mesh of the given frequency ν ≥ 1: 10ν² + 2 unit

@@ -1,0 +1,127 @@
+// `plumb simulate` as a user runs it: the documented columns, the truth file, bad arguments.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <string>
+
+#include "io/csv.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Outcome {
+  int status;
+  std::string err;
+};
+
+Outcome run_plumb(const std::string& args) {
+  const std::string err_file =
+      (fs::temp_directory_path() / ("simulate_cmd_err_" + std::to_string(::getpid()))).string();
+  const std::string cmd = std::string(PLUMB_EXE) + " " + args + " 2>" + err_file;
+  const int rc = std::system(cmd.c_str());
+  Outcome r{WIFEXITED(rc) ? WEXITSTATUS(rc) : -1, ""};
+  if (FILE* f = std::fopen(err_file.c_str(), "r")) {
+    char buf[4096];
+    size_t n;
+    while ((n = std::fread(buf, 1, sizeof buf, f)) > 0) r.err.append(buf, n);
+    std::fclose(f);
+  }
+  fs::remove(err_file);
+  return r;
+}
+
+class SimulateCmd : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("plumb_simulate_" + std::to_string(::getpid()) + "_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  std::string path(const std::string& name) const { return (dir_ / name).string(); }
+  fs::path dir_;
+};
+
+TEST_F(SimulateCmd, SphereWritesTheDocumentedColumnsAndTruth) {
+  const Outcome r =
+      run_plumb("simulate sphere --points 40 --seed 3 --temp 22.86 --profile paper --out " +
+                path("s.csv") + " --truth " + path("t.csv"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  const plumb::io::CsvTable data = plumb::io::read_csv(path("s.csv"));
+  const plumb::io::CsvTable truth = plumb::io::read_csv(path("t.csv"));
+  EXPECT_EQ(data.rows(), 40u);
+  EXPECT_EQ(truth.rows(), 40u);
+  for (const char* c : {"x", "y", "z", "sx", "sy", "sz", "n", "temp", "temp_lo", "temp_hi"})
+    EXPECT_TRUE(data.find(c).has_value()) << c;
+  for (const char* c : {"gx", "gy", "gz"}) EXPECT_TRUE(truth.find(c).has_value()) << c;
+  EXPECT_EQ(data.number(0, data.require("n")), 400);
+  EXPECT_NEAR(data.number(7, data.require("temp")), 22.86, 0.3);
+  // The file reproduces the library's numbers exactly (shortest round-trip formatting).
+  const Outcome again =
+      run_plumb("simulate sphere --points 40 --seed 3 --temp 22.86 --out " + path("s2.csv"));
+  ASSERT_EQ(again.status, 0) << again.err;
+  EXPECT_EQ(plumb::io::read_text_file(path("s.csv")), plumb::io::read_text_file(path("s2.csv")));
+}
+
+TEST_F(SimulateCmd, CirclesAndStream) {
+  ASSERT_EQ(run_plumb("simulate circles --points 30 --seed 1 --out " + path("c.csv") + " --truth " +
+                      path("ct.csv"))
+                .status,
+            0);
+  const plumb::io::CsvTable c = plumb::io::read_csv(path("c.csv"));
+  EXPECT_EQ(c.rows(), 120u);
+  EXPECT_EQ(c.number(119, c.require("run")), 4);
+  EXPECT_TRUE(plumb::io::read_csv(path("ct.csv")).find("run").has_value());
+
+  ASSERT_EQ(run_plumb("simulate stream --points 3 --seed 1 --rate 50 --out " + path("r.csv") +
+                      " --truth " + path("rt.csv"))
+                .status,
+            0);
+  const plumb::io::CsvTable s = plumb::io::read_csv(path("r.csv"));
+  EXPECT_EQ(s.columns(), (std::vector<std::string>{"t", "x", "y", "z", "temp"}));
+  const plumb::io::CsvTable st = plumb::io::read_csv(path("rt.csv"));
+  EXPECT_EQ(st.columns(), (std::vector<std::string>{"t", "gx", "gy", "gz", "static"}));
+  EXPECT_EQ(s.rows(), st.rows());
+}
+
+TEST_F(SimulateCmd, BadArgumentsGiveClearErrorsAndTouchNothing) {
+  plumb::io::write_file_atomic(path("keep.csv"), "x,y,z\n1,2,3\n");
+  Outcome r = run_plumb("simulate sphere --points 0 --seed 1 --out " + path("keep.csv"));
+  EXPECT_EQ(r.status, 1);
+  EXPECT_EQ(r.err,
+            "plumb simulate: points must be in 1..1000000 for this kind, got 0; see plumb "
+            "simulate --help\n");
+  EXPECT_EQ(plumb::io::read_text_file(path("keep.csv")), "x,y,z\n1,2,3\n");
+
+  r = run_plumb("simulate stream --points 3 --seed 1 --rate 300 --out " + path("keep.csv"));
+  EXPECT_EQ(r.status, 1);
+  EXPECT_NE(r.err.find("stream rate must be 800 Hz divided by a whole number"), std::string::npos)
+      << r.err;
+
+  r = run_plumb("simulate sphere --points 5 --seed 1 --profile bogus --out " + path("o.csv"));
+  EXPECT_EQ(r.status, 1);
+  EXPECT_EQ(r.err, "plumb simulate: --profile must be 'paper' or 'ideal', got 'bogus'\n");
+  EXPECT_FALSE(fs::exists(path("o.csv")));
+
+  r = run_plumb("simulate sphere --points 5 --seed 1 --shaft-shift-deg 1 --out " + path("o.csv"));
+  EXPECT_EQ(r.status, 1);
+  EXPECT_EQ(r.err, "plumb simulate: --shaft-shift-deg applies to 'circles' only\n");
+
+  // Parse errors from the command line parser: non-zero, naming the problem.
+  r = run_plumb("simulate cube --points 5 --seed 1 --out " + path("o.csv"));
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.err.find("cube"), std::string::npos) << r.err;
+  r = run_plumb("simulate sphere --seed 1 --out " + path("o.csv"));
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.err.find("--points"), std::string::npos) << r.err;
+  r = run_plumb("simulate sphere --points ten --seed 1 --out " + path("o.csv"));
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.err.find("ten"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(path("o.csv")));
+}
+
+}  // namespace
