@@ -183,17 +183,30 @@ class IndiServer {
   pid_t pid_ = -1;
 };
 
-fs::path test_home(const std::string& name) {
-  const fs::path p =
-      fs::path(PLUMB_BINARY_DIR) / "indi_test_tmp" / (name + "_" + std::to_string(getpid()));
-  fs::remove_all(p);
-  return p;
-}
+// A private HOME under the build tree, removed when the test passed (kept for a look when it
+// failed: it holds the server's log and the driver's config file).
+class TestHome {
+ public:
+  explicit TestHome(const std::string& name)
+      : path_(fs::path(PLUMB_BINARY_DIR) / "indi_test_tmp" /
+              (name + "_" + std::to_string(getpid()))) {
+    fs::remove_all(path_);
+  }
+  ~TestHome() {
+    if (!::testing::Test::HasFailure()) fs::remove_all(path_);
+  }
+  operator const fs::path&() const { return path_; }
+  fs::path operator/(const char* leaf) const { return path_ / leaf; }
+
+ private:
+  fs::path path_;
+};
 
 // Brings the driver up in simulation mode at the test site, connected.
 void connect_simulated(IndiServer& server) {
   ASSERT_TRUE(server.up()) << server.log();
   ASSERT_TRUE(server.set("Plumb.SIMULATION.ENABLE=On"));
+  ASSERT_TRUE(server.set("Plumb.POLLING_PERIOD.PERIOD_MS=200"));  // keeps the tests short
   ASSERT_TRUE(server.set("Plumb.CONNECTION.CONNECT=On"));
   ASSERT_TRUE(
       IndiServer::wait_for([&] { return server.get1("Plumb.CONNECTION.CONNECT") == "On"; }, 5))
@@ -210,8 +223,8 @@ void move_to(IndiServer& server, double ha_h, double dec_deg, bool flip = false)
   ASSERT_TRUE(server.set(spec));
   ASSERT_TRUE(IndiServer::wait_for(
       [&] { return server.get1("Plumb.PLUMB_SIM_TARGET._STATE") == "Ok"; }, 10));
-  // One more poll period so every property carries the final position.
-  std::this_thread::sleep_for(std::chrono::milliseconds(1200));
+  // Two more poll periods so every property carries the final position.
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
 }
 
 double unix_from_indi_timestamp(const std::string& ts) {
@@ -232,54 +245,64 @@ struct Pointing {
 };
 
 TEST(IndiServer, RaDecAltFollowTheSimulatedTelescope) {
-  IndiServer server(test_home("follow"));
+  TestHome home("follow");
+  IndiServer server(home);
   connect_simulated(server);
 
-  // The sensors' accuracy: ~2e-4 g per axis per binned reading is ~41″ (docs/indi.md); the
-  // tolerance is 4× that, plus 15″ in RA for the 1 s resolution of INDI's timestamps.
+  // One binned reading has 1σ ≈ 40–60″ per axis (2e-4 g; docs/indi.md, indi_bench). The test
+  // averages the errors of 4 successive polls (σ ≈ 30″) and allows 165″, plus 15″ in RA for
+  // the 1 s resolution of INDI's timestamps.
   const double tol_arcsec = 165;
+  const int polls = 4;
   for (const Pointing& p : {Pointing{2.0, 30.0, false}, Pointing{-3.0, -10.0, false},
                             Pointing{0.5, 60.0, true}, Pointing{-1.0, 20.0, true}}) {
     SCOPED_TRACE("ha " + std::to_string(p.ha_h) + " h, dec " + std::to_string(p.dec_deg));
     move_to(server, p.ha_h, p.dec_deg, p.flip);
-    auto v = server.get({"Plumb.EQUATORIAL_EOD_COORD.RA", "Plumb.EQUATORIAL_EOD_COORD.DEC",
-                         "Plumb.EQUATORIAL_EOD_COORD._TS", "Plumb.HORIZONTAL_COORD.ALT",
-                         "Plumb.HORIZONTAL_COORD.AZ", "Plumb.TELESCOPE_PIER_SIDE.PIER_EAST",
-                         "Plumb.TELESCOPE_PIER_SIDE.PIER_WEST"});
-    ASSERT_EQ(v.size(), 7u) << server.log();
-    const double ra_h = std::stod(v["Plumb.EQUATORIAL_EOD_COORD.RA"]);
-    const double dec = std::stod(v["Plumb.EQUATORIAL_EOD_COORD.DEC"]);
-    const double t = unix_from_indi_timestamp(v["Plumb.EQUATORIAL_EOD_COORD._TS"]);
-    ASSERT_TRUE(std::isfinite(t));
-
-    // RA = LST − HA, with the LST from libnova at the property's timestamp (+0.5 s, the
-    // middle of the second it names).
-    const double expected_ra_h = lst_hours_libnova(t + 0.5) - p.ha_h;
-    const double dra_h = std::remainder(ra_h - expected_ra_h, 24.0);
-    EXPECT_LT(std::abs(dra_h) * 15 * 3600 * std::cos(p.dec_deg * kDeg), tol_arcsec + 15);
-    EXPECT_LT(std::abs(dec - p.dec_deg) * 3600, tol_arcsec);
-
-    // Altitude and azimuth from the spherical triangle, azimuth from north through east.
     const double phi = kLatitudeDeg * kDeg, h = p.ha_h * 15 * kDeg, d = p.dec_deg * kDeg;
+    // Altitude and azimuth from the spherical triangle, azimuth from north through east.
     const double alt =
         std::asin(std::sin(phi) * std::sin(d) + std::cos(phi) * std::cos(d) * std::cos(h));
     const double az =
         std::atan2(-std::cos(d) * std::sin(h),
                    std::sin(d) * std::cos(phi) - std::cos(d) * std::cos(h) * std::sin(phi));
-    EXPECT_LT(std::abs(std::stod(v["Plumb.HORIZONTAL_COORD.ALT"]) - alt / kDeg) * 3600, tol_arcsec);
-    const double daz = std::remainder(std::stod(v["Plumb.HORIZONTAL_COORD.AZ"]) - az / kDeg, 360.0);
-    EXPECT_LT(std::abs(daz) * 3600 * std::cos(alt), tol_arcsec);
+    double sum_dra = 0, sum_ddec = 0, sum_dalt = 0, sum_daz = 0;
+    std::string last_ts;
+    for (int k = 0; k < polls; ++k) {
+      if (k > 0) std::this_thread::sleep_for(std::chrono::milliseconds(300));  // a new poll
+      auto v = server.get({"Plumb.EQUATORIAL_EOD_COORD.RA", "Plumb.EQUATORIAL_EOD_COORD.DEC",
+                           "Plumb.EQUATORIAL_EOD_COORD._TS", "Plumb.HORIZONTAL_COORD.ALT",
+                           "Plumb.HORIZONTAL_COORD.AZ", "Plumb.TELESCOPE_PIER_SIDE.PIER_EAST",
+                           "Plumb.TELESCOPE_PIER_SIDE.PIER_WEST"});
+      ASSERT_EQ(v.size(), 7u) << server.log();
+      const double t = unix_from_indi_timestamp(v["Plumb.EQUATORIAL_EOD_COORD._TS"]);
+      ASSERT_TRUE(std::isfinite(t));
+      // RA = LST − HA, with the LST from libnova at the property's timestamp (+0.5 s, the
+      // middle of the second it names).
+      const double expected_ra_h = lst_hours_libnova(t + 0.5) - p.ha_h;
+      sum_dra +=
+          std::remainder(std::stod(v["Plumb.EQUATORIAL_EOD_COORD.RA"]) - expected_ra_h, 24.0) * 15 *
+          3600 * std::cos(d);
+      sum_ddec += (std::stod(v["Plumb.EQUATORIAL_EOD_COORD.DEC"]) - p.dec_deg) * 3600;
+      sum_dalt += (std::stod(v["Plumb.HORIZONTAL_COORD.ALT"]) - alt / kDeg) * 3600;
+      sum_daz += std::remainder(std::stod(v["Plumb.HORIZONTAL_COORD.AZ"]) - az / kDeg, 360.0) *
+                 3600 * std::cos(alt);
 
-    // Pier side: east of the pier (pointing west) when the mechanical hour angle is positive.
-    const double mech_ha = p.flip ? p.ha_h + 12 : p.ha_h;
-    const bool east = std::sin(mech_ha * 15 * kDeg) > 0;
-    EXPECT_EQ(v["Plumb.TELESCOPE_PIER_SIDE.PIER_EAST"], east ? "On" : "Off");
-    EXPECT_EQ(v["Plumb.TELESCOPE_PIER_SIDE.PIER_WEST"], east ? "Off" : "On");
+      // Pier side: east of the pier (pointing west) when the mechanical hour angle is positive.
+      const double mech_ha = p.flip ? p.ha_h + 12 : p.ha_h;
+      const bool east = std::sin(mech_ha * 15 * kDeg) > 0;
+      EXPECT_EQ(v["Plumb.TELESCOPE_PIER_SIDE.PIER_EAST"], east ? "On" : "Off");
+      EXPECT_EQ(v["Plumb.TELESCOPE_PIER_SIDE.PIER_WEST"], east ? "Off" : "On");
+    }
+    EXPECT_LT(std::abs(sum_dra / polls), tol_arcsec + 15);
+    EXPECT_LT(std::abs(sum_ddec / polls), tol_arcsec);
+    EXPECT_LT(std::abs(sum_dalt / polls), tol_arcsec);
+    EXPECT_LT(std::abs(sum_daz / polls), tol_arcsec);
   }
 }
 
 TEST(IndiServer, HorizonAlertFiresBelowTheLimitAndClearsAboveIt) {
-  IndiServer server(test_home("horizon"));
+  TestHome home("horizon");
+  IndiServer server(home);
   connect_simulated(server);
   ASSERT_TRUE(server.set("Plumb.PLUMB_HORIZON_LIMIT.LIMIT;HYSTERESIS=10;1"));
 
@@ -291,7 +314,16 @@ TEST(IndiServer, HorizonAlertFiresBelowTheLimitAndClearsAboveIt) {
 
   move_to(server, 0.0, dec_for_alt(5));
   EXPECT_EQ(server.get1("Plumb.PLUMB_HORIZON._STATE"), "Alert");
-  EXPECT_NEAR(server.number("Plumb.PLUMB_HORIZON.MARGIN"), -5, 0.05);
+  // The trip altitude is the limit plus 3σ of the reading (tens of arcseconds).
+  auto v = server.get(
+      {"Plumb.PLUMB_HORIZON.ALT", "Plumb.PLUMB_HORIZON.LIMIT", "Plumb.PLUMB_HORIZON.MARGIN"});
+  ASSERT_EQ(v.size(), 3u);
+  EXPECT_NEAR(std::stod(v["Plumb.PLUMB_HORIZON.ALT"]), 5, 0.05);
+  EXPECT_GT(std::stod(v["Plumb.PLUMB_HORIZON.LIMIT"]), 10);
+  EXPECT_LT(std::stod(v["Plumb.PLUMB_HORIZON.LIMIT"]), 10.2);
+  EXPECT_NEAR(std::stod(v["Plumb.PLUMB_HORIZON.MARGIN"]),
+              std::stod(v["Plumb.PLUMB_HORIZON.ALT"]) - std::stod(v["Plumb.PLUMB_HORIZON.LIMIT"]),
+              1e-6);
 
   // Inside the hysteresis band the alert holds; above it, it clears.
   move_to(server, 0.0, dec_for_alt(10.5));
@@ -301,7 +333,7 @@ TEST(IndiServer, HorizonAlertFiresBelowTheLimitAndClearsAboveIt) {
 }
 
 TEST(IndiServer, ConfigurationIsSavedAndLoadedWithIndisConfigMechanism) {
-  const fs::path home = test_home("config");
+  const TestHome home("config");
   {
     IndiServer server(home);
     ASSERT_TRUE(server.up());
@@ -335,7 +367,8 @@ TEST(IndiServer, ConfigurationIsSavedAndLoadedWithIndisConfigMechanism) {
 }
 
 TEST(IndiServer, ClaimsNoMotionItCannotPerform) {
-  IndiServer server(test_home("nomotion"));
+  TestHome home("nomotion");
+  IndiServer server(home);
   connect_simulated(server);
   EXPECT_EQ(server.get1("Plumb.EQUATORIAL_EOD_COORD._PERM"), "ro");
   EXPECT_EQ(server.get1("Plumb.HORIZONTAL_COORD._PERM"), "ro");
@@ -347,7 +380,8 @@ TEST(IndiServer, ClaimsNoMotionItCannotPerform) {
 }
 
 TEST(IndiServer, ReportsTheDifferenceFromASnoopedMount) {
-  IndiServer server(test_home("snoop"), {"indi_simulator_telescope"});
+  TestHome home("snoop");
+  IndiServer server(home, {"indi_simulator_telescope"});
   connect_simulated(server);
   ASSERT_TRUE(server.set("Telescope Simulator.CONNECTION.CONNECT=On"));
   ASSERT_TRUE(server.set("Plumb.PLUMB_SNOOP.MOUNT_DEVICE=Telescope Simulator"));
