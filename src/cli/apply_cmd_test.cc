@@ -1,0 +1,117 @@
+// plumb apply, end to end through the built binary.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#include "io/csv.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+
+int run(const std::string& args, std::string* out) {
+  std::string cmd = std::string(PLUMB_EXE) + " " + args + " 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  char buf[4096];
+  size_t n;
+  out->clear();
+  while ((n = fread(buf, 1, sizeof buf, p)) > 0) out->append(buf, n);
+  return WEXITSTATUS(pclose(p));
+}
+
+fs::path scratch(const std::string& name) {
+  fs::path d = fs::path(PLUMB_BINARY_DIR) / "test-scratch" / "apply" / name;
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+
+void write_points(const fs::path& path, int n) {
+  std::ofstream f(path);
+  f.precision(17);
+  f << "x,y,z,temp,label\n";
+  const double golden = M_PI * (3 - std::sqrt(5.0));
+  for (int i = 0; i < n; ++i) {
+    double z = 1 - (2 * i + 1.0) / n, r = std::sqrt(1 - z * z), ph = golden * i;
+    double x = r * std::cos(ph), y = r * std::sin(ph);
+    f << 1.006 * x - 0.0006 * y + 0.02 << "," << -0.0006 * x + 0.996 * y - 0.018 << ","
+      << 0.993 * z + 0.0015 * y << ",21.5,p" << i << "\n";
+  }
+}
+
+TEST(ApplyCmd, CalibratedRowsAreUnitVectorsAndOtherColumnsPassThrough) {
+  fs::path d = scratch("ok");
+  write_points(d / "s.csv", 300);
+  std::string out;
+  ASSERT_EQ(run("calibrate --sphere " + (d / "s.csv").string() + " --n-inter 0 --out " +
+                    (d / "cal.json").string(),
+                &out),
+            0)
+      << out;
+  ASSERT_EQ(run("apply --cal " + (d / "cal.json").string() + " --in " + (d / "s.csv").string() +
+                    " --out " + (d / "a.csv").string(),
+                &out),
+            0)
+      << out;
+  plumb::io::CsvTable t = plumb::io::read_csv((d / "a.csv").string());
+  ASSERT_EQ(t.rows(), 300u);
+  EXPECT_EQ(t.columns(), (std::vector<std::string>{"x", "y", "z", "temp", "label"}));
+  for (size_t r = 0; r < t.rows(); ++r) {
+    double x = t.number(r, 0), y = t.number(r, 1), z = t.number(r, 2);
+    EXPECT_NEAR(std::sqrt(x * x + y * y + z * z), 1, 1e-9) << r;
+    EXPECT_EQ(t.text(r, 4), "p" + std::to_string(r));
+  }
+  // At the equator the same force is a larger fraction of local gravity (calibration site
+  // given at 47.9°).
+  ASSERT_EQ(run("calibrate --sphere " + (d / "s.csv").string() +
+                    " --n-inter 0 --site-lat-deg 47.9 --site-height-m 0 --out " +
+                    (d / "cal2.json").string(),
+                &out),
+            0);
+  ASSERT_EQ(run("apply --cal " + (d / "cal2.json").string() + " --in " + (d / "s.csv").string() +
+                    " --site-lat-deg 0 --site-height-m 0 --out " + (d / "b.csv").string(),
+                &out),
+            0)
+      << out;
+  plumb::io::CsvTable b = plumb::io::read_csv((d / "b.csv").string());
+  double x = b.number(0, 0), y = b.number(0, 1), z = b.number(0, 2);
+  EXPECT_NEAR(std::sqrt(x * x + y * y + z * z), 9.80896 / 9.78033, 2e-5);
+}
+
+TEST(ApplyCmd, BadInputLeavesNoOutput) {
+  fs::path d = scratch("bad");
+  write_points(d / "s.csv", 100);
+  std::string out;
+  ASSERT_EQ(run("calibrate --sphere " + (d / "s.csv").string() + " --n-inter 0 --out " +
+                    (d / "cal.json").string(),
+                &out),
+            0);
+  {
+    std::ofstream f(d / "in.csv");
+    f << "x,y,z\n0,0,1\n0,abc,1\n";
+  }
+  std::string target = (d / "a.csv").string();
+  EXPECT_EQ(run("apply --cal " + (d / "cal.json").string() + " --in " + (d / "in.csv").string() +
+                    " --out " + target,
+                &out),
+            1);
+  EXPECT_NE(out.find((d / "in.csv").string() + ":3: column 'y'"), std::string::npos) << out;
+  EXPECT_FALSE(fs::exists(target));
+  {
+    std::ofstream f(d / "broken.json");
+    f << "{\"format\": \"plumb-calibration\", \"version\": 1}";
+  }
+  EXPECT_EQ(run("apply --cal " + (d / "broken.json").string() + " --in " + (d / "s.csv").string() +
+                    " --out " + target,
+                &out),
+            1);
+  EXPECT_NE(out.find("broken.json: missing key 'prescale'"), std::string::npos) << out;
+  EXPECT_FALSE(fs::exists(target));
+}
+
+}  // namespace

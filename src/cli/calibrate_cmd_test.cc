@@ -1,0 +1,150 @@
+// plumb calibrate, end to end through the built binary.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+namespace {
+
+namespace fs = std::filesystem;
+
+struct CmdResult {
+  int rc;
+  std::string out;
+};
+
+CmdResult run(const std::string& args) {
+  std::string cmd = std::string(PLUMB_EXE) + " " + args + " 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  std::string out;
+  char buf[4096];
+  size_t n;
+  while ((n = fread(buf, 1, sizeof buf, p)) > 0) out.append(buf, n);
+  int status = pclose(p);
+  return {WEXITSTATUS(status), out};
+}
+
+fs::path scratch(const std::string& name) {
+  fs::path d = fs::path(PLUMB_BINARY_DIR) / "test-scratch" / "calibrate" / name;
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+
+// A sphere file written here: golden-angle spiral, a known affine distortion, deterministic
+// pseudo-noise; `upper_only` keeps z > 0.1 (poor coverage).
+void write_sphere(const fs::path& path, int n, bool upper_only = false) {
+  std::ofstream f(path);
+  f.precision(17);
+  f << "# synthetic sphere\nx,y,z,sx,sy,sz,n,temp,label\n";
+  const double golden = M_PI * (3 - std::sqrt(5.0));
+  for (int i = 0; i < n; ++i) {
+    double z = 1 - (2 * i + 1.0) / n, r = std::sqrt(1 - z * z), ph = golden * i;
+    double x = r * std::cos(ph), y = r * std::sin(ph);
+    if (upper_only && z < 0.1) continue;
+    double e = 2e-4 * std::sin(12.9898 * i);  // deterministic "noise"
+    f << 1.006 * x - 0.0006 * y + 0.02 + e << "," << -0.0006 * x + 0.996 * y - 0.018 - e << ","
+      << 0.993 * z + 0.0015 * y + e << ",0.004,0.004,0.004,400,21.5,p" << i << "\n";
+  }
+}
+
+TEST(CalibrateCmd, WritesACalibrationAndPrintsTheSummary) {
+  fs::path d = scratch("ok");
+  write_sphere(d / "s.csv", 400);
+  CmdResult r =
+      run("calibrate --sphere " + (d / "s.csv").string() + " --out " + (d / "cal.json").string());
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("read 400 sphere readings"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("residual RMS of |a| - 1 by stage"), std::string::npos);
+  EXPECT_NE(r.out.find("arcsec"), std::string::npos);
+  EXPECT_NE(r.out.find("noise floor: 2.0"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("wrote " + (d / "cal.json").string()), std::string::npos);
+  std::ifstream f(d / "cal.json");
+  std::stringstream ss;
+  ss << f.rdbuf();
+  EXPECT_NE(ss.str().find("\"format\": \"plumb-calibration\""), std::string::npos);
+  EXPECT_NE(ss.str().find("\"uncertainty_1sigma\""), std::string::npos);
+}
+
+TEST(CalibrateCmd, SimulatedSphereCirclesAndAShaftThatMoved) {
+  fs::path d = scratch("sim");
+  std::string s = (d / "s.csv").string(), c = (d / "c.csv").string();
+  CmdResult a = run("simulate sphere --points 1500 --seed 4 --out " + s);
+  if (a.rc != 0) GTEST_SKIP() << "plumb simulate unavailable: " << a.out;
+  ASSERT_EQ(run("simulate circles --points 180 --seed 4 --shaft-shift-deg 0.5 "
+                "--shaft-shift-run 3 --out " +
+                c)
+                .rc,
+            0);
+  CmdResult r = run("calibrate --sphere " + s + " --circles " + c + " --n-inter 25 --out " +
+                    (d / "cal.json").string());
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("circle run 3 rejected"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("model: N_inter 25"), std::string::npos) << r.out;
+}
+
+TEST(CalibrateCmd, BadInputNamesTheFileAndWritesNothing) {
+  fs::path d = scratch("bad");
+  std::string out = (d / "cal.json").string();
+  {
+    std::ofstream f(d / "nox.csv");
+    f << "a,y,z\n1,2,3\n";
+  }
+  CmdResult r = run("calibrate --sphere " + (d / "nox.csv").string() + " --out " + out);
+  EXPECT_EQ(r.rc, 1);
+  EXPECT_NE(r.out.find((d / "nox.csv").string() + ": no column 'x'"), std::string::npos) << r.out;
+
+  write_sphere(d / "nan.csv", 100);
+  {
+    std::ofstream f(d / "nan.csv", std::ios::app);
+    f << "nan,0,1,0.004,0.004,0.004,400,21.5,bad\n";
+  }
+  r = run("calibrate --sphere " + (d / "nan.csv").string() + " --out " + out);
+  EXPECT_EQ(r.rc, 1);
+  EXPECT_NE(r.out.find((d / "nan.csv").string() + ":103: column 'x'"), std::string::npos) << r.out;
+
+  write_sphere(d / "few.csv", 7);
+  r = run("calibrate --sphere " + (d / "few.csv").string() + " --out " + out);
+  EXPECT_EQ(r.rc, 1);
+  EXPECT_NE(r.out.find("too few readings"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("few.csv"), std::string::npos) << r.out;
+
+  write_sphere(d / "half.csv", 600, true);
+  r = run("calibrate --sphere " + (d / "half.csv").string() + " --out " + out);
+  EXPECT_EQ(r.rc, 1);
+  EXPECT_NE(r.out.find("coverage too poor"), std::string::npos) << r.out;
+
+  write_sphere(d / "ok.csv", 100);
+  r = run("calibrate --sphere " + (d / "ok.csv").string() + " --n-inter 40 --out " + out);
+  EXPECT_EQ(r.rc, 1);
+  EXPECT_NE(r.out.find("too few readings for N_inter = 40"), std::string::npos) << r.out;
+  EXPECT_FALSE(fs::exists(out));
+}
+
+TEST(CalibrateCmd, StreamIsCutIntoStaticIntervals) {
+  fs::path d = scratch("stream");
+  {
+    std::ofstream f(d / "st.csv");
+    f << "t,x,y,z\n";
+    const double golden = M_PI * (3 - std::sqrt(5.0));
+    double t = 0;
+    for (int p = 0; p < 40; ++p) {
+      double z = 1 - (2 * p + 1.0) / 40, r = std::sqrt(1 - z * z), ph = golden * p;
+      for (int i = 0; i < 250; ++i, t += 0.01)
+        f << t << "," << 1.01 * r * std::cos(ph) + 0.01 + 1e-3 * std::sin(7.1 * i + p) << ","
+          << r * std::sin(ph) + 1e-3 * std::cos(5.3 * i) << "," << 0.99 * z << "\n";
+      for (int i = 0; i < 80; ++i, t += 0.01)  // a move: a large, fast wobble
+        f << t << "," << 0.3 * std::sin(0.3 * i) << "," << 0.2 << "," << 0.9 << "\n";
+    }
+  }
+  CmdResult r =
+      run("calibrate --stream " + (d / "st.csv").string() + " --out " + (d / "cal.json").string());
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("found 40 static intervals"), std::string::npos) << r.out;
+}
+
+}  // namespace
