@@ -29,6 +29,9 @@
 // wrote UDR and the cycle at which their stop bit leaves the wire. TWI bytes take the time
 // TWBR and the prescaler program (simavr 1.6 itself would take a fixed 9 µs per byte).
 //
+// Not modelled (simavr): SPM page erase/write and EEPROM writes complete at once (the part
+// takes about 4 ms per page operation and up to 8.5 ms per EEPROM byte).
+//
 // simavr 1.6 TWI defects the harness corrects (both fixed upstream after 1.6): TWINT stayed set
 // after the firmware wrote one to clear it, so a polling master read stale status; and the
 // status after SLA+W was that of a data byte (0x28/0x30) instead of 0x18/0x20. And generally,
@@ -174,7 +177,10 @@ class SimavrNode {
   // Receive words lost because two unread words already filled the receive buffer.
   int rx_overruns() const { return rx_overruns_; }
   // Words whose UDR was read before UCSRB (so RXB8 was never seen by the firmware).
-  int rxb8_order_violations() const { return rxb8_order_violations_; }
+  int rxb8_order_violations() {
+    sync_rx_queue();
+    return rxb8_order_violations_;
+  }
 
   // Direct memory access for tests and measurements.
   uint8_t flash_byte(uint32_t byte_address) const;

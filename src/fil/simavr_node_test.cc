@@ -99,6 +99,19 @@ TEST(SimavrNode, NinthBitBothWays) {
   EXPECT_EQ(node->rx_overruns(), 0);
 }
 
+// A program that reads UDR before UCSRB never sees the 9th bit: the harness counts it.
+TEST(SimavrNode, ReadingUdrBeforeUcsrbIsCounted) {
+  auto node = make_node();
+  ASSERT_TRUE(node->load_elf(kEchoApp).ok());
+  boot(*node);
+  ASSERT_EQ(exchange(*node, {0x105}, 1).size(), 1u);
+  EXPECT_EQ(node->rxb8_order_violations(), 0);
+  EXPECT_EQ(exchange(*node, {'U', 0x033}, 1), std::vector<uint16_t>({0x33}));
+  EXPECT_EQ(node->rxb8_order_violations(), 1);
+  EXPECT_EQ(exchange(*node, {'E', 1}, 1), std::vector<uint16_t>({2}));
+  EXPECT_EQ(node->rxb8_order_violations(), 1);
+}
+
 TEST(SimavrNode, WordTimingFollowsTheProgrammedBaudRate) {
   auto node = make_node();
   ASSERT_TRUE(node->load_elf(kEchoApp).ok());

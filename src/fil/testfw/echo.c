@@ -8,6 +8,7 @@
  *   'W' dev reg v       -> 'K' after writing v to register reg of dev, or 'N'
  *   'P' n               -> 'P' after pushing n bytes on the stack and popping them
  *   'S' n               -> 'S' after n * 1024 cycles without reading the USART
+ *   'U' w               -> the low byte of w, read the wrong way: UDR before UCSRB
  * Any other address word deselects it. IMAGE_ID is set by the build ('A' application image,
  * 'B' the same program linked into the boot section). */
 #include <avr/io.h>
@@ -118,6 +119,11 @@ int main(void) {
     } else if (cmd == 'P') {
       push_pop((uint8_t)get_word());
       put_word('P');
+    } else if (cmd == 'U') {
+      while (!(UCSRA & (1 << RXC))) {
+      }
+      uint8_t low = UDR;
+      put_word(low);
     } else if (cmd == 'S') {
       stall((uint8_t)get_word());
       put_word('S');
