@@ -44,8 +44,11 @@
 // (exact for pushes and calls), and the high-water mark of a pattern painted over the free
 // SRAM at power-on (what a stack-painting run on the real part would show).
 //
-// One SimavrNode per thread at a time: simavr's logger is process-global and the harness
-// installs its own to collect messages. Not copyable or movable (simavr holds pointers to it).
+// Any number of SimavrNodes may coexist; use each from one thread. simavr's logger is
+// process-global: the harness installs one that files each message under its node (log()).
+// create() briefly points standard output at /dev/null (simavr prints while it builds a core),
+// so do not create nodes while another thread writes to stdout. Not copyable or movable
+// (simavr holds pointers to the node).
 #pragma once
 
 #include <cstdint>
