@@ -80,6 +80,11 @@ int run(const Options& o) {
   const bool serial = o.bus.starts_with("serial:");
   b.timing.margin_s = (o.margin_ms >= 0 ? o.margin_ms : (serial ? 20.0 : 10.0)) * 1e-3;
   b.log = log_line;
+  if (!daq::is_loopback_host(b.listen_host) && b.token.empty()) {
+    throw CommandError("listening on " + b.listen_host +
+                       " (not loopback) needs a shared token: give --token-file FILE or set "
+                       "PLUMB_BRIDGE_TOKEN");
+  }
   auto transport = bus::open_transport(o.bus);
   if (!transport.ok()) throw CommandError("--bus: " + transport.status().message());
   auto server = daq::BridgeServer::create(std::move(transport.value()), b);

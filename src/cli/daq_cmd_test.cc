@@ -1,0 +1,281 @@
+// End to end with real processes on loopback: plumb sim + plumb bridge + plumb daq.
+#include <fcntl.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <set>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "io/csv.h"
+
+extern char** environ;
+
+namespace {
+
+using namespace std::chrono_literals;
+namespace fs = std::filesystem;
+
+// A child process, killed (SIGKILL) and reaped if still running when it goes out of scope.
+class Child {
+ public:
+  explicit Child(std::vector<std::string> args, const std::string& log) {
+    std::vector<char*> argv;
+    for (auto& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    posix_spawn_file_actions_t fa;
+    posix_spawn_file_actions_init(&fa);
+    posix_spawn_file_actions_addopen(&fa, 1, log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+    posix_spawn_file_actions_addopen(&fa, 2, log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+    EXPECT_EQ(posix_spawn(&pid_, argv[0], &fa, nullptr, argv.data(), environ), 0);
+    posix_spawn_file_actions_destroy(&fa);
+  }
+  ~Child() {
+    if (pid_ > 0) {
+      ::kill(pid_, SIGKILL);
+      ::waitpid(pid_, nullptr, 0);
+    }
+  }
+  void signal(int sig) { ::kill(pid_, sig); }
+  // Exit status, or -1 if it did not end within `limit`.
+  int wait(std::chrono::milliseconds limit) {
+    auto end = std::chrono::steady_clock::now() + limit;
+    while (std::chrono::steady_clock::now() < end) {
+      int status = 0;
+      if (::waitpid(pid_, &status, WNOHANG) == pid_) {
+        pid_ = -1;
+        return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+      }
+      std::this_thread::sleep_for(10ms);
+    }
+    return -1;
+  }
+
+ private:
+  pid_t pid_ = -1;
+};
+
+std::string slurp(const std::string& path) {
+  std::ifstream f(path);
+  std::stringstream s;
+  s << f.rdbuf();
+  return s.str();
+}
+
+bool wait_for_file(const std::string& path, std::chrono::milliseconds limit) {
+  auto end = std::chrono::steady_clock::now() + limit;
+  while (std::chrono::steady_clock::now() < end) {
+    std::error_code ec;
+    if (fs::is_socket(path, ec) || (fs::is_regular_file(path, ec) && fs::file_size(path, ec) > 0)) {
+      return true;
+    }
+    std::this_thread::sleep_for(10ms);
+  }
+  return false;
+}
+
+struct Key {
+  int node;
+  long seq;
+  bool operator<(const Key& o) const { return std::tie(node, seq) < std::tie(o.node, o.seq); }
+};
+
+// The fields compared between storage and truth: n, sums, sums of squares, temps, status.
+using Fields = std::vector<std::string>;
+
+std::vector<std::vector<std::string>> query(const std::string& db, const std::string& sql) {
+  std::string cmd = "sqlite3 -csv -noheader " + db + " \"" + sql + "\"";
+  FILE* p = ::popen(cmd.c_str(), "r");
+  std::vector<std::vector<std::string>> rows;
+  if (!p) return rows;
+  char line[1024];
+  while (std::fgets(line, sizeof line, p)) {
+    std::vector<std::string> row;
+    std::stringstream ss(line);
+    std::string cell;
+    while (std::getline(ss, cell, ',')) {
+      while (!cell.empty() && (cell.back() == '\n' || cell.back() == '\r')) cell.pop_back();
+      row.push_back(cell);
+    }
+    rows.push_back(row);
+  }
+  ::pclose(p);
+  return rows;
+}
+
+struct Check {
+  size_t stored = 0, truth = 0, mismatched = 0, unaccounted = 0, gap_bins = 0, duplicates = 0;
+};
+
+// Storage (all DAQs' databases) against the simulator's truth. Stored bins are matched to
+// truth by (node, wire seq); every truth bin between a node's first and last stored bin must
+// be stored or inside a recorded gap.
+Check check(const std::vector<std::string>& dbs, const std::string& truth_csv) {
+  Check c;
+  std::map<Key, Fields> truth;
+  plumb::io::CsvTable t = plumb::io::read_csv(truth_csv);
+  const std::vector<std::string> cols = {"n",           "sum_x",   "sum_y",   "sum_z",
+                                         "sumsq_x",     "sumsq_y", "sumsq_z", "temp_lo_raw",
+                                         "temp_hi_raw", "status"};
+  for (size_t r = 0; r < t.rows(); ++r) {
+    Fields f;
+    for (const auto& name : cols) f.push_back(t.text(r, t.require(name)));
+    truth[{std::stoi(t.text(r, t.require("node"))), std::stol(t.text(r, t.require("seq")))}] = f;
+  }
+  c.truth = truth.size();
+  std::map<int, std::map<long, long>> stored;  // node -> unwrapped seq -> wire seq
+  std::map<int, std::vector<std::pair<long, long>>> gaps;
+  for (const std::string& db : dbs) {
+    for (const auto& row : query(db,
+                                 "SELECT node, seq, wire_seq, n, sum_x, sum_y, sum_z, sumsq_x, "
+                                 "sumsq_y, sumsq_z, temp_lo_raw, temp_hi_raw, status FROM bins")) {
+      int node = std::stoi(row[0]);
+      long seq = std::stol(row[1]), wire = std::stol(row[2]);
+      if (stored[node].count(seq)) ++c.duplicates;
+      stored[node][seq] = wire;
+      ++c.stored;
+      Fields f(row.begin() + 3, row.end());
+      auto it = truth.find({node, wire});
+      if (it == truth.end() || it->second != f) ++c.mismatched;
+    }
+    for (const auto& row : query(db, "SELECT node, first_seq, count FROM gaps")) {
+      gaps[std::stoi(row[0])].push_back({std::stol(row[1]), std::stol(row[2])});
+      c.gap_bins += std::stoul(row[2]);
+    }
+  }
+  for (const auto& [node, seqs] : stored) {
+    for (long s = seqs.begin()->first; s <= seqs.rbegin()->first; ++s) {
+      if (seqs.count(s)) continue;
+      bool in_gap = false;
+      for (auto [first, count] : gaps[node]) in_gap |= s >= first && s < first + count;
+      if (!in_gap) ++c.unaccounted;
+    }
+  }
+  return c;
+}
+
+struct Dir {
+  fs::path path;
+  Dir() {
+    path = fs::temp_directory_path() /
+           ("plumb-e2e-" + std::to_string(::getpid()) + "-" + std::to_string(std::rand()));
+    fs::create_directories(path);
+  }
+  ~Dir() { fs::remove_all(path); }
+  std::string operator/(const std::string& name) const { return (path / name).string(); }
+};
+
+TEST(DaqEndToEnd, TwoDaqsThroughOneBridgeWithFaults) {
+  Dir dir;
+  const std::string exe = PLUMB_EXE;
+  Child sim({exe, "sim", "--socket", dir / "bus.sock", "--nodes", "1,2", "--speed", "2",
+             "--corrupt", "0.01", "--drop", "0.01", "--truth", dir / "truth.csv"},
+            dir / "sim.log");
+  ASSERT_TRUE(wait_for_file(dir / "bus.sock", 5s)) << slurp(dir / "sim.log");
+  Child bridge({exe, "bridge", "--bus", "sim:" + (dir / "bus.sock"), "--listen", "127.0.0.1:0",
+                "--port-file", dir / "port", "--margin-ms", "20"},
+               dir / "bridge.log");
+  ASSERT_TRUE(wait_for_file(dir / "port", 5s)) << slurp(dir / "bridge.log");
+  std::string port = slurp(dir / "port");
+  port.erase(port.find_last_not_of("\n") + 1);
+  const std::string at = "127.0.0.1:" + port;
+  // One DAQ per node, side by side, into one database; a third client shares the bridge.
+  Child daq1({exe, "daq", "--connect", at, "--nodes", "1", "--out", dir / "log.db", "--csv",
+              dir / "n1.csv", "--duration", "4"},
+             dir / "daq1.log");
+  Child daq2(
+      {exe, "daq", "--connect", at, "--nodes", "2", "--out", dir / "log.db", "--duration", "4"},
+      dir / "daq2.log");
+  EXPECT_EQ(daq1.wait(20s), 0) << slurp(dir / "daq1.log");
+  EXPECT_EQ(daq2.wait(20s), 0) << slurp(dir / "daq2.log");
+  bridge.signal(SIGTERM);
+  EXPECT_EQ(bridge.wait(5s), 0);
+  sim.signal(SIGTERM);
+  ASSERT_EQ(sim.wait(5s), 0) << slurp(dir / "sim.log");
+
+  Check c = check({dir / "log.db"}, dir / "truth.csv");
+  // 2 nodes x 10 bins/s x 8 simulated seconds, less the first moments.
+  EXPECT_GT(c.stored, 100u);
+  EXPECT_EQ(c.mismatched, 0u) << "bins stored that the nodes never produced";
+  EXPECT_EQ(c.unaccounted, 0u) << "bins missing without a recorded gap";
+  EXPECT_EQ(c.duplicates, 0u);
+  // The faults were real: the bridge saw CRC errors and timeouts.
+  std::string blog = slurp(dir / "bridge.log");
+  EXPECT_NE(blog.find("crc errors"), std::string::npos) << blog;
+  std::string csv = slurp(dir / "n1.csv");
+  EXPECT_EQ(csv.rfind("time_utc,node,seq,x_g,y_g,z_g,sx_g,sy_g,sz_g,temp_lo_c,temp_hi_c", 0), 0u);
+}
+
+TEST(DaqEndToEnd, KillNineLosesNothingAcknowledged) {
+  Dir dir;
+  const std::string exe = PLUMB_EXE;
+  Child sim({exe, "sim", "--socket", dir / "bus.sock", "--nodes", "1", "--speed", "1", "--truth",
+             dir / "truth.csv"},
+            dir / "sim.log");
+  ASSERT_TRUE(wait_for_file(dir / "bus.sock", 5s));
+  Child bridge({exe, "bridge", "--bus", "sim:" + (dir / "bus.sock"), "--listen", "127.0.0.1:0",
+                "--port-file", dir / "port", "--margin-ms", "20"},
+               dir / "bridge.log");
+  ASSERT_TRUE(wait_for_file(dir / "port", 5s));
+  std::string port = slurp(dir / "port");
+  port.erase(port.find_last_not_of("\n") + 1);
+  const std::vector<std::string> daq = {exe,       "daq", "--connect", "127.0.0.1:" + port,
+                                        "--nodes", "1",   "--out",     dir / "log.db"};
+  for (int round = 0; round < 3; ++round) {
+    Child d(daq, dir / "daq.log");
+    std::this_thread::sleep_for(700ms);
+    d.signal(SIGKILL);
+    EXPECT_EQ(d.wait(5s), 128 + SIGKILL);
+  }
+  {
+    Child d(daq, dir / "daq.log");
+    std::this_thread::sleep_for(500ms);
+    d.signal(SIGTERM);
+    EXPECT_EQ(d.wait(5s), 0) << slurp(dir / "daq.log");
+  }
+  sim.signal(SIGTERM);
+  ASSERT_EQ(sim.wait(5s), 0);
+  Check c = check({dir / "log.db"}, dir / "truth.csv");
+  EXPECT_GT(c.stored, 15u);
+  EXPECT_EQ(c.mismatched, 0u);
+  // Restarts take well under the 0.8 s a node's queue holds: nothing may be missing at all.
+  EXPECT_EQ(c.gap_bins, 0u) << slurp(dir / "daq.log");
+  EXPECT_EQ(c.unaccounted, 0u);
+}
+
+TEST(DaqEndToEnd, ClearErrors) {
+  Dir dir;
+  const std::string exe = PLUMB_EXE;
+  std::string cmd = exe + " daq --connect 127.0.0.1:1 --nodes 1 2>&1";
+  FILE* p = ::popen(cmd.c_str(), "r");
+  char buf[512] = {0};
+  size_t n = std::fread(buf, 1, sizeof buf - 1, p);
+  int rc = ::pclose(p);
+  EXPECT_NE(rc, 0);
+  EXPECT_NE(std::string(buf, n).find("is `plumb bridge` running there?"), std::string::npos) << buf;
+  cmd = exe + " bridge --bus sim:" + (dir / "none.sock") + " 2>&1";
+  p = ::popen(cmd.c_str(), "r");
+  n = std::fread(buf, 1, sizeof buf - 1, p);
+  rc = ::pclose(p);
+  EXPECT_NE(rc, 0);
+  EXPECT_NE(std::string(buf, n).find("is `plumb sim` running?"), std::string::npos) << buf;
+  cmd = "env -u PLUMB_BRIDGE_TOKEN " + exe + " bridge --bus sim:x --listen 0.0.0.0:0 2>&1";
+  p = ::popen(cmd.c_str(), "r");
+  n = std::fread(buf, 1, sizeof buf - 1, p);
+  rc = ::pclose(p);
+  EXPECT_NE(rc, 0);
+  EXPECT_NE(std::string(buf, n).find("needs a shared token"), std::string::npos) << buf;
+}
+
+}  // namespace
