@@ -112,6 +112,35 @@ TEST(SimavrNode, ReadingUdrBeforeUcsrbIsCounted) {
   EXPECT_EQ(node->rxb8_order_violations(), 1);
 }
 
+// simavr 1.6 never delivers an interrupt whose flag rose while it was disabled; the part does
+// as soon as the enable bit is set. The harness restores that for TXC.
+TEST(SimavrNode, TransmitCompleteInterruptFiresWhenEnabledAfterTheFlag) {
+  auto node = make_node();
+  ASSERT_TRUE(node->load_elf(kEchoApp).ok());
+  boot(*node);
+  ASSERT_EQ(exchange(*node, {0x105}, 1).size(), 1u);
+  EXPECT_EQ(exchange(*node, {'T'}, 2), std::vector<uint16_t>({'x', 'T'}));
+}
+
+// A shorter watchdog period set while the watchdog runs takes effect at once (simavr 1.6 kept
+// the old 2 s): the program resets about 16 ms after 'X' (2048 cycles of the 128 kHz
+// watchdog oscillator) and answers its address again.
+TEST(SimavrNode, WatchdogPrescalerChangeTakesEffectAtOnce) {
+  auto node = make_node();
+  ASSERT_TRUE(node->load_elf(kEchoApp).ok());
+  boot(*node);
+  ASSERT_EQ(exchange(*node, {0x105}, 1).size(), 1u);
+  node->send({'X'});
+  node->run_until([&] { return node->send_done(); }, 100000);
+  uint64_t sent = node->line_to_node_idle_cycle();
+  node->run_until([&] { return node->pc() < 0x10; }, node->frequency_hz());  // reset vector
+  double reset_ms = 1e3 * static_cast<double>(node->cycle() - sent) / node->frequency_hz();
+  EXPECT_GT(reset_ms, 15.0);
+  EXPECT_LT(reset_ms, 18.0);
+  node->run_cycles(node->frequency_hz() / 1000);
+  EXPECT_EQ(exchange(*node, {0x105}, 1), std::vector<uint16_t>({0x100 | 'A'}));
+}
+
 TEST(SimavrNode, WordTimingFollowsTheProgrammedBaudRate) {
   auto node = make_node();
   ASSERT_TRUE(node->load_elf(kEchoApp).ok());

@@ -9,17 +9,31 @@
  *   'P' n               -> 'P' after pushing n bytes on the stack and popping them
  *   'S' n               -> 'S' after n * 1024 cycles without reading the USART
  *   'U' w               -> the low byte of w, read the wrong way: UDR before UCSRB
+ *   'T'                 -> 'x', then 'T' if the transmit-complete interrupt fired when TXCIE
+ *                          was set after TXC had risen (as on the part), 'F' if it did not
+ *   'X'                 -> no reply: the watchdog (running at 2 s since start-up, kicked while
+ *                          waiting for a word) is set to 15 ms and not kicked: a reset follows
  * Any other address word deselects it. IMAGE_ID is set by the build ('A' application image,
  * 'B' the same program linked into the boot section). */
+#include <avr/interrupt.h>
 #include <avr/io.h>
+#include <avr/wdt.h>
 #include <stdint.h>
 
 #ifndef IMAGE_ID
 #define IMAGE_ID 'A'
 #endif
 
+static volatile uint8_t g_txc_seen;
+
+ISR(USART_TXC_vect) {
+  g_txc_seen = 1;
+  UCSRB &= ~(1 << TXCIE);
+}
+
 static uint16_t get_word(void) {
   while (!(UCSRA & (1 << RXC))) {
+    wdt_reset();
   }
   uint8_t high = UCSRB & (1 << RXB8); /* RXB8 before UDR, as the datasheet requires */
   uint8_t low = UDR;
@@ -86,6 +100,8 @@ int main(void) {
   UCSRC = (1 << URSEL) | (1 << UCSZ1) | (1 << UCSZ0);
   UCSRB = (1 << RXEN) | (1 << TXEN) | (1 << UCSZ2);
   TWBR = 1;
+  wdt_enable(WDTO_2S);
+  sei();
   uint8_t selected = 0;
   for (;;) {
     uint16_t w = get_word();
@@ -124,6 +140,19 @@ int main(void) {
       }
       uint8_t low = UDR;
       put_word(low);
+    } else if (cmd == 'T') {
+      g_txc_seen = 0;
+      UCSRA = (1 << TXC); /* clear a stale flag */
+      put_word('x');
+      while (!(UCSRA & (1 << TXC))) {
+      }
+      UCSRB |= (1 << TXCIE); /* flag already set: the interrupt must fire now */
+      stall(1);
+      put_word(g_txc_seen ? 'T' : 'F');
+    } else if (cmd == 'X') {
+      wdt_enable(WDTO_15MS);
+      for (;;) {
+      }
     } else if (cmd == 'S') {
       stall((uint8_t)get_word());
       put_word('S');
