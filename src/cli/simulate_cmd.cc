@@ -26,6 +26,7 @@ struct Options {
   double shaft_shift_deg = 0.0;
   int shaft_shift_run = 1;
   double temp_wander_c = 0.15;
+  double outliers = 0.0;
   int64_t noise_seed = -1;
 };
 
@@ -57,9 +58,12 @@ int run(const Options& o) {
   req.stream_rate_hz = o.rate_hz;
   req.shaft_shift_rad = o.shaft_shift_deg * std::numbers::pi / 180.0;
   req.shaft_shift_run = o.shaft_shift_run;
+  req.outlier_fraction = o.outliers;
   if (o.noise_seed >= 0) req.noise_seed = static_cast<uint64_t>(o.noise_seed);
   if (o.shaft_shift_deg != 0.0 && req.kind != sim::RigKind::kCircles)
     throw CommandError("--shaft-shift-deg applies to 'circles' only");
+  if (o.outliers != 0.0 && req.kind == sim::RigKind::kStream)
+    throw CommandError("--outliers applies to 'sphere' and 'circles' only");
 
   Result<sim::Simulation> s = sim::simulate(req);
   if (!s.ok()) throw CommandError(s.status().message() + "; see plumb simulate --help");
@@ -104,6 +108,9 @@ const bool registered = register_command(
       app.add_option("--shaft-shift-deg", o->shaft_shift_deg,
                      "circles: fault, the shaft tilt shifts by this much halfway through a run");
       app.add_option("--shaft-shift-run", o->shaft_shift_run, "circles: the run (1..4) it hits")
+          ->capture_default_str();
+      app.add_option("--outliers", o->outliers,
+                     "rigs: fraction of bins spoiled by a swing or a knock (truth: outlier=1)")
           ->capture_default_str();
       app.add_option("--noise-seed", o->noise_seed,
                      "seed for the rig and noise streams (default: derived from the rest)");

@@ -291,10 +291,20 @@ RawSample SensorSimulator::sample(const Eigen::RowVector3d& f_sensor_g, double t
 }
 
 Bin SensorSimulator::bin(const Eigen::RowVector3d& f_sensor_g, double temp_c, int n) {
-  PLUMB_CHECK(n >= 1 && n <= 16383);
   const Eigen::RowVector3d v = expected_g(f_sensor_g, temp_c);
+  return binned(n, temp_c, [&](int) { return v; });
+}
+
+Bin SensorSimulator::bin_varying(const std::function<Eigen::RowVector3d(int)>& f_at_sample,
+                                 double temp_c, int n) {
+  return binned(n, temp_c, [&](int k) { return expected_g(f_at_sample(k), temp_c); });
+}
+
+Bin SensorSimulator::binned(int n, double temp_c,
+                            const std::function<Eigen::RowVector3d(int)>& v_at_sample) {
+  PLUMB_CHECK(n >= 1 && n <= 16383);
   BinAccumulator acc(params_.counts_per_g);
-  for (int k = 0; k < n; ++k) acc.add_counts(quantise(v));
+  for (int k = 0; k < n; ++k) acc.add_counts(quantise(v_at_sample(k)));
   const int n_temps = std::max(
       1, static_cast<int>(std::lround(n * params_.thermo_rate_hz / params_.sample_rate_hz)));
   for (int k = 0; k < n_temps; ++k) {

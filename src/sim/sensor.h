@@ -30,6 +30,7 @@
 #include <Eigen/Core>
 #include <array>
 #include <cstdint>
+#include <functional>
 #include <vector>
 
 #include "sim/random.h"
@@ -161,11 +162,16 @@ class SensorSimulator {
   // thermometers are read at thermo_rate_hz (at least once per bin).
   Bin bin(const Eigen::RowVector3d& f_sensor_g, double temp_c, int n);
 
+  // A bin during which the force changes (a rig still swinging, a knock): sample k of n sees
+  // f_at_sample(k). Draws the same noise as bin() does for a constant force.
+  Bin bin_varying(const std::function<Eigen::RowVector3d(int)>& f_at_sample, double temp_c, int n);
+
   // One thermometer pair reading at chip temperature temp_c.
   std::pair<double, double> read_thermometers(double temp_c);
 
  private:
   std::array<int16_t, 3> quantise(const Eigen::RowVector3d& v_g);
+  Bin binned(int n, double temp_c, const std::function<Eigen::RowVector3d(int)>& v_at_sample);
 
   SensorParams params_;
   Rng rng_;

@@ -7,10 +7,11 @@
 namespace plumb::sim {
 namespace {
 
-constexpr uint64_t kRigLabel = 0x726967ULL;      // "rig"
-constexpr uint64_t kNoiseLabel = 0x6e6f697365;   // "noise"
-constexpr uint64_t kAmbientLabel = 0x616d62ULL;  // "amb"
-constexpr double kWanderPeriodS = 3.0 * 3600.0;  // slow ambient wander
+constexpr uint64_t kRigLabel = 0x726967ULL;        // "rig"
+constexpr uint64_t kNoiseLabel = 0x6e6f697365;     // "noise"
+constexpr uint64_t kAmbientLabel = 0x616d62ULL;    // "amb"
+constexpr uint64_t kOutlierLabel = 0x6f75746cULL;  // "outl"
+constexpr double kWanderPeriodS = 3.0 * 3600.0;    // slow ambient wander
 // Rig timing per point: move + settle, then the bin (Sec. 3.1.1: "a (few) second(s)").
 constexpr double kSphereMoveS = 1.5;
 constexpr double kCircleMoveS = 0.6;
@@ -48,6 +49,8 @@ Status validate(const SimulationRequest& r) {
     return invalid("samples per bin must be in 1..16383 (the node's 32-bit sums)");
   if (!std::isfinite(r.shaft_shift_rad) || std::abs(r.shaft_shift_rad) > 0.5)
     return invalid("shaft shift must be within ±0.5 rad (±28.6°)");
+  if (!std::isfinite(r.outlier_fraction) || r.outlier_fraction < 0.0 || r.outlier_fraction > 0.5)
+    return invalid("outlier fraction must be in 0..0.5");
   if (r.shaft_shift_run < 1 || r.shaft_shift_run > 4)
     return invalid("shaft shift run must be 1..4");
   if (r.kind == RigKind::kStream) {
@@ -76,6 +79,56 @@ class Ambient {
   double base_, amp_, phase_;
 };
 
+// Bins at a static force, or, for the requested fraction, spoiled by a swing or a knock.
+class BinMaker {
+ public:
+  BinMaker(const SimulationRequest& r, uint64_t seed, SensorSimulator& node)
+      : fraction_(r.outlier_fraction),
+        n_(r.bin_samples),
+        node_(node),
+        rng_(mix_seed(seed, kOutlierLabel)) {}
+
+  // The bin and whether it is an outlier.
+  std::pair<Bin, bool> make(const Eigen::RowVector3d& f, double temp_c) {
+    const double rate = node_.params().sample_rate_hz;
+    // Draw the event's parameters for every bin, so that the stream does not depend on
+    // which bins are spoiled.
+    const bool spoiled = rng_.uniform() < fraction_;
+    const bool swing = rng_.uniform() < 0.5;
+    const double amplitude = swing ? rng_.uniform(0.02, 0.1) : rng_.uniform(0.3, 1.0);
+    Eigen::Vector3d dir(rng_.normal(), rng_.normal(), rng_.normal());
+    dir.normalize();
+    const int knock_at = static_cast<int>(rng_.below(static_cast<uint64_t>(n_)));
+    if (!spoiled) return {node_.bin(f, temp_c, n_), false};
+    if (swing) {
+      // A rotation about an axis ⊥ f, decaying from the start of the bin.
+      Eigen::Vector3d axis = f.transpose().cross(dir);
+      if (axis.norm() < 1e-9) axis = f.transpose().unitOrthogonal();
+      axis.normalize();
+      const auto at = [&](int k) {
+        const double t = k / rate;
+        const double angle =
+            amplitude * std::exp(-t / 0.15) * std::cos(2.0 * std::numbers::pi * 3.0 * t);
+        return Eigen::RowVector3d(f * rotation(axis, angle));
+      };
+      return {node_.bin_varying(at, temp_c, n_), true};
+    }
+    const int knock_len = std::max(1, static_cast<int>(std::lround(0.02 * rate)));
+    const auto at = [&](int k) {
+      return k >= knock_at && k < knock_at + knock_len
+                 ? Eigen::RowVector3d(f + amplitude * dir.transpose())
+                 : f;
+    };
+    return {node_.bin_varying(at, temp_c, n_), true};
+  }
+
+ private:
+  double fraction_;
+  int n_;
+  SensorSimulator& node_;
+  Rng rng_;
+};
+
 void append_bin(std::vector<double>& row, const Bin& b) {
   for (int i = 0; i < 3; ++i) row.push_back(b.mean_g[i]);
   for (int i = 0; i < 3; ++i) row.push_back(b.spread_g[i]);
@@ -96,7 +149,8 @@ std::vector<std::string> with_bin_columns(std::vector<std::string> head) {
 Simulation sphere(const SimulationRequest& r, SensorSimulator& node, uint64_t seed) {
   Simulation s;
   s.data.columns = with_bin_columns({"point"});
-  s.truth.columns = {"point", "gx", "gy", "gz", "temp_true", "gear1_deg", "gear2_deg"};
+  s.truth.columns = {"point", "gx", "gy", "gz", "temp_true", "gear1_deg", "gear2_deg", "outlier"};
+  BinMaker maker(r, seed, node);
   TwoAxisRig rig({}, mix_seed(seed, kRigLabel));
   const Ambient ambient(r, seed);
   const double bin_s = r.bin_samples / node.params().sample_rate_hz;
@@ -106,7 +160,7 @@ Simulation sphere(const SimulationRequest& r, SensorSimulator& node, uint64_t se
     const auto& p = points[k];
     t += kSphereMoveS;
     const double temp = ambient.at(t + 0.5 * bin_s);
-    const Bin b = node.bin(p.f_sensor_g, temp, r.bin_samples);
+    const auto [b, outlier] = maker.make(p.f_sensor_g, temp);
     t += bin_s;
     std::vector<double> row = {static_cast<double>(k)};
     append_bin(row, b);
@@ -114,7 +168,7 @@ Simulation sphere(const SimulationRequest& r, SensorSimulator& node, uint64_t se
     constexpr double deg = 180.0 / std::numbers::pi;
     s.truth.rows.push_back({static_cast<double>(k), p.f_sensor_g[0], p.f_sensor_g[1],
                             p.f_sensor_g[2], temp, p.commanded_angles.gear1_rad * deg,
-                            p.commanded_angles.gear2_rad * deg});
+                            p.commanded_angles.gear2_rad * deg, outlier ? 1.0 : 0.0});
   }
   return s;
 }
@@ -122,7 +176,9 @@ Simulation sphere(const SimulationRequest& r, SensorSimulator& node, uint64_t se
 Simulation circles(const SimulationRequest& r, SensorSimulator& node, uint64_t seed) {
   Simulation s;
   s.data.columns = with_bin_columns({"run", "point"});
-  s.truth.columns = {"run", "point", "gx", "gy", "gz", "temp_true", "shaft_deg", "shifted"};
+  s.truth.columns = {"run",       "point",     "gx",      "gy",     "gz",
+                     "temp_true", "shaft_deg", "shifted", "outlier"};
+  BinMaker maker(r, seed, node);
   SingleAxisRigParams params;
   if (r.shaft_shift_rad != 0.0) {
     params.shift_run = r.shaft_shift_run;
@@ -137,14 +193,15 @@ Simulation circles(const SimulationRequest& r, SensorSimulator& node, uint64_t s
     for (const CirclePoint& p : rig.run(run, r.points, r.gravity)) {
       t += kCircleMoveS;
       const double temp = ambient.at(t + 0.5 * bin_s);
-      const Bin b = node.bin(p.f_sensor_g, temp, r.bin_samples);
+      const auto [b, outlier] = maker.make(p.f_sensor_g, temp);
       t += bin_s;
       std::vector<double> row = {static_cast<double>(run), static_cast<double>(p.step)};
       append_bin(row, b);
       s.data.rows.push_back(std::move(row));
       s.truth.rows.push_back({static_cast<double>(run), static_cast<double>(p.step),
                               p.f_sensor_g[0], p.f_sensor_g[1], p.f_sensor_g[2], temp,
-                              p.shaft_rad * 180.0 / std::numbers::pi, p.shifted ? 1.0 : 0.0});
+                              p.shaft_rad * 180.0 / std::numbers::pi, p.shifted ? 1.0 : 0.0,
+                              outlier ? 1.0 : 0.0});
     }
   }
   return s;

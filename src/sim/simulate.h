@@ -53,6 +53,12 @@ struct SimulationRequest {
   // Single-axis fault: shift the shaft tilt by this much halfway through run shift_run.
   double shaft_shift_rad = 0.0;
   int shaft_shift_run = 1;
+  // Rigs: the fraction of bins (0..0.5) spoiled by an outlier event, half of them "rig still
+  // swinging" (a damped 3 Hz oscillation of 0.02–0.1 rad, τ = 0.15 s, from the start of the
+  // bin), half "knock" (0.3–1 g along a random direction for 20 ms). The truth keeps the
+  // static force and marks the row `outlier` = 1. Outliers come from their own stream: the
+  // other rows stay as they are without them.
+  double outlier_fraction = 0.0;
   std::optional<uint64_t> noise_seed;  // overrides the derived rig/noise stream
 };
 

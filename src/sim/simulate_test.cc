@@ -31,7 +31,7 @@ TEST(Simulate, SphereHasTheDocumentedColumnsAndRows) {
   EXPECT_EQ(s->data.columns, (std::vector<std::string>{"point", "x", "y", "z", "sx", "sy", "sz",
                                                        "n", "temp", "temp_lo", "temp_hi"}));
   EXPECT_EQ(s->truth.columns, (std::vector<std::string>{"point", "gx", "gy", "gz", "temp_true",
-                                                        "gear1_deg", "gear2_deg"}));
+                                                        "gear1_deg", "gear2_deg", "outlier"}));
   ASSERT_EQ(s->data.rows.size(), 50u);
   ASSERT_EQ(s->truth.rows.size(), 50u);
   for (size_t r = 0; r < 50; ++r) {
@@ -145,6 +145,35 @@ TEST(Simulate, StreamIsATimeSeriesWithStaticFlags) {
   EXPECT_EQ(counts, std::round(counts));
 }
 
+TEST(Simulate, OutliersSpoilOnlyTheirOwnBins) {
+  SimulationRequest clean = request(RigKind::kSphere, 400, 6);
+  SimulationRequest dirty = clean;
+  dirty.outlier_fraction = 0.1;
+  const auto a = simulate(clean), b = simulate(dirty);
+  ASSERT_TRUE(a.ok() && b.ok());
+  int outliers = 0;
+  for (size_t r = 0; r < a->data.rows.size(); ++r) {
+    // The truth is the static force either way; only the flag differs.
+    for (const char* c : {"gx", "gy", "gz", "temp_true"})
+      EXPECT_EQ(a->truth.at(r, c), b->truth.at(r, c)) << r;
+    EXPECT_EQ(a->truth.at(r, "outlier"), 0);
+    if (b->truth.at(r, "outlier") == 0) {
+      EXPECT_EQ(a->data.rows[r], b->data.rows[r]) << r;
+      continue;
+    }
+    ++outliers;
+    // A swing or a knock moves the mean by ≥ 3.5 noise σ or widens the spread.
+    const Eigen::RowVector3d da(a->data.at(r, "x"), a->data.at(r, "y"), a->data.at(r, "z"));
+    const Eigen::RowVector3d db(b->data.at(r, "x"), b->data.at(r, "y"), b->data.at(r, "z"));
+    const double spread_a = a->data.at(r, "sx") + a->data.at(r, "sy") + a->data.at(r, "sz");
+    const double spread_b = b->data.at(r, "sx") + b->data.at(r, "sy") + b->data.at(r, "sz");
+    EXPECT_TRUE((da - db).norm() > 7e-4 || spread_b > 1.2 * spread_a) << r;
+  }
+  // 10 % of 400 bins: 40 ± 6.
+  EXPECT_GT(outliers, 20);
+  EXPECT_LT(outliers, 60);
+}
+
 TEST(Simulate, LocalGravityIsTheTrueMagnitude) {
   SimulationRequest r = request(RigKind::kSphere, 20, 1);
   r.gravity = 1.00005;
@@ -171,6 +200,9 @@ TEST(Simulate, RejectsOutOfRangeRequests) {
   r.stream_rate_hz = 300;
   EXPECT_NE(message(r).find("stream rate must be 800 Hz divided by a whole number"),
             std::string::npos);
+  r = request(RigKind::kSphere, 10, 1);
+  r.outlier_fraction = 0.7;
+  EXPECT_EQ(message(r), "outlier fraction must be in 0..0.5");
   r = request(RigKind::kSphere, 10, 1);
   r.temp_c = 120;
   EXPECT_NE(message(r).find("temperature must be in -40..85"), std::string::npos);
