@@ -62,4 +62,17 @@ Result<ObservedPlace> observed_place(const Star& star, const UtcJd& utc, const S
   return p;
 }
 
+Result<Star> icrs_from_observed(double ha_rad, double dec_rad, const UtcJd& utc, const Site& site,
+                                const Weather& weather, const EarthOrientation& eop) {
+  const double phpa =
+      weather.pressure_hpa < 0 ? standard_pressure_hpa(site.height_m) : weather.pressure_hpa;
+  Star s;
+  const int j = eraAtoc13("H", ha_rad, dec_rad, utc.jd1, utc.jd2, eop.dut1_s, site.longitude_rad,
+                          site.latitude_rad, site.height_m, eop.xp_rad, eop.yp_rad, phpa,
+                          weather.temperature_c, weather.relative_humidity, weather.wavelength_um,
+                          &s.ra_rad, &s.dec_rad);
+  if (j < 0) return Status(StatusCode::kInvalidInput, "eraAtoc13 rejected the date");
+  return s;
+}
+
 }  // namespace plumb::astro

@@ -79,4 +79,11 @@ double standard_pressure_hpa(double height_m);
 Result<ObservedPlace> observed_place(const Star& star, const UtcJd& utc, const Site& site,
                                      const Weather& weather, const EarthOrientation& eop = {});
 
+// The inverse, for simulations and checks: the ICRS place (no space motion) that is observed at
+// hour angle ha_rad (west positive) and declination dec_rad, by eraAtoc13 ("H"). Round trip
+// with observed_place to about 5e-8 rad (0.01″) above 10° altitude: ERFA's refraction model
+// is inverted approximately.
+Result<Star> icrs_from_observed(double ha_rad, double dec_rad, const UtcJd& utc, const Site& site,
+                                const Weather& weather, const EarthOrientation& eop = {});
+
 }  // namespace plumb::astro

@@ -106,6 +106,22 @@ TEST(Observed, RefractionLiftsTheStarAndDefaultsToTheStandardAtmosphere) {
   EXPECT_NEAR(lift / kAs, 58.3 * std::tan(dry->zenith_rad) * 955 / 1013, 5);
 }
 
+TEST(Observed, InverseRoundTrip) {
+  const Site site{0.33, 0.836, 940};
+  Result<UtcJd> t = parse_utc("2026-12-12T21:03:04.5Z");
+  ASSERT_TRUE(t.ok());
+  for (double ha : {-1.5, -0.4, 0.0, 0.9})
+    for (double dec : {-0.3, 0.4, 1.2}) {
+      Result<Star> s = icrs_from_observed(ha, dec, t.value(), site, Weather{});
+      ASSERT_TRUE(s.ok());
+      Result<ObservedPlace> p = observed_place(s.value(), t.value(), site, Weather{});
+      ASSERT_TRUE(p.ok());
+      if (p->zenith_rad > 80 * kPi / 180) continue;
+      EXPECT_NEAR(std::remainder(p->ha_rad - ha, 2 * kPi), 0, 5e-7) << ha << " " << dec;
+      EXPECT_NEAR(p->dec_rad, dec, 5e-7) << ha << " " << dec;
+    }
+}
+
 TEST(Observed, BadTimesAreRefused) {
   for (const char* bad :
        {"", "2026-13-01T00:00:00Z", "2026-02-30T00:00:00Z", "2026-01-01T25:00:00Z", "2026-01-01",
