@@ -89,6 +89,34 @@ TEST(Simulate, PaperProfileSphereMatchesThePaper) {
   EXPECT_NEAR(sx / std::sqrt(400.0), 2.0e-4, 0.1e-4);
 }
 
+// Every row's bin mean is the unit's noise-free response to the row's true force at its true
+// temperature, within the bin's own standard error.
+TEST(Simulate, DataIsTheUnitsResponseToTheTruth) {
+  for (RigKind kind : {RigKind::kSphere, RigKind::kCircles}) {
+    const auto s = simulate(request(kind, 200, 9));
+    ASSERT_TRUE(s.ok());
+    const SensorSimulator exact(s->unit, 0);
+    double chi2 = 0;
+    int terms = 0;
+    for (size_t r = 0; r < s->data.rows.size(); ++r) {
+      const Eigen::RowVector3d g(s->truth.at(r, "gx"), s->truth.at(r, "gy"), s->truth.at(r, "gz"));
+      const Eigen::RowVector3d v = exact.expected_g(g, s->truth.at(r, "temp_true"));
+      const double n = s->data.at(r, "n");
+      for (int i = 0; i < 3; ++i) {
+        const char* axis[] = {"x", "y", "z"};
+        const char* spread[] = {"sx", "sy", "sz"};
+        const double z =
+            (s->data.at(r, axis[i]) - v[i]) / (s->data.at(r, spread[i]) / std::sqrt(n));
+        EXPECT_LT(std::abs(z), 5.5) << "row " << r << " axis " << i;
+        chi2 += z * z;
+        ++terms;
+      }
+    }
+    // White noise: reduced χ² ≈ 1 (±3σ for 600–2400 terms).
+    EXPECT_NEAR(chi2 / terms, 1.0, 3.0 * std::sqrt(2.0 / terms));
+  }
+}
+
 TEST(Simulate, CirclesHaveFourRunsWithTheirOwnPlanes) {
   const auto s = simulate(request(RigKind::kCircles, 90, 2));
   ASSERT_TRUE(s.ok());
