@@ -1,9 +1,9 @@
 // A small, portable, deterministic random number generator for the simulator.
 //
 // std::normal_distribution is implementation-defined, so the same seed could give different
-// data with another standard library. plumb's simulations must be reproducible bit for bit
-// from a seed, so the simulator uses its own generator: xoshiro256** seeded through
-// splitmix64, and Gaussian deviates by the Marsaglia polar method.
+// data with another standard library. plumb's simulations must be reproducible from a seed
+// (bit for bit within one build), so the simulator uses its own generator: xoshiro256**
+// seeded through splitmix64, and Gaussian deviates by the Marsaglia polar method.
 //
 //   sim::Rng rng(sim::mix_seed(seed, 42));
 //   double u = rng.uniform();     // [0, 1)
