@@ -208,6 +208,19 @@ Result<size_t> Acquisition::download(NodeState& s, uint8_t node) {
     const double offset = s.have_offset ? 0.5 * (s.offset_lo + s.offset_hi) : received - seq_t;
     for (StoredBin& row : rows) row.t_unix = static_cast<double>(row.seq) * s.period_s + offset;
   }
+  // When the next poll is worth it: at once if the reply was full (more may be queued), else
+  // just after the next bin is due, or soon if the model does not predict yet.
+  if (rows.size() >= s.max_bins) {
+    s.not_before_unix = 0;
+  } else if (s.have_offset && s.period_s > 0) {
+    const double offset = 0.5 * (s.offset_lo + s.offset_hi);
+    const double due = static_cast<double>(rows.empty() ? s.next_seq : next) * s.period_s + offset +
+                       options_.poll_guard_s;
+    s.not_before_unix = std::max(due, received + options_.poll_guard_s);
+  } else {
+    s.not_before_unix = received + options_.poll_guard_s;
+  }
+  if (rows.empty() && gaps.empty()) return size_t{0};  // nothing to store or acknowledge
   Result<size_t> added = storage_.store(rows, gaps);
   if (!added.ok()) {  // cursor not advanced: nothing acknowledged
     storage_error_ = added.status();
@@ -232,8 +245,16 @@ Result<size_t> Acquisition::download(NodeState& s, uint8_t node) {
 Result<size_t> Acquisition::poll_once() {
   size_t total = 0;
   bool any_full = false;
+  double earliest = now() + options_.idle_pause_s;
   for (auto& [node, s] : nodes_) {
-    if (s.next_try_unix > 0 && now() < s.next_try_unix) continue;
+    if (s.next_try_unix > 0 && now() < s.next_try_unix) {
+      earliest = std::min(earliest, s.next_try_unix);
+      continue;
+    }
+    if (s.not_before_unix > 0 && now() < s.not_before_unix) {
+      earliest = std::min(earliest, s.not_before_unix);
+      continue;
+    }
     if (!s.synced) {
       if (Status st = sync(s, node); !st.ok()) {
         if (!storage_error_.ok()) return storage_error_;
@@ -251,8 +272,9 @@ Result<size_t> Acquisition::poll_once() {
     total += n.value();
     if (n.value() >= s.max_bins) any_full = true;
   }
-  if (total == 0 && !any_full && options_.idle_pause_s > 0) {
-    std::this_thread::sleep_for(std::chrono::duration<double>(options_.idle_pause_s));
+  if (total == 0 && !any_full) {
+    const double wait_s = earliest - now();
+    if (wait_s > 0) std::this_thread::sleep_for(std::chrono::duration<double>(wait_s));
   }
   return total;
 }

@@ -18,6 +18,12 @@
 // the estimate is the middle of the bracket, which shrinks to the host's latency. When the
 // bracket becomes empty (the node's oscillator drifts against the host clock) it restarts.
 //
+// Scheduling: once a node's time model is known, the node is polled again just after its next
+// bin is due to end (predicted end + poll_guard_s), or at once while its queue still holds
+// bins; an early poll that finds nothing retries after poll_guard_s. This keeps the latency
+// from a bin's end to its row in storage near one transaction, and leaves the bus free for
+// other clients between bins.
+//
 //   Acquisition daq(client, storage, options);
 //   while (running) daq.poll_once();        // returns the bins stored in this pass
 #pragma once
@@ -44,6 +50,7 @@ struct AcquisitionOptions {
   // Pause after a pass in which no node had a bin (keeps an idle bus from being saturated by
   // empty polls; bounds the added latency).
   double idle_pause_s = 0.004;
+  double poll_guard_s = 0.002;
   // One line per notable event (a node stops or resumes answering, a gap, a restart).
   std::function<void(const std::string&)> log;
   // Every bin once stored, in order per node.
@@ -90,6 +97,7 @@ class Acquisition {
     double period_s = 0;
     double offset_lo = 0, offset_hi = 0;
     bool have_offset = false;
+    double not_before_unix = 0;  // next poll when the queue was found empty
   };
 
   Status sync(NodeState& s, uint8_t node);

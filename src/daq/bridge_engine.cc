@@ -106,8 +106,8 @@ BridgeAnswer TransactionEngine::execute(std::span<const uint8_t> frame,
                         ? t0 + std::min<Clock::duration>(timeout, seconds(timing_.max_timeout_s))
                         : t0 + seconds(timing_.max_timeout_s);
   auto deadline = std::min(
-      hard,
-      t0 + seconds(request_wire_s + protocol::kMaxReplyDelayUs * 1e-6 / speed + timing_.margin_s));
+      hard, t0 + seconds(request_wire_s + protocol::max_reply_delay_us(frame[2]) * 1e-6 / speed +
+                         timing_.margin_s));
   protocol::ReplyAssembler reply;
   bool ninth_bit_error = false;
   std::vector<bus::Word> got;

@@ -5,7 +5,8 @@
 // reply: the engine waits for the frame's wire time and the protocol's settle time and answers
 // kOk. Otherwise the reply is collected until it is a complete frame (ReplyAssembler: len + 6
 // bytes), with three deadlines:
-//   - the first byte must arrive within the request's wire time + kMaxReplyDelayUs + margin;
+//   - the first byte must arrive within the request's wire time + the reply delay the
+//     protocol guarantees for its command (protocol::max_reply_delay_us) + margin;
 //   - each further byte within two character times + margin of the previous one;
 //   - the whole exchange within the client's timeout (if it gave one).
 // Protocol times are divided by the transport's speed factor (simulated bus faster than real

@@ -20,11 +20,6 @@ bool is_loopback_host(const std::string& host) {
   return !ec && a.is_loopback();
 }
 
-bool is_upgrade_command(uint8_t cmd) {
-  return cmd == protocol::kCmdEnterBootloader || cmd == protocol::kCmdBootWritePage ||
-         cmd == protocol::kCmdBootStartApp;
-}
-
 namespace {
 
 // Compares tokens in a time that does not depend on where they differ.
@@ -163,7 +158,7 @@ class Session : public std::enable_shared_from_this<Session> {
       server_.engine.count_refused(q.node);
       return send(text_answer(BridgeStatus::kBadRequest, q.id, problem));
     }
-    if (is_upgrade_command(f[2]) && !o.allow_upgrade) {
+    if (protocol::is_upgrade_command(f[2]) && !o.allow_upgrade) {
       server_.engine.count_refused(q.node);
       server_.log("client " + peer_ + ": refused " + protocol::command_name(f[2]) + " to node " +
                   std::to_string(q.node));

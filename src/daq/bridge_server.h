@@ -8,8 +8,8 @@
 //
 // Security: the server binds to loopback unless told otherwise; on any other address it
 // refuses to start without a shared token, which every request must then carry. Commands that
-// change the firmware (EnterBootloader, BootWritePage, BootStartApp) are refused unless
-// `allow_upgrade` is set.
+// change the firmware (protocol::is_upgrade_command: enter-bootloader and the bootloader's
+// flash commands) are refused unless `allow_upgrade` is set.
 //
 //   auto server = BridgeServer::create(std::move(transport), options);   // binds
 //   std::thread t([&] { server.value()->run(); });                       // until stop()
@@ -42,8 +42,6 @@ struct BridgeOptions {
 
 // True for 127.0.0.0/8, ::1 and "localhost".
 bool is_loopback_host(const std::string& host);
-// True for the firmware-changing commands.
-bool is_upgrade_command(uint8_t cmd);
 
 class BridgeServer {
  public:

@@ -91,16 +91,13 @@ TEST(BridgeClient, SplitsHostPort) {
   EXPECT_FALSE(split_host_port("h:99999").ok());
 }
 
-TEST(BridgeServer, LoopbackRuleAndUpgradeCommands) {
+TEST(BridgeServer, LoopbackRule) {
   EXPECT_TRUE(is_loopback_host("127.0.0.1"));
   EXPECT_TRUE(is_loopback_host("127.5.0.1"));
   EXPECT_TRUE(is_loopback_host("::1"));
   EXPECT_TRUE(is_loopback_host("localhost"));
   EXPECT_FALSE(is_loopback_host("0.0.0.0"));
   EXPECT_FALSE(is_loopback_host("192.168.1.10"));
-  EXPECT_TRUE(is_upgrade_command(protocol::kCmdEnterBootloader));
-  EXPECT_TRUE(is_upgrade_command(protocol::kCmdBootWritePage));
-  EXPECT_FALSE(is_upgrade_command(protocol::kCmdDownload));
 }
 
 // ---- scheduler fairness with a fake transport ----

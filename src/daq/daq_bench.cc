@@ -1,0 +1,209 @@
+// Figures for `make bench`: bus capacity, storage latency and bridge throughput, all in real
+// time on a simulated bus of firmware nodes at 115200 baud (in this process: plumb sim's bus
+// on a Unix socket, the bridge on a loopback port, DAQ threads with their own SQLite files).
+#include <algorithm>
+#include <atomic>
+#include <cstdio>
+#include <map>
+#include <numeric>
+#include <thread>
+#include <vector>
+
+#include "daq/acquisition.h"
+#include "daq/bridge_client.h"
+#include "daq/daq_test_support.h"
+#include "daq/storage.h"
+#include "protocol/master.h"
+
+namespace plumb::daq {
+namespace {
+
+using testing::SimRig;
+using testing::wall_unix;
+constexpr int kBaud = 115200;
+
+bus::SimBusConfig real_time_bus() {
+  bus::SimBusConfig c;
+  c.baud = kBaud;
+  c.speed = 1.0;
+  return c;
+}
+
+// Bins per second the wire can carry with 7-bin downloads and no idle time:
+// request 6 + 3 bytes, reply 6 + 2 + 7 x 31 bytes, 11 bits per byte.
+double theoretical_bins_per_s() {
+  const double chars = protocol::frame_size(protocol::kDownloadRequestSize) +
+                       protocol::frame_size(protocol::download_reply_size(7));
+  return 7.0 / (chars * 11.0 / kBaud);
+}
+
+struct DaqRun {
+  double bins_per_s = 0;
+  std::vector<double> latency_s;
+  uint64_t gap_bins = 0;
+};
+
+// `daqs` DAQ threads share the nodes round-robin; counts bins stored in [warmup, warmup+window].
+DaqRun run_daqs(SimRig& rig, const std::vector<uint8_t>& nodes, int daqs, double window_s,
+                bool sync_full, bool measure_latency) {
+  const double warmup_s = 1.0;
+  std::atomic<bool> stop{false};
+  std::atomic<uint64_t> counted{0};
+  std::mutex mutex;
+  DaqRun out;
+  const double t0 = wall_unix();
+  std::vector<std::thread> threads;
+  std::vector<std::string> paths;
+  for (int d = 0; d < daqs; ++d) {
+    std::vector<uint8_t> mine;
+    for (size_t i = d; i < nodes.size(); i += daqs) mine.push_back(nodes[i]);
+    paths.push_back(testing::temp_path("bench") + ".db");
+    threads.emplace_back([&, mine, path = paths.back()] {
+      auto client = BridgeClient::connect(rig.address());
+      auto db = Storage::open(path, {.synchronous_full = sync_full});
+      PLUMB_CHECK(client.ok() && db.ok());
+      AcquisitionOptions o;
+      o.nodes = mine;
+      o.on_bin = [&](const StoredBin& b) {
+        double now = wall_unix();
+        if (now - t0 < warmup_s || now - t0 > warmup_s + window_s) return;
+        ++counted;
+        if (measure_latency) {
+          std::lock_guard<std::mutex> lock(mutex);
+          out.latency_s.push_back(now);  // converted below, once the truth is known
+          out.latency_s.push_back(b.node);
+          out.latency_s.push_back(b.bin.seq);
+        }
+      };
+      Acquisition a(*client.value(), *db.value(), o);
+      static_cast<void>(a.run([&] { return stop.load(); }));
+      for (const NodeReport& r : a.reports()) out.gap_bins += r.gap_bins;
+    });
+  }
+  std::this_thread::sleep_for(std::chrono::duration<double>(warmup_s + window_s + 0.2));
+  stop = true;
+  for (auto& t : threads) t.join();
+  for (const auto& p : paths) {
+    std::filesystem::remove(p);
+    std::filesystem::remove(p + "-wal");
+    std::filesystem::remove(p + "-shm");
+  }
+  out.bins_per_s = static_cast<double>(counted.load()) / window_s;
+  if (measure_latency) {
+    // A bin ends at the wall time that corresponds to its simulated closing time. The bus maps
+    // simulated to wall time by a fixed offset; its best estimate is the smallest observed
+    // (wall stamp - simulated time), since the stamps lag the true instant by >= 0.
+    auto truth = rig.truth();
+    double offset = 1e300;
+    for (auto& [node, bins] : truth) {
+      for (auto& [seq, t] : bins) offset = std::min(offset, t.t_wall_unix - t.t_sim_s);
+    }
+    std::vector<double> lat;
+    for (size_t i = 0; i + 2 < out.latency_s.size(); i += 3) {
+      auto& tn = truth[static_cast<uint8_t>(out.latency_s[i + 1])];
+      auto it = tn.find(static_cast<uint16_t>(out.latency_s[i + 2]));
+      if (it != tn.end()) lat.push_back(out.latency_s[i] - (it->second.t_sim_s + offset));
+    }
+    out.latency_s = lat;
+  }
+  return out;
+}
+
+void capacity(int node_count, uint16_t bin_samples, int daqs, bool sync_full) {
+  std::vector<uint8_t> nodes;
+  for (int i = 1; i <= node_count; ++i) nodes.push_back(static_cast<uint8_t>(i));
+  SimRig rig(nodes, real_time_bus(), {}, bin_samples);
+  DaqRun r = run_daqs(rig, nodes, daqs, 4.0, sync_full, false);
+  const double offered = node_count * 800.0 / bin_samples;
+  std::printf(
+      "  %2d nodes x %5.1f bins/s (offered %5.0f/s), %d DAQ%s, sync=%s: %6.1f bins/s = "
+      "%5.1f%% of capacity\n",
+      node_count, 800.0 / bin_samples, offered, daqs, daqs > 1 ? "s" : " ",
+      sync_full ? "full  " : "normal", r.bins_per_s,
+      100.0 * r.bins_per_s / theoretical_bins_per_s());
+}
+
+void latency() {
+  std::vector<uint8_t> nodes = {1, 2, 3, 4, 5, 6, 7, 8};
+  SimRig rig(nodes, real_time_bus(), {}, 80);
+  DaqRun r = run_daqs(rig, nodes, 1, 8.0, true, true);
+  std::vector<double>& v = r.latency_s;
+  std::sort(v.begin(), v.end());
+  if (v.empty()) {
+    std::printf("  no bins measured\n");
+    return;
+  }
+  auto pct = [&](double p) { return v[static_cast<size_t>(p * (v.size() - 1))] * 1e3; };
+  double mean = std::accumulate(v.begin(), v.end(), 0.0) / v.size() * 1e3;
+  std::printf(
+      "  8 nodes x 10 Hz, one DAQ, sync=full: %zu bins, %.1f bins/s; latency mean %.1f "
+      "ms, median %.1f, p95 %.1f, p99 %.1f, max %.1f ms (target <= 20 ms)\n",
+      v.size(), r.bins_per_s, mean, pct(0.5), pct(0.95), pct(0.99), v.back() * 1e3);
+}
+
+void bridge_throughput() {
+  std::vector<uint8_t> nodes = {1, 2, 3, 4, 5, 6, 7, 8};
+  SimRig rig(nodes, real_time_bus(), {}, 80);
+  const int clients = 16;
+  const double window_s = 4.0;
+  std::atomic<bool> stop{false};
+  std::vector<uint64_t> done(clients, 0), failed(clients, 0);
+  std::vector<std::thread> threads;
+  for (int c = 0; c < clients; ++c) {
+    threads.emplace_back([&, c] {
+      auto client = BridgeClient::connect(rig.address());
+      PLUMB_CHECK(client.ok());
+      uint8_t seq = 0;
+      for (int i = 0; !stop; ++i) {
+        uint8_t node = nodes[(c + i) % nodes.size()];
+        auto r = client.value()->call(protocol::make_queue_status(node, seq++));
+        (r.ok() ? done : failed)[c]++;
+      }
+    });
+  }
+  std::this_thread::sleep_for(std::chrono::duration<double>(window_s));
+  stop = true;
+  for (auto& t : threads) t.join();
+  uint64_t total = std::accumulate(done.begin(), done.end(), uint64_t{0});
+  uint64_t fails = std::accumulate(failed.begin(), failed.end(), uint64_t{0});
+  auto [mn, mx] = std::minmax_element(done.begin(), done.end());
+  // queue-status: request 6 bytes, reply 6 + 1 + 8 bytes.
+  const double wire_per_s =
+      kBaud / 11.0 /
+      (protocol::frame_size(0) + protocol::frame_size(1 + protocol::kQueueStatusSize));
+  std::printf(
+      "  16 clients, queue-status to 8 nodes: %.1f transactions/s (wire limit %.1f/s: "
+      "%.1f%%), %llu failed; per client min %llu, max %llu in %.0f s\n",
+      total / window_s, wire_per_s, 100.0 * total / window_s / wire_per_s,
+      static_cast<unsigned long long>(fails), static_cast<unsigned long long>(*mn),
+      static_cast<unsigned long long>(*mx), window_s);
+}
+
+}  // namespace
+}  // namespace plumb::daq
+
+int main() {
+  using namespace plumb::daq;
+  const double chars = plumb::protocol::frame_size(plumb::protocol::kDownloadRequestSize) +
+                       plumb::protocol::frame_size(plumb::protocol::download_reply_size(7));
+  std::printf("daq_bench: simulated bus of firmware nodes, 115200 baud, real time\n");
+  std::printf(
+      "capacity: a 7-bin download is %.0f + %.0f bytes = %.0f chars x 11 bits = %.2f ms "
+      "-> %.1f bins/s (payload alone, 31 bytes/bin: %.1f bins/s)\n",
+      static_cast<double>(plumb::protocol::frame_size(plumb::protocol::kDownloadRequestSize)),
+      static_cast<double>(plumb::protocol::frame_size(plumb::protocol::download_reply_size(7))),
+      chars, chars * 11.0 / kBaud * 1e3, theoretical_bins_per_s(),
+      kBaud / 11.0 / plumb::protocol::kBinSize);
+  // Offered load twice the capacity, so that every queue is full when it is polled.
+  capacity(1, 1, 1, true);
+  capacity(1, 1, 1, false);
+  capacity(8, 8, 1, true);
+  capacity(8, 8, 8, true);
+  capacity(32, 32, 1, true);
+  capacity(32, 32, 8, true);
+  std::printf("latency (end of a bin to its row committed in storage):\n");
+  latency();
+  std::printf("bridge throughput:\n");
+  bridge_throughput();
+  return 0;
+}
