@@ -35,22 +35,27 @@ class FirmwareSimNode final : public SimNode {
   uint8_t address() const override { return options_.address; }
 
   void advance_to(double t_s) override {
-    node_->advance_to(t_s);
+    if (t_s < options_.power_on_s) return;
+    node_->advance_to(t_s - options_.power_on_s);
     const firmware::Node& n = node_->node();
     if (n.next_seq != last_next_seq_ && n.have_latest) {
       last_next_seq_ = n.next_seq;
       protocol::Bin b;
       if (options_.on_bin && protocol::decode_bin(n.latest, protocol::kBinSize, &b)) {
-        options_.on_bin(options_.address, b, node_->now());
+        options_.on_bin(options_.address, b, node_->now() + options_.power_on_s);
       }
     }
   }
 
-  void on_word(Word w, double end_s) override { node_->receive(w, end_s); }
+  void on_word(Word w, double end_s) override {
+    if (end_s >= options_.power_on_s) node_->receive(w, end_s - options_.power_on_s);
+  }
 
   std::vector<TimedWord> take_output() override {
     std::vector<TimedWord> out;
-    for (const firmware::HostNode::TxWord& w : node_->take_output()) out.push_back({w.t_s, w.word});
+    for (const firmware::HostNode::TxWord& w : node_->take_output()) {
+      out.push_back({w.t_s + options_.power_on_s, w.word});
+    }
     return out;
   }
 

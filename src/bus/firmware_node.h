@@ -27,6 +27,9 @@ struct FirmwareNodeOptions {
   int baud = 115200;
   // Samples per bin (ODR 800 Hz): 80 = 10 bins per second, the firmware's default.
   uint16_t bin_samples = 80;
+  // Simulated time the node is powered on (it is off the bus before): nodes powered at
+  // different times close their bins at different phases, as on a real bus.
+  double power_on_s = 0;
   // Called for every bin the firmware closes: node, bin, simulated time it closed (s).
   std::function<void(uint8_t, const protocol::Bin&, double)> on_bin;
 };

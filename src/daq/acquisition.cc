@@ -187,6 +187,11 @@ Result<size_t> Acquisition::download(NodeState& s, uint8_t node) {
   }
   // Bin times (see the header). The newest bin of a reply that emptied the queue ended within
   // (sent - period, received].
+  if (rows.empty() && s.have_offset && s.period_s > 0) {
+    // Nothing new: the bin `next` had not ended when the request left.
+    s.offset_lo = std::max(s.offset_lo, sent - static_cast<double>(next) * s.period_s);
+    if (s.offset_lo > s.offset_hi) s.have_offset = false;  // drift: start the bracket again
+  }
   if (!rows.empty()) {
     double period = bin_period_s(rows.back().bin);
     if (period > 0 && std::abs(period - s.period_s) > 1e-9) {

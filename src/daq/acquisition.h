@@ -14,7 +14,8 @@
 //
 // Bin times: a bin carries no clock. Its end time is estimated as seq × period + offset, with
 // period = n / ODR and the offset bracketed by every download that emptied the queue (its
-// newest bin ended after the request left minus one period, and before the reply came back);
+// newest bin ended before the reply came back, and the next one after the request left, which
+// an empty reply also shows);
 // the estimate is the middle of the bracket, which shrinks to the host's latency. When the
 // bracket becomes empty (the node's oscillator drifts against the host clock) it restarts.
 //

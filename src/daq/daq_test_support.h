@@ -40,8 +40,10 @@ inline std::string temp_path(const std::string& tag) {
 
 class SimRig {
  public:
+  // `stagger`: node k is powered on k/8 of a bin period after node 0 (k mod 8), so their bins
+  // end at different phases; otherwise all start together.
   SimRig(std::vector<uint8_t> addresses, bus::SimBusConfig config, BridgeOptions bridge = {},
-         uint16_t bin_samples = 80)
+         uint16_t bin_samples = 80, bool stagger = false)
       : socket_(temp_path("sim") + ".sock") {
     std::vector<std::unique_ptr<bus::SimNode>> nodes;
     for (uint8_t a : addresses) {
@@ -50,6 +52,7 @@ class SimRig {
       o.seed = 1000 + a;
       o.baud = config.baud;
       o.bin_samples = bin_samples;
+      if (stagger) o.power_on_s = ((a - 1) % 8) * (bin_samples / 800.0) / 8.0;
       o.on_bin = [this](uint8_t node, const protocol::Bin& b, double t) {
         std::lock_guard<std::mutex> lock(mutex_);
         truth_[node][b.seq] = {b, t, wall_unix()};
@@ -62,7 +65,7 @@ class SimRig {
       std::this_thread::sleep_for(std::chrono::milliseconds(1));
     }
     // Let the nodes boot (their first thermometer conversions take ~20 ms).
-    while (bus_->now_s() < 0.1) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    while (bus_->now_s() < 0.2) std::this_thread::sleep_for(std::chrono::milliseconds(1));
     // A loaded test machine (2 cores shared by parallel builds) delays threads by
     // milliseconds; the bridge's latency margin must cover that.
     if (bridge.timing.margin_s < 0.02) bridge.timing.margin_s = 0.02;
