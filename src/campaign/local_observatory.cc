@@ -34,6 +34,10 @@ Result<std::unique_ptr<LocalObservatory>> LocalObservatory::start(const SceneOpt
   auto transport = bus::SimTransport::connect(o->socket_);
   if (!transport.ok()) return transport.status();
   daq::BridgeOptions bo;
+  // Simulated time runs faster than real time on a machine that may be busy: allow the
+  // host's scheduling latency, which the protocol's own deadlines (divided by the speed
+  // factor) do not cover.
+  bo.timing.margin_s = 0.02;
   auto server = daq::BridgeServer::create(std::move(transport.value()), bo);
   if (!server.ok()) return server.status();
   o->server_ = std::move(server.value());

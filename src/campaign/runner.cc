@@ -173,10 +173,44 @@ class AppendLog {
 Result<protocol::ReplyFrame> Link::call(protocol::Request request) {
   Status last;
   for (int attempt = 0; attempt <= retries_; ++attempt) {
+    // Back off a little more after each failure (a busy host, a node that was away).
+    if (attempt > 0) pause_ms(20 * attempt);
     request.seq = seq_++;
-    Result<protocol::ReplyFrame> r = client_.call(request);
-    if (r.ok() || r.status().code() != StatusCode::kUnavailable) return r;
-    last = r.status();
+    auto answer = client_.transact(request.address, request.bytes());
+    if (!answer.ok()) {
+      last = answer.status();
+      continue;
+    }
+    if (!request.expects_reply() && answer->status == daq::BridgeStatus::kOk) {
+      return protocol::ReplyFrame{};
+    }
+    if (answer->status != daq::BridgeStatus::kOk) {
+      // Timeouts, CRC errors and a full queue are worth another attempt; so is a late reply
+      // to an earlier attempt (below). A refusal by the bridge or a dead bus is not.
+      const std::string what = "node " + std::to_string(request.address) + ": " +
+                               protocol::command_name(request.cmd) + ": bridge answered " +
+                               std::to_string(static_cast<int>(answer->status)) + " " +
+                               answer->text();
+      if (answer->status == daq::BridgeStatus::kTimeout ||
+          answer->status == daq::BridgeStatus::kCrcError ||
+          answer->status == daq::BridgeStatus::kBusy) {
+        last = Status(StatusCode::kUnavailable, what);
+        continue;
+      }
+      return Status(StatusCode::kUnavailable, what);
+    }
+    Result<protocol::ReplyFrame> f = protocol::parse_reply(answer->data);
+    if (!f.ok()) {
+      last = f.status();
+      continue;
+    }
+    if (f->address == request.address && f->cmd == request.cmd && f->seq != request.seq) {
+      last = Status(StatusCode::kUnavailable, "node " + std::to_string(request.address) +
+                                                  ": a late reply to an earlier attempt");
+      continue;
+    }
+    if (Status m = protocol::match_reply(request, f.value()); !m.ok()) return m;
+    return f;
   }
   return Status(last.code(), last.message() + " (after " + std::to_string(retries_ + 1) +
                                  " attempts; check the bus and the node)");
@@ -563,6 +597,199 @@ Result<CampaignReport> run_campaign(Link& link, const Plan& plan, const Campaign
     if (options.progress) options.progress(progress);
   }
   return report;
+}
+
+}  // namespace plumb::campaign
+
+namespace plumb::campaign {
+
+void write_pointing_obs(const std::string& stem, uint8_t tube, uint8_t hour,
+                        const std::string& out_path) {
+  const io::CsvTable a = io::read_csv(campaign_file(stem, tube));
+  const io::CsvTable h = io::read_csv(campaign_file(stem, hour));
+  std::map<long, size_t> hour_rows;
+  const size_t hp = h.require("point");
+  for (size_t r = 0; r < h.rows(); ++r) hour_rows[std::lround(h.number(r, hp))] = r;
+  const bool truth = a.find("true_ha_deg").has_value();
+  std::vector<std::string> cols = {"point", "ha_deg", "dec_deg", "ax",   "ay",   "az",
+                                   "hx",    "hy",     "hz",      "temp", "htemp"};
+  if (truth) {
+    cols.push_back("true_ha_deg");
+    cols.push_back("true_dec_deg");
+  }
+  io::CsvWriter w(out_path, cols);
+  w.comment("pointing observations from " + campaign_file(stem, tube) + " and " +
+            campaign_file(stem, hour));
+  const size_t ap = a.require("point"), ha = a.require("ha_deg"), dec = a.require("dec_deg");
+  const size_t ax = a.require("x"), at = a.require("temp");
+  const size_t hx = h.require("x"), ht = h.require("temp");
+  for (size_t r = 0; r < a.rows(); ++r) {
+    auto it = hour_rows.find(std::lround(a.number(r, ap)));
+    if (it == hour_rows.end()) continue;  // an incomplete last point
+    std::vector<std::string> f = {a.text(r, ap), a.text(r, ha), a.text(r, dec)};
+    for (size_t k = 0; k < 3; ++k) f.push_back(a.text(r, ax + k));
+    for (size_t k = 0; k < 3; ++k) f.push_back(h.text(it->second, hx + k));
+    f.push_back(a.text(r, at));
+    f.push_back(h.text(it->second, ht));
+    if (truth) {
+      f.push_back(a.text(r, a.require("true_ha_deg")));
+      f.push_back(a.text(r, a.require("true_dec_deg")));
+    }
+    w.row(f);
+  }
+  w.commit();
+}
+
+}  // namespace plumb::campaign
+
+namespace plumb::campaign {
+
+Result<SlewReport> run_slew(Link& link, const std::vector<SlewLeg>& legs, const SlewOptions& o) {
+  PLUMB_CHECK(o.motors.size() == 2 && o.sensors.size() == 2);
+  if (legs.empty()) return Status(StatusCode::kInvalidInput, "no slew legs given");
+  std::vector<protocol::MotorConfig> configs;
+  for (uint8_t m : o.motors) {
+    auto c = link.motor_config(m);
+    if (!c.ok()) return c.status();
+    configs.push_back(c.value());
+  }
+  for (uint8_t s : o.sensors) {
+    if (Status st = link.configure_bins(s, o.bin_samples); !st.ok()) return st;
+  }
+  if (Status s = link.home_all(o.motors); !s.ok()) return s;
+  auto targets = [&](double ha, double dec) {
+    return std::vector<int32_t>{steps_for(ha, configs[0]), steps_for(dec, configs[1])};
+  };
+  if (Status s = link.move_and_settle(o.motors, targets(legs[0].ha_rad, legs[0].dec_rad));
+      !s.ok()) {
+    return s;
+  }
+
+  // Bins from the sync on, per sensor, with the phase during which each was downloaded.
+  std::vector<uint16_t> cursor(2);
+  for (size_t i = 0; i < 2; ++i) {
+    auto q = link.queue_status(o.sensors[i]);
+    if (!q.ok()) return q.status();
+    cursor[i] = q->next_seq;
+  }
+  if (Status s = link.sync_start(); !s.ok()) return s;
+  std::vector<std::vector<protocol::Bin>> bins(2);
+  std::vector<std::vector<std::string>> phase(2);
+  std::vector<bool> synced(2, false);
+  auto drain = [&](const std::string& label) -> Status {
+    for (size_t i = 0; i < 2; ++i) {
+      while (true) {
+        auto got = link.download(o.sensors[i], cursor[i]);
+        if (!got.ok()) return got.status();
+        for (const protocol::Bin& b : got.value()) {
+          cursor[i] = static_cast<uint16_t>(b.seq + 1);
+          if (!synced[i] && !(b.status & protocol::kBinSync)) continue;
+          synced[i] = true;
+          bins[i].push_back(b);
+          phase[i].push_back(label);
+        }
+        if (got->size() < protocol::kMaxBinsPerReply) break;
+      }
+    }
+    return Status::Ok();
+  };
+  auto set_speed = [&](size_t axis, uint32_t speed) -> Status {
+    protocol::MotorConfig c = configs[axis];
+    c.max_speed = std::max<uint32_t>(1, speed);
+    auto r = link.motor_configure(o.motors[axis], c);
+    return r.ok() ? Status::Ok() : r.status();
+  };
+  auto run_until_rest = [&](const std::string& label) -> Status {
+    while (true) {
+      if (Status s = drain(label); !s.ok()) return s;
+      bool moving = false;
+      for (uint8_t m : o.motors) {
+        auto st = link.motor_status(m);
+        if (!st.ok()) return st.status();
+        if (st->flags & protocol::kMotorMoving) moving = true;
+      }
+      if (!moving) return Status::Ok();
+      pause_ms(10);
+    }
+  };
+  const double steps_rev0 = protocol::motor_steps_per_output_rev(configs[0]);
+  const double steps_rev1 = protocol::motor_steps_per_output_rev(configs[1]);
+  const uint32_t sidereal = static_cast<uint32_t>(std::lround(steps_rev0 / 86164.0905));
+  for (size_t k = 0; k < legs.size(); ++k) {
+    const SlewLeg& leg = legs[k];
+    if (k > 0) {
+      if (Status s = set_speed(0, static_cast<uint32_t>(o.slew_deg_s / 360 * steps_rev0));
+          !s.ok()) {
+        return s;
+      }
+      if (Status s = set_speed(1, static_cast<uint32_t>(o.slew_deg_s / 360 * steps_rev1));
+          !s.ok()) {
+        return s;
+      }
+      const auto t = targets(leg.ha_rad, leg.dec_rad);
+      for (size_t a = 0; a < 2; ++a) {
+        auto r = link.motor_move(o.motors[a], t[a]);
+        if (!r.ok()) return r.status();
+      }
+      if (Status s = run_until_rest("slew"); !s.ok()) return s;
+    }
+    if (leg.track_s > 0) {
+      if (Status s = set_speed(0, sidereal); !s.ok()) return s;
+      auto st = link.motor_status(o.motors[0]);
+      if (!st.ok()) return st.status();
+      const int32_t end = st->position + static_cast<int32_t>(std::lround(sidereal * leg.track_s));
+      auto r = link.motor_move(o.motors[0], end);
+      if (!r.ok()) return r.status();
+      if (Status s = run_until_rest("track"); !s.ok()) return s;
+    }
+  }
+  for (size_t a = 0; a < 2; ++a) {
+    auto r = link.motor_configure(o.motors[a], configs[a]);
+    if (!r.ok()) return r.status();
+  }
+  pause_ms(50);
+  if (Status s = drain("track"); !s.ok()) return s;
+
+  std::vector<std::string> cols = {"t_s", "phase", "ax", "ay",   "az",
+                                   "hx",  "hy",    "hz", "temp", "htemp"};
+  if (o.truth) {
+    cols.push_back("true_ha_deg");
+    cols.push_back("true_dec_deg");
+    if (o.true_model) cols.push_back("true_alt_deg");
+  }
+  io::CsvWriter w(o.out, cols);
+  w.comment("slew session: tube node " + std::to_string(o.sensors[0]) + ", hour-axis node " +
+            std::to_string(o.sensors[1]) + ", bins of " + std::to_string(o.bin_samples) +
+            " samples");
+  const size_t n = std::min(bins[0].size(), bins[1].size());
+  const double bin_s = o.bin_samples / 800.0;
+  constexpr double kDeg = 180 / std::numbers::pi;
+  for (size_t j = 0; j < n; ++j) {
+    const protocol::BinStats a = protocol::bin_stats(bins[0][j]);
+    const protocol::BinStats h = protocol::bin_stats(bins[1][j]);
+    std::vector<std::string> f = {num((j + 1) * bin_s), phase[0][j]};
+    for (int c = 0; c < 3; ++c) f.push_back(num(a.mean_g[c]));
+    for (int c = 0; c < 3; ++c) f.push_back(num(h.mean_g[c]));
+    f.push_back(num(0.5 * (a.temp_lo_c + a.temp_hi_c)));
+    f.push_back(num(0.5 * (h.temp_lo_c + h.temp_hi_c)));
+    if (o.truth) {
+      std::optional<BinTruth> t = o.truth(o.sensors[0], bins[0][j].seq);
+      if (!t || !t->has_pose) {
+        return Status(StatusCode::kInternal,
+                      "no pose truth for bin " + std::to_string(bins[0][j].seq));
+      }
+      const double ha = 0.5 * (t->ha_start_rad + t->ha_end_rad);
+      const double dec = 0.5 * (t->dec_start_rad + t->dec_end_rad);
+      f.push_back(num(ha * kDeg));
+      f.push_back(num(dec * kDeg));
+      if (o.true_model) f.push_back(num(mount::altitude(*o.true_model, ha, dec) * kDeg));
+    }
+    w.row(f);
+  }
+  w.commit();
+  SlewReport r;
+  r.rows = n;
+  return r;
 }
 
 }  // namespace plumb::campaign

@@ -35,6 +35,7 @@
 #include "campaign/scene.h"
 #include "core/status.h"
 #include "daq/bridge_client.h"
+#include "mount/model.h"
 #include "protocol/master.h"
 #include "protocol/motor.h"
 
@@ -44,7 +45,7 @@ namespace plumb::campaign {
 // transient failures (timeouts, CRC errors).
 class Link {
  public:
-  explicit Link(daq::BridgeClient& client, int retries = 4) : client_(client), retries_(retries) {}
+  explicit Link(daq::BridgeClient& client, int retries = 6) : client_(client), retries_(retries) {}
 
   Result<protocol::ReplyFrame> call(protocol::Request request);
   Status sync_start();
@@ -140,5 +141,44 @@ struct CampaignReport {
 std::string campaign_file(const std::string& stem, uint8_t sensor);
 
 Result<CampaignReport> run_campaign(Link& link, const Plan& plan, const CampaignOptions& options);
+
+}  // namespace plumb::campaign
+
+namespace plumb::campaign {
+
+// Joins the two sensor files of a pointing campaign (`<stem>-node<tube>.csv`,
+// `<stem>-node<hour>.csv`) into the observation file `plumb pointing fit` reads
+// (docs/formats.md): point, ha_deg, dec_deg (astrometry), ax, ay, az (tube, raw g), hx, hy, hz
+// (hour axis, raw g), temp, htemp, and true_ha_deg, true_dec_deg when the campaign ran in
+// simulation. Written atomically. InputError when a file is missing or malformed.
+void write_pointing_obs(const std::string& stem, uint8_t tube, uint8_t hour,
+                        const std::string& out_path);
+
+}  // namespace plumb::campaign
+
+namespace plumb::campaign {
+
+// A slew session of the scope: both sensors read continuously (short bins) while the mount
+// tracks at about the sidereal rate and slews between waypoints, e.g. across the horizon
+// limit. One row per pair of simultaneous bins: t_s (since the session's sync-start), phase
+// (track | slew), ax..az (tube, raw g), hx..hz (hour axis, raw g), temp, htemp; with `truth`
+// also true_ha_deg, true_dec_deg (mean over the bin) and, with `true_model`, true_alt_deg.
+struct SlewLeg {
+  double ha_rad = 0, dec_rad = 0;  // where to go
+  double track_s = 0;              // then track (hour axis at ~sidereal rate) this long
+};
+struct SlewOptions {
+  std::vector<uint8_t> motors;   // hour axis, declination axis
+  std::vector<uint8_t> sensors;  // tube, hour axis
+  uint16_t bin_samples = 80;     // 0.1 s bins
+  double slew_deg_s = 3;         // slew speed of both axes
+  std::string out;               // CSV, written atomically at the end
+  std::function<std::optional<BinTruth>(uint8_t node, uint16_t seq)> truth;
+  const mount::MountModel* true_model = nullptr;
+};
+struct SlewReport {
+  size_t rows = 0;
+};
+Result<SlewReport> run_slew(Link& link, const std::vector<SlewLeg>& legs, const SlewOptions& o);
 
 }  // namespace plumb::campaign

@@ -1,0 +1,256 @@
+// `plumb campaign sphere|circles|pointing`: drive the rig (or the mount) through a plan and
+// record every sensor at each position, resumably (docs/demo.md, docs/formats.md "Campaign
+// files"). Talks to a running bridge (--connect), or runs a scene in-process (--sim SCENE).
+#include <unistd.h>
+
+#include <atomic>
+#include <cmath>
+#include <csignal>
+#include <cstdio>
+#include <memory>
+#include <numbers>
+#include <string>
+
+#include "campaign/local_observatory.h"
+#include "campaign/runner.h"
+#include "cli/command.h"
+#include "daq/acquisition.h"
+#include "io/csv.h"
+#include "sim/rigs.h"
+
+namespace plumb::cli {
+namespace {
+
+std::atomic<bool> g_stop{false};
+extern "C" void on_signal(int) { g_stop = true; }
+
+struct Options {
+  std::string kind;
+  std::string connect;
+  std::string token;
+  std::string sim;
+  double speed = 20;
+  uint64_t seed = 1;
+  uint64_t units_seed = 7;
+  std::string motors;
+  std::string sensors;
+  std::string out;
+  int points = 0;
+  int level = 0;
+  int steps = 36;
+  int bin = 400;
+  int positions = 23;
+  double latitude_deg = 47.5;
+  double min_alt_deg = 20;
+  int astrometry = 30;
+  double track_s = 20;
+  double slew_deg_s = 3;
+};
+
+std::vector<uint8_t> nodes(const std::string& text, const char* flag) {
+  auto r = daq::parse_node_list(text);
+  if (!r.ok()) throw CommandError(std::string(flag) + ": " + r.status().message());
+  return r.value();
+}
+
+std::string stem_of(const std::string& out) {
+  if (out.size() > 4 && out.substr(out.size() - 4) == ".csv") return out.substr(0, out.size() - 4);
+  return out;
+}
+
+std::string clock_text(double s) {
+  const long t = std::lround(std::max(0.0, s));
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%ld:%02ld:%02ld", t / 3600, (t / 60) % 60, t % 60);
+  return buf;
+}
+
+void show(const campaign::Progress& p, bool tty) {
+  static size_t last_decile = static_cast<size_t>(-1);
+  const double frac = p.total ? static_cast<double>(p.done) / p.total : 1.0;
+  if (tty) {
+    const int width = 30, full = static_cast<int>(frac * width);
+    std::fprintf(stderr, "\r[%s%s] %zu/%zu %3.0f%%  elapsed %s  ETA %s ",
+                 std::string(full, '#').c_str(), std::string(width - full, '.').c_str(), p.done,
+                 p.total, 100 * frac, clock_text(p.elapsed_s).c_str(),
+                 p.done > p.resumed ? clock_text(p.eta_s).c_str() : "--:--:--");
+    if (p.done == p.total) std::fprintf(stderr, "\n");
+  } else {
+    const size_t decile = static_cast<size_t>(frac * 10);
+    if (decile != last_decile || p.done == p.total) {
+      std::fprintf(stderr, "progress: %zu/%zu points (%.0f%%), elapsed %s, ETA %s\n", p.done,
+                   p.total, 100 * frac, clock_text(p.elapsed_s).c_str(),
+                   clock_text(p.eta_s).c_str());
+      last_decile = decile;
+    }
+  }
+  std::fflush(stderr);
+}
+
+int run(const Options& o) {
+  if (o.connect.empty() == o.sim.empty()) {
+    throw CommandError("give either --connect HOST:PORT (a running bridge) or --sim SCENE");
+  }
+  const std::vector<uint8_t> motors = nodes(o.motors, "--motors");
+  const std::vector<uint8_t> sensors = nodes(o.sensors, "--sensors");
+  if (motors.size() != 2) throw CommandError("--motors: give two motor nodes");
+  if (o.kind == "pointing" && sensors.size() != 2) {
+    throw CommandError("--sensors: give the tube sensor, then the hour-axis sensor");
+  }
+  if (o.bin < 1 || o.bin > protocol::kMaxBinSamples) {
+    throw CommandError("--bin: samples per bin must be 1.." +
+                       std::to_string(protocol::kMaxBinSamples));
+  }
+
+  std::unique_ptr<campaign::LocalObservatory> local;
+  std::unique_ptr<daq::BridgeClient> remote;
+  daq::BridgeClient* client = nullptr;
+  if (!o.sim.empty()) {
+    campaign::SceneOptions s;
+    s.kind = o.sim;
+    s.motors = motors;
+    s.sensors = sensors;
+    s.seed = o.seed;
+    s.units_seed = o.units_seed;
+    s.bin_samples = static_cast<uint16_t>(o.bin);
+    s.astrometry = static_cast<uint8_t>(o.astrometry);
+    auto r = campaign::LocalObservatory::start(s, o.speed);
+    if (!r.ok()) throw CommandError("--sim " + o.sim + ": " + r.status().message());
+    local = std::move(r.value());
+    client = &local->client();
+  } else {
+    auto r = daq::BridgeClient::connect(o.connect, o.token);
+    if (!r.ok()) throw CommandError("--connect " + o.connect + ": " + r.status().message());
+    remote = std::move(r.value());
+    client = remote.get();
+  }
+  campaign::Link link(*client);
+  std::vector<protocol::MotorConfig> configs;
+  for (uint8_t m : motors) {
+    auto c = link.motor_config(m);
+    if (!c.ok()) throw CommandError(c.status().message());
+    configs.push_back(c.value());
+  }
+
+  if (o.kind == "slew") {
+    if (sensors.size() != 2)
+      throw CommandError("--sensors: give the tube, then the hour-axis sensor");
+    constexpr double d = std::numbers::pi / 180;
+    // Track, dive below the horizon on the meridian side, come back up and track again.
+    const std::vector<campaign::SlewLeg> legs = {{-20 * d, 30 * d, o.track_s},
+                                                 {-20 * d, -75 * d, 0.3 * o.track_s},
+                                                 {30 * d, 10 * d, o.track_s}};
+    campaign::SlewOptions so;
+    so.motors = motors;
+    so.sensors = sensors;
+    so.bin_samples = static_cast<uint16_t>(o.bin);
+    so.slew_deg_s = o.slew_deg_s;
+    so.out = o.out;
+    if (local) {
+      campaign::Scene* scene = &local->scene();
+      so.truth = [scene](uint8_t n, uint16_t seq) { return scene->truth(n, seq); };
+      so.true_model = scene->scope_model();
+    }
+    auto r = campaign::run_slew(link, legs, so);
+    if (!r.ok()) throw CommandError(r.status().message());
+    std::printf("slew session: %zu paired readings in %s\n", r->rows, o.out.c_str());
+    return 0;
+  }
+
+  campaign::Plan plan;
+  if (o.kind == "sphere") {
+    if ((o.points > 0) == (o.level > 0)) {
+      throw CommandError("give --points N (Fibonacci lattice) or --level L (geodesic mesh)");
+    }
+    plan = campaign::sphere_plan(
+        o.points > 0 ? sim::fibonacci_sphere(o.points) : sim::geodesic_mesh(o.level), motors,
+        configs);
+  } else if (o.kind == "circles") {
+    if (o.steps < 3) throw CommandError("--steps: at least 3 shaft positions per circle");
+    plan = campaign::circles_plan(o.steps, motors, configs);
+  } else {
+    const double phi = o.latitude_deg * std::numbers::pi / 180;
+    auto pos =
+        campaign::reference_positions(o.positions, phi, o.min_alt_deg * std::numbers::pi / 180);
+    if (static_cast<int>(pos.size()) < o.positions) {
+      throw CommandError("only " + std::to_string(pos.size()) + " positions above --min-alt");
+    }
+    plan = campaign::pointing_plan(pos, motors, configs, static_cast<uint8_t>(o.astrometry));
+  }
+
+  campaign::CampaignOptions co;
+  co.sensors = sensors;
+  co.stem = stem_of(o.out);
+  co.bin_samples = static_cast<uint16_t>(o.bin);
+  co.stop = &g_stop;
+  const bool tty = isatty(STDERR_FILENO);
+  co.progress = [tty](const campaign::Progress& p) { show(p, tty); };
+  if (local) {
+    campaign::Scene* scene = &local->scene();
+    co.truth = [scene](uint8_t n, uint16_t seq) { return scene->truth(n, seq); };
+  }
+  std::signal(SIGINT, on_signal);
+  std::signal(SIGTERM, on_signal);
+  auto r = campaign::run_campaign(link, plan, co);
+  if (!r.ok()) throw CommandError(r.status().message());
+  std::printf("%s campaign: %zu points, %zu found done, %zu measured now%s\n", o.kind.c_str(),
+              r->steps_total, r->steps_resumed, r->steps_done_now,
+              r->stopped ? " (stopped: run the same command again to resume)" : "");
+  for (const std::string& f : r->files) std::printf("  %s\n", f.c_str());
+  if (o.kind == "pointing" && !r->stopped) {
+    campaign::write_pointing_obs(co.stem, sensors[0], sensors[1], o.out);
+    std::printf("  %s (observations for plumb pointing fit)\n", o.out.c_str());
+  }
+  return r->stopped ? 2 : 0;
+}
+
+void common(CLI::App* sub, Options& o) {
+  sub->add_option("--connect", o.connect, "bridge address HOST:PORT");
+  sub->add_option("--token", o.token, "bridge token (when the bridge requires one)");
+  sub->add_option("--sim", o.sim, "run this scene in-process instead: rig2, rig1, scope, static");
+  sub->add_option("--speed", o.speed, "with --sim: simulated seconds per real second")
+      ->capture_default_str();
+  sub->add_option("--seed", o.seed, "with --sim: seed of the mechanics and noise");
+  sub->add_option("--units-seed", o.units_seed, "with --sim: seed of the sensor units");
+  sub->add_option("--motors", o.motors, "motor nodes, e.g. 21,22")->required();
+  sub->add_option("--sensors", o.sensors, "sensor nodes, e.g. 11,12,13")->required();
+  sub->add_option("--out", o.out, "FILE.csv: writes FILE-node<ID>.csv per sensor")->required();
+  sub->add_option("--bin", o.bin, "samples per bin (800 per second)")->capture_default_str();
+}
+
+const bool registered = register_command(
+    "campaign", "drive a rig or the mount and record the sensors (resumable)", [](CLI::App& app) {
+      auto o = std::make_shared<Options>();
+      app.require_subcommand(1);
+      CLI::App* sphere = app.add_subcommand("sphere", "two-axis rig over a sphere mesh");
+      common(sphere, *o);
+      sphere->add_option("--points", o->points, "Fibonacci lattice of N points");
+      sphere->add_option("--level", o->level, "geodesic mesh of frequency L (10 L² + 2 points)");
+      CLI::App* circles = app.add_subcommand("circles", "single-axis rig, four holder attitudes");
+      common(circles, *o);
+      circles->add_option("--steps", o->steps, "shaft positions per circle")->capture_default_str();
+      CLI::App* pointing =
+          app.add_subcommand("pointing", "reference positions of the mount for the pointing fit");
+      common(pointing, *o);
+      pointing->add_option("--positions", o->positions, "how many")->capture_default_str();
+      pointing->add_option("--latitude", o->latitude_deg, "site latitude, degrees")
+          ->capture_default_str();
+      pointing->add_option("--min-alt", o->min_alt_deg, "lowest altitude, degrees")
+          ->capture_default_str();
+      pointing->add_option("--astrometry", o->astrometry, "astrometry node")->capture_default_str();
+      CLI::App* slew = app.add_subcommand(
+          "slew", "scope: track, slew below the horizon and back, reading both sensors");
+      common(slew, *o);
+      slew->add_option("--track", o->track_s, "seconds of tracking per leg")->capture_default_str();
+      slew->add_option("--slew-speed", o->slew_deg_s, "degrees per second")->capture_default_str();
+      return [o, sphere, circles, pointing] {
+        o->kind = sphere->parsed()     ? "sphere"
+                  : circles->parsed()  ? "circles"
+                  : pointing->parsed() ? "pointing"
+                                       : "slew";
+        return run(*o);
+      };
+    });
+
+}  // namespace
+}  // namespace plumb::cli
