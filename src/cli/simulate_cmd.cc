@@ -27,6 +27,7 @@ struct Options {
   int shaft_shift_run = 1;
   double temp_wander_c = 0.15;
   double outliers = 0.0;
+  std::string mesh = "fibonacci";
   int64_t noise_seed = -1;
 };
 
@@ -59,6 +60,11 @@ int run(const Options& o) {
   req.shaft_shift_rad = o.shaft_shift_deg * std::numbers::pi / 180.0;
   req.shaft_shift_run = o.shaft_shift_run;
   req.outlier_fraction = o.outliers;
+  if (o.mesh != "fibonacci" && o.mesh != "geodesic")
+    throw CommandError("--mesh must be 'fibonacci' or 'geodesic', got '" + o.mesh + "'");
+  if (o.mesh != "fibonacci" && req.kind != sim::RigKind::kSphere)
+    throw CommandError("--mesh applies to 'sphere' only");
+  req.mesh = o.mesh == "geodesic" ? sim::Mesh::kGeodesic : sim::Mesh::kFibonacci;
   if (o.noise_seed >= 0) req.noise_seed = static_cast<uint64_t>(o.noise_seed);
   if (o.shaft_shift_deg != 0.0 && req.kind != sim::RigKind::kCircles)
     throw CommandError("--shaft-shift-deg applies to 'circles' only");
@@ -111,6 +117,9 @@ const bool registered = register_command(
           ->capture_default_str();
       app.add_option("--outliers", o->outliers,
                      "rigs: fraction of bins spoiled by a swing or a knock (truth: outlier=1)")
+          ->capture_default_str();
+      app.add_option("--mesh", o->mesh,
+                     "sphere: fibonacci (exactly N points) or geodesic (10v^2+2 nearest to N)")
           ->capture_default_str();
       app.add_option("--noise-seed", o->noise_seed,
                      "seed for the rig and noise streams (default: derived from the rest)");

@@ -31,6 +31,11 @@ uint64_t run_seed(const SimulationRequest& r) {
   return mix_seed(s, static_cast<uint64_t>(r.points));
 }
 
+// ν with 10ν² + 2 nearest to n.
+int geodesic_frequency(int n) {
+  return std::max(1, static_cast<int>(std::lround(std::sqrt(std::max(0.0, (n - 2) / 10.0)))));
+}
+
 Status invalid(const std::string& what) { return Status(StatusCode::kInvalidInput, what); }
 
 Status validate(const SimulationRequest& r) {
@@ -154,7 +159,10 @@ Simulation sphere(const SimulationRequest& r, SensorSimulator& node, uint64_t se
   TwoAxisRig rig({}, mix_seed(seed, kRigLabel));
   const Ambient ambient(r, seed);
   const double bin_s = r.bin_samples / node.params().sample_rate_hz;
-  const auto points = rig.scan(fibonacci_sphere(r.points), r.gravity);
+  const auto points =
+      rig.scan(r.mesh == Mesh::kGeodesic ? geodesic_mesh(geodesic_frequency(r.points))
+                                         : fibonacci_sphere(r.points),
+               r.gravity);
   double t = 0.0;
   for (size_t k = 0; k < points.size(); ++k) {
     const auto& p = points[k];

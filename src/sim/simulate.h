@@ -8,7 +8,7 @@
 //   req.seed = 7;
 //   Result<sim::Simulation> s = sim::simulate(req);
 //   const sim::Table& data = s->data;    // columns point,x,y,z,sx,sy,sz,n,temp,temp_lo,temp_hi
-//   const sim::Table& truth = s->truth;  // same rows: point,gx,gy,gz,temp_true
+//   const sim::Table& truth = s->truth;  // same rows: point,gx,gy,gz,temp_true,... (formats.md)
 //
 // Seeds: the unit is paper_profile(seed) (or ideal_profile()), the same for every kind and
 // temperature, so one seed is one physical unit across sphere, circles and stream runs. The
@@ -29,6 +29,9 @@ namespace plumb::sim {
 
 enum class RigKind { kSphere, kCircles, kStream };
 enum class Profile { kPaper, kIdeal };
+// The two-axis rig's mesh: the Fibonacci lattice (exactly `points` points) or the icosahedral
+// geodesic dome with the frequency ν whose 10ν² + 2 vertices are nearest to `points`.
+enum class Mesh { kFibonacci, kGeodesic };
 
 // A table of numbers with named columns, row-major: rows[r][c] belongs to columns[c].
 struct Table {
@@ -45,6 +48,7 @@ struct SimulationRequest {
   int points = 1000;
   uint64_t seed = 1;
   Profile profile = Profile::kPaper;
+  Mesh mesh = Mesh::kFibonacci;   // sphere only
   double temp_c = 20.0;           // ambient (chip) temperature, °C
   double temp_wander_c = 0.15;    // slow ambient wander amplitude during a run, °C (paper ±0.16)
   double gravity = 1.0;           // local specific force / standard gravity (Eq. 18 tests)

@@ -49,6 +49,19 @@ TEST(Simulate, SphereHasTheDocumentedColumnsAndRows) {
   }
 }
 
+TEST(Simulate, GeodesicMeshTakesTheNearestDomeSize) {
+  SimulationRequest r = request(RigKind::kSphere, 1000, 1);
+  r.mesh = Mesh::kGeodesic;
+  const auto s = simulate(r);
+  ASSERT_TRUE(s.ok());
+  EXPECT_EQ(s->data.rows.size(), 1002u);  // ν = 10
+  r.points = 10000;
+  r.bin_samples = 1;
+  const auto big = simulate(r);
+  ASSERT_TRUE(big.ok());
+  EXPECT_EQ(big->data.rows.size(), 10242u);  // ν = 32
+}
+
 TEST(Simulate, DeterministicForASeedAndOneUnitAcrossKinds) {
   const auto a = simulate(request(RigKind::kCircles, 10, 3));
   const auto b = simulate(request(RigKind::kCircles, 10, 3));
