@@ -5,6 +5,7 @@
 #include <ctime>
 #include <map>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <numbers>
 #include <optional>
 #include <string>
@@ -144,10 +145,17 @@ int run(const Options& o) {
                                     {.synchronous_full = o.sync == "full"});
   if (!storage.ok()) throw CommandError(storage.status().message());
 
+  // On the simulated bus, node time runs at the simulator's speed.
+  double time_scale = 1.0;
+  if (auto stats = client.value()->statistics(); stats.ok()) {
+    auto j = nlohmann::json::parse(stats.value(), nullptr, false);
+    if (j.is_object() && j.contains("speed") && j["speed"].is_number()) time_scale = j["speed"];
+  }
   std::map<uint8_t, Eigen::RowVector3d> latest_cal;
   daq::AcquisitionOptions ao;
   ao.nodes = nodes.value();
   ao.max_bins = static_cast<uint8_t>(o.max_bins);
+  ao.time_scale = time_scale > 0 ? time_scale : 1.0;
   ao.log = [](const std::string& line) { std::fprintf(stderr, "plumb daq: %s\n", line.c_str()); };
   ao.on_bin = [&](const daq::StoredBin& b) {
     if (!csv) return;

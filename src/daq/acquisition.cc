@@ -193,7 +193,7 @@ Result<size_t> Acquisition::download(NodeState& s, uint8_t node) {
     if (s.offset_lo > s.offset_hi) s.have_offset = false;  // drift: start the bracket again
   }
   if (!rows.empty()) {
-    double period = bin_period_s(rows.back().bin);
+    double period = bin_period_s(rows.back().bin) / options_.time_scale;
     if (period > 0 && std::abs(period - s.period_s) > 1e-9) {
       s.period_s = period;
       s.have_offset = false;

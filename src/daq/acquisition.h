@@ -52,6 +52,9 @@ struct AcquisitionOptions {
   // empty polls; bounds the added latency).
   double idle_pause_s = 0.004;
   double poll_guard_s = 0.002;
+  // Node seconds per host second: 1 on hardware; the simulator's speed on `plumb sim` (the
+  // bridge reports it in its statistics). Bin periods are divided by it.
+  double time_scale = 1.0;
   // One line per notable event (a node stops or resumes answering, a gap, a restart).
   std::function<void(const std::string&)> log;
   // Every bin once stored, in order per node.

@@ -123,10 +123,10 @@ void capacity(int node_count, uint16_t bin_samples, int daqs, bool sync_full) {
       100.0 * r.bins_per_s / theoretical_bins_per_s());
 }
 
-void latency(bool stagger) {
+void latency(bool stagger, bool sync_full) {
   std::vector<uint8_t> nodes = {1, 2, 3, 4, 5, 6, 7, 8};
   SimRig rig(nodes, real_time_bus(), {}, 80, stagger);
-  DaqRun r = run_daqs(rig, nodes, 1, 8.0, true, true);
+  DaqRun r = run_daqs(rig, nodes, 1, 8.0, sync_full, true);
   std::vector<double>& v = r.latency_s;
   std::sort(v.begin(), v.end());
   if (v.empty()) {
@@ -136,10 +136,10 @@ void latency(bool stagger) {
   auto pct = [&](double p) { return v[static_cast<size_t>(p * (v.size() - 1))] * 1e3; };
   double mean = std::accumulate(v.begin(), v.end(), 0.0) / v.size() * 1e3;
   std::printf(
-      "  8 nodes x 10 Hz (%s), one DAQ, sync=full: %zu bins, %.1f bins/s; latency mean "
+      "  8 nodes x 10 Hz (%s), one DAQ, sync=%s: %zu bins, %.1f bins/s; latency mean "
       "%.1f ms, median %.1f, p95 %.1f, p99 %.1f, max %.1f ms (target <= 20 ms)\n",
-      stagger ? "bins end at 8 phases" : "all bins end together", v.size(), r.bins_per_s, mean,
-      pct(0.5), pct(0.95), pct(0.99), v.back() * 1e3);
+      stagger ? "bins end at 8 phases" : "all bins end together", sync_full ? "full" : "normal",
+      v.size(), r.bins_per_s, mean, pct(0.5), pct(0.95), pct(0.99), v.back() * 1e3);
 }
 
 void bridge_throughput() {
@@ -203,8 +203,9 @@ int main() {
   capacity(32, 32, 1, true);
   capacity(32, 32, 8, true);
   std::printf("latency (end of a bin to its row committed in storage):\n");
-  latency(true);
-  latency(false);
+  latency(true, true);
+  latency(true, false);
+  latency(false, true);
   std::printf("bridge throughput:\n");
   bridge_throughput();
   return 0;

@@ -365,6 +365,7 @@ struct AcquisitionRun {
   size_t mismatched = 0;
   size_t missing_without_gap = 0;
   size_t gap_bins = 0;
+  double max_time_error_s = 0;  // |estimated bin end - true bin end|, stored bins
 };
 
 // Runs a DAQ on `nodes` for `sim_s` simulated seconds and checks storage against the truth.
@@ -376,6 +377,7 @@ AcquisitionRun run_acquisition(SimRig& rig, std::vector<uint8_t> nodes, double s
   auto db = Storage::open(db_path, {.synchronous_full = false});
   PLUMB_CHECK(db.ok());
   o.nodes = nodes;
+  o.time_scale = rig.speed();
   o.log = [](const std::string& line) { std::fprintf(stderr, "daq: %s\n", line.c_str()); };
   Acquisition daq(*c.value(), *db.value(), o);
   Status st = daq.run([&] { return rig.bus().now_s() >= sim_s; });
@@ -389,9 +391,20 @@ AcquisitionRun run_acquisition(SimRig& rig, std::vector<uint8_t> nodes, double s
   for (const Gap& g : gaps) out.gap_bins += static_cast<size_t>(g.count);
   std::map<std::pair<int, int64_t>, const StoredBin*> by_key;
   for (const StoredBin& b : bins) by_key[{b.node, b.seq}] = &b;
+  // Wall time of a simulated instant: t_sim / speed + offset; the offset is the smallest
+  // (observed wall stamp - t_sim / speed), the stamps lagging the instant by >= 0.
+  double offset = 1e300;
+  for (auto& [node, tn] : truth) {
+    for (auto& [seq, tb] : tn) offset = std::min(offset, tb.t_wall_unix - tb.t_sim_s / rig.speed());
+  }
   for (const StoredBin& b : bins) {
     auto t = truth[b.node].find(b.bin.seq);
-    if (t == truth[b.node].end() || !testing::same_bin(t->second.bin, b.bin)) ++out.mismatched;
+    if (t == truth[b.node].end() || !testing::same_bin(t->second.bin, b.bin)) {
+      ++out.mismatched;
+      continue;
+    }
+    out.max_time_error_s = std::max(
+        out.max_time_error_s, std::abs(b.t_unix - (t->second.t_sim_s / rig.speed() + offset)));
   }
   for (uint8_t n : nodes) {
     const auto& tn = truth[n];
@@ -425,6 +438,9 @@ TEST(Acquisition, StoresEveryBinOfTwoNodesExactly) {
   EXPECT_EQ(r.missing_without_gap, 0u);
   EXPECT_EQ(r.gap_bins, 0u);
   EXPECT_GE(r.stored + 4, r.truth);  // at most the bins closed in the last moments are unread
+  // Bin end times from the bracketing model: within a few ms of the truth (a bin is 25 ms of
+  // real time at speed 4).
+  EXPECT_LT(r.max_time_error_s, 0.012);
 }
 
 TEST(Acquisition, CorruptedAndDroppedRepliesNeverReachStorage) {

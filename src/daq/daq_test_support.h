@@ -44,7 +44,7 @@ class SimRig {
   // end at different phases; otherwise all start together.
   SimRig(std::vector<uint8_t> addresses, bus::SimBusConfig config, BridgeOptions bridge = {},
          uint16_t bin_samples = 80, bool stagger = false)
-      : socket_(temp_path("sim") + ".sock") {
+      : socket_(temp_path("sim") + ".sock"), speed_(config.speed) {
     std::vector<std::unique_ptr<bus::SimNode>> nodes;
     for (uint8_t a : addresses) {
       bus::FirmwareNodeOptions o;
@@ -84,6 +84,7 @@ class SimRig {
     sim_thread_.join();
   }
 
+  double speed() const { return speed_; }
   std::string address() const { return "127.0.0.1:" + std::to_string(server_->port()); }
   BridgeServer& server() { return *server_; }
   bus::SimBus& bus() { return *bus_; }
@@ -94,6 +95,7 @@ class SimRig {
 
  private:
   std::string socket_;
+  double speed_;
   std::unique_ptr<bus::SimBus> bus_;
   std::thread sim_thread_;
   std::unique_ptr<BridgeServer> server_;
