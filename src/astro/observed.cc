@@ -37,6 +37,17 @@ Result<UtcJd> parse_utc(std::string_view text) {
   return out;
 }
 
+std::string format_utc(const UtcJd& utc) {
+  int ymdf[3];
+  int hmsf[4];
+  if (eraD2dtf("UTC", 3, utc.jd1, utc.jd2, &ymdf[0], &ymdf[1], &ymdf[2], hmsf) < 0)
+    return "invalid";
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%04d-%02d-%02dT%02d:%02d:%02d.%03dZ", ymdf[0], ymdf[1], ymdf[2],
+                hmsf[0], hmsf[1], hmsf[2], hmsf[3]);
+  return buf;
+}
+
 double standard_pressure_hpa(double height_m) {
   return 1013.25 * std::pow(1.0 - 2.25577e-5 * height_m, 5.25588);
 }

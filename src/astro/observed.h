@@ -17,6 +17,7 @@
 // 0.55 µm.
 #pragma once
 
+#include <string>
 #include <string_view>
 
 #include "core/status.h"
@@ -32,6 +33,9 @@ struct UtcJd {
 // ISO 8601 UTC, "YYYY-MM-DDTHH:MM:SS[.fff][Z]" (a space may replace the T; no other time
 // zones). kInvalidInput saying what is wrong otherwise.
 Result<UtcJd> parse_utc(std::string_view text);
+
+// The inverse of parse_utc: "YYYY-MM-DDTHH:MM:SS.sssZ" (milliseconds, eraD2dtf).
+std::string format_utc(const UtcJd& utc);
 
 struct Site {
   double longitude_rad = 0;  // east positive

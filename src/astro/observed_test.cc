@@ -133,6 +133,9 @@ TEST(Observed, BadTimesAreRefused) {
     }
   }
   EXPECT_TRUE(parse_utc("2016-12-31T23:59:60.5Z").ok());  // a leap second
+  Result<UtcJd> t = parse_utc("2026-12-12T21:03:04.5Z");
+  ASSERT_TRUE(t.ok());
+  EXPECT_EQ(format_utc(t.value()), "2026-12-12T21:03:04.500Z");
 }
 
 }  // namespace

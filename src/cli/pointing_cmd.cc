@@ -17,6 +17,7 @@
 #include "mount/rotation.h"
 #include "mount/solve.h"
 #include "sensor/calibration.h"
+#include "sim/telescope.h"
 
 namespace plumb::cli {
 namespace {
@@ -45,6 +46,20 @@ struct HorizonOpts {
   double limit_deg = NAN;
   double hysteresis_deg = 0.5;
   double slew_rate_deg_s = 0, slew_accel_deg_s2 = 0, lever_arm_m = 0;
+};
+
+struct SimOpts {
+  std::string kind = "obs";
+  std::string out;
+  int count = 23;
+  uint64_t seed = 1;
+  double noise_g = 2.5e-4;
+  double latitude_deg = 47.9;
+  int bins = 1;
+  bool tube_only = false;
+  std::string site;
+  std::string utc_start = "2026-12-12T19:00:00Z";
+  double min_alt_deg = 20;
 };
 
 std::optional<sensor::Calibration> load_calibration(const std::string& path) {
@@ -344,6 +359,75 @@ int run_horizon(const HorizonOpts& o) {
   return 0;
 }
 
+// Readings of the simulated telescope (sim/telescope.h: the paper's mount, Sec. 4.3) with the
+// truth, for demos and end-to-end checks.
+int run_simulate(const SimOpts& o) {
+  if (o.kind != "obs" && o.kind != "readings")
+    throw CommandError("--kind must be obs (reference positions for fit) or readings (for solve)");
+  if (o.count < 1 || o.bins < 1) throw CommandError("--count and --bins must be at least 1");
+  if (!(std::abs(o.latitude_deg) < 89)) throw CommandError("--latitude must be within ±89");
+  sim::TelescopeConfig cfg = sim::paper_telescope();
+  cfg.truth.latitude_rad = o.latitude_deg * kDeg;
+  cfg.truth.has_hour_sensor = !o.tube_only;
+  cfg.tube_noise_g = cfg.hour_noise_g = o.noise_g;
+  sim::Telescope scope(cfg, o.seed);
+  sim::Rng rng(sim::mix_seed(o.seed, 0x9051));
+  const bool astrometry = !o.site.empty();
+  if (astrometry && o.kind != "obs") throw CommandError("--site applies to --kind obs only");
+  std::optional<astro::Site> site;
+  astro::UtcJd t0;
+  if (astrometry) {
+    site = parse_site(o.site);
+    if (std::abs(site->latitude_rad - cfg.truth.latitude_rad) > 1e-9)
+      throw CommandError("--site latitude and --latitude differ");
+    Result<astro::UtcJd> t = astro::parse_utc(o.utc_start);
+    if (!t.ok()) throw CommandError("--utc-start: " + t.status().message());
+    t0 = t.value();
+  }
+  std::vector<std::string> columns;
+  if (o.kind == "readings")
+    columns = {"true_ha_deg", "true_dec_deg", "true_alt_deg"};
+  else if (astrometry)
+    columns = {"ra_j2000_deg", "dec_j2000_deg", "utc", "pier"};
+  else
+    columns = {"ha_deg", "dec_deg"};
+  for (const char* c : {"ax", "ay", "az"}) columns.push_back(c);
+  if (!o.tube_only)
+    for (const char* c : {"hx", "hy", "hz"}) columns.push_back(c);
+  io::CsvWriter w(o.out, columns);
+  w.comment("plumb pointing simulate: the paper's telescope (phi " + fmt(o.latitude_deg) +
+            " deg, Eq. 34, Eqs. 39-44), noise " + fmt(o.noise_g) + " g per bin, " +
+            std::to_string(o.bins) + " bin(s) per row, seed " + std::to_string(o.seed));
+  for (int k = 0; k < o.count; ++k) {
+    double tau, delta;
+    sim::random_position(scope, rng, o.min_alt_deg * kDeg, &tau, &delta);
+    const sim::TelescopeReading r = scope.read_mean(tau, delta, o.bins);
+    std::vector<std::string> f;
+    if (o.kind == "readings") {
+      f = {fmt(tau / kDeg, 12), fmt(delta / kDeg, 12),
+           fmt(scope.true_altitude(tau, delta) / kDeg, 12)};
+    } else if (astrometry) {
+      const bool flipped = std::abs(delta) > std::numbers::pi / 2;
+      const double ha = flipped ? mount::wrap_pi(tau + std::numbers::pi) : tau;
+      const double dec = flipped ? mount::wrap_pi(std::numbers::pi - delta) : delta;
+      astro::UtcJd t = t0;
+      t.jd2 += k * 120.0 / 86400.0;  // one exposure every two minutes
+      Result<astro::Star> star = astro::icrs_from_observed(ha, dec, t, *site, astro::Weather{});
+      if (!star.ok()) throw CommandError(star.status().message());
+      f = {fmt(std::fmod(star->ra_rad / kDeg + 360.0, 360.0), 12), fmt(star->dec_rad / kDeg, 12),
+           astro::format_utc(t), flipped ? "flipped" : "normal"};
+    } else {
+      f = {fmt(tau / kDeg, 12), fmt(delta / kDeg, 12)};
+    }
+    for (int i = 0; i < 3; ++i) f.push_back(io::format_number(r.tube_g(i)));
+    if (!o.tube_only)
+      for (int i = 0; i < 3; ++i) f.push_back(io::format_number(r.hour_g(i)));
+    w.row(f);
+  }
+  w.commit();
+  return 0;
+}
+
 const bool registered = register_command(
     "pointing", "fit the mount model; solve readings for pointing and altitude", [](CLI::App& app) {
       app.require_subcommand(1);
@@ -379,7 +463,22 @@ const bool registered = register_command(
       hz->add_option("--slew-accel", ho->slew_accel_deg_s2, "axis acceleration, deg/s²");
       hz->add_option("--lever-arm", ho->lever_arm_m, "sensor distance from the axis, m");
       hz->add_option("--out", ho->out, "output CSV (default '-': standard output)");
+      auto mo = std::make_shared<SimOpts>();
+      CLI::App* sim = app.add_subcommand(
+          "simulate", "readings of the simulated telescope with the truth (demo, checks)");
+      sim->add_option("--kind", mo->kind, "obs (for fit) or readings (for solve, with truth)");
+      sim->add_option("--out", mo->out, "CSV to write")->required();
+      sim->add_option("--count", mo->count, "rows (default 23)");
+      sim->add_option("--seed", mo->seed, "random seed (default 1)");
+      sim->add_option("--noise-g", mo->noise_g, "per-axis noise of one bin, g (default 2.5e-4)");
+      sim->add_option("--bins", mo->bins, "bins averaged per row (default 1)");
+      sim->add_option("--latitude", mo->latitude_deg, "degrees (default 47.9)");
+      sim->add_flag("--tube-only", mo->tube_only, "no hour-axis sensor");
+      sim->add_option("--site", mo->site, "LON,LAT,H: obs as J2000 places + UTC (astrometry)");
+      sim->add_option("--utc-start", mo->utc_start, "UTC of the first exposure");
+      sim->add_option("--min-alt", mo->min_alt_deg, "lowest true altitude, degrees (default 20)");
       return [=]() -> int {
+        if (sim->parsed()) return run_simulate(*mo);
         if (fit->parsed()) return run_fit(*fo);
         if (solve->parsed()) return run_solve(*so);
         if (hz->parsed()) return run_horizon(*ho);
