@@ -117,7 +117,7 @@ class PlumbTelescope : public INDI::Telescope {
     }
 
     // Configuration, kept with INDI's config mechanism (Options → Save).
-    BridgeTP[0].fill("ADDRESS", "Bridge host:port", "127.0.0.1:7420");
+    BridgeTP[0].fill("ADDRESS", "Bridge host:port", "127.0.0.1:7430");
     BridgeTP[1].fill("TOKEN", "Token (non-loopback)", "");
     BridgeTP.fill(getDeviceName(), "PLUMB_BRIDGE", "Bridge", kPlumbTab, IP_RW, 60, IPS_IDLE);
 

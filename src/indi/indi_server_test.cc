@@ -28,6 +28,10 @@
 #include <thread>
 #include <vector>
 
+#include "io/csv.h"
+#include "mount/model.h"
+#include "sim/telescope.h"
+
 namespace {
 
 namespace fs = std::filesystem;
@@ -410,6 +414,127 @@ TEST(IndiServer, ReportsTheDifferenceFromASnoopedMount) {
       kDeg * 3600;
   // Our RA moves 15″/s (the simulated mount does not track): allow two polls of drift.
   EXPECT_NEAR(std::stod(v["Plumb.PLUMB_MOUNT_DIFF.SEPARATION_ARCSEC"]), sep, 30);
+}
+
+}  // namespace
+
+namespace {
+
+// A process of ours in its own process group, stopped (SIGTERM, then SIGKILL) on destruction.
+class Child {
+ public:
+  Child(std::vector<std::string> args, const fs::path& log) {
+    pid_ = fork();
+    if (pid_ == 0) {
+      setpgid(0, 0);
+      const int fd = open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+      dup2(fd, 1);
+      dup2(fd, 2);
+      std::vector<char*> argv;
+      for (auto& a : args) argv.push_back(a.data());
+      argv.push_back(nullptr);
+      execv(argv[0], argv.data());
+      _exit(127);
+    }
+    setpgid(pid_, pid_);
+  }
+  ~Child() { stop(); }
+  // SIGTERM and wait (up to 3 s, then SIGKILL). True if it exited by itself with status 0.
+  bool stop() {
+    if (pid_ <= 0) return false;
+    kill(-pid_, SIGTERM);
+    int status = 0;
+    for (int i = 0; i < 60; ++i) {
+      if (waitpid(pid_, &status, WNOHANG) == pid_) {
+        pid_ = -1;
+        return WIFEXITED(status) && WEXITSTATUS(status) == 0;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    kill(-pid_, SIGKILL);
+    waitpid(pid_, nullptr, 0);
+    pid_ = -1;
+    return false;
+  }
+
+ private:
+  pid_t pid_ = -1;
+};
+
+std::string read_all(const fs::path& p) {
+  std::ifstream f(p);
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
+// The real chain: `plumb sim` (firmware nodes on the sensor physics) → `plumb bridge` → the
+// driver in bridge mode. The nodes sit at random attitudes, not on a telescope, so this checks
+// the path, not the pointing: the tube sensor's raw reading the driver shows must be exactly
+// one of the bins the simulated node closed (from `plumb sim --truth`).
+TEST(IndiServer, BridgeModeShowsTheNodesLatestBins) {
+  const fs::path plumb_exe = fs::path(PLUMB_BINARY_DIR) / "plumb";
+  if (!fs::exists(plumb_exe)) GTEST_SKIP() << "needs " << plumb_exe << " (make builds it)";
+  TestHome home("bridge");
+  fs::create_directories(home);
+  const fs::path sock = home / "bus.sock", port_file = home / "bridge.port";
+  const fs::path truth = home / "truth.csv", model = home / "model.json";
+  std::ofstream(model) << plumb::mount::model_to_json(plumb::sim::paper_telescope().truth);
+
+  Child sim({plumb_exe.string(), "sim", "--socket", sock.string(), "--nodes", "1,2", "--truth",
+             truth.string()},
+            home / "sim.log");
+  ASSERT_TRUE(IndiServer::wait_for([&] { return fs::exists(sock); }, 10))
+      << read_all(home / "sim.log");
+  Child bridge({plumb_exe.string(), "bridge", "--bus", "sim:" + sock.string(), "--listen",
+                "127.0.0.1:0", "--port-file", port_file.string()},
+               home / "bridge.log");
+  ASSERT_TRUE(IndiServer::wait_for([&] { return fs::exists(port_file); }, 10))
+      << read_all(home / "bridge.log");
+  const int bridge_port = std::stoi(read_all(port_file));
+
+  std::map<std::string, std::string> v;
+  {
+    IndiServer server(home);
+    ASSERT_TRUE(server.up());
+    ASSERT_TRUE(server.set("Plumb.PLUMB_BRIDGE.ADDRESS=127.0.0.1:" + std::to_string(bridge_port)));
+    ASSERT_TRUE(server.set("Plumb.PLUMB_NODES.TUBE_NODE;HOUR_NODE=1;2"));
+    ASSERT_TRUE(server.set("Plumb.PLUMB_FILES.MODEL=" + model.string()));
+    ASSERT_TRUE(server.set("Plumb.CONNECTION.CONNECT=On"));
+    ASSERT_TRUE(IndiServer::wait_for(
+        [&] { return server.get1("Plumb.PLUMB_SENSOR_TUBE._STATE") == "Ok"; }, 10))
+        << server.log() << read_all(home / "bridge.log");
+    v = server.get({"Plumb.PLUMB_SENSOR_TUBE.NODE", "Plumb.PLUMB_SENSOR_TUBE.RAW_X",
+                    "Plumb.PLUMB_SENSOR_TUBE.RAW_Y", "Plumb.PLUMB_SENSOR_TUBE.RAW_Z",
+                    "Plumb.PLUMB_SENSOR_TUBE.TEMP_LO", "Plumb.PLUMB_SENSOR_HOUR.NODE",
+                    "Plumb.PLUMB_STATUS.FLAG", "Plumb.EQUATORIAL_EOD_COORD.DEC"});
+    ASSERT_EQ(v.size(), 8u);
+  }
+  ASSERT_TRUE(bridge.stop());
+  ASSERT_TRUE(sim.stop()) << read_all(home / "sim.log");  // writes the truth file at exit
+
+  EXPECT_EQ(std::stod(v["Plumb.PLUMB_SENSOR_TUBE.NODE"]), 1);
+  EXPECT_EQ(std::stod(v["Plumb.PLUMB_SENSOR_HOUR.NODE"]), 2);
+  const double raw[3] = {std::stod(v["Plumb.PLUMB_SENSOR_TUBE.RAW_X"]),
+                         std::stod(v["Plumb.PLUMB_SENSOR_TUBE.RAW_Y"]),
+                         std::stod(v["Plumb.PLUMB_SENSOR_TUBE.RAW_Z"])};
+  EXPECT_NEAR(std::hypot(raw[0], raw[1], raw[2]), 1, 0.1);  // at rest, uncalibrated
+  const double temp = std::stod(v["Plumb.PLUMB_SENSOR_TUBE.TEMP_LO"]);
+  EXPECT_GT(temp, -40);
+  EXPECT_LT(temp, 85);
+
+  const plumb::io::CsvTable t = plumb::io::read_csv(truth.string());
+  const size_t node = t.require("node"), n = t.require("n");
+  const size_t sums[3] = {t.require("sum_x"), t.require("sum_y"), t.require("sum_z")};
+  int matches = 0;
+  for (size_t r = 0; r < t.rows(); ++r) {
+    if (t.number(r, node) != 1) continue;
+    bool same = true;
+    for (int k = 0; k < 3; ++k)
+      same = same && std::abs(t.number(r, sums[k]) / t.number(r, n) / 256.0 - raw[k]) < 1e-9;
+    matches += same;
+  }
+  EXPECT_GE(matches, 1) << "the driver's raw reading is not a bin node 1 closed";
 }
 
 }  // namespace
