@@ -11,19 +11,30 @@ Result<std::unique_ptr<BridgeNodeReader>> BridgeNodeReader::connect(const std::s
                                                                     const std::string& token) {
   Result<std::unique_ptr<daq::BridgeClient>> c = daq::BridgeClient::connect(host_port, token);
   if (!c.ok()) return c.status();
-  return std::unique_ptr<BridgeNodeReader>(new BridgeNodeReader(std::move(c).value()));
+  return std::unique_ptr<BridgeNodeReader>(
+      new BridgeNodeReader(std::move(c).value(), host_port, token));
 }
 
-BridgeNodeReader::BridgeNodeReader(std::unique_ptr<daq::BridgeClient> client)
-    : client_(std::move(client)) {}
+BridgeNodeReader::BridgeNodeReader(std::unique_ptr<daq::BridgeClient> client, std::string host_port,
+                                   std::string token)
+    : client_(std::move(client)), host_port_(std::move(host_port)), token_(std::move(token)) {}
 
 Result<protocol::Bin> BridgeNodeReader::read_latest(uint8_t node) {
+  if (!client_) {
+    Result<std::unique_ptr<daq::BridgeClient>> c =
+        daq::BridgeClient::connect(host_port_, token_, std::chrono::milliseconds(500));
+    if (!c.ok()) return Status(c.status().code(), "bridge: " + c.status().message());
+    client_ = std::move(c).value();
+  }
   Result<protocol::ReplyFrame> reply = client_->call(protocol::make_read_latest(node, seq_++));
-  if (!reply.ok()) return reply.status();
+  if (!reply.ok()) {
+    if (!client_->statistics().ok()) client_.reset();  // the bridge itself is gone
+    return reply.status();
+  }
   return protocol::parse_read_latest(reply.value());
 }
 
-std::string BridgeNodeReader::describe() const { return "bridge " + client_->address(); }
+std::string BridgeNodeReader::describe() const { return "bridge " + host_port_; }
 
 SensorSample sample_from_bin(const protocol::Bin& bin, const char* role, int node,
                              double time_unix_s) {

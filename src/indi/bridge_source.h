@@ -33,6 +33,9 @@ class NodeReader {
   virtual std::string describe() const = 0;
 };
 
+// A request that fails is followed by a probe of the bridge itself (its statistics); when that
+// fails too, the connection is dropped and the next read connects again (500 ms timeout), so a
+// bridge that restarts on the same address is picked up without reconnecting the driver.
 class BridgeNodeReader : public NodeReader {
  public:
   // "HOST:PORT"; token only for a bridge that listens beyond loopback.
@@ -42,8 +45,11 @@ class BridgeNodeReader : public NodeReader {
   std::string describe() const override;
 
  private:
-  explicit BridgeNodeReader(std::unique_ptr<daq::BridgeClient> client);
-  std::unique_ptr<daq::BridgeClient> client_;
+  BridgeNodeReader(std::unique_ptr<daq::BridgeClient> client, std::string host_port,
+                   std::string token);
+  std::unique_ptr<daq::BridgeClient> client_;  // null while disconnected
+  std::string host_port_;
+  std::string token_;
   uint8_t seq_ = 0;
 };
 

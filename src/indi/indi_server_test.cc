@@ -486,12 +486,14 @@ TEST(IndiServer, BridgeModeShowsTheNodesLatestBins) {
             home / "sim.log");
   ASSERT_TRUE(IndiServer::wait_for([&] { return fs::exists(sock); }, 10))
       << read_all(home / "sim.log");
-  Child bridge({plumb_exe.string(), "bridge", "--bus", "sim:" + sock.string(), "--listen",
-                "127.0.0.1:0", "--port-file", port_file.string()},
-               home / "bridge.log");
+  const int bridge_port = free_port();
+  const std::vector<std::string> bridge_args = {
+      plumb_exe.string(),     "bridge",          "--bus",
+      "sim:" + sock.string(), "--listen",        "127.0.0.1:" + std::to_string(bridge_port),
+      "--port-file",          port_file.string()};
+  auto bridge = std::make_unique<Child>(bridge_args, home / "bridge.log");
   ASSERT_TRUE(IndiServer::wait_for([&] { return fs::exists(port_file); }, 10))
       << read_all(home / "bridge.log");
-  const int bridge_port = std::stoi(read_all(port_file));
 
   std::map<std::string, std::string> v;
   {
@@ -504,13 +506,30 @@ TEST(IndiServer, BridgeModeShowsTheNodesLatestBins) {
     ASSERT_TRUE(IndiServer::wait_for(
         [&] { return server.get1("Plumb.PLUMB_SENSOR_TUBE._STATE") == "Ok"; }, 10))
         << server.log() << read_all(home / "bridge.log");
+
+    // The bridge goes away: the coordinates turn Alert. It comes back on the same address: the
+    // driver reconnects by itself and the readings flow again.
+    ASSERT_TRUE(bridge->stop());
+    EXPECT_TRUE(IndiServer::wait_for(
+        [&] { return server.get1("Plumb.EQUATORIAL_EOD_COORD._STATE") == "Alert"; }, 10));
+    fs::remove(port_file);
+    bridge = std::make_unique<Child>(bridge_args, home / "bridge.log");
+    ASSERT_TRUE(IndiServer::wait_for([&] { return fs::exists(port_file); }, 10));
+    EXPECT_TRUE(IndiServer::wait_for(
+        [&] {
+          const std::string state = server.get1("Plumb.EQUATORIAL_EOD_COORD._STATE");
+          return state == "Idle" || state == "Ok" || state == "Busy";
+        },
+        10))
+        << server.log();
+
     v = server.get({"Plumb.PLUMB_SENSOR_TUBE.NODE", "Plumb.PLUMB_SENSOR_TUBE.RAW_X",
                     "Plumb.PLUMB_SENSOR_TUBE.RAW_Y", "Plumb.PLUMB_SENSOR_TUBE.RAW_Z",
                     "Plumb.PLUMB_SENSOR_TUBE.TEMP_LO", "Plumb.PLUMB_SENSOR_HOUR.NODE",
                     "Plumb.PLUMB_STATUS.FLAG", "Plumb.EQUATORIAL_EOD_COORD.DEC"});
     ASSERT_EQ(v.size(), 8u);
   }
-  ASSERT_TRUE(bridge.stop());
+  ASSERT_TRUE(bridge->stop());
   ASSERT_TRUE(sim.stop()) << read_all(home / "sim.log");  // writes the truth file at exit
 
   EXPECT_EQ(std::stod(v["Plumb.PLUMB_SENSOR_TUBE.NODE"]), 1);
