@@ -8,6 +8,7 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -252,6 +253,54 @@ TEST(DaqEndToEnd, KillNineLosesNothingAcknowledged) {
   // Restarts take well under the 0.8 s a node's queue holds: nothing may be missing at all.
   EXPECT_EQ(c.gap_bins, 0u) << slurp(dir / "daq.log");
   EXPECT_EQ(c.unaccounted, 0u);
+}
+
+TEST(DaqEndToEnd, CalibratedAndPointingColumns) {
+  Dir dir;
+  const std::string exe = PLUMB_EXE;
+  {
+    std::ofstream cal(dir / "cal.json");
+    cal << R"({"format": "plumb-calibration", "version": 1,
+      "prescale": {"offset": [0, 0, 0], "scale": [1, 1, 1]}, "tables": null,
+      "affine": {"A": {"xx": 0, "yy": 0, "zz": 0, "xy": 0, "xz": 0, "yz": 0}, "d": [0, 0, 0]},
+      "thermal": null, "site": null})";
+    std::ofstream model(dir / "model.json");
+    model << R"({"format": "plumb-mount-model", "version": 1, "latitude_deg": 47.9,
+      "terms": {}, "tube_attitude": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "hour_attitude": null,
+      "noise_g": 0.00025})";
+  }
+  Child sim({exe, "sim", "--socket", dir / "bus.sock", "--nodes", "3", "--speed", "2"},
+            dir / "sim.log");
+  ASSERT_TRUE(wait_for_file(dir / "bus.sock", 5s));
+  Child bridge({exe, "bridge", "--bus", "sim:" + (dir / "bus.sock"), "--listen", "127.0.0.1:0",
+                "--port-file", dir / "port", "--margin-ms", "20"},
+               dir / "bridge.log");
+  ASSERT_TRUE(wait_for_file(dir / "port", 5s));
+  std::string port = slurp(dir / "port");
+  port.erase(port.find_last_not_of("\n") + 1);
+  Child daq({exe, "daq", "--connect", "127.0.0.1:" + port, "--nodes", "3", "--cal",
+             "3=" + (dir / "cal.json"), "--model", dir / "model.json", "--csv", dir / "out.csv",
+             "--duration", "1.5"},
+            dir / "daq.log");
+  ASSERT_EQ(daq.wait(20s), 0) << slurp(dir / "daq.log");
+  plumb::io::CsvTable t = plumb::io::read_csv(dir / "out.csv");
+  ASSERT_GT(t.rows(), 10u);
+  for (const char* col : {"cal_x_g", "cal_y_g", "cal_z_g", "ha_deg", "dec_deg", "alt_deg"}) {
+    size_t c = t.require(col);
+    for (size_t r = 0; r < t.rows(); ++r) t.number(r, c);  // every row has a finite number
+  }
+  const std::set<std::string> flags = {"ok", "ambiguous", "off-stripe", "inconsistent",
+                                       "near-pole"};
+  for (size_t r = 0; r < t.rows(); ++r) {
+    EXPECT_TRUE(flags.count(t.text(r, t.require("flag")))) << t.text(r, t.require("flag"));
+    const std::string h = t.text(r, t.require("horizon"));
+    EXPECT_TRUE(h == "ok" || h == "below") << h;
+    // A unit at rest: the calibrated reading has |a| close to 1 g (paper-like unit, raw
+    // within a few percent).
+    double norm = std::hypot(t.number(r, t.require("cal_x_g")), t.number(r, t.require("cal_y_g")),
+                             t.number(r, t.require("cal_z_g")));
+    EXPECT_NEAR(norm, 1.0, 0.1);
+  }
 }
 
 TEST(DaqEndToEnd, ClearErrors) {
