@@ -21,7 +21,8 @@ pointing-demo: build
 	  $$c["flag"] == "ok" { pi = atan2(0, -1); dh = $$c["ha_deg"] - $$c["true_ha_deg"]; \
 	    if (dh > 180) dh -= 360; if (dh < -180) dh += 360; \
 	    e1 += (dh * cos($$c["true_dec_deg"] * pi / 180))^2; \
-	    e2 += ($$c["dec_deg"] - $$c["true_dec_deg"])^2; s += $$c["sigma_arcsec"]^2; n++ } \
+	    dd = $$c["dec_deg"] - $$c["true_dec_deg"]; if (dd > 180) dd -= 360; if (dd < -180) dd += 360; \
+	    e2 += dd^2; s += $$c["sigma_arcsec"]^2; n++ } \
 	  END { f = "solved %d rows flagged ok: RMS error vs truth HA*cos(dec) %.1f\", dec %.1f\";"; \
 	    printf f " predicted 1-sigma %.1f\"\n", n, 3600 * sqrt(e1 / n), 3600 * sqrt(e2 / n), \
 	    sqrt(s / n) }' \

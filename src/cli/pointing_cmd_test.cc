@@ -261,6 +261,55 @@ TEST(PointingCmd, FitCalibratesRawReadings) {
   EXPECT_NE(out.find("--cal"), std::string::npos) << out;
 }
 
+// References from astrometry: the simulator turns the true mechanical angles into J2000 places
+// and UTCs (eraAtoc13), the fit turns them back (eraAtco13); held-out readings then solve to the
+// simulator's truth within the reported uncertainty.
+TEST(PointingCmd, AstrometricReferencesEndToEnd) {
+  std::string out;
+  const std::string site = "--site 19.894,47.9,940";
+  ASSERT_EQ(plumb("pointing simulate --kind obs --count 30 --seed 5 " + site + " --out " + dir() +
+                      "/astro_obs.csv",
+                  &out),
+            0)
+      << out;
+  plumb::io::CsvTable obs = plumb::io::read_csv(dir() + "/astro_obs.csv");
+  obs.require("ra_j2000_deg");
+  obs.require("utc");
+  ASSERT_EQ(plumb("pointing fit --latitude 47.9 --obs " + dir() + "/astro_obs.csv " + site +
+                      " --out " + dir() + "/astro_model.json",
+                  &out),
+            0)
+      << out;
+  ASSERT_EQ(plumb("pointing simulate --kind readings --count 300 --seed 6 --noise-g 2e-4 --out " +
+                      dir() + "/astro_rd.csv",
+                  &out),
+            0);
+  ASSERT_EQ(plumb("pointing solve --model " + dir() + "/astro_model.json --noise-g 2e-4 --in " +
+                      dir() + "/astro_rd.csv --out " + dir() + "/astro_solved.csv",
+                  &out),
+            0)
+      << out;
+  plumb::io::CsvTable t = plumb::io::read_csv(dir() + "/astro_solved.csv");
+  const size_t ha = t.require("ha_deg"), dec = t.require("dec_deg"), th = t.require("true_ha_deg"),
+               td = t.require("true_dec_deg"), sg = t.require("sigma_arcsec"),
+               flag = t.require("flag");
+  double e2 = 0, s2 = 0;
+  int n = 0;
+  for (size_t r = 0; r < t.rows(); ++r) {
+    if (t.text(r, flag) != "ok") continue;
+    double dh = std::remainder(t.number(r, ha) - t.number(r, th), 360.0);
+    dh *= std::cos(t.number(r, td) * kDeg);
+    const double dd = std::remainder(t.number(r, dec) - t.number(r, td), 360.0);
+    e2 += (dh * dh + dd * dd) * 3600 * 3600;
+    s2 += t.number(r, sg) * t.number(r, sg);
+    ++n;
+  }
+  ASSERT_GT(n, 290);
+  // The fitted model adds its own error to the reading noise: within 1.3 × the predicted σ.
+  EXPECT_LT(std::sqrt(e2 / n), 1.3 * std::sqrt(s2 / n));
+  EXPECT_GT(std::sqrt(e2 / n), 0.7 * std::sqrt(s2 / n));
+}
+
 TEST(PointingCmd, BadInputNamesFileAndLine) {
   std::string out;
   write(dir() + "/nocol.csv", "ha_deg,dec_deg,ax,ay\n1,2,0,0\n");
