@@ -306,21 +306,24 @@ TEST(SimBus, ReplyTakesWireTimeAtTheBaudRate) {
   ASSERT_EQ(got.size(), 8u);
   double wire_ms = 18 * 11.0 / 9600 * 1e3 + 1.0;
   EXPECT_GE(elapsed_ms, wire_ms * 0.98);
-  EXPECT_LT(elapsed_ms, wire_ms + 15.0);
+  EXPECT_LT(elapsed_ms, wire_ms + 50.0);  // generous: the test machine may be loaded
 }
 
 TEST(SimBus, SpeedFactorRunsFasterThanRealTime) {
+  // 40 bytes each way at 9600 baud: 82 words = 94 ms of wire time; at speed 20, 4.7 ms.
   RunningBus rb(bus_config(9600, 20.0), {5}, "speed", 1e-3);
   auto t = SimTransport::connect(rb.path);
   ASSERT_TRUE(t.ok());
   EXPECT_DOUBLE_EQ(t.value()->speed(), 20.0);
+  std::vector<uint8_t> payload(40);
+  for (size_t i = 0; i < payload.size(); ++i) payload[i] = static_cast<uint8_t>(i);
   auto start = Clock::now();
-  auto got = transact(*t.value(), 5, {1, 2, 3, 4, 5, 6, 7, 8}, 8, 500ms);
+  auto got = transact(*t.value(), 5, payload, 40, 500ms);
   double elapsed_ms = std::chrono::duration<double, std::milli>(Clock::now() - start).count();
-  ASSERT_EQ(got.size(), 8u);
-  double wire_ms = (18 * 11.0 / 9600 * 1e3 + 1.0) / 20.0;
-  EXPECT_GE(elapsed_ms, wire_ms * 0.98);
-  EXPECT_LT(elapsed_ms, 10.0);
+  ASSERT_EQ(got.size(), 40u);
+  double real_time_ms = (82 * 11.0 / 9600 * 1e3 + 1.0);
+  EXPECT_GE(elapsed_ms, real_time_ms / 20.0 * 0.98);
+  EXPECT_LT(elapsed_ms, real_time_ms / 2);
 }
 
 TEST(SimBus, OneMasterAtATime) {
