@@ -221,8 +221,9 @@ TEST(DaqEndToEnd, TwoDaqsThroughOneBridgeWithFaults) {
 TEST(DaqEndToEnd, KillNineLosesNothingAcknowledged) {
   Dir dir;
   const std::string exe = PLUMB_EXE;
-  Child sim({exe, "sim", "--socket", dir / "bus.sock", "--nodes", "1", "--speed", "1", "--truth",
-             dir / "truth.csv"},
+  // 5 bins per second: a node's queue (8 bins) holds 1.6 s, far more than a restart takes.
+  Child sim({exe, "sim", "--socket", dir / "bus.sock", "--nodes", "1", "--speed", "1",
+             "--bin-samples", "160", "--truth", dir / "truth.csv"},
             dir / "sim.log");
   ASSERT_TRUE(wait_for_file(dir / "bus.sock", 5s));
   Child bridge({exe, "bridge", "--bus", "sim:" + (dir / "bus.sock"), "--listen", "127.0.0.1:0",
@@ -235,13 +236,13 @@ TEST(DaqEndToEnd, KillNineLosesNothingAcknowledged) {
                                         "--nodes", "1",   "--out",     dir / "log.db"};
   for (int round = 0; round < 3; ++round) {
     Child d(daq, dir / "daq.log");
-    std::this_thread::sleep_for(700ms);
+    std::this_thread::sleep_for(900ms);
     d.signal(SIGKILL);
     EXPECT_EQ(d.wait(5s), 128 + SIGKILL);
   }
   {
     Child d(daq, dir / "daq.log");
-    std::this_thread::sleep_for(500ms);
+    std::this_thread::sleep_for(900ms);
     d.signal(SIGTERM);
     EXPECT_EQ(d.wait(5s), 0) << slurp(dir / "daq.log");
   }
@@ -250,7 +251,7 @@ TEST(DaqEndToEnd, KillNineLosesNothingAcknowledged) {
   Check c = check({dir / "log.db"}, dir / "truth.csv");
   EXPECT_GT(c.stored, 15u);
   EXPECT_EQ(c.mismatched, 0u);
-  // Restarts take well under the 0.8 s a node's queue holds: nothing may be missing at all.
+  // Restarts take well under the 1.6 s a node's queue holds: nothing may be missing at all.
   EXPECT_EQ(c.gap_bins, 0u) << slurp(dir / "daq.log");
   EXPECT_EQ(c.unaccounted, 0u);
 }

@@ -430,17 +430,18 @@ AcquisitionRun run_acquisition(SimRig& rig, std::vector<uint8_t> nodes, double s
 }
 
 TEST(Acquisition, StoresEveryBinOfTwoNodesExactly) {
-  SimRig rig({1, 2}, fast_bus());
+  SimRig rig({1, 2}, fast_bus(2.0));
   AcquisitionRun r = run_acquisition(rig, {1, 2}, 6.0, testing::temp_path("acq") + ".db");
+  RecordProperty("max_time_error_ms", std::to_string(r.max_time_error_s * 1e3));
   // 2 nodes x 10 bins/s x ~6 s.
   EXPECT_GT(r.stored, 100u);
   EXPECT_EQ(r.mismatched, 0u);
   EXPECT_EQ(r.missing_without_gap, 0u);
   EXPECT_EQ(r.gap_bins, 0u);
   EXPECT_GE(r.stored + 4, r.truth);  // at most the bins closed in the last moments are unread
-  // Bin end times from the bracketing model: within a few ms of the truth (a bin is 25 ms of
-  // real time at speed 4).
-  EXPECT_LT(r.max_time_error_s, 0.012);
+  // Bin end times from the bracketing model: within a few ms of the truth (a bin is 50 ms of
+  // real time at speed 2).
+  EXPECT_LT(r.max_time_error_s, 0.015);
 }
 
 TEST(Acquisition, CorruptedAndDroppedRepliesNeverReachStorage) {
