@@ -67,6 +67,13 @@ TEST_F(SimulateCmd, SphereWritesTheDocumentedColumnsAndTruth) {
   EXPECT_EQ(plumb::io::read_text_file(path("s.csv")), plumb::io::read_text_file(path("s2.csv")));
 }
 
+TEST_F(SimulateCmd, GeodesicMesh) {
+  const Outcome r =
+      run_plumb("simulate sphere --points 100 --seed 1 --mesh geodesic --out " + path("g.csv"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(plumb::io::read_csv(path("g.csv")).rows(), 92u);  // ν = 3: 10·9 + 2
+}
+
 TEST_F(SimulateCmd, CirclesAndStream) {
   ASSERT_EQ(run_plumb("simulate circles --points 30 --seed 1 --out " + path("c.csv") + " --truth " +
                       path("ct.csv"))
@@ -110,6 +117,13 @@ TEST_F(SimulateCmd, BadArgumentsGiveClearErrorsAndTouchNothing) {
   r = run_plumb("simulate sphere --points 5 --seed 1 --shaft-shift-deg 1 --out " + path("o.csv"));
   EXPECT_EQ(r.status, 1);
   EXPECT_EQ(r.err, "plumb simulate: --shaft-shift-deg applies to 'circles' only\n");
+
+  r = run_plumb("simulate circles --points 5 --seed 1 --mesh geodesic --out " + path("o.csv"));
+  EXPECT_EQ(r.status, 1);
+  EXPECT_EQ(r.err, "plumb simulate: --mesh applies to 'sphere' only\n");
+  r = run_plumb("simulate stream --points 3 --seed 1 --outliers 0.1 --out " + path("o.csv"));
+  EXPECT_EQ(r.status, 1);
+  EXPECT_EQ(r.err, "plumb simulate: --outliers applies to 'sphere' and 'circles' only\n");
 
   // Parse errors from the command line parser: non-zero, naming the problem.
   r = run_plumb("simulate cube --points 5 --seed 1 --out " + path("o.csv"));
