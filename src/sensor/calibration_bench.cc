@@ -10,12 +10,13 @@
 // - variants: affine only, paper order vs tables first, sequential vs joint;
 // - the real Xsens recording (/work/shared/data/xsens-static): held-out |r| − 1 on half of the
 //   static intervals, fitted on the other half, against a plain 9-parameter ellipsoid fit.
-// `--quick` runs a smaller version (for make demo).
+// `--quick` runs a smaller version (for make demo); `--seed N` simulates another unit (7).
 #include <Eigen/SVD>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <ctime>
 #include <string>
 #include <vector>
 
@@ -138,8 +139,7 @@ struct Variant {
   FitOptions opt;
 };
 
-int run_sim_bench(bool quick) {
-  const uint64_t seed = 7;
+int run_sim_bench(bool quick, uint64_t seed) {
   const int n_sphere = quick ? 3000 : 10000;
   const int n_circle = quick ? 360 : 720;
   std::printf(
@@ -154,8 +154,6 @@ int run_sim_bench(bool quick) {
 
   std::vector<Variant> variants;
   FitOptions def;
-  if (getenv("SMOOTH")) def.smoothness = atof(getenv("SMOOTH"));
-  if (getenv("NINTER")) def.n_inter = atoi(getenv("NINTER"));
   variants.push_back({"default (auto N_inter, tables before affine, joint)", def});
   if (!quick) {
     FitOptions o = def;
@@ -172,7 +170,9 @@ int run_sim_bench(bool quick) {
   Calibration best;
   for (size_t v = 0; v < variants.size(); ++v) {
     auto t0 = std::chrono::steady_clock::now();
+    std::clock_t c0 = std::clock();
     auto r = plumb::sensor::fit_calibration(in, variants[v].opt);
+    double cpu = double(std::clock() - c0) / CLOCKS_PER_SEC;
     double wall = seconds_since(t0);
     if (!r.ok()) {
       std::printf("  %s: FAILED: %s\n", variants[v].name, r.status().message().c_str());
@@ -187,8 +187,22 @@ int run_sim_bench(bool quick) {
         "    held-out systematic error: %.1f\" RMS, 99%% %.1f\"; min(|x|,|y|,|z|)<0.05: "
         "%.1f\" RMS (%d points)\n",
         acc.rms_arcsec, acc.p99_arcsec, acc.near_zero_rms_arcsec, acc.near_zero);
-    std::printf("    wall time %.3f s (one core)\n", wall);
+    std::printf("    full calibration: %.3f s CPU (one thread), %.3f s wall\n", cpu, wall);
     if (v == 0) best = cal;
+  }
+
+  // Speed of applying a calibration (the DAQ's per-reading cost).
+  {
+    const int n = quick ? 200000 : 2000000;
+    Eigen::RowVector3d acc = Eigen::RowVector3d::Zero();
+    std::clock_t c0 = std::clock();
+    for (int i = 0; i < n; ++i) {
+      Eigen::RowVector3d raw(0.3 + 1e-7 * i, -0.5, 0.8);
+      acc += best.apply(raw, 20.0);
+    }
+    double cpu = double(std::clock() - c0) / CLOCKS_PER_SEC;
+    std::printf("  Calibration::apply: %.0f ns per reading (N_inter %d; checksum %.3f)\n",
+                cpu / n * 1e9, best.n_inter(), acc.sum());
   }
 
   // Thermal: a second temperature set.
@@ -270,8 +284,13 @@ int run_xsens_bench() {
 }  // namespace
 
 int main(int argc, char** argv) {
-  bool quick = argc > 1 && std::strcmp(argv[1], "--quick") == 0;
-  int rc = run_sim_bench(quick);
+  bool quick = false;
+  uint64_t seed = 7;
+  for (int i = 1; i < argc; ++i) {
+    if (std::strcmp(argv[i], "--quick") == 0) quick = true;
+    if (std::strcmp(argv[i], "--seed") == 0 && i + 1 < argc) seed = std::stoull(argv[++i]);
+  }
+  int rc = run_sim_bench(quick, seed);
   if (!quick) rc |= run_xsens_bench();
   return rc;
 }

@@ -67,7 +67,7 @@ struct FitOptions {
   double moving_spread_ratio = 5;  // spread beyond this × median: the rig was moving
   double circle_reject_ratio = 4;  // a run's planar χ²/n over the sphere's: the shaft moved
   // Second-difference prior of the tables: σ of C[m−1] − 2C[m] + C[m+1], in g.
-  double smoothness = 1e-3;
+  double smoothness = 5e-4;
   double heldout_fraction = 0.25;
   int max_iterations = 50;
 };
