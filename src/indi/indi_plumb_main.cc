@@ -64,6 +64,7 @@ const char* const kSensorMembers[][2] = {
     {"TEMP_LO", "Temp. below (°C)"},
     {"TEMP_HI", "Temp. above (°C)"},
     {"NORM_ERR", "|a| − 1 (g)"},
+    {"CAL_FIT_RMS", "Calibration fit RMS (g)"},
 };
 constexpr int kSensorMemberCount = sizeof(kSensorMembers) / sizeof(kSensorMembers[0]);
 
@@ -101,6 +102,7 @@ class PlumbTelescope : public INDI::Telescope {
     SolutionNP[3].fill("MECH_DEC", "Mechanical declination (°)", "%.5f", -180, 180, 0, 0);
     SolutionNP[4].fill("SIGMA_ARCSEC", "1σ pointing (″)", "%.1f", 0, 1e7, 0, 0);
     SolutionNP[5].fill("RESIDUAL_G", "Solve residual (g)", "%.6f", 0, 10, 0, 0);
+    SolutionNP[6].fill("MODEL_FIT_RMS_G", "Pointing fit RMS (g)", "%.6f", 0, 10, 0, 0);
     SolutionNP.fill(getDeviceName(), "PLUMB_SOLUTION", "Sensor solution", MAIN_CONTROL_TAB, IP_RO,
                     60, IPS_IDLE);
 
@@ -572,6 +574,7 @@ class PlumbTelescope : public INDI::Telescope {
     SolutionNP[3].setValue(s.sample.mech.dec_rad / kDeg);
     SolutionNP[4].setValue(s.sample.sigma_rad * 206264.80624709636);
     SolutionNP[5].setValue(s.sample.residual_g);
+    SolutionNP[6].setValue(s.sample.model_fit_rms_g);
     const bool good = s.sample.flag == SolutionFlag::kOk;
     SolutionNP.setState(good ? IPS_OK : IPS_ALERT);
     SolutionNP.apply();
@@ -583,9 +586,10 @@ class PlumbTelescope : public INDI::Telescope {
 
   void publish_sensor(INDI::PropertyNumber& p, const SensorSample& sensor) {
     const double values[kSensorMemberCount] = {
-        double(sensor.node),    sensor.raw_g[0],        sensor.raw_g[1],        sensor.raw_g[2],
-        sensor.calibrated_g[0], sensor.calibrated_g[1], sensor.calibrated_g[2], sensor.spread_g,
-        sensor.temp_lo_c,       sensor.temp_hi_c,       sensor.norm_error};
+        double(sensor.node),    sensor.raw_g[0],        sensor.raw_g[1],
+        sensor.raw_g[2],        sensor.calibrated_g[0], sensor.calibrated_g[1],
+        sensor.calibrated_g[2], sensor.spread_g,        sensor.temp_lo_c,
+        sensor.temp_hi_c,       sensor.norm_error,      sensor.cal_fit_rms_g};
     for (int i = 0; i < kSensorMemberCount; ++i) p[i].setValue(values[i]);
     p.setState(IPS_OK);
     p.apply();
@@ -611,7 +615,7 @@ class PlumbTelescope : public INDI::Telescope {
 
   INDI::PropertyNumber HorizontalNP{2};
   INDI::PropertyNumber HorizonNP{3};
-  INDI::PropertyNumber SolutionNP{6};
+  INDI::PropertyNumber SolutionNP{7};
   INDI::PropertyText FlagTP{2};
   INDI::PropertyNumber TubeSensorNP{kSensorMemberCount};
   INDI::PropertyNumber HourSensorNP{kSensorMemberCount};

@@ -41,6 +41,7 @@ void LiveSolver::calibrate(SensorSample& s, const sensor::Calibration& cal) cons
   const Eigen::RowVector3d a = cal.apply(raw, temp_c);
   for (int k = 0; k < 3; ++k) s.calibrated_g[k] = a[k];
   s.norm_error = a.norm() - 1;
+  s.cal_fit_rms_g = cal.stats.residual_rms_g;
 }
 
 LiveSample LiveSolver::solve(SensorSample tube, const SensorSample* hour) const {
@@ -66,6 +67,7 @@ LiveSample LiveSolver::solve(SensorSample tube, const SensorSample* hour) const 
   out.alt_rad = solver_.altitude_from_tube(tube_g);
   out.sigma_rad = s.sigma_rad;
   out.residual_g = s.residual_g;
+  out.model_fit_rms_g = solver_.model().fit.rms_g;
   out.flag = to_solution_flag(s.flag);
   return out;
 }

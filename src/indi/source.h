@@ -30,7 +30,8 @@ struct SensorSample {
   double temp_lo_c = 0;                // thermometer below the chip, °C
   double temp_hi_c = 0;                // thermometer above the chip, °C
   double norm_error = 0;               // |calibrated| − 1: a calibration health figure
-  double time_unix_s = 0;              // end of the bin, UTC seconds since the Unix epoch
+  double cal_fit_rms_g = 0;  // the calibration's own fit residual (its file's stats; 0: unknown)
+  double time_unix_s = 0;    // end of the bin, UTC seconds since the Unix epoch
 };
 
 // The solver's verdict on a reading (mirrors the `flag` column of `plumb pointing solve`).
@@ -39,11 +40,12 @@ enum class SolutionFlag { kOk, kAmbiguous, kOffStripe, kInconsistent, kNearPole,
 const char* solution_flag_name(SolutionFlag flag);
 
 struct LiveSample {
-  MechanicalAngles mech;  // from the solver
-  HaDec pointing;         // observed hour angle and declination of the optical axis
-  double alt_rad = 0;     // altitude of the optical axis from the sensors (Eq. 50)
-  double sigma_rad = 0;   // 1σ pointing uncertainty of this solution, radians
-  double residual_g = 0;  // RMS residual of the solve over the channels used, g
+  MechanicalAngles mech;       // from the solver
+  HaDec pointing;              // observed hour angle and declination of the optical axis
+  double alt_rad = 0;          // altitude of the optical axis from the sensors (Eq. 50)
+  double sigma_rad = 0;        // 1σ pointing uncertainty of this solution, radians
+  double residual_g = 0;       // RMS residual of the solve over the channels used, g
+  double model_fit_rms_g = 0;  // the mount model's fit residual (its file's; 0: unknown)
   SolutionFlag flag = SolutionFlag::kNoData;
   std::vector<SensorSample> sensors;
   double time_unix_s = 0;  // UTC of the readings used
