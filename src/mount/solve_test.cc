@@ -184,6 +184,37 @@ TEST(Solve, UncertaintyMatchesTheScatter) {
   EXPECT_NEAR(std::sqrt(sum2 / n), std::sqrt(sigma2 / n), 0.05 * std::sqrt(sigma2 / n));
 }
 
+TEST(Solve, CovarianceUsesTheJacobianOfTheModel) {
+  // The solver's analytic Jacobian (through its covariance σ²(JᵀJ)⁻¹) against central
+  // differences of the model, over the sky and both sensor configurations.
+  for (bool hour : {false, true}) {
+    const MountModel m = misaligned_model(hour);
+    const Solver solver(m);
+    for (double tau : {-2.6, -0.9, 0.3, 1.2})
+      for (double delta : {-0.7, 0.4, 2.2}) {
+        const double h = 1e-6;
+        const Eigen::RowVector3d dt =
+            (tube_reading(m, tau + h, delta) - tube_reading(m, tau - h, delta)) / (2 * h);
+        const Eigen::RowVector3d dd =
+            (tube_reading(m, tau, delta + h) - tube_reading(m, tau, delta - h)) / (2 * h);
+        Eigen::Matrix2d F;
+        F << dt.squaredNorm(), dt.dot(dd), dt.dot(dd), dd.squaredNorm();
+        if (hour) {
+          const Eigen::RowVector3d dh =
+              (hour_reading(m, tau + h) - hour_reading(m, tau - h)) / (2 * h);
+          F(0, 0) += dh.squaredNorm();
+        }
+        const Eigen::Matrix2d expected = m.noise_g * m.noise_g * F.inverse();
+        const Eigen::RowVector3d a = tube_reading(m, tau, delta);
+        Eigen::RowVector3d hr;
+        if (hour) hr = hour_reading(m, tau);
+        const double hint = tau;
+        const Solution s = hour ? solver.solve(a, &hr) : solver.solve(a, nullptr, &hint);
+        EXPECT_LT((s.covariance - expected).norm(), 1e-6 * expected.norm()) << tau << " " << delta;
+      }
+  }
+}
+
 TEST(Horizon, HysteresisAndSlewMargin) {
   // Paper, Sec. 4.4: 0.03 rad/s at a few metres gives ≲ 1e-3 g.
   const double e = slew_error_rad({0.03, 0.0, 3.0});
