@@ -28,6 +28,7 @@
 #include <thread>
 #include <vector>
 
+#include "core/status.h"
 #include "io/csv.h"
 #include "mount/model.h"
 #include "sim/telescope.h"
@@ -187,14 +188,14 @@ class IndiServer {
   pid_t pid_ = -1;
 };
 
-// A private HOME under the build tree, removed when the test passed (kept for a look when it
-// failed: it holds the server's log and the driver's config file).
+// A private HOME in /tmp (short paths: it holds Unix sockets, limited to 107 bytes), removed
+// when the test passed (kept for a look when it failed: the logs and the driver's config).
 class TestHome {
  public:
-  explicit TestHome(const std::string& name)
-      : path_(fs::path(PLUMB_BINARY_DIR) / "indi_test_tmp" /
-              (name + "_" + std::to_string(getpid()))) {
-    fs::remove_all(path_);
+  explicit TestHome(const std::string& name) {
+    std::string pattern = "/tmp/plumb_indi_" + name + "_XXXXXX";
+    PLUMB_CHECK(mkdtemp(pattern.data()) != nullptr);
+    path_ = pattern;
   }
   ~TestHome() {
     if (!::testing::Test::HasFailure()) fs::remove_all(path_);
