@@ -13,8 +13,6 @@
 namespace plumb::sensor {
 namespace {
 
-constexpr double kArcsecPerRad = 206264.806;
-
 double median(std::vector<double> v) {
   if (v.empty()) return 0;
   size_t mid = v.size() / 2;
@@ -862,7 +860,6 @@ Result<FitReport> fit_calibration(const FitInput& input, const FitOptions& opt) 
                                 table_order_name(best_order) + (n_planes ? " + planar" : ""),
                             rms_sphere_points(cal, su.pts, false), np});
   stats.stages.push_back({"final (sphere points)", stats.residual_rms_g, np});
-  (void)kArcsecPerRad;
 
   for (int j = 0; j < n_planes; ++j) {
     if (std::find(stats.circle_runs_rejected.begin(), stats.circle_runs_rejected.end(),

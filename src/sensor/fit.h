@@ -19,9 +19,10 @@
 // parameters, |n| = 1). The table's constant and linear parts (degenerate with the affine step)
 // are fixed by gauge constraints; a weak second-difference prior carries the table across the
 // |t| < D0 region where the sphere gives no information (Sec. 3.1.2, Fig. 7) and where the
-// circles do not reach. N_inter and the table order are chosen by held-out validation unless
-// given. Outliers (bumps, a rig still moving) and circle runs whose shaft moved are rejected and
-// counted.
+// circles do not reach. N_inter is chosen by held-out validation unless given; the table order
+// is "before the affine step" by default (measured better, docs/calibration.md) or chosen by
+// held-out validation with Order::kAuto. Outliers (bumps, a rig still moving) and circle runs whose
+// shaft moved are rejected and counted.
 #pragma once
 
 #include <Eigen/Core>

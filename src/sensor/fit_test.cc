@@ -153,6 +153,24 @@ TEST(FitCalibration, TablesRemoveAChannelNonlinearity) {
   EXPECT_LT(b->calibration.stats.residual_rms_g, 1.1e-4);
 }
 
+// With a strong cross-talk before a per-channel non-linearity (as in a real converter), the
+// tables belong on the raw channels: held-out validation must pick that order.
+TEST(FitCalibration, AutoOrderPicksTablesBeforeTheAffineStepWhenThatIsThePhysics) {
+  Truth t = paperlike();
+  t.M << 1.0, 0.12, -0.08, 0.12, 1.0, 0.1, -0.08, 0.1, 1.0;
+  t.cubic = 4e-3;
+  FitInput in;
+  in.sphere = readings(t, spiral(3000), 1e-4, 12);
+  FitOptions o;
+  o.n_inter = 10;
+  o.order = FitOptions::Order::kAuto;
+  Result<FitReport> r = fit_calibration(in, o);
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  EXPECT_EQ(r->calibration.order(), TableOrder::kBeforeAffine) << r->calibration.stats.order_choice;
+  EXPECT_NE(r->calibration.stats.order_choice.find("held-out"), std::string::npos);
+  EXPECT_LT(r->calibration.stats.residual_rms_g, 1.1e-4);
+}
+
 TEST(FitCalibration, FewPointsGiveTheAffineModelOnly) {
   Truth t = paperlike();
   t.cubic = 2e-3;
