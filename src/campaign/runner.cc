@@ -681,6 +681,7 @@ Result<SlewReport> run_slew(Link& link, const std::vector<SlewLeg>& legs, const 
       while (true) {
         auto got = link.download(o.sensors[i], cursor[i]);
         if (!got.ok()) return got.status();
+
         for (const protocol::Bin& b : got.value()) {
           cursor[i] = static_cast<uint16_t>(b.seq + 1);
           if (!synced[i] && !(b.status & protocol::kBinSync)) continue;
@@ -761,7 +762,15 @@ Result<SlewReport> run_slew(Link& link, const std::vector<SlewLeg>& legs, const 
   w.comment("slew session: tube node " + std::to_string(o.sensors[0]) + ", hour-axis node " +
             std::to_string(o.sensors[1]) + ", bins of " + std::to_string(o.bin_samples) +
             " samples");
+  SlewReport report;
   const size_t n = std::min(bins[0].size(), bins[1].size());
+  if (n == 0) {
+    return Status(StatusCode::kUnavailable,
+                  "slew session: no bins after sync-start (tube " + std::to_string(bins[0].size()) +
+                      ", hour axis " + std::to_string(bins[1].size()) + ", cursors " +
+                      std::to_string(cursor[0]) + "/" + std::to_string(cursor[1]) +
+                      "); are the sensors sampling?");
+  }
   const double bin_s = o.bin_samples / 800.0;
   constexpr double kDeg = 180 / std::numbers::pi;
   for (size_t j = 0; j < n; ++j) {
@@ -775,8 +784,8 @@ Result<SlewReport> run_slew(Link& link, const std::vector<SlewLeg>& legs, const 
     if (o.truth) {
       std::optional<BinTruth> t = o.truth(o.sensors[0], bins[0][j].seq);
       if (!t || !t->has_pose) {
-        return Status(StatusCode::kInternal,
-                      "no pose truth for bin " + std::to_string(bins[0][j].seq));
+        ++report.rows_without_truth;
+        continue;
       }
       const double ha = 0.5 * (t->ha_start_rad + t->ha_end_rad);
       const double dec = 0.5 * (t->dec_start_rad + t->dec_end_rad);
@@ -785,11 +794,10 @@ Result<SlewReport> run_slew(Link& link, const std::vector<SlewLeg>& legs, const 
       if (o.true_model) f.push_back(num(mount::altitude(*o.true_model, ha, dec) * kDeg));
     }
     w.row(f);
+    ++report.rows;
   }
   w.commit();
-  SlewReport r;
-  r.rows = n;
-  return r;
+  return report;
 }
 
 }  // namespace plumb::campaign

@@ -178,6 +178,7 @@ struct SlewOptions {
 };
 struct SlewReport {
   size_t rows = 0;
+  size_t rows_without_truth = 0;  // simulation: pairs left out because no truth was recorded
 };
 Result<SlewReport> run_slew(Link& link, const std::vector<SlewLeg>& legs, const SlewOptions& o);
 

@@ -63,7 +63,17 @@ class SceneSensorNode final : public bus::SimNode {
   uint8_t address() const override { return address_; }
 
   void advance_to(double t_s) override {
+    // In steps of at most 5 ms, so that every bin's close is seen even when the bus jumps
+    // ahead on a busy host (the truth of a bin is taken when it closes).
+    while (node_->now() + 0.005 < t_s) {
+      node_->advance_to(node_->now() + 0.005);
+      note_bin();
+    }
     node_->advance_to(t_s);
+    note_bin();
+  }
+
+  void note_bin() {
     const firmware::Node& n = node_->node();
     if (n.next_seq != last_next_seq_ && n.have_latest) {
       last_next_seq_ = n.next_seq;

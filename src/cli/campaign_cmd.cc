@@ -153,7 +153,10 @@ int run(const Options& o) {
     }
     auto r = campaign::run_slew(link, legs, so);
     if (!r.ok()) throw CommandError(r.status().message());
-    std::printf("slew session: %zu paired readings in %s\n", r->rows, o.out.c_str());
+    std::printf("slew session: %zu paired readings in %s", r->rows, o.out.c_str());
+    if (r->rows_without_truth)
+      std::printf(" (%zu left out: no truth recorded)", r->rows_without_truth);
+    std::printf("\n");
     return 0;
   }
 

@@ -1,0 +1,419 @@
+// `plumb demo report --dir DIR`: the demo's last step (scripts/demo.sh, docs/demo.md). Reads
+// what the earlier steps left in DIR (calibrations, held-out sphere points with truth, the
+// pointing model, the slew session), measures everything against the simulator's truth,
+// draws the paper's figures with gnuplot, and writes DIR/report.txt.
+#include <cmath>
+#include <cstdio>
+#include <memory>
+#include <numbers>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "campaign/evaluate.h"
+#include "cli/command.h"
+#include "io/csv.h"
+#include "mount/horizon.h"
+#include "mount/model.h"
+#include "mount/rotation.h"
+#include "mount/solve.h"
+#include "plot/plot.h"
+#include "sensor/calibration.h"
+#include "sensor/fit.h"
+
+namespace plumb::cli {
+namespace {
+
+constexpr double kDeg = std::numbers::pi / 180;
+constexpr double kArcsec = kDeg / 3600;
+
+struct Options {
+  std::string dir = "demo-out";
+  int tube = 11;
+  int hour = 12;
+  double limit_deg = 10;
+  double hysteresis_deg = 0.5;
+  double slew_deg_s = 3;
+  double bin_s = 0.1;
+  double lever_arm_m = 0.5;
+  // Pass/fail thresholds for the end-to-end test (0 = not checked).
+  double max_cal_g = 0;
+  double max_pointing_arcsec = 0;
+};
+
+sensor::Calibration load_cal(const std::string& path) {
+  auto c = sensor::parse_calibration_json(io::read_text_file(path));
+  if (!c.ok()) throw io::InputError(path + ": " + c.status().message());
+  return std::move(c).value();
+}
+
+Eigen::RowVector3d vec(const io::CsvTable& t, size_t row, const char* a, const char* b,
+                       const char* c) {
+  return {t.number(row, t.require(a)), t.number(row, t.require(b)), t.number(row, t.require(c))};
+}
+
+struct SphereData {
+  std::vector<Eigen::RowVector3d> raw, truth;
+  std::vector<double> temp;
+};
+
+SphereData read_sphere(const std::string& path, bool with_truth) {
+  const io::CsvTable t = io::read_csv(path);
+  SphereData d;
+  for (size_t r = 0; r < t.rows(); ++r) {
+    d.raw.push_back(vec(t, r, "x", "y", "z"));
+    d.temp.push_back(t.number(r, t.require("temp")));
+    if (with_truth) d.truth.push_back(vec(t, r, "gx", "gy", "gz"));
+  }
+  return d;
+}
+
+std::vector<sensor::Reading> readings(const std::string& path, bool circles) {
+  const io::CsvTable t = io::read_csv(path);
+  std::vector<sensor::Reading> out;
+  const size_t n = t.require("n");
+  for (size_t r = 0; r < t.rows(); ++r) {
+    sensor::Reading s;
+    s.raw = vec(t, r, "x", "y", "z");
+    const Eigen::RowVector3d sd = vec(t, r, "sx", "sy", "sz");
+    s.sigma = sd / std::sqrt(t.number(r, n));
+    s.spread = sd.norm() / std::sqrt(3.0);
+    s.temp_c = t.number(r, t.require("temp"));
+    if (circles) s.run = static_cast<int>(t.number(r, t.require("run")));
+    out.push_back(s);
+  }
+  return out;
+}
+
+std::string note_png(const Result<std::string>& png) {
+  return png.ok() ? png.value() : "(not drawn: " + png.status().message() + ")";
+}
+
+// Fig. 4: the sphere residual after the affine fit, magnified ×10.
+std::string fig4(const Options& o, const std::string& sphere_csv) {
+  sensor::FitInput in;
+  in.sphere = readings(sphere_csv, false);
+  sensor::FitOptions fo;
+  fo.n_inter = 0;
+  auto fit = sensor::fit_calibration(in, fo);
+  if (!fit.ok()) return "(not drawn: affine fit failed: " + fit.status().message() + ")";
+  std::vector<double> x, y, z, v;
+  for (const sensor::Reading& r : in.sphere) {
+    const Eigen::RowVector3d a = fit->calibration.apply(r.raw, r.temp_c);
+    const double res = a.norm() - 1;
+    const Eigen::RowVector3d p = a.normalized() * (1 + 10 * res);
+    x.push_back(p.x());
+    y.push_back(p.y());
+    z.push_back(p.z());
+    v.push_back(res);
+  }
+  return note_png(plot::sphere_points(
+      o.dir, "fig4-affine-residual",
+      "Fig. 4: sphere after the affine fit, residual |a|-1 magnified x10 (node " +
+          std::to_string(o.tube) + ")",
+      x, y, z, v, "|a| - 1 (g)"));
+}
+
+// Fig. 7: the x-axis interpolation table three ways.
+std::string fig7(const Options& o, const std::string& sphere_csv, const std::string& circles_csv,
+                 const sensor::Calibration& full) {
+  const int n_inter = full.n_inter() > 0 ? full.n_inter() : 50;
+  sensor::FitInput sphere_only;
+  sphere_only.sphere = readings(sphere_csv, false);
+  sensor::FitOptions naive;
+  naive.n_inter = n_inter;
+  naive.d0 = 0;
+  naive.smoothness = 1e3;  // effectively no prior: the sphere alone decides every entry
+  sensor::FitOptions gap = naive;
+  gap.d0 = 0.05;
+  gap.sequential = true;  // |t| <= D0 entries held at zero on the sphere
+  sensor::FitInput with_circles = sphere_only;
+  with_circles.circles = readings(circles_csv, true);
+  std::vector<plot::Curve> curves;
+  auto add = [&](const std::string& title, const Result<sensor::FitReport>& r) {
+    if (!r.ok()) return;
+    const auto& t = r->calibration.tables()[0];
+    plot::Curve c;
+    c.title = title;
+    c.style = "linespoints pt 7 ps 0.5";
+    const int n = r->calibration.n_inter();
+    for (int m = -n; m <= n; ++m) {
+      c.x.push_back(static_cast<double>(m) / n);
+      c.y.push_back(t[m + n]);
+    }
+    curves.push_back(c);
+  };
+  add("sphere only, no prior (naive)", sensor::fit_calibration(sphere_only, naive));
+  add("sphere only, |t| <= D0 held at 0 (sequential)", sensor::fit_calibration(sphere_only, gap));
+  sensor::FitOptions joint;
+  joint.n_inter = n_inter;
+  add("sphere + planar constraints (joint fit)", sensor::fit_calibration(with_circles, joint));
+  return note_png(
+      plot::lines(o.dir, "fig7-interpolation",
+                  "Fig. 7: x-axis interpolation function, N_inter = " + std::to_string(n_inter) +
+                      " (node " + std::to_string(o.tube) + ")",
+                  "table abscissa t (pre-scaled raw, ~g)", "C_x(t) (g)", curves));
+}
+
+// Fig. 9: the sky seen by the tube sensor: constant-δ and constant-τ curves on both sides of
+// the pier, with the horizon and the limit, in Aitoff projection (azimuth 0 = south, centre).
+std::string fig9(const Options& o, const mount::MountModel& m) {
+  auto sky = [&](double tau, double delta, double* x, double* y) {
+    const Eigen::Matrix3d r = mount::latitude_matrix(m.latitude_rad) * m.H() *
+                              mount::hour_matrix(tau) * m.X() * mount::dec_matrix(delta) * m.T();
+    const Eigen::Vector3d d = r.col(0);  // the optical axis in x0 south, y0 east, z0 up
+    const double alt = std::asin(std::clamp(d.z(), -1.0, 1.0));
+    const double lon = std::atan2(-d.y(), d.x());  // 0 south, positive towards west
+    plot::aitoff(lon, alt, x, y);
+  };
+  std::vector<std::vector<plot::Curve>> sides(2);
+  for (int side = 0; side < 2; ++side) {
+    plot::Curve dec_lines{"constant declination (every 15 deg)", {}, {}, "lines lc rgb 'blue'"};
+    plot::Curve ha_lines{"constant hour angle (every 2 h)", {}, {}, "lines lc rgb 'red'"};
+    for (int dd = -75; dd <= 75; dd += 15) {
+      double last_x = NAN;
+      for (int k = 0; k <= 360; ++k) {
+        double tau = (-180 + k) * kDeg, delta = dd * kDeg;
+        if (side == 1) {
+          tau = mount::wrap_pi(tau + std::numbers::pi);
+          delta = mount::wrap_pi(std::numbers::pi - delta);
+        }
+        double x, y;
+        sky(tau, delta, &x, &y);
+        if (!std::isnan(last_x) && std::abs(x - last_x) > 1) {
+          dec_lines.x.push_back(NAN);
+          dec_lines.y.push_back(NAN);
+        }
+        dec_lines.x.push_back(x);
+        dec_lines.y.push_back(y);
+        last_x = x;
+      }
+      dec_lines.x.push_back(NAN);
+      dec_lines.y.push_back(NAN);
+    }
+    for (int hh = -12; hh < 12; hh += 2) {
+      double last_x = NAN;
+      for (int k = 0; k <= 180; ++k) {
+        double tau = hh * 15 * kDeg, delta = (-90 + k) * kDeg;
+        if (side == 1) {
+          tau = mount::wrap_pi(tau + std::numbers::pi);
+          delta = mount::wrap_pi(std::numbers::pi - delta);
+        }
+        double x, y;
+        sky(tau, delta, &x, &y);
+        if (!std::isnan(last_x) && std::abs(x - last_x) > 1) {
+          ha_lines.x.push_back(NAN);
+          ha_lines.y.push_back(NAN);
+        }
+        ha_lines.x.push_back(x);
+        ha_lines.y.push_back(y);
+        last_x = x;
+      }
+      ha_lines.x.push_back(NAN);
+      ha_lines.y.push_back(NAN);
+    }
+    plot::Curve horizon{"horizon", {}, {}, "lines lw 3 lc rgb 'black'"};
+    plot::Curve limit{"limit " + io::format_number(o.limit_deg, 3) + " deg",
+                      {},
+                      {},
+                      "lines lw 2 dt 2 lc rgb 'dark-green'"};
+    for (int k = -180; k <= 180; ++k) {
+      double x, y;
+      plot::aitoff(k * kDeg, 0, &x, &y);
+      horizon.x.push_back(x);
+      horizon.y.push_back(y);
+      plot::aitoff(k * kDeg, o.limit_deg * kDeg, &x, &y);
+      limit.x.push_back(x);
+      limit.y.push_back(y);
+    }
+    sides[side] = {dec_lines, ha_lines, horizon, limit};
+  }
+  return note_png(plot::panels(
+      o.dir, "fig9-sky-isolines",
+      {"Fig. 9: pier side 1 (tau, delta), latitude " + io::format_number(m.latitude_rad / kDeg, 4),
+       "pier side 2 (tau + 180, 180 - delta)"},
+      "Aitoff, azimuth from south (west positive)", "altitude", sides, true));
+}
+
+int run(const Options& o) {
+  const std::string d = o.dir + "/";
+  std::ostringstream rep;
+  rep << "plumb demo: figures against the simulator's truth\n\n";
+
+  rep << "Calibration (held-out sphere points, not used by the fit):\n";
+  const char* what[2] = {"tube", "hour-axis"};
+  const int nodes[2] = {o.tube, o.hour};
+  std::vector<sensor::Calibration> cals;
+  std::vector<std::string> failures;
+  for (int i = 0; i < 2; ++i) {
+    const std::string n = std::to_string(nodes[i]);
+    cals.push_back(load_cal(d + "cal-node" + n + ".json"));
+    const SphereData h = read_sphere(d + "heldout-node" + n + ".csv", true);
+    const campaign::CalibrationScore s =
+        campaign::score_calibration(cals.back(), h.raw, h.temp, h.truth);
+    char buf[512];
+    std::snprintf(buf, sizeof buf,
+                  "  node %s (%s): %zu points; RMS |r|-1 raw %.4f g -> calibrated %.2e g (%.0f\")"
+                  "; direction error after the frame rotation (%.0f\") RMS %.0f\", max %.0f\"\n",
+                  n.c_str(), what[i], s.points, s.raw_norm_rms_g, s.norm_rms_g,
+                  s.norm_rms_g / kArcsec, s.frame_rotation_rad / kArcsec, s.angle_rms_rad / kArcsec,
+                  s.angle_max_rad / kArcsec);
+    rep << buf;
+    if (o.max_cal_g > 0 && !(s.norm_rms_g <= o.max_cal_g)) {
+      failures.push_back("node " + n + " calibrated RMS |a|-1 " +
+                         io::format_number(s.norm_rms_g, 3) + " g above " +
+                         io::format_number(o.max_cal_g, 3));
+    }
+  }
+  rep << "  (paper: raw 0.021; affine 0.0021; full model 2.3-2.6e-4 g = 48-54\" with 2e-4 "
+         "noise)\n\n";
+
+  auto model_r = mount::parse_model_json(io::read_text_file(d + "model.json"));
+  if (!model_r.ok()) throw io::InputError(d + "model.json: " + model_r.status().message());
+  const mount::MountModel model = model_r.value();
+
+  // Pointing: the fit's own residuals, then held-out tracking readings against truth.
+  {
+    const io::CsvTable t = io::read_csv(d + "obs.csv");
+    double r2 = 0;
+    for (size_t r = 0; r < t.rows(); ++r) {
+      const Eigen::RowVector3d a =
+          cals[0].apply(vec(t, r, "ax", "ay", "az"), t.number(r, t.require("temp")));
+      const Eigen::RowVector3d p = mount::tube_reading(
+          model, t.number(r, t.require("ha_deg")) * kDeg, t.number(r, t.require("dec_deg")) * kDeg);
+      r2 += (a.normalized() - p).squaredNorm();
+    }
+    char buf[256];
+    std::snprintf(buf, sizeof buf,
+                  "Pointing fit: %zu reference positions; tube residual RMS %.2e g (%.0f\") "
+                  "(paper: 0.00025 = 52\" on 23 images)\n",
+                  t.rows(), std::sqrt(r2 / t.rows()), std::sqrt(r2 / t.rows()) / kArcsec);
+    rep << buf;
+  }
+  const io::CsvTable slew = io::read_csv(d + "slew.csv");
+  std::vector<Eigen::RowVector3d> tube, hour, tube_all;
+  std::vector<double> tha, tdec, talt, t_s;
+  const size_t c_phase = slew.require("phase");
+  for (size_t r = 0; r < slew.rows(); ++r) {
+    const Eigen::RowVector3d a =
+        cals[0].apply(vec(slew, r, "ax", "ay", "az"), slew.number(r, slew.require("temp")));
+    const Eigen::RowVector3d h =
+        cals[1].apply(vec(slew, r, "hx", "hy", "hz"), slew.number(r, slew.require("htemp")));
+    tube_all.push_back(a);
+    talt.push_back(slew.number(r, slew.require("true_alt_deg")) * kDeg);
+    t_s.push_back(slew.number(r, slew.require("t_s")));
+    if (slew.text(r, c_phase) == "track") {
+      tube.push_back(a);
+      hour.push_back(h);
+      tha.push_back(slew.number(r, slew.require("true_ha_deg")) * kDeg);
+      tdec.push_back(slew.number(r, slew.require("true_dec_deg")) * kDeg);
+    }
+  }
+  if (tube.empty() || tube_all.empty()) {
+    throw io::InputError(d + "slew.csv: no tracking readings; run the slew session again");
+  }
+  const campaign::PointingScore ps = campaign::score_pointing(model, tube, hour, tha, tdec);
+  {
+    char buf[320];
+    std::snprintf(buf, sizeof buf,
+                  "Pointing while tracking (%zu readings of %.2f s, both sensors): error on the "
+                  "sky RMS %.0f\", max %.0f\"; solver's own 1-sigma RMS %.0f\"; %zu flagged\n\n",
+                  ps.readings, o.bin_s, ps.error_rms_rad / kArcsec, ps.error_max_rad / kArcsec,
+                  ps.predicted_rms_rad / kArcsec, ps.flagged);
+    rep << buf;
+    if (o.max_pointing_arcsec > 0 &&
+        !(ps.error_rms_rad / kArcsec <= o.max_pointing_arcsec && ps.flagged * 10 < ps.readings)) {
+      failures.push_back("pointing error RMS " + io::format_number(ps.error_rms_rad / kArcsec, 3) +
+                         "\" above " + io::format_number(o.max_pointing_arcsec, 3) +
+                         "\" or more than 10% flagged");
+    }
+  }
+
+  // Horizon limit along the slews.
+  const double margin = mount::slew_error_rad({o.slew_deg_s * kDeg, 0, o.lever_arm_m});
+  const double band = o.slew_deg_s * kDeg * o.bin_s + 3 * model.noise_g;
+  const campaign::HorizonScore hs = campaign::score_horizon(
+      model, tube_all, talt, o.limit_deg * kDeg, o.hysteresis_deg * kDeg, margin, band);
+  {
+    char buf[512];
+    std::snprintf(buf, sizeof buf,
+                  "Horizon limit %.1f deg (hysteresis %.1f deg, slew margin %.1f\") along %zu "
+                  "readings of the session: truly below %zu, switch tripped %zu; agree %zu, "
+                  "within %.2f deg of the limit %zu, missed %zu, false alarms %zu; altitude "
+                  "error RMS %.0f\"\n\n",
+                  o.limit_deg, o.hysteresis_deg, margin / kArcsec, hs.readings, hs.true_below,
+                  hs.tripped, hs.agree, band / kDeg, hs.in_band, hs.missed, hs.false_alarm,
+                  hs.alt_error_rms_rad / kArcsec);
+    rep << buf;
+  }
+
+  rep << "Figures:\n";
+  rep << "  " << fig4(o, d + "sphere-node" + std::to_string(o.tube) + ".csv") << "\n";
+  rep << "  "
+      << fig7(o, d + "sphere-node" + std::to_string(o.tube) + ".csv",
+              d + "circles-node" + std::to_string(o.tube) + ".csv", cals[0])
+      << "\n";
+  rep << "  " << fig9(o, model) << "\n";
+  {
+    plot::Curve pts{"tracking readings", {}, {}, "points pt 7 ps 0.5"};
+    for (size_t k = 0; k < ps.dha_rad.size(); ++k) {
+      pts.x.push_back(ps.dha_rad[k] / kArcsec);
+      pts.y.push_back(ps.ddec_rad[k] / kArcsec);
+    }
+    rep << "  "
+        << note_png(plot::lines(
+               o.dir, "pointing-residuals", "Pointing error while tracking (solved - true)",
+               "d(hour angle) cos(dec) (arcsec)", "d(declination) (arcsec)", {pts}, true))
+        << "\n";
+    plot::Curve truth{"true altitude", t_s, {}, "lines lw 2"};
+    plot::Curve meas{"altitude from the tube sensor", t_s, {}, "points pt 7 ps 0.3"};
+    plot::Curve trip{"switch tripped (limit - 5 deg marks)", {}, {}, "points pt 5 ps 0.4"};
+    const mount::Solver solver(model);
+    for (size_t k = 0; k < t_s.size(); ++k) {
+      truth.y.push_back(talt[k] / kDeg);
+      meas.y.push_back(solver.altitude_from_tube(tube_all[k]) / kDeg);
+      if (hs.decisions[k]) {
+        trip.x.push_back(t_s[k]);
+        trip.y.push_back(o.limit_deg - 5);
+      }
+    }
+    plot::Curve lim{"limit", {t_s.front(), t_s.back()}, {o.limit_deg, o.limit_deg}, "lines dt 2"};
+    rep << "  "
+        << note_png(plot::lines(o.dir, "horizon-slew", "Horizon limit along the slew session",
+                                "time (s, simulated)", "altitude (deg)", {truth, meas, lim, trip}))
+        << "\n";
+  }
+  rep << "\nEverything is in " << o.dir << "/ (campaign CSVs, cal-node*.json, model.json, "
+      << "slew.csv, the PNGs with their .gp scripts and .dat data, this report.txt)\n";
+  if (hs.missed || hs.false_alarm) {
+    failures.push_back("horizon switch: " + std::to_string(hs.missed) + " missed, " +
+                       std::to_string(hs.false_alarm) + " false alarms outside the band");
+  }
+  if (hs.true_below == 0) failures.push_back("the slew never went below the limit");
+  for (const std::string& f : failures) rep << "CHECK FAILED: " << f << "\n";
+  io::write_file_atomic(d + "report.txt", rep.str());
+  std::fputs(rep.str().c_str(), stdout);
+  return failures.empty() ? 0 : 3;
+}
+
+const bool registered = register_command(
+    "demo", "the demo's report: figures against truth and the paper's plots", [](CLI::App& app) {
+      auto o = std::make_shared<Options>();
+      app.require_subcommand(1);
+      CLI::App* report = app.add_subcommand("report", "measure and plot what DIR holds");
+      report->add_option("--dir", o->dir, "the demo's output folder")->capture_default_str();
+      report->add_option("--tube", o->tube, "tube sensor node")->capture_default_str();
+      report->add_option("--hour", o->hour, "hour-axis sensor node")->capture_default_str();
+      report->add_option("--limit", o->limit_deg, "horizon limit, degrees")->capture_default_str();
+      report->add_option("--slew-speed", o->slew_deg_s, "the session's slew speed, deg/s")
+          ->capture_default_str();
+      report->add_option("--bin-s", o->bin_s, "the session's bin length, s")->capture_default_str();
+      report->add_option("--max-cal-g", o->max_cal_g,
+                         "fail (exit 3) if a held-out calibrated RMS |a|-1 exceeds this");
+      report->add_option("--max-pointing-arcsec", o->max_pointing_arcsec,
+                         "fail (exit 3) if the tracking pointing error RMS exceeds this");
+      return [o] { return run(*o); };
+    });
+
+}  // namespace
+}  // namespace plumb::cli
