@@ -2,7 +2,7 @@
 # Simulates a paper-profile unit on both rigs, calibrates it with the command line, applies
 # the calibration, then measures its accuracy against the simulator's truth on held-out
 # noise-free points (calibration_bench --quick). About half a minute.
-DEMO_STEPS += calibration-demo
+# Not part of `make demo` (which runs the whole procedure, mk/demo.mk): run `make calibration-demo`.
 
 .PHONY: calibration-demo
 calibration-demo: build

@@ -3,7 +3,7 @@
 # positions from astrometry (J2000 places + UTC, through ERFA), the fit, then 2000 held-out
 # binned readings solved and compared with the simulator's truth, and the horizon switch.
 # A few seconds.
-DEMO_STEPS += pointing-demo
+# Not part of `make demo` (which runs the whole procedure, mk/demo.mk): run `make pointing-demo`.
 
 .PHONY: pointing-demo
 pointing-demo: build
