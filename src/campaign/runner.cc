@@ -580,11 +580,13 @@ Result<CampaignReport> run_campaign(Link& link, const Plan& plan, const Campaign
                                                    std::to_string(options.sensors[i]) + " bin " +
                                                    std::to_string(b.seq));
         }
-        const Eigen::RowVector3d g = 0.5 * (t->f_start_g + t->f_end_g);
+        // The force at the bin's end: the rig is at rest for the whole sync bin, while the
+        // "start" sample may predate the sync-start (the partial bin it discarded).
+        const Eigen::RowVector3d g = t->f_end_g;
         for (int a = 0; a < 3; ++a) f.push_back(num(g[a]));
         if (plan.astrometry) {
-          f.push_back(num(0.5 * (t->ha_start_rad + t->ha_end_rad) * 180 / std::numbers::pi));
-          f.push_back(num(0.5 * (t->dec_start_rad + t->dec_end_rad) * 180 / std::numbers::pi));
+          f.push_back(num(t->ha_end_rad * 180 / std::numbers::pi));
+          f.push_back(num(t->dec_end_rad * 180 / std::numbers::pi));
         }
       }
       if (Status s = logs[i]->append(AppendLog::join(f) + "\n"); !s.ok()) return s;

@@ -61,7 +61,8 @@ struct SceneOptions {
 };
 
 // What one bin really saw: the specific force in the sensor frame (standard g) at the
-// bin's first and last sample, and the chip temperature at its end.
+// bin's last sample and at the first sample after the previous bin closed (for the first bin
+// after a sync-start that sample predates the sync), and the chip temperature at its end.
 struct BinTruth {
   Eigen::RowVector3d f_start_g = Eigen::RowVector3d::Zero();
   Eigen::RowVector3d f_end_g = Eigen::RowVector3d::Zero();
