@@ -13,6 +13,7 @@
 
 #include "campaign/local_observatory.h"
 #include "campaign/runner.h"
+#include "cli/campaign_cmd.h"
 #include "cli/command.h"
 #include "daq/acquisition.h"
 #include "io/csv.h"
@@ -21,31 +22,10 @@
 namespace plumb::cli {
 namespace {
 
+using Options = CampaignCliOptions;
+
 std::atomic<bool> g_stop{false};
 extern "C" void on_signal(int) { g_stop = true; }
-
-struct Options {
-  std::string kind;
-  std::string connect;
-  std::string token;
-  std::string sim;
-  double speed = 20;
-  uint64_t seed = 1;
-  uint64_t units_seed = 7;
-  std::string motors;
-  std::string sensors;
-  std::string out;
-  int points = 0;
-  int level = 0;
-  int steps = 36;
-  int bin = 400;
-  int positions = 23;
-  double latitude_deg = 47.5;
-  double min_alt_deg = 20;
-  int astrometry = 30;
-  double track_s = 20;
-  double slew_deg_s = 3;
-};
 
 std::vector<uint8_t> nodes(const std::string& text, const char* flag) {
   auto r = daq::parse_node_list(text);
@@ -87,7 +67,7 @@ void show(const campaign::Progress& p, bool tty) {
   std::fflush(stderr);
 }
 
-int run(const Options& o) {
+int run_impl(const Options& o) {
   if (o.connect.empty() == o.sim.empty()) {
     throw CommandError("give either --connect HOST:PORT (a running bridge) or --sim SCENE");
   }
@@ -207,7 +187,7 @@ int run(const Options& o) {
   return r->stopped ? 2 : 0;
 }
 
-void common(CLI::App* sub, Options& o) {
+void common_impl(CLI::App* sub, Options& o) {
   sub->add_option("--connect", o.connect, "bridge address HOST:PORT");
   sub->add_option("--token", o.token, "bridge token (when the bridge requires one)");
   sub->add_option("--sim", o.sim, "run this scene in-process instead: rig2, rig1, scope, static");
@@ -226,15 +206,15 @@ const bool registered = register_command(
       auto o = std::make_shared<Options>();
       app.require_subcommand(1);
       CLI::App* sphere = app.add_subcommand("sphere", "two-axis rig over a sphere mesh");
-      common(sphere, *o);
+      common_impl(sphere, *o);
       sphere->add_option("--points", o->points, "Fibonacci lattice of N points");
       sphere->add_option("--level", o->level, "geodesic mesh of frequency L (10 L² + 2 points)");
       CLI::App* circles = app.add_subcommand("circles", "single-axis rig, four holder attitudes");
-      common(circles, *o);
+      common_impl(circles, *o);
       circles->add_option("--steps", o->steps, "shaft positions per circle")->capture_default_str();
       CLI::App* pointing =
           app.add_subcommand("pointing", "reference positions of the mount for the pointing fit");
-      common(pointing, *o);
+      common_impl(pointing, *o);
       pointing->add_option("--positions", o->positions, "how many")->capture_default_str();
       pointing->add_option("--latitude", o->latitude_deg, "site latitude, degrees")
           ->capture_default_str();
@@ -243,7 +223,7 @@ const bool registered = register_command(
       pointing->add_option("--astrometry", o->astrometry, "astrometry node")->capture_default_str();
       CLI::App* slew = app.add_subcommand(
           "slew", "scope: track, slew below the horizon and back, reading both sensors");
-      common(slew, *o);
+      common_impl(slew, *o);
       slew->add_option("--track", o->track_s, "seconds of tracking per leg")->capture_default_str();
       slew->add_option("--slew-speed", o->slew_deg_s, "degrees per second")->capture_default_str();
       return [o, sphere, circles, pointing] {
@@ -251,9 +231,13 @@ const bool registered = register_command(
                   : circles->parsed()  ? "circles"
                   : pointing->parsed() ? "pointing"
                                        : "slew";
-        return run(*o);
+        return run_impl(*o);
       };
     });
 
 }  // namespace
+
+void add_campaign_options(CLI::App* app, CampaignCliOptions& o) { common_impl(app, o); }
+int run_campaign_cli(const CampaignCliOptions& o) { return run_impl(o); }
+
 }  // namespace plumb::cli
