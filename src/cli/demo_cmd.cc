@@ -124,9 +124,6 @@ std::string fig7(const Options& o, const std::string& sphere_csv, const std::str
   naive.n_inter = n_inter;
   naive.d0 = 0;
   naive.smoothness = 1e3;  // effectively no prior: the sphere alone decides every entry
-  sensor::FitOptions gap = naive;
-  gap.d0 = 0.05;
-  gap.sequential = true;  // |t| <= D0 entries held at zero on the sphere
   sensor::FitInput with_circles = sphere_only;
   with_circles.circles = readings(circles_csv, true);
   std::vector<plot::Curve> curves;
@@ -143,16 +140,27 @@ std::string fig7(const Options& o, const std::string& sphere_csv, const std::str
     }
     curves.push_back(c);
   };
-  add("sphere only, no prior (naive)", sensor::fit_calibration(sphere_only, naive));
-  add("sphere only, |t| <= D0 held at 0 (sequential)", sensor::fit_calibration(sphere_only, gap));
+  const Result<sensor::FitReport> naive_fit = sensor::fit_calibration(sphere_only, naive);
+  add("sphere only, no prior (naive)", naive_fit);
+  if (!curves.empty()) {
+    // The paper's middle panel: the naive function with the entries in |t| <= D0 (where the
+    // sphere gives no information) forced to zero.
+    plot::Curve gap = curves.back();
+    gap.title = "naive with |t| <= D0 = 0.05 forced to zero";
+    gap.style = "linespoints pt 6 ps 0.6";
+    for (size_t k = 0; k < gap.x.size(); ++k) {
+      if (std::abs(gap.x[k]) <= 0.05) gap.y[k] = 0;
+    }
+    curves.push_back(gap);
+  }
   sensor::FitOptions joint;
   joint.n_inter = n_inter;
   add("sphere + planar constraints (joint fit)", sensor::fit_calibration(with_circles, joint));
   return note_png(
       plot::lines(o.dir, "fig7-interpolation",
-                  "Fig. 7: x-axis interpolation function, N_inter = " + std::to_string(n_inter) +
+                  "Fig. 7: x-axis interpolation function, N-inter = " + std::to_string(n_inter) +
                       " (node " + std::to_string(o.tube) + ")",
-                  "table abscissa t (pre-scaled raw, ~g)", "C_x(t) (g)", curves));
+                  "table abscissa t (pre-scaled raw, about g)", "C_x(t) (g)", curves));
 }
 
 // Fig. 9: the sky seen by the tube sensor: constant-δ and constant-τ curves on both sides of
