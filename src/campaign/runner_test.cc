@@ -80,10 +80,13 @@ TEST(Runner, SphereReadingsFollowTheCommandedDirections) {
     // The true force is the commanded direction up to the rig's and the mounting's small
     // errors (≈ 1e-2 rad) and backlash (2e-3 rad per gear).
     EXPECT_LT((g - dir).norm(), 0.05) << "row " << row;
-    // At rest: the bin saw the same force at its start and end.
+    // At rest: the bin saw the same force at its start and end, to a fifth of its own white
+    // noise (1 LSB / sqrt(200) = 2.8e-4 g). A rig still ringing after its stop (1e-3 rad)
+    // fails this by far; the tail of the ringing seen under a loaded machine (up to 1.5e-5 g
+    // measured) does not matter to the bin.
     auto truth = scene->truth(11, static_cast<uint16_t>(t.number(row, t.require("seq"))));
     ASSERT_TRUE(truth);
-    EXPECT_LT((truth->f_start_g - truth->f_end_g).norm(), 1e-5) << "rig moved during the bin";
+    EXPECT_LT((truth->f_start_g - truth->f_end_g).norm(), 5e-5) << "rig moved during the bin";
   }
 }
 
