@@ -1,6 +1,6 @@
 # The `plumb` command: main.cc plus every *_cmd.cc, each registering its subcommand.
 file(GLOB cmd_cc CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_cmd.cc)
-add_executable(plumb main.cc command.cc ${cmd_cc})
+add_executable(plumb main.cc command.cc bridge_token.cc ${cmd_cc})
 target_include_directories(plumb PRIVATE ${CMAKE_SOURCE_DIR}/src)
 target_link_libraries(plumb PRIVATE CLI11::CLI11 Threads::Threads)
 foreach(module core io protocol firmware sensor astro mount sim fil bus daq campaign plot)

@@ -9,6 +9,7 @@
 #include <thread>
 
 #include "bus/transport.h"
+#include "cli/bridge_token.h"
 #include "cli/command.h"
 #include "daq/bridge_client.h"
 #include "daq/bridge_server.h"
@@ -43,21 +44,6 @@ void log_line(const std::string& line) {
   std::fprintf(stderr, "%s plumb bridge: %s\n", timestamp().c_str(), line.c_str());
 }
 
-// Reads the shared token: --token-file, else $PLUMB_BRIDGE_TOKEN, else none.
-std::string read_token(const std::string& file) {
-  std::string token;
-  if (!file.empty()) {
-    token = io::read_text_file(file);
-  } else if (const char* env = std::getenv("PLUMB_BRIDGE_TOKEN")) {
-    token = env;
-  }
-  while (!token.empty() && (token.back() == '\n' || token.back() == '\r' || token.back() == ' ')) {
-    token.pop_back();
-  }
-  if (token.size() > 255) throw CommandError("the token is longer than 255 bytes");
-  return token;
-}
-
 void log_counters(const std::string& json_text) {
   nlohmann::json j = nlohmann::json::parse(json_text);
   for (auto& [node, c] : j["nodes"].items()) {
@@ -73,7 +59,7 @@ int run(const Options& o) {
   daq::BridgeOptions b;
   b.listen_host = hp->first;
   b.port = hp->second;
-  b.token = read_token(o.token_file);
+  b.token = read_bridge_token(o.token_file);
   b.allow_upgrade = o.allow_upgrade;
   b.max_clients = o.max_clients;
   b.max_queue_per_client = o.queue;

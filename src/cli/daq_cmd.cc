@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "cli/bridge_token.h"
 #include "cli/command.h"
 #include "daq/acquisition.h"
 #include "daq/bridge_client.h"
@@ -70,19 +71,6 @@ double chip_temp_c(const protocol::BinStats& s) {
   return std::isfinite(s.temp_lo_c) ? s.temp_lo_c : s.temp_hi_c;
 }
 
-std::string read_token(const std::string& file) {
-  std::string token;
-  if (!file.empty()) {
-    token = io::read_text_file(file);
-  } else if (const char* env = std::getenv("PLUMB_BRIDGE_TOKEN")) {
-    token = env;
-  }
-  while (!token.empty() && (token.back() == '\n' || token.back() == '\r' || token.back() == ' ')) {
-    token.pop_back();
-  }
-  return token;
-}
-
 int run(const Options& o) {
   auto nodes = daq::parse_node_list(o.nodes);
   if (!nodes.ok()) throw CommandError(nodes.status().message());
@@ -139,7 +127,7 @@ int run(const Options& o) {
   std::unique_ptr<io::CsvWriter> csv;
   if (!csv_path.empty()) csv = std::make_unique<io::CsvWriter>(csv_path, columns);
 
-  auto client = daq::BridgeClient::connect(o.connect, read_token(o.token_file));
+  auto client = daq::BridgeClient::connect(o.connect, read_bridge_token(o.token_file));
   if (!client.ok()) throw CommandError(client.status().message());
   auto storage = daq::Storage::open(o.out.empty() ? ":memory:" : o.out,
                                     {.synchronous_full = o.sync == "full"});
