@@ -13,7 +13,7 @@ SPEED=${PLUMB_DEMO_SPEED:-20}
 if [ "$MODE" = quick ]; then
   POINTS=260; HELDOUT=60; STEPS=18; TRACK=8
 else
-  POINTS=500; HELDOUT=150; STEPS=36; TRACK=20
+  POINTS=1500; HELDOUT=150; STEPS=72; TRACK=20
 fi
 [ -x "$P" ] || { echo "demo: $P not found; run make first" >&2; exit 1; }
 mkdir -p "$OUT"
