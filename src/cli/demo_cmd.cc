@@ -8,6 +8,7 @@
 #include <numbers>
 #include <sstream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "campaign/evaluate.h"
@@ -178,10 +179,12 @@ std::string fig9(const Options& o, const mount::MountModel& m) {
   for (int side = 0; side < 2; ++side) {
     plot::Curve dec_lines{"constant declination (every 15 deg)", {}, {}, "lines lc rgb 'blue'"};
     plot::Curve ha_lines{"constant hour angle (every 2 h)", {}, {}, "lines lc rgb 'red'"};
-    for (int dd = -75; dd <= 75; dd += 15) {
+    // One isoline: `steps` + 1 samples of (tau, delta) from `at`, on this side of the pier, cut
+    // where the projection wraps around.
+    auto trace = [&](plot::Curve& curve, int steps, auto at) {
       double last_x = NAN;
-      for (int k = 0; k <= 360; ++k) {
-        double tau = (-180 + k) * kDeg, delta = dd * kDeg;
+      for (int k = 0; k <= steps; ++k) {
+        auto [tau, delta] = at(k);
         if (side == 1) {
           tau = mount::wrap_pi(tau + std::numbers::pi);
           delta = mount::wrap_pi(std::numbers::pi - delta);
@@ -189,36 +192,21 @@ std::string fig9(const Options& o, const mount::MountModel& m) {
         double x, y;
         sky(tau, delta, &x, &y);
         if (!std::isnan(last_x) && std::abs(x - last_x) > 1) {
-          dec_lines.x.push_back(NAN);
-          dec_lines.y.push_back(NAN);
+          curve.x.push_back(NAN);
+          curve.y.push_back(NAN);
         }
-        dec_lines.x.push_back(x);
-        dec_lines.y.push_back(y);
+        curve.x.push_back(x);
+        curve.y.push_back(y);
         last_x = x;
       }
-      dec_lines.x.push_back(NAN);
-      dec_lines.y.push_back(NAN);
+      curve.x.push_back(NAN);
+      curve.y.push_back(NAN);
+    };
+    for (int dd = -75; dd <= 75; dd += 15) {
+      trace(dec_lines, 360, [&](int k) { return std::pair((-180 + k) * kDeg, dd * kDeg); });
     }
     for (int hh = -12; hh < 12; hh += 2) {
-      double last_x = NAN;
-      for (int k = 0; k <= 180; ++k) {
-        double tau = hh * 15 * kDeg, delta = (-90 + k) * kDeg;
-        if (side == 1) {
-          tau = mount::wrap_pi(tau + std::numbers::pi);
-          delta = mount::wrap_pi(std::numbers::pi - delta);
-        }
-        double x, y;
-        sky(tau, delta, &x, &y);
-        if (!std::isnan(last_x) && std::abs(x - last_x) > 1) {
-          ha_lines.x.push_back(NAN);
-          ha_lines.y.push_back(NAN);
-        }
-        ha_lines.x.push_back(x);
-        ha_lines.y.push_back(y);
-        last_x = x;
-      }
-      ha_lines.x.push_back(NAN);
-      ha_lines.y.push_back(NAN);
+      trace(ha_lines, 180, [&](int k) { return std::pair(hh * 15 * kDeg, (-90 + k) * kDeg); });
     }
     plot::Curve horizon{"horizon", {}, {}, "lines lw 3 lc rgb 'black'"};
     plot::Curve limit{"limit " + io::format_number(o.limit_deg, 3) + " deg",
