@@ -349,8 +349,17 @@ TEST(IndiServer, ConfigurationIsSavedAndLoadedWithIndisConfigMechanism) {
                    "tube.json;/obs/hour.json"));
     ASSERT_TRUE(server.set("Plumb.PLUMB_HORIZON_LIMIT.LIMIT=12.5"));
     ASSERT_TRUE(server.set("Plumb.PLUMB_SNOOP.MOUNT_DEVICE=EQMod Mount"));
-    ASSERT_TRUE(server.set("Plumb.CONFIG_PROCESS.CONFIG_SAVE=On"));
-    ASSERT_TRUE(IndiServer::wait_for([&] { return fs::exists(home / "Plumb_config.xml"); }, 5));
+    // indi_setprop does not wait for the driver: save again until the file holds the last
+    // setting made (a save may have overtaken it).
+    ASSERT_TRUE(IndiServer::wait_for(
+        [&] {
+          if (!server.set("Plumb.CONFIG_PROCESS.CONFIG_SAVE=On")) return false;
+          std::ifstream saved(home / "Plumb_config.xml");
+          std::stringstream text;
+          text << saved.rdbuf();
+          return text.str().find("EQMod Mount") != std::string::npos;
+        },
+        10));
   }
   std::ifstream f(home / "Plumb_config.xml");
   std::stringstream xml;
