@@ -6,7 +6,7 @@
 #include <map>
 #include <numbers>
 
-#include "indi/pointing.h"
+#include "mount/optical_axis.h"
 #include "sim/telescope.h"
 
 namespace plumb::indi {
@@ -88,7 +88,7 @@ TEST(BridgeSource, SolvesFromTheNodesBins) {
     ASSERT_TRUE(s.ok()) << s.status().message();
     EXPECT_EQ(s->flag, SolutionFlag::kOk);
     ASSERT_EQ(s->sensors.size(), 2u);
-    const HaDec want = pointing_of(truth, {tau, delta});
+    const HaDec want = mount::pointing_of(truth, {tau, delta});
     const double err =
         separation_rad(s->pointing.ha_rad, s->pointing.dec_rad, want.ha_rad, want.dec_rad);
     // Noise 2e-4 g plus the bins' rounding: within 5σ of the solver's own uncertainty.

@@ -15,8 +15,8 @@
 #include <vector>
 
 #include "indi/driver_core.h"
-#include "indi/pointing.h"
 #include "indi/sim_source.h"
+#include "mount/optical_axis.h"
 #include "sim/telescope.h"
 
 using namespace plumb;
@@ -48,7 +48,7 @@ int main() {
   for (int i = 0; i < n; ++i) {
     double tau = 0, delta = 0;
     sim::random_position(layout, rng, 5 * kDeg, &tau, &delta);
-    const HaDec target = pointing_of(sim->true_model(), {tau, delta});
+    const HaDec target = mount::pointing_of(sim->true_model(), {tau, delta});
     if (!sim->set_target(target, std::abs(delta) > std::numbers::pi / 2, t).ok()) continue;
     t += 1;
     const HaDec truth = sim->true_pointing(t);

@@ -1,9 +1,9 @@
 #include "indi/live_solver.h"
 
-#include "indi/pointing.h"
-
 #include <cmath>
 #include <utility>
+
+#include "mount/optical_axis.h"
 
 namespace plumb::indi {
 
@@ -63,7 +63,7 @@ LiveSample LiveSolver::solve(SensorSample tube, const SensorSample* hour) const 
 
   const mount::Solution s = solver_.solve(tube_g, hour_used);
   out.mech = {s.ha_rad, s.dec_rad};
-  out.pointing = pointing_of(solver_.model(), out.mech);
+  out.pointing = mount::pointing_of(solver_.model(), out.mech);
   out.alt_rad = solver_.altitude_from_tube(tube_g);
   out.sigma_rad = s.sigma_rad;
   out.residual_g = s.residual_g;

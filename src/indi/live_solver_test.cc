@@ -4,7 +4,7 @@
 
 #include <cmath>
 
-#include "indi/pointing.h"
+#include "mount/optical_axis.h"
 #include "sim/telescope.h"
 
 namespace plumb::indi {
@@ -44,7 +44,7 @@ TEST(LiveSolver, CalibratesBeforeSolvingAndReportsFitQuality) {
   EXPECT_EQ(s.flag, SolutionFlag::kOk);
   EXPECT_NEAR(s.mech.ha_rad, tau, 1e-9);
   EXPECT_NEAR(s.mech.dec_rad, delta, 1e-9);
-  const HaDec want = pointing_of(truth, {tau, delta});
+  const HaDec want = mount::pointing_of(truth, {tau, delta});
   EXPECT_NEAR(s.pointing.ha_rad, want.ha_rad, 1e-9);
   EXPECT_NEAR(s.pointing.dec_rad, want.dec_rad, 1e-9);
   EXPECT_NEAR(s.alt_rad, mount::altitude(truth, tau, delta), 1e-9);

@@ -1,10 +1,10 @@
 #include "indi/sim_source.h"
 
-#include "indi/pointing.h"
-
 #include <algorithm>
 #include <cmath>
 #include <numbers>
+
+#include "mount/optical_axis.h"
 
 namespace plumb::indi {
 namespace {
@@ -57,7 +57,7 @@ void SimulatedSource::advance(double now_unix_s) {
 Result<MechanicalAngles> SimulatedSource::set_target(const HaDec& sky, bool flipped,
                                                      double now_unix_s) {
   advance(now_unix_s);
-  Result<MechanicalAngles> m = mechanical_for(true_model(), sky, flipped);
+  Result<MechanicalAngles> m = mount::mechanical_for(true_model(), sky, flipped);
   if (m.ok()) target_ = m.value();
   return m;
 }
@@ -78,7 +78,7 @@ MechanicalAngles SimulatedSource::truth(double now_unix_s) {
 }
 
 HaDec SimulatedSource::true_pointing(double now_unix_s) {
-  return pointing_of(true_model(), truth(now_unix_s));
+  return mount::pointing_of(true_model(), truth(now_unix_s));
 }
 
 bool SimulatedSource::moving(double now_unix_s) {

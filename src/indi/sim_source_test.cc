@@ -5,8 +5,6 @@
 #include <cmath>
 #include <numbers>
 
-#include "indi/pointing.h"
-
 namespace plumb::indi {
 namespace {
 

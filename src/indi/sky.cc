@@ -42,12 +42,6 @@ const char* pier_side_name(PierSide side) {
   return "unknown";
 }
 
-double wrap_pi(double angle_rad) {
-  double a = std::remainder(angle_rad, 2 * kPi);  // [−π, π]
-  if (a <= -kPi) a += 2 * kPi;
-  return a;
-}
-
 PierSide pier_side(const MechanicalAngles& mech, double unknown_band_rad) {
   const double s = std::sin(mech.ha_rad);
   if (std::abs(s) <= std::sin(unknown_band_rad)) return PierSide::kUnknown;

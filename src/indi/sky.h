@@ -2,8 +2,8 @@
 //
 // The pointing solver (src/mount) answers in the mount's own angles: the mechanical hour angle
 // τ and declination δ of a German equatorial mount, δ over (−π, π] so that both sides of the
-// pier are distinct; pointing.h turns them into the observed hour angle and declination of the
-// optical axis. This file turns that direction, at one instant, into the sky:
+// pier are distinct; mount/optical_axis.h turns them into the observed hour angle and
+// declination of the optical axis. This file turns that direction, at one instant, into the sky:
 //
 //   SkyPosition p = to_sky(pointing, pier_side(mech), site, time, atmosphere);
 //   // p.ra_rad, p.dec_rad: apparent place, true equator and equinox of date ("JNow", what
@@ -19,6 +19,9 @@
 
 #include <cstdint>
 
+#include "mount/optical_axis.h"
+#include "mount/rotation.h"
+
 namespace plumb::indi {
 
 // The physical side of the pier the tube is on (INDI's TELESCOPE_PIER_SIDE). kEast is INDI's
@@ -28,11 +31,8 @@ enum class PierSide { kUnknown, kEast, kWest };
 
 const char* pier_side_name(PierSide side);
 
-// The mount's mechanical angles as the solver reports them.
-struct MechanicalAngles {
-  double ha_rad = 0;  // mechanical hour angle τ, radians, west positive, (−π, π]
-  double dec_rad = 0;  // mechanical declination δ, radians, (−π, π]; |δ| > π/2 is the flipped side
-};
+// The mount's mechanical angles as the solver reports them (mount/optical_axis.h).
+using mount::MechanicalAngles;
 
 // The same pointing direction as an ordinary (sky) hour angle and declination, with the side
 // of the pier. For |δ| ≤ π/2 the sky angles are the mechanical ones; otherwise the pair
@@ -79,10 +79,7 @@ struct SkyPosition {
 };
 
 // The observed (topocentric, refracted) hour angle and declination of a direction. Radians.
-struct HaDec {
-  double ha_rad = 0;   // west positive, (−π, π]
-  double dec_rad = 0;  // [−π/2, π/2]
-};
+using mount::HaDec;
 
 // `pointing`: observed hour angle and declination of the optical axis. UTC as seconds since the
 // Unix epoch (leap seconds as ERFA handles them).
@@ -96,7 +93,7 @@ HaDec jnow_to_observed(double ra_rad, double dec_rad, const Site& site, double u
 // Angular separation of two places on the sphere, radians (Vincenty's formula, exact at 0 and π).
 double separation_rad(double lon1_rad, double lat1_rad, double lon2_rad, double lat2_rad);
 
-// Wraps an angle to (−π, π].
-double wrap_pi(double angle_rad);
+// Wraps an angle to (−π, π] (mount/rotation.h).
+using mount::wrap_pi;
 
 }  // namespace plumb::indi

@@ -1,21 +1,21 @@
-#include "indi/pointing.h"
+#include "mount/optical_axis.h"
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 
 #include "mount/rotation.h"
 
-namespace plumb::indi {
+namespace plumb::mount {
 
-HaDec pointing_of(const mount::MountModel& model, const MechanicalAngles& mech) {
-  const Eigen::Vector3d q = model.H() * mount::hour_matrix(mech.ha_rad) * model.X() *
-                            mount::dec_matrix(mech.dec_rad) * model.T() * Eigen::Vector3d::UnitX();
+HaDec pointing_of(const MountModel& model, const MechanicalAngles& mech) {
+  const Eigen::Vector3d q = model.H() * hour_matrix(mech.ha_rad) * model.X() *
+                            dec_matrix(mech.dec_rad) * model.T() * Eigen::Vector3d::UnitX();
   return {wrap_pi(std::atan2(-q.y(), q.x())), std::asin(std::clamp(q.z(), -1.0, 1.0))};
 }
 
-Result<MechanicalAngles> mechanical_for(const mount::MountModel& model, const HaDec& sky,
-                                        bool flipped) {
+Result<MechanicalAngles> mechanical_for(const MountModel& model, const HaDec& sky, bool flipped) {
   constexpr double kPi = std::numbers::pi;
   MechanicalAngles m = flipped ? MechanicalAngles{wrap_pi(sky.ha_rad + kPi), kPi - sky.dec_rad}
                                : MechanicalAngles{sky.ha_rad, sky.dec_rad};
@@ -43,4 +43,4 @@ Result<MechanicalAngles> mechanical_for(const mount::MountModel& model, const Ha
   return Status(StatusCode::kNotConverged, "no mechanical position reaches the target");
 }
 
-}  // namespace plumb::indi
+}  // namespace plumb::mount
