@@ -12,6 +12,8 @@
 namespace plumb::cli {
 namespace {
 
+constexpr double kArcsec = 206264.806;
+
 struct Options {
   std::string cal;
   std::string in;
@@ -34,6 +36,19 @@ int run(const Options& o) {
   io::CsvTable t = io::read_csv(o.in);
   size_t cx = t.require("x"), cy = t.require("y"), cz = t.require("z");
   auto ct = t.find("temp");
+  auto csx = t.find("sx"), csy = t.find("sy"), csz = t.find("sz"), cn = t.find("n");
+  const bool with_noise = csx && csy && csz;
+  // Per-reading 1σ direction errors (docs/formats.md): the calibration's own, and with the
+  // reading's noise when the input has its spreads.
+  const bool with_sigma = cal.covariance.size() > 0;
+  if (!with_sigma)
+    std::fprintf(stderr,
+                 "plumb apply: note: %s has no parameter correlations (a version-1 file); no "
+                 "per-reading error columns; recalibrate to get them\n",
+                 o.cal.c_str());
+  std::vector<std::string> columns = t.columns();
+  if (with_sigma) columns.push_back("cal_sigma_arcsec");
+  if (with_sigma && with_noise) columns.push_back("sigma_arcsec");
   if (cal.thermal() && !ct)
     std::fprintf(stderr,
                  "plumb apply: warning: %s has no 'temp' column; the calibration's thermal term "
@@ -57,9 +72,22 @@ int run(const Options& o) {
       else
         fields.push_back(t.text(r, c));
     }
+    if (with_sigma) {
+      const double cal_rad = cal.direction_sigma_rad(raw, temp);
+      fields.push_back(io::format_number(cal_rad * kArcsec, 4));
+      if (with_noise) {
+        const double n = cn ? t.number(r, *cn) : 1.0;
+        if (!(n >= 1)) throw io::InputError(t.where(r) + ": column 'n' must be at least 1");
+        const Eigen::RowVector3d s(t.number(r, *csx), t.number(r, *csy), t.number(r, *csz));
+        if (s.minCoeff() < 0)
+          throw io::InputError(t.where(r) + ": a spread (sx, sy, sz) is negative");
+        const double noise_rad = cal.reading_noise_rad(raw, temp, s / std::sqrt(n));
+        fields.push_back(io::format_number(std::hypot(cal_rad, noise_rad) * kArcsec, 4));
+      }
+    }
     rows.push_back(std::move(fields));
   }
-  io::CsvWriter w(o.out, t.columns());
+  io::CsvWriter w(o.out, columns);
   w.comment("x,y,z calibrated with " + o.cal + " (units of local gravity)");
   for (const auto& f : rows) w.row(f);
   w.commit();

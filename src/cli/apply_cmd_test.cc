@@ -60,11 +60,13 @@ TEST(ApplyCmd, CalibratedRowsAreUnitVectorsAndOtherColumnsPassThrough) {
       << out;
   plumb::io::CsvTable t = plumb::io::read_csv((d / "a.csv").string());
   ASSERT_EQ(t.rows(), 300u);
-  EXPECT_EQ(t.columns(), (std::vector<std::string>{"x", "y", "z", "temp", "label"}));
+  EXPECT_EQ(t.columns(),
+            (std::vector<std::string>{"x", "y", "z", "temp", "label", "cal_sigma_arcsec"}));
   for (size_t r = 0; r < t.rows(); ++r) {
     double x = t.number(r, 0), y = t.number(r, 1), z = t.number(r, 2);
     EXPECT_NEAR(std::sqrt(x * x + y * y + z * z), 1, 1e-9) << r;
     EXPECT_EQ(t.text(r, 4), "p" + std::to_string(r));
+    EXPECT_GT(t.number(r, 5), 0) << r;
   }
   // At the equator the same force is a larger fraction of local gravity (calibration site
   // given at 47.9°).
@@ -81,6 +83,65 @@ TEST(ApplyCmd, CalibratedRowsAreUnitVectorsAndOtherColumnsPassThrough) {
   plumb::io::CsvTable b = plumb::io::read_csv((d / "b.csv").string());
   double x = b.number(0, 0), y = b.number(0, 1), z = b.number(0, 2);
   EXPECT_NEAR(std::sqrt(x * x + y * y + z * z), 9.80896 / 9.78033, 2e-5);
+}
+
+// Per-reading 1σ: the calibration's own error, and with the reading's noise (sx,sy,sz,n).
+// The noise part is checked against the bin's standard error s_k/√n projected perpendicular
+// to the calibrated direction â: Σ_k (s_k²/n)(1 − â_k²), in arcsec of a unit vector (the
+// calibration is the identity to within a few % locally: scale, tables, rounding to 4 digits).
+TEST(ApplyCmd, PerReadingErrorsFromTheCalibrationAndTheReadingsNoise) {
+  fs::path d = scratch("sigma");
+  std::string s = (d / "s.csv").string(), h = (d / "h.csv").string();
+  std::string out;
+  if (run("simulate sphere --points 2000 --seed 6 --out " + s, &out) != 0)
+    GTEST_SKIP() << "plumb simulate unavailable: " << out;
+  ASSERT_EQ(run("simulate sphere --points 200 --seed 6 --noise-seed 99 --out " + h, &out), 0)
+      << out;
+  ASSERT_EQ(
+      run("calibrate --sphere " + s + " --n-inter 10 --out " + (d / "cal.json").string(), &out), 0)
+      << out;
+  ASSERT_EQ(run("apply --cal " + (d / "cal.json").string() + " --in " + h + " --out " +
+                    (d / "a.csv").string(),
+                &out),
+            0)
+      << out;
+  plumb::io::CsvTable t = plumb::io::read_csv((d / "a.csv").string());
+  const size_t cal_sigma = t.require("cal_sigma_arcsec"), sigma = t.require("sigma_arcsec");
+  const size_t sx = t.require("sx"), n = t.require("n");
+  ASSERT_EQ(t.require("sy"), sx + 1);
+  ASSERT_EQ(t.require("sz"), sx + 2);
+  const size_t cx = t.require("x");
+  ASSERT_EQ(t.require("z"), cx + 2);
+  for (size_t r = 0; r < t.rows(); ++r) {
+    const double c = t.number(r, cal_sigma), all = t.number(r, sigma);
+    EXPECT_GT(c, 0) << r;
+    EXPECT_GT(all, c) << r;
+    double var = 0;
+    for (size_t k = 0; k < 3; ++k) {
+      const double a = t.number(r, cx + k);  // x, y, z: the calibrated direction
+      var += std::pow(t.number(r, sx + k), 2) / t.number(r, n) * (1 - a * a);
+    }
+    const double noise_part = std::sqrt(all * all - c * c);
+    EXPECT_NEAR(noise_part / (std::sqrt(var) * 206264.8), 1, 0.05) << r;
+  }
+
+  // A version-1 file (no correlations): the same output without the error columns.
+  std::ifstream f(d / "cal.json");
+  std::stringstream ss;
+  ss << f.rdbuf();
+  std::string v1 = ss.str();
+  v1.replace(v1.find("\"version\": 2"), 12, "\"version\": 1");
+  v1.erase(v1.find("  \"correlation\""), v1.find("\"fit\"") - v1.find("  \"correlation\""));
+  std::ofstream(d / "v1.json") << v1;
+  ASSERT_EQ(run("apply --cal " + (d / "v1.json").string() + " --in " + h + " --out " +
+                    (d / "b.csv").string(),
+                &out),
+            0)
+      << out;
+  EXPECT_NE(out.find("no parameter correlations (a version-1 file)"), std::string::npos) << out;
+  plumb::io::CsvTable b = plumb::io::read_csv((d / "b.csv").string());
+  EXPECT_FALSE(b.find("cal_sigma_arcsec"));
+  EXPECT_EQ(b.number(0, b.require("x")), t.number(0, t.require("x")));
 }
 
 TEST(ApplyCmd, BadInputLeavesNoOutput) {

@@ -24,6 +24,7 @@ struct Options {
   int n_inter = -1;
   std::string order = "before";
   bool sequential = false;
+  double moving_sigma = sensor::FitOptions{}.moving_sigma;
   double site_lat_deg = NAN;
   double site_height_m = NAN;
 };
@@ -51,10 +52,11 @@ std::vector<sensor::Reading> read_readings(const std::string& path, bool circles
       double n = 1;
       if (cn) {
         n = t.number(r, *cn);
-        if (!(n >= 1)) throw io::InputError(t.where(r) + ": column 'n' must be at least 1");
+        if (!(n >= 1) || n != std::floor(n) || n > 1e9)
+          throw io::InputError(t.where(r) + ": column 'n' must be a whole number, at least 1");
       }
-      g.sigma = s / std::sqrt(n);
-      g.spread = s.norm();
+      g = sensor::bin_reading(g.raw, s, static_cast<int>(n));
+      if (!cn) g.samples = 0;  // unknown: the moving cut uses the spread alone
     }
     if (ct) g.temp_c = t.number(r, *ct);
     if (cr) {
@@ -122,6 +124,8 @@ int run(const Options& o) {
   sensor::FitOptions fo;
   fo.n_inter = o.n_inter;
   fo.sequential = o.sequential;
+  if (!(o.moving_sigma >= 0)) throw CommandError("--moving-sigma must be 0 (no cut) or positive");
+  fo.moving_sigma = o.moving_sigma;
   if (o.order == "auto")
     fo.order = sensor::FitOptions::Order::kAuto;
   else if (o.order == "after")
@@ -183,6 +187,10 @@ const bool registered = register_command(
           ->capture_default_str();
       app.add_flag("--sequential", o->sequential,
                    "the paper's sequential procedure instead of the joint fit");
+      app.add_option("--moving-sigma", o->moving_sigma,
+                     "reject a bin as moving when its spread (sx,sy,sz) exceeds a static bin's "
+                     "by this many standard deviations of a static bin's scatter; 0: no cut")
+          ->capture_default_str();
       app.add_option("--site-lat-deg", o->site_lat_deg, "calibration site latitude, degrees");
       app.add_option("--site-height-m", o->site_height_m, "calibration site height, metres");
       return [o] { return run(*o); };

@@ -87,6 +87,42 @@ TEST(CalibrateCmd, SimulatedSphereCirclesAndAShaftThatMoved) {
   EXPECT_NE(r.out.find("model: N_inter 25"), std::string::npos) << r.out;
 }
 
+// Bins spoiled by a swinging rig or a knock (the truth file marks them `outlier` = 1): the
+// moving-bin cut rejects every one of them and says so; --moving-sigma 0 turns it off.
+TEST(CalibrateCmd, SpoiledBinsAreRejectedAsMoving) {
+  fs::path d = scratch("moving");
+  std::string s = (d / "s.csv").string(), truth = (d / "t.csv").string();
+  CmdResult a = run("simulate sphere --points 1500 --seed 4 --outliers 0.05 --truth " + truth +
+                    " --out " + s);
+  if (a.rc != 0) GTEST_SKIP() << "plumb simulate unavailable: " << a.out;
+  int spoiled = 0;
+  {
+    std::ifstream f(truth);
+    std::string line;
+    while (std::getline(f, line))
+      if (!line.empty() && line[0] != '#' && line.substr(line.rfind(',') + 1) == "1") ++spoiled;
+  }
+  ASSERT_GT(spoiled, 40);
+  CmdResult r = run("calibrate --sphere " + s + " --n-inter 25 --out " + (d / "cal.json").string());
+  ASSERT_EQ(r.rc, 0) << r.out;
+  const std::string note = "note: " + std::to_string(spoiled) + " bins rejected as moving (" +
+                           std::to_string(spoiled) + " sphere, 0 circle)";
+  EXPECT_NE(r.out.find(note), std::string::npos) << spoiled << "\n" << r.out;
+  EXPECT_NE(r.out.find(std::to_string(spoiled) + " rejected as moving"), std::string::npos)
+      << r.out;
+
+  r = run("calibrate --sphere " + s + " --n-inter 25 --moving-sigma 0 --out " +
+          (d / "cal0.json").string());
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find(", 0 rejected as moving"), std::string::npos) << r.out;
+
+  r = run("calibrate --sphere " + s + " --moving-sigma -1 --out " + (d / "bad.json").string());
+  EXPECT_EQ(r.rc, 1);
+  EXPECT_NE(r.out.find("--moving-sigma must be 0 (no cut) or positive"), std::string::npos)
+      << r.out;
+  EXPECT_FALSE(fs::exists(d / "bad.json"));
+}
+
 TEST(CalibrateCmd, BadInputNamesTheFileAndWritesNothing) {
   fs::path d = scratch("bad");
   std::string out = (d / "cal.json").string();

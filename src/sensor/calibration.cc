@@ -1,6 +1,8 @@
 #include "sensor/calibration.h"
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "sensor/gravity.h"
 
@@ -217,6 +219,41 @@ Eigen::RowVector3d Calibration::apply_with_jacobian(const Eigen::RowVector3d& ra
   jac->setZero(3, parameter_count());
   for (int i = 0; i < sj.count; ++i) jac->col(sj.index[i]) += sj.value[i].transpose();
   return out;
+}
+
+double Calibration::direction_sigma_rad(const Eigen::RowVector3d& raw, double temp_c) const {
+  const int np = parameter_count();
+  if (covariance.rows() != np || covariance.cols() != np)
+    return std::numeric_limits<double>::quiet_NaN();
+  SparseJacobian jac;
+  const Eigen::RowVector3d a = apply_sparse(raw, temp_c, &jac);
+  const Eigen::RowVector3d dir = a / a.norm();
+  // Σ_a = J·Cov·Jᵀ over the few parameters this reading depends on.
+  Eigen::Matrix3d s = Eigen::Matrix3d::Zero();
+  for (int x = 0; x < jac.count; ++x)
+    for (int y = 0; y < jac.count; ++y)
+      s += jac.value[x].transpose() * covariance(jac.index[x], jac.index[y]) * jac.value[y];
+  const Eigen::Matrix3d p = Eigen::Matrix3d::Identity() - dir.transpose() * dir;
+  // Rounded correlations (the file keeps 5 decimals) may leave a tiny negative variance.
+  return std::sqrt(std::max(0.0, (p * s * p).trace()));
+}
+
+double Calibration::reading_noise_rad(const Eigen::RowVector3d& raw, double temp_c,
+                                      const Eigen::RowVector3d& raw_sigma) const {
+  const Eigen::RowVector3d a = apply(raw, temp_c);
+  const Eigen::RowVector3d dir = a / a.norm();
+  const Eigen::Matrix3d p = Eigen::Matrix3d::Identity() - dir.transpose() * dir;
+  double var = 0;
+  for (int k = 0; k < 3; ++k) {
+    // A step of 1e-4 of the pre-scaled range: the tables are piecewise linear on 1/N_inter.
+    const double h = 1e-4 * raw_scale_(k);
+    Eigen::RowVector3d plus = raw, minus = raw;
+    plus(k) += h;
+    minus(k) -= h;
+    const Eigen::RowVector3d da = (apply(plus, temp_c) - apply(minus, temp_c)) / (2 * h);
+    var += (da * p).squaredNorm() * raw_sigma(k) * raw_sigma(k);
+  }
+  return std::sqrt(var);
 }
 
 }  // namespace plumb::sensor

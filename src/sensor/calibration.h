@@ -56,6 +56,9 @@ struct FitStats {
   int points_used = 0;
   int points_rejected_outlier = 0;
   int points_rejected_moving = 0;
+  // The moving-bin cut: variance ratio (bin spread² over the static spread², mean over axes)
+  // above which a bin of the typical size counted as moving; 0 = no cut was made.
+  double moving_variance_ratio_limit = 0;
   int circle_points_used = 0;
   std::vector<int> circle_runs_rejected;
   std::vector<Stage> stages;
@@ -73,7 +76,9 @@ struct FitStats {
 
 class Calibration {
  public:
-  static constexpr int kFormatVersion = 1;
+  // Version 2 adds the parameter correlations (docs/formats.md); version-1 files still load.
+  static constexpr int kFormatVersion = 2;
+  static constexpr int kOldestFormatVersion = 1;
 
   // Identity calibration (raw readings already in g and perfect).
   Calibration();
@@ -139,7 +144,21 @@ class Calibration {
 
   // --- uncertainties (1σ per parameter, same layout as parameters(); empty if unknown)
   Eigen::VectorXd sigma;
+  // Covariance of parameters(): parameter_count() square, symmetric, units of the parameters
+  // squared; empty if unknown (a version-1 file). The fit's (JᵀWJ + priors)⁻¹·χ²/dof.
+  Eigen::MatrixXd covariance;
   FitStats stats;
+
+  // 1σ angular error of the calibrated direction of one reading that the calibration's own
+  // uncertainty causes (the reading's noise is not included), radians:
+  // √tr(P·J·Cov·Jᵀ·P), J = ∂a/∂p at this reading, P = I − âᵀâ (the part perpendicular to the
+  // direction â = a/|a|). docs/calibration.md, "Uncertainties". NaN without a covariance.
+  double direction_sigma_rad(const Eigen::RowVector3d& raw, double temp_c) const;
+  // 1σ angular error of the calibrated direction that the reading's own noise causes, radians:
+  // raw_sigma, the standard error of each raw axis (raw units, e.g. sx/√n of a bin), carried
+  // through ∂a/∂raw (central differences) and projected perpendicular to the direction.
+  double reading_noise_rad(const Eigen::RowVector3d& raw, double temp_c,
+                           const Eigen::RowVector3d& raw_sigma) const;
 
  private:
   double table_value(int axis, double t, double* slope, int* left, double* frac) const;

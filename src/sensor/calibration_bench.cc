@@ -10,8 +10,9 @@
 // - variants: affine only, paper order vs tables first, sequential vs joint;
 // - the real Xsens recording (/work/shared/data/xsens-static): held-out |r| − 1 on half of the
 //   static intervals, fitted on the other half, against a plain 9-parameter ellipsoid fit.
+// - rigs with 5 % spoiled bins: the moving-bin cut against the truth, and its effect;
 // `--quick` runs a smaller version (for make demo); `--seed N` simulates another unit (7).
-#include <Eigen/SVD>
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -21,6 +22,7 @@
 #include <vector>
 
 #include "io/csv.h"
+#include "mount/rotation.h"
 #include "sensor/fit.h"
 #include "sensor/static_intervals.h"
 #include "sim/rigs.h"
@@ -40,25 +42,23 @@ constexpr double kArcsec = 206264.806;
 std::vector<Reading> readings_from(const sim::Table& t, bool circles) {
   std::vector<Reading> out;
   for (size_t r = 0; r < t.rows.size(); ++r) {
-    Reading g;
-    g.raw = {t.at(r, "x"), t.at(r, "y"), t.at(r, "z")};
-    Eigen::RowVector3d s(t.at(r, "sx"), t.at(r, "sy"), t.at(r, "sz"));
-    double n = t.at(r, "n");
-    g.sigma = s / std::sqrt(n);
-    g.spread = s.norm();
-    g.temp_c = t.at(r, "temp");
+    Reading g = plumb::sensor::bin_reading({t.at(r, "x"), t.at(r, "y"), t.at(r, "z")},
+                                           {t.at(r, "sx"), t.at(r, "sy"), t.at(r, "sz")},
+                                           static_cast<int>(t.at(r, "n")), t.at(r, "temp"));
     if (circles) g.run = static_cast<int>(t.at(r, "run"));
     out.push_back(g);
   }
   return out;
 }
 
-sim::Simulation run_sim(sim::RigKind kind, int points, double temp_c, uint64_t seed) {
+sim::Simulation run_sim(sim::RigKind kind, int points, double temp_c, uint64_t seed,
+                        double outliers = 0) {
   sim::SimulationRequest req;
   req.kind = kind;
   req.points = points;
   req.seed = seed;
   req.temp_c = temp_c;
+  req.outlier_fraction = outliers;
   auto s = sim::simulate(req);
   if (!s.ok()) {
     std::fprintf(stderr, "simulate: %s\n", s.status().message().c_str());
@@ -90,10 +90,7 @@ Accuracy heldout_accuracy(const Calibration& cal, const sim::SensorParams& unit,
     }
   Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
   for (size_t i = 0; i < truth.size(); ++i) H += got[i].transpose() * truth[i];
-  Eigen::JacobiSVD<Eigen::Matrix3d> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
-  if ((svd.matrixU() * svd.matrixV().transpose()).determinant() < 0) D(2, 2) = -1;
-  Eigen::Matrix3d R = svd.matrixU() * D * svd.matrixV().transpose();  // got·R ≈ truth
+  const Eigen::Matrix3d R = plumb::mount::nearest_rotation(H);  // got·R ≈ truth
   Accuracy a;
   double s = 0, s0 = 0;
   std::vector<double> angles;
@@ -236,6 +233,102 @@ int run_sim_bench(bool quick, uint64_t seed) {
   return 0;
 }
 
+// Rigs with spoiled bins (`plumb simulate --outliers`): what the moving-bin cut rejects,
+// against the truth's `outlier` column, and what it does to the calibration.
+int run_moving_bench(bool quick, uint64_t seed) {
+  const int n_sphere = quick ? 3000 : 10000;
+  const int n_circle = quick ? 360 : 720;
+  const double fraction = 0.05;
+  std::printf(
+      "== moving-bin cut: %d sphere points + 4 × %d circle points, %.0f %% spoiled (half "
+      "swinging, half knocked)\n",
+      n_sphere, n_circle, 100 * fraction);
+  sim::Simulation sphere = run_sim(sim::RigKind::kSphere, n_sphere, 20, seed, fraction);
+  sim::Simulation circles = run_sim(sim::RigKind::kCircles, n_circle, 20, seed, fraction);
+  FitInput in;
+  in.sphere = readings_from(sphere.data, false);
+  in.circles = readings_from(circles.data, true);
+  auto spoiled = [&](size_t i) {
+    return i < in.sphere.size() ? sphere.truth.at(i, "outlier") != 0
+                                : circles.truth.at(i - in.sphere.size(), "outlier") != 0;
+  };
+  const size_t total = in.sphere.size() + in.circles.size();
+  size_t n_spoiled = 0;
+  for (size_t i = 0; i < total; ++i) n_spoiled += spoiled(i);
+
+  struct Case {
+    const char* name;
+    double moving_sigma;
+    bool old_rule;    // drop bins whose |spread| > 5 × the median first (the former cut)
+    bool truth_only;  // drop exactly the spoiled bins (the reference)
+  };
+  const Case cases[] = {
+      {"cut at 5 sigma of a static bin's scatter (default)", 5, false, false},
+      {"former rule: |spread| > 5 × median", 0, true, false},
+      {"no spread cut (sphere-residual outliers only)", 0, false, false},
+      {"reference: exactly the spoiled bins removed (truth)", 0, false, true},
+  };
+  for (const Case& c : cases) {
+    FitInput use;
+    std::vector<size_t> index;  // input position of each reading used
+    std::vector<double> spreads;
+    for (size_t i = 0; i < total; ++i)
+      spreads.push_back(
+          (i < in.sphere.size() ? in.sphere[i] : in.circles[i - in.sphere.size()]).spread);
+    std::vector<double> sorted = spreads;
+    std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+    const double med = sorted[sorted.size() / 2];
+    for (size_t i = 0; i < total; ++i) {
+      if (c.old_rule && spreads[i] > 5 * med) continue;
+      if (c.truth_only && spoiled(i)) continue;
+      index.push_back(i);
+      if (i < in.sphere.size())
+        use.sphere.push_back(in.sphere[i]);
+      else
+        use.circles.push_back(in.circles[i - in.sphere.size()]);
+    }
+    FitOptions o;
+    o.moving_sigma = c.moving_sigma;
+    auto r = plumb::sensor::fit_calibration(use, o);
+    if (!r.ok()) {
+      std::printf("  %s: FAILED: %s\n", c.name, r.status().message().c_str());
+      continue;
+    }
+    int spoiled_cut = 0, clean_cut = 0, spoiled_left = 0, clean_unused = 0;
+    std::vector<bool> kept(total, false);
+    for (size_t k = 0; k < index.size(); ++k) {
+      const size_t i = index[k];
+      const bool used =
+          k < use.sphere.size() ? r->sphere_used[k] : r->circles_used[k - use.sphere.size()];
+      const bool moving =
+          k < use.sphere.size() ? r->sphere_moving[k] : r->circles_moving[k - use.sphere.size()];
+      kept[i] = true;
+      if (spoiled(i)) {
+        spoiled_cut += moving;
+        spoiled_left += used;
+      } else {
+        clean_cut += moving;
+        clean_unused += !used;
+      }
+    }
+    for (size_t i = 0; i < total; ++i)
+      if (!kept[i]) (spoiled(i) ? spoiled_cut : clean_cut)++;
+    const Accuracy acc = heldout_accuracy(r->calibration, sphere.unit, {20}, quick ? 4000 : 20000);
+    std::printf("  %s\n", c.name);
+    std::printf(
+        "    spread cut: %d of %zu spoiled bins, %d of %zu clean; spoiled bins left in the fit "
+        "%d; clean bins unused %d\n",
+        spoiled_cut, n_spoiled, clean_cut, total - n_spoiled, spoiled_left, clean_unused);
+    std::printf(
+        "    held-out systematic error %.1f\" RMS (min(|x|,|y|,|z|)<0.05: %.1f\"); predicted "
+        "%.1f\"; circle runs rejected %zu; N_inter %d\n",
+        acc.rms_arcsec, acc.near_zero_rms_arcsec,
+        r->calibration.stats.predicted_angle_rms_rad * kArcsec,
+        r->calibration.stats.circle_runs_rejected.size(), r->calibration.n_inter());
+  }
+  return 0;
+}
+
 int run_xsens_bench() {
   std::string path = "/work/shared/data/xsens-static/xsens_acc.csv";
   std::printf("== real recording: %s\n", path.c_str());
@@ -291,6 +384,7 @@ int main(int argc, char** argv) {
     if (std::strcmp(argv[i], "--seed") == 0 && i + 1 < argc) seed = std::stoull(argv[++i]);
   }
   int rc = run_sim_bench(quick, seed);
+  rc |= run_moving_bench(quick, seed);
   if (!quick) rc |= run_xsens_bench();
   return rc;
 }

@@ -1,6 +1,9 @@
 // The calibration file: (de)serialisation of Calibration to versioned JSON (docs/formats.md).
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <nlohmann/json.hpp>
+#include <string>
 
 #include "sensor/calibration.h"
 #include "sensor/gravity.h"
@@ -59,6 +62,7 @@ json stats_json(const FitStats& s) {
           {"points_used", s.points_used},
           {"points_rejected_outlier", s.points_rejected_outlier},
           {"points_rejected_moving", s.points_rejected_moving},
+          {"moving_variance_ratio_limit", s.moving_variance_ratio_limit},
           {"circle_points_used", s.circle_points_used},
           {"circle_runs_rejected", s.circle_runs_rejected},
           {"stages", st},
@@ -71,6 +75,40 @@ json stats_json(const FitStats& s) {
           {"predicted_angle_max_arcsec", s.predicted_angle_max_rad * 206264.806},
           {"validation", val},
           {"order_choice", s.order_choice}};
+}
+
+// The parameter correlations, cov(i, j)/(σ_i σ_j), as the file keeps them: the strictly upper
+// triangle row by row (row i holds j = i+1 .. count−1), rounded to 5 decimals, one row a line.
+constexpr double kCorrelationScale = 1e5;
+constexpr const char* kCorrelationSlot = "\"@correlation@\"";
+
+std::string correlation_text(const Eigen::MatrixXd& cov, int indent) {
+  const int n = static_cast<int>(cov.rows());
+  const std::string pad(indent, ' ');
+  std::string out = "[";
+  char buf[32];
+  for (int i = 0; i + 1 < n; ++i) {
+    out += (i ? ",\n" : "\n") + pad + "  [";
+    for (int j = i + 1; j < n; ++j) {
+      const double si = std::sqrt(cov(i, i)), sj = std::sqrt(cov(j, j));
+      const double rho = si > 0 && sj > 0 ? cov(i, j) / (si * sj) : 0.0;
+      const long q = std::lround(std::clamp(rho, -1.0, 1.0) * kCorrelationScale);
+      if (q == 0) {
+        std::snprintf(buf, sizeof buf, "0");
+      } else {
+        std::snprintf(buf, sizeof buf, "%.5f", q / kCorrelationScale);
+        std::string t = buf;
+        while (t.back() == '0') t.pop_back();
+        if (t.back() == '.') t.pop_back();
+        std::snprintf(buf, sizeof buf, "%s", t.c_str());
+      }
+      if (j > i + 1) out += ",";
+      out += buf;
+    }
+    out += "]";
+  }
+  out += "\n" + pad + "]";
+  return out;
 }
 
 // Reading: every accessor throws a Bad with the JSON path of the offending key.
@@ -154,7 +192,16 @@ std::string calibration_to_json(const Calibration& cal) {
   else
     j["uncertainty_1sigma"] = nullptr;
   j["fit"] = stats_json(cal.stats);
-  return j.dump(2) + "\n";
+  const int np = cal.parameter_count();
+  const bool with_correlation = cal.sigma.size() == np && cal.covariance.rows() == np &&
+                                cal.covariance.cols() == np && np > 1;
+  if (with_correlation) j["correlation"] = "@correlation@";
+  std::string text = j.dump(2) + "\n";
+  if (with_correlation) {
+    const size_t at = text.find(kCorrelationSlot);
+    text.replace(at, std::string(kCorrelationSlot).size(), correlation_text(cal.covariance, 2));
+  }
+  return text;
 }
 
 Result<Calibration> parse_calibration_json(std::string_view text) {
@@ -170,8 +217,10 @@ Result<Calibration> parse_calibration_json(std::string_view text) {
       throw Bad{"not a plumb calibration file (key 'format' must be \"" + std::string(kFormatName) +
                 "\")"};
     const json& ver = need(j, "version", "");
-    if (!ver.is_number_integer() || ver.get<int>() != Calibration::kFormatVersion)
-      throw Bad{"unsupported 'version' " + ver.dump() + " (this plumb reads version " +
+    if (!ver.is_number_integer() || ver.get<int>() < Calibration::kOldestFormatVersion ||
+        ver.get<int>() > Calibration::kFormatVersion)
+      throw Bad{"unsupported 'version' " + ver.dump() + " (this plumb reads versions " +
+                std::to_string(Calibration::kOldestFormatVersion) + " to " +
                 std::to_string(Calibration::kFormatVersion) + ")"};
     Calibration cal;
     const json& pre = need(j, "prescale", "");
@@ -213,6 +262,29 @@ Result<Calibration> parse_calibration_json(std::string_view text) {
       read_param_blocks(j["uncertainty_1sigma"], cal, s, "uncertainty_1sigma.");
       cal.sigma = s;
     }
+    if (j.contains("correlation") && !j["correlation"].is_null()) {
+      const int np = cal.parameter_count();
+      if (cal.sigma.size() != np) throw Bad{"'correlation' needs 'uncertainty_1sigma'"};
+      const json& rows = j["correlation"];
+      if (!rows.is_array() || static_cast<int>(rows.size()) != np - 1)
+        throw Bad{"'correlation' must be an array of parameter count − 1 = " +
+                  std::to_string(np - 1) + " rows"};
+      Eigen::MatrixXd cov = cal.sigma.cwiseAbs2().asDiagonal();
+      for (int i = 0; i + 1 < np; ++i) {
+        const std::string where = "correlation[" + std::to_string(i) + "]";
+        const json& row = rows[i];
+        if (!row.is_array() || static_cast<int>(row.size()) != np - 1 - i)
+          throw Bad{"'" + where + "' must be an array of " + std::to_string(np - 1 - i) +
+                    " numbers (the correlations with the later parameters)"};
+        for (int k = 0; k < np - 1 - i; ++k) {
+          const double rho = num(row[k], where + "[" + std::to_string(k) + "]");
+          if (std::abs(rho) > 1)
+            throw Bad{"'" + where + "[" + std::to_string(k) + "]' is not within [-1, 1]"};
+          cov(i, i + 1 + k) = cov(i + 1 + k, i) = rho * cal.sigma(i) * cal.sigma(i + 1 + k);
+        }
+      }
+      cal.covariance = cov;
+    }
     if (j.contains("fit") && j["fit"].is_object()) {
       const json& f = j["fit"];
       auto get = [&](const char* k, auto& v) {
@@ -222,6 +294,7 @@ Result<Calibration> parse_calibration_json(std::string_view text) {
       get("points_used", cal.stats.points_used);
       get("points_rejected_outlier", cal.stats.points_rejected_outlier);
       get("points_rejected_moving", cal.stats.points_rejected_moving);
+      get("moving_variance_ratio_limit", cal.stats.moving_variance_ratio_limit);
       get("noise_floor_g", cal.stats.noise_floor_g);
       get("residual_rms_g", cal.stats.residual_rms_g);
       get("planar_rms_g", cal.stats.planar_rms_g);

@@ -116,6 +116,58 @@ TEST(CalibrationJson, RoundTripGivesTheSameReadings) {
   }
 }
 
+// Version 2 keeps the parameter covariance (as σ and 5-decimal correlations): the predicted
+// direction error survives the round trip; a version-1 file (no correlations) still loads.
+TEST(CalibrationJson, CovarianceRoundTripAndVersionOneFiles) {
+  Calibration c = busy_calibration(TableOrder::kBeforeAffine, true);
+  const int np = c.parameter_count();
+  // A positive-definite covariance with strong correlations: B·Bᵀ scaled to ~1e-5.
+  Eigen::MatrixXd b = Eigen::MatrixXd::Zero(np, np);
+  for (int i = 0; i < np; ++i)
+    for (int j = 0; j <= i; ++j) b(i, j) = 1e-5 * std::cos(1.3 * i + 0.7 * j) / (1 + i - j);
+  b.diagonal().array() += 1e-5;
+  c.covariance = b * b.transpose();
+  c.sigma = c.covariance.diagonal().cwiseSqrt();
+  const std::string text = calibration_to_json(c);
+  EXPECT_NE(text.find("\"version\": 2"), std::string::npos);
+  Result<Calibration> back = parse_calibration_json(text);
+  ASSERT_TRUE(back.ok()) << back.status().message();
+  ASSERT_EQ(back->covariance.rows(), np);
+  const Eigen::MatrixXd corr_err = c.sigma.cwiseInverse().asDiagonal() *
+                                   (back->covariance - c.covariance) *
+                                   c.sigma.cwiseInverse().asDiagonal();
+  EXPECT_LE(corr_err.cwiseAbs().maxCoeff(), 0.5e-5 + 1e-12);
+  for (Eigen::RowVector3d raw :
+       {Eigen::RowVector3d(0.1, 0.2, 0.97), Eigen::RowVector3d(-0.7, 0.7, 0.05)}) {
+    const double want = c.direction_sigma_rad(raw, 12.5);
+    EXPECT_GT(want, 0);
+    EXPECT_NEAR(back->direction_sigma_rad(raw, 12.5), want, 1e-3 * want);
+  }
+  EXPECT_EQ(calibration_to_json(back.value()), text);
+
+  // The same file as version 1 without the correlations: loads, no per-reading error.
+  std::string v1 = text;
+  v1.replace(v1.find("\"version\": 2"), 12, "\"version\": 1");
+  v1.erase(v1.find("  \"correlation\""), v1.find("\"fit\"") - v1.find("  \"correlation\""));
+  Result<Calibration> old = parse_calibration_json(v1);
+  ASSERT_TRUE(old.ok()) << old.status().message();
+  EXPECT_EQ(old->covariance.size(), 0);
+  EXPECT_TRUE(std::isnan(old->direction_sigma_rad(Eigen::RowVector3d(0, 0, 1), 20)));
+  EXPECT_LT((old->apply(Eigen::RowVector3d(0.1, 0.2, 0.97), 12.5) -
+             c.apply(Eigen::RowVector3d(0.1, 0.2, 0.97), 12.5))
+                .norm(),
+            1e-15);
+
+  // A correlation row of the wrong length names the row.
+  std::string short_row = text;
+  const size_t row = short_row.find("[", short_row.find("\"correlation\"") + 16);
+  short_row.erase(row + 1, short_row.find(',', row) - row);
+  Result<Calibration> bad = parse_calibration_json(short_row);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.status().message().find("'correlation[0]' must be an array of"), std::string::npos)
+      << bad.status().message();
+}
+
 TEST(CalibrationJson, BadInputSaysWhatAndWhere) {
   Calibration c = busy_calibration(TableOrder::kAfterAffine, false);
   std::string good = calibration_to_json(c);
@@ -124,7 +176,7 @@ TEST(CalibrationJson, BadInputSaysWhatAndWhere) {
   EXPECT_NE(bad.status().message().find("byte "), std::string::npos);
 
   std::string v2 = good;
-  v2.replace(v2.find("\"version\": 1"), 12, "\"version\": 9");
+  v2.replace(v2.find("\"version\": 2"), 12, "\"version\": 9");
   bad = parse_calibration_json(v2);
   ASSERT_FALSE(bad.ok());
   EXPECT_NE(bad.status().message().find("unsupported 'version' 9"), std::string::npos);

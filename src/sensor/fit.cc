@@ -4,7 +4,9 @@
 #include <Eigen/Eigenvalues>
 #include <Eigen/SVD>
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <memory>
 #include <numeric>
@@ -390,6 +392,87 @@ int reject_outliers(Problem& prob, std::vector<Point>& pts, const FitOptions& op
   return changed;
 }
 
+// The "moving" cut (docs/calibration.md, "Moving bins"). A static bin's sample variance on
+// axis k scatters about the noise variance σ_k² as σ_k²·χ²(n−1)/(n−1); a swinging rig rotates
+// the force (adding variance without changing |a|, which the sphere residual cannot see), a
+// knock adds a burst. The statistic of bin i is q_i = mean_k s_ik²/σ̂_k², with σ̂_k the median
+// of s_ik over all bins (robust to a minority of spoiled bins): for Gaussian noise q has mean
+// ≈ 1 and standard deviation √(2/(3(n−1))). A bin is moving when
+// q_i − median(q) > z·max(√(2/(3(n_i−1))), 1.4826·MAD(q)), the second term covering real
+// sensors whose spread varies more than white noise would. Bins without per-axis spreads
+// (samples unknown) use (spread/median spread)² and the robust term alone.
+std::vector<bool> find_moving(const FitInput& input, const FitOptions& opt, FitStats* stats,
+                              std::vector<std::string>* messages) {
+  const size_t ns = input.sphere.size(), nc = input.circles.size();
+  auto reading = [&](size_t i) -> const Reading& {
+    return i < ns ? input.sphere[i] : input.circles[i - ns];
+  };
+  auto per_axis = [](const Reading& r) { return r.samples > 1 && r.sigma.minCoeff() > 0; };
+  std::array<std::vector<double>, 3> axis_spreads;
+  std::vector<double> scalar_spreads;
+  for (size_t i = 0; i < ns + nc; ++i) {
+    const Reading& r = reading(i);
+    if (per_axis(r)) {
+      for (int k = 0; k < 3; ++k) axis_spreads[k].push_back(r.sigma(k) * std::sqrt(r.samples));
+    } else if (r.spread > 0) {
+      scalar_spreads.push_back(r.spread);
+    }
+  }
+  Eigen::RowVector3d static_sd;
+  for (int k = 0; k < 3; ++k) static_sd(k) = median(axis_spreads[k]);
+  const double static_scalar = median(scalar_spreads);
+
+  std::vector<double> q(ns + nc, std::numeric_limits<double>::quiet_NaN());
+  std::vector<double> known;
+  for (size_t i = 0; i < ns + nc; ++i) {
+    const Reading& r = reading(i);
+    if (per_axis(r) && static_sd.minCoeff() > 0) {
+      const Eigen::RowVector3d s = r.sigma * std::sqrt(r.samples);
+      q[i] = s.cwiseQuotient(static_sd).squaredNorm() / 3;
+    } else if (!per_axis(r) && r.spread > 0 && static_scalar > 0) {
+      q[i] = std::pow(r.spread / static_scalar, 2);
+    }
+    if (!std::isnan(q[i])) known.push_back(q[i]);
+  }
+  std::vector<bool> moving(ns + nc, false);
+  if (!(opt.moving_sigma > 0) || known.size() < 3) return moving;
+  const double q_med = median(known);
+  std::vector<double> dev;
+  for (double v : known) dev.push_back(std::abs(v - q_med));
+  const double robust = std::max(1.4826 * median(dev), 1e-6 * q_med);
+  auto theory = [](double samples) {
+    return samples > 1 ? std::sqrt(2.0 / (3.0 * (samples - 1))) : 0.0;
+  };
+  std::vector<double> sizes;
+  for (size_t i = 0; i < ns + nc; ++i)
+    if (reading(i).samples > 1) sizes.push_back(reading(i).samples);
+  stats->moving_variance_ratio_limit =
+      q_med + opt.moving_sigma * std::max(theory(median(sizes)), robust);
+
+  int count = 0, sphere_count = 0;
+  double worst = 0;
+  for (size_t i = 0; i < ns + nc; ++i) {
+    if (std::isnan(q[i])) continue;
+    const double limit = q_med + opt.moving_sigma * std::max(theory(reading(i).samples), robust);
+    if (q[i] > limit) {
+      moving[i] = true;
+      ++count;
+      sphere_count += i < ns;
+      worst = std::max(worst, q[i]);
+    }
+  }
+  stats->points_rejected_moving = count;
+  if (count > 0)
+    messages->push_back(
+        std::to_string(count) + " bin" + (count > 1 ? "s" : "") + " rejected as moving (" +
+        std::to_string(sphere_count) + " sphere, " + std::to_string(count - sphere_count) +
+        " circle): spread above a static bin's, variance ratio > " +
+        fmt(stats->moving_variance_ratio_limit, 3) + " (" + fmt(opt.moving_sigma, 2) +
+        " sigma of a static bin's scatter; the worst " + fmt(worst, 3) +
+        "); the rig was still swinging or was knocked; --moving-sigma sets the cut");
+  return moving;
+}
+
 }  // namespace
 
 Result<Ellipsoid> fit_ellipsoid(const std::vector<Eigen::RowVector3d>& points) {
@@ -431,6 +514,18 @@ Result<Ellipsoid> fit_ellipsoid(const std::vector<Eigen::RowVector3d>& points) {
   return e;
 }
 
+Reading bin_reading(const Eigen::RowVector3d& mean, const Eigen::RowVector3d& spread, int samples,
+                    double temp_c) {
+  PLUMB_CHECK(samples >= 1 && spread.minCoeff() >= 0);
+  Reading r;
+  r.raw = mean;
+  r.sigma = spread / std::sqrt(double(samples));
+  r.spread = spread.norm();
+  r.samples = samples;
+  r.temp_c = temp_c;
+  return r;
+}
+
 double sphere_rms(const Calibration& cal, const std::vector<Reading>& readings) {
   double s = 0;
   for (const Reading& r : readings) {
@@ -463,25 +558,15 @@ Result<FitReport> fit_calibration(const FitInput& input, const FitOptions& opt) 
                                                    " is not finite (or has a negative spread)");
   }
 
-  // Moving rig: spread far above the typical one.
-  std::vector<double> spreads;
-  for (size_t i = 0; i < ns + nc; ++i) {
-    const Reading& r = i < ns ? input.sphere[i] : input.circles[i - ns];
-    if (r.spread > 0) spreads.push_back(r.spread);
-  }
-  double spread_med = median(spreads);
-
+  const std::vector<bool> moving = find_moving(input, opt, &stats, &report.messages);
   Setup su;
   std::vector<Eigen::RowVector3d> raws;
-  std::vector<bool> moving(ns + nc, false);
   for (size_t i = 0; i < ns + nc; ++i) {
     const Reading& r = i < ns ? input.sphere[i] : input.circles[i - ns];
-    if (spread_med > 0 && r.spread > opt.moving_spread_ratio * spread_med) {
-      moving[i] = true;
-      ++stats.points_rejected_moving;
-    }
     if (!moving[i]) raws.push_back(r.raw);
   }
+  report.sphere_moving.assign(moving.begin(), moving.begin() + ns);
+  report.circles_moving.assign(moving.begin() + ns, moving.end());
 
   // Start: the closed-form ellipsoid, split into a pre-scale and a symmetric affine step (the
   // rotation of the polar decomposition is the gauge that no sphere can see).
@@ -822,13 +907,13 @@ Result<FitReport> fit_calibration(const FitInput& input, const FitOptions& opt) 
                         cal.parameter_names()[i] + " is uncertain to ±" + fmt(cal.sigma(i)) +
                         "; record poses over the whole sphere");
 
+  cal.covariance = cov.topLeftCorner(np, np);
   double sq = 0, sqp = 0, noise = 0, ang = 0, ang_max = 0;
   int nsq = 0, nsp = 0;
-  Calibration::SparseJacobian jac;
   for (size_t i = 0; i < su.pts.size(); ++i) {
     const Point& p = su.pts[i];
     if (!p.active) continue;
-    Eigen::RowVector3d a = cal.apply_sparse(p.raw, p.temp_c, &jac);
+    Eigen::RowVector3d a = cal.apply(p.raw, p.temp_c);
     if (p.plane >= 0) {
       double rp = prob->plane_n(p.plane).dot(a) - prob->plane_c(p.plane);
       sqp += rp * rp;
@@ -840,15 +925,9 @@ Result<FitReport> fit_calibration(const FitInput& input, const FitOptions& opt) 
     Eigen::RowVector3d dir = a / a.norm();
     noise += dir.cwiseProduct(p.sig).squaredNorm();
     ++nsq;
-    // Σ_a = J·Cov·Jᵀ, projected on the plane perpendicular to a: the angular variance.
-    Eigen::Matrix3d S = Eigen::Matrix3d::Zero();
-    for (int x = 0; x < jac.count; ++x)
-      for (int y = 0; y < jac.count; ++y)
-        S += jac.value[x].transpose() * cov(jac.index[x], jac.index[y]) * jac.value[y];
-    Eigen::Matrix3d P = Eigen::Matrix3d::Identity() - dir.transpose() * dir;
-    double var = (P * S * P).trace();
-    ang += var;
-    ang_max = std::max(ang_max, std::sqrt(var));
+    const double sigma_rad = cal.direction_sigma_rad(p.raw, p.temp_c);
+    ang += sigma_rad * sigma_rad;
+    ang_max = std::max(ang_max, sigma_rad);
   }
   stats.residual_rms_g = nsq ? std::sqrt(sq / nsq) : 0;
   stats.planar_rms_g = nsp ? std::sqrt(sqp / nsp) : 0;

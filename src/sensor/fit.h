@@ -41,9 +41,16 @@ struct Reading {
   Eigen::RowVector3d raw;             // bin mean, raw units (any)
   Eigen::RowVector3d sigma{0, 0, 0};  // standard error of the mean, raw units; 0 = unknown
   double temp_c = std::numeric_limits<double>::quiet_NaN();  // NaN = unknown
-  double spread = 0;  // RMS of the per-sample spread (raw units; 0 = unknown), for "moving"
+  double spread = 0;  // |per-axis sample standard deviations| (raw units; 0 = unknown)
+  int samples = 0;    // raw samples in the bin (0 = unknown); per-axis spread = sigma·√samples
   int run = -1;       // circle run id (circles only)
 };
+
+// A reading from what a node reports for one bin (docs/formats.md: x,y,z, sx,sy,sz, n): the
+// mean, the per-axis sample standard deviation (raw units, ≥ 0) and the number of samples
+// (≥ 1). Fills sigma = spread/√n, spread and samples.
+Reading bin_reading(const Eigen::RowVector3d& mean, const Eigen::RowVector3d& spread, int samples,
+                    double temp_c = std::numeric_limits<double>::quiet_NaN());
 
 struct FitInput {
   std::vector<Reading> sphere;
@@ -64,8 +71,11 @@ struct FitOptions {
   double d0 = 0.05;
   // Thermal term: fitted when the readings' temperatures span at least this many K.
   double min_temperature_span_k = 1.0;
-  double outlier_sigma = 5;        // robust z beyond which a point is rejected
-  double moving_spread_ratio = 5;  // spread beyond this × median: the rig was moving
+  double outlier_sigma = 5;  // robust z beyond which a point is rejected
+  // "Moving" bins (a rig still swinging, a knock): a bin is rejected before the fit when its
+  // spread exceeds a static bin's by more than this many standard deviations of the scatter
+  // that a static bin's spread shows (docs/calibration.md, "Moving bins"); 0 disables the cut.
+  double moving_sigma = 5;
   double circle_reject_ratio = 4;  // a run's planar χ²/n over the sphere's: the shaft moved
   // Second-difference prior of the tables: σ of C[m−1] − 2C[m] + C[m+1], in g.
   double smoothness = 5e-4;
@@ -78,6 +88,8 @@ struct FitReport {
   std::vector<std::string> messages;  // rejected runs and other notes, one sentence each
   std::vector<bool> sphere_used;      // per input reading
   std::vector<bool> circles_used;
+  std::vector<bool> sphere_moving;  // per input reading: rejected as moving
+  std::vector<bool> circles_moving;
   // Planes of the circle runs actually used: (run, n, C) in calibrated units.
   struct Plane {
     int run;

@@ -79,9 +79,7 @@ Result<std::vector<StaticInterval>> find_static_intervals(const Stream& s,
       Eigen::RowVector3d var =
           ((s2[j + 1] - s2[i]) / m - mean.cwiseProduct(mean)) * m / std::max(1, m - 1);
       Eigen::RowVector3d sd = var.cwiseMax(0).cwiseSqrt();
-      iv.reading.raw = mean + r0;
-      iv.reading.sigma = sd / std::sqrt(double(m));
-      iv.reading.spread = sd.norm();
+      iv.reading = bin_reading(mean + r0, sd, m);
       if (!s.temp_c.empty()) {
         double t = 0;
         for (int q = i; q <= j; ++q) t += s.temp_c[q];

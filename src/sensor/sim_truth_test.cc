@@ -1,0 +1,172 @@
+// The calibration against the simulator's ground truth: the moving-bin cut on rigs with
+// spoiled bins, and the predicted per-reading error against the measured one.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include "mount/rotation.h"
+#include "sensor/calibration.h"
+#include "sensor/fit.h"
+#include "sim/rigs.h"
+#include "sim/sensor.h"
+#include "sim/simulate.h"
+
+namespace plumb::sensor {
+namespace {
+
+std::vector<Reading> readings_of(const sim::Table& t, bool circles) {
+  std::vector<Reading> out;
+  for (size_t r = 0; r < t.rows.size(); ++r) {
+    Reading g = bin_reading({t.at(r, "x"), t.at(r, "y"), t.at(r, "z")},
+                            {t.at(r, "sx"), t.at(r, "sy"), t.at(r, "sz")},
+                            static_cast<int>(t.at(r, "n")), t.at(r, "temp"));
+    if (circles) g.run = static_cast<int>(t.at(r, "run"));
+    out.push_back(g);
+  }
+  return out;
+}
+
+sim::Simulation simulate(sim::RigKind kind, int points, uint64_t seed, double outliers) {
+  sim::SimulationRequest req;
+  req.kind = kind;
+  req.points = points;
+  req.seed = seed;
+  req.outlier_fraction = outliers;
+  Result<sim::Simulation> s = sim::simulate(req);
+  EXPECT_TRUE(s.ok()) << s.status().message();
+  return std::move(s).value();
+}
+
+struct Cut {
+  int spoiled = 0, spoiled_moving = 0, spoiled_used = 0;
+  int clean = 0, clean_moving = 0;
+};
+
+Cut tally(const sim::Table& truth, const std::vector<bool>& moving, const std::vector<bool>& used) {
+  Cut c;
+  for (size_t r = 0; r < truth.rows.size(); ++r) {
+    if (truth.at(r, "outlier") != 0) {
+      ++c.spoiled;
+      c.spoiled_moving += moving[r];
+      c.spoiled_used += used[r];
+    } else {
+      ++c.clean;
+      c.clean_moving += moving[r];
+    }
+  }
+  return c;
+}
+
+TEST(MovingCut, FindsSwingingAndKnockedBinsAndKeepsTheStaticOnes) {
+  const sim::Simulation sphere = simulate(sim::RigKind::kSphere, 2000, 5, 0.05);
+  const sim::Simulation circles = simulate(sim::RigKind::kCircles, 300, 5, 0.05);
+  FitInput in;
+  in.sphere = readings_of(sphere.data, false);
+  in.circles = readings_of(circles.data, true);
+  FitOptions opt;
+  opt.n_inter = 25;
+  Result<FitReport> r = fit_calibration(in, opt);
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  const Cut s = tally(sphere.truth, r->sphere_moving, r->sphere_used);
+  const Cut c = tally(circles.truth, r->circles_moving, r->circles_used);
+  ASSERT_GT(s.spoiled, 60);
+  ASSERT_GT(c.spoiled, 30);
+  // Every swing of ≥ 0.02 rad and every knock of ≥ 0.3 g raises the spread far above 5 σ of a
+  // static bin's scatter (≈ 4 % for 400 samples); static bins stay below it.
+  EXPECT_EQ(s.spoiled_moving, s.spoiled);
+  EXPECT_EQ(c.spoiled_moving, c.spoiled);
+  EXPECT_EQ(s.spoiled_used + c.spoiled_used, 0);
+  EXPECT_LE(s.clean_moving + c.clean_moving, 1);
+  EXPECT_EQ(r->calibration.stats.points_rejected_moving,
+            s.spoiled_moving + s.clean_moving + c.spoiled_moving + c.clean_moving);
+  ASSERT_FALSE(r->messages.empty());
+  EXPECT_NE(r->messages.front().find("rejected as moving"), std::string::npos);
+
+  // The old rule (5 × the median spread) let most swings through; with the cut disabled
+  // nothing is rejected as moving.
+  opt.moving_sigma = 0;
+  Result<FitReport> none = fit_calibration(in, opt);
+  ASSERT_TRUE(none.ok()) << none.status().message();
+  EXPECT_EQ(none->calibration.stats.points_rejected_moving, 0);
+}
+
+// Measured error against truth on held-out noise-free directions, after the one global
+// rotation that no calibration can see (Kabsch), with the predicted 1σ of each.
+struct Check {
+  double rms_measured = 0, rms_predicted = 0, rms_z = 0;
+  double measured_top = 0, measured_bottom = 0;  // RMS where the prediction is largest/smallest
+};
+
+Check check(const Calibration& cal, const sim::SensorParams& unit, int n) {
+  sim::SensorSimulator node(unit, 1);
+  const Eigen::Matrix3d twist = sim::rotation(Eigen::Vector3d(1, 2, 3).normalized(), 0.37);
+  std::vector<Eigen::RowVector3d> truth, got;
+  std::vector<double> sigma;
+  for (const auto& d : sim::fibonacci_sphere(n)) {
+    const Eigen::RowVector3d f = d * twist.transpose();
+    const Eigen::RowVector3d raw = node.expected_g(f, 20.0);
+    truth.push_back(f);
+    got.push_back(cal.apply(raw, 20.0).normalized());
+    sigma.push_back(cal.direction_sigma_rad(raw, 20.0));
+  }
+  Eigen::Matrix3d h = Eigen::Matrix3d::Zero();
+  for (size_t i = 0; i < truth.size(); ++i) h += got[i].transpose() * truth[i];
+  const Eigen::Matrix3d rot = mount::nearest_rotation(h);  // got·rot ≈ truth
+  std::vector<std::pair<double, double>> pairs;            // (predicted, measured)
+  Check c;
+  for (size_t i = 0; i < truth.size(); ++i) {
+    const Eigen::RowVector3d g = got[i] * rot;
+    const double e = std::atan2(g.cross(truth[i]).norm(), g.dot(truth[i]));
+    c.rms_measured += e * e;
+    c.rms_predicted += sigma[i] * sigma[i];
+    c.rms_z += std::pow(e / sigma[i], 2);
+    pairs.push_back({sigma[i], e});
+  }
+  c.rms_measured = std::sqrt(c.rms_measured / n);
+  c.rms_predicted = std::sqrt(c.rms_predicted / n);
+  c.rms_z = std::sqrt(c.rms_z / n);
+  std::sort(pairs.begin(), pairs.end());
+  const size_t tenth = pairs.size() / 10;
+  for (size_t i = 0; i < tenth; ++i) {
+    c.measured_bottom += pairs[i].second * pairs[i].second;
+    c.measured_top += std::pow(pairs[pairs.size() - 1 - i].second, 2);
+  }
+  c.measured_bottom = std::sqrt(c.measured_bottom / tenth);
+  c.measured_top = std::sqrt(c.measured_top / tenth);
+  return c;
+}
+
+// The paper-profile unit, fitted as in the benchmark (10,000 sphere points, 4 circles of 720,
+// N_inter = 100), predicts 18″ where 17.5″ is measured (docs/calibration.md). Per reading, the
+// error normalised by its prediction has an RMS of 1.00 (seeds 3 and 4); the test allows a
+// factor 4/3 either way. The prediction is per reading, not a global figure: the tenth of the
+// readings it ranks worst measure almost twice the error of the tenth it ranks best.
+TEST(PredictedError, MatchesTheErrorAgainstTruthOnHeldOutReadings) {
+  for (uint64_t seed : {3, 4}) {
+    const sim::Simulation sphere = simulate(sim::RigKind::kSphere, 10000, seed, 0);
+    const sim::Simulation circles = simulate(sim::RigKind::kCircles, 720, seed, 0);
+    FitInput in;
+    in.sphere = readings_of(sphere.data, false);
+    in.circles = readings_of(circles.data, true);
+    FitOptions opt;
+    opt.n_inter = 100;
+    Result<FitReport> r = fit_calibration(in, opt);
+    ASSERT_TRUE(r.ok()) << r.status().message();
+    const Check c = check(r->calibration, sphere.unit, 3000);
+    SCOPED_TRACE("seed " + std::to_string(seed) + ": measured " +
+                 std::to_string(c.rms_measured * 206264.806) + "\" RMS, predicted " +
+                 std::to_string(c.rms_predicted * 206264.806) + "\", RMS of the ratio " +
+                 std::to_string(c.rms_z));
+    EXPECT_GT(c.rms_z, 0.75);
+    EXPECT_LT(c.rms_z, 4.0 / 3.0);
+    EXPECT_GT(c.rms_measured / c.rms_predicted, 0.75);
+    EXPECT_LT(c.rms_measured / c.rms_predicted, 4.0 / 3.0);
+    EXPECT_GT(c.measured_top, 1.4 * c.measured_bottom);
+  }
+}
+
+}  // namespace
+}  // namespace plumb::sensor
