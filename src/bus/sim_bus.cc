@@ -14,6 +14,7 @@
 
 #include "bus/posix_io.h"
 #include "bus/sim_transport.h"
+#include "bus/timing_marks.h"
 
 namespace plumb::bus {
 namespace {
@@ -149,6 +150,7 @@ void SimBus::run_connection(int fd, int listen_fd) {
   std::vector<NodeState> state(nodes_.size());
   double last_activity_s = -1;  // end of the last word on the wire
   int odd = -1;
+  bool first_out = true;
   std::vector<uint8_t> out;
   uint8_t buf[2048];
   for (;;) {
@@ -171,6 +173,11 @@ void SimBus::run_connection(int fd, int listen_fd) {
         double start = std::max(t, wire_free_s_);
         wire_free_s_ = start + word_s;
         to_nodes.push_back({w, wire_free_s_});
+        if (timing::enabled()) {
+          timing::mark_at(timing::kRequestWireEnd, to_steady_ns(wire_free_s_));
+          timing::request_started();
+          first_out = true;
+        }
         std::lock_guard<std::mutex> lock(counters_mutex_);
         ++counters_.words_from_master;
       }
@@ -182,6 +189,7 @@ void SimBus::run_connection(int fd, int listen_fd) {
       step_nodes(pw.end_s);
       Word heard = maybe_corrupt(pw.word);
       last_activity_s = pw.end_s;
+      timing::mark(timing::kRequestDelivered);
       for (size_t k = 0; k < nodes_.size(); ++k) {
         if (vanished(nodes_[k]->address(), pw.end_s)) {
           std::lock_guard<std::mutex> lock(counters_mutex_);
@@ -210,6 +218,10 @@ void SimBus::run_connection(int fd, int listen_fd) {
         wire_free_s_ = std::max(tw.end_s, wire_free_s_ + word_s);
         last_activity_s = wire_free_s_;
         to_master.push_back({maybe_corrupt(tw.word), wire_free_s_});
+        if (timing::take_first_reply_word()) {
+          timing::mark_at(timing::kReplyWireStart, to_steady_ns(wire_free_s_ - word_s));
+        }
+        if (timing::enabled()) timing::mark_at(timing::kReplyWireEnd, to_steady_ns(wire_free_s_));
       }
     }
     out.clear();
@@ -221,6 +233,11 @@ void SimBus::run_connection(int fd, int listen_fd) {
     }
     if (!out.empty()) {
       send_all(fd, out.data(), out.size());
+      if (first_out) {
+        timing::mark(timing::kReplyFirstSent);
+        first_out = false;
+      }
+      timing::mark(timing::kReplyLastSent);
       std::lock_guard<std::mutex> lock(counters_mutex_);
       counters_.words_to_master += out.size() / 2;
     }

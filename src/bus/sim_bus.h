@@ -106,6 +106,10 @@ class SimBus {
     double end_s;  // simulated time its last bit leaves the wire
   };
   void step_nodes(double t_s);
+  // Steady-clock nanoseconds of simulated time t_s (for timing marks).
+  int64_t to_steady_ns(double t_s) const {
+    return start_ns_.load() + static_cast<int64_t>(t_s / config_.speed * 1e9);
+  }
   Word maybe_corrupt(Word w);
   void run_connection(int fd, int listen_fd);
 

@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <thread>
 
+#include "bus/timing_marks.h"
 #include "protocol/master.h"
 
 namespace plumb::daq {
@@ -66,6 +67,7 @@ Acquisition::Acquisition(BridgeClient& client, Storage& storage, AcquisitionOpti
   for (uint8_t n : options_.nodes) {
     nodes_[n].report.node = n;
     nodes_[n].max_bins = options_.max_bins;
+    nodes_[n].bins_limit = options_.max_bins;
   }
 }
 
@@ -103,7 +105,7 @@ void Acquisition::failed(NodeState& s, uint8_t node, const Status& why) {
 }
 
 void Acquisition::succeeded(NodeState& s, uint8_t node) {
-  s.max_bins = static_cast<uint8_t>(std::min<int>(options_.max_bins, s.max_bins + 1));
+  s.max_bins = static_cast<uint8_t>(std::min<int>(s.bins_limit, s.max_bins + 1));
   s.consecutive_failures = 0;
   s.backoff_s = 0;
   s.next_try_unix = 0;
@@ -120,6 +122,8 @@ Status Acquisition::sync(NodeState& s, uint8_t node) {
   if (!r.ok()) return r.status();
   Result<protocol::QueueStatus> q = protocol::parse_queue_status(r.value());
   if (!q.ok()) return q.status();
+  s.bins_limit = static_cast<uint8_t>(std::clamp<int>(q->capacity / 2, 1, options_.max_bins));
+  s.max_bins = std::min(s.max_bins, s.bins_limit);
   Result<std::optional<int64_t>> last = storage_.last_seq(node);
   if (!last.ok()) {
     storage_error_ = last.status();
@@ -150,10 +154,25 @@ Status Acquisition::sync(NodeState& s, uint8_t node) {
   return Status::Ok();
 }
 
-Result<size_t> Acquisition::download(NodeState& s, uint8_t node) {
-  protocol::Request req = protocol::make_download(node, s.request_seq++, s.cursor, s.max_bins);
-  const double sent = now();
-  Result<protocol::ReplyFrame> r = client_.call(req);
+Result<Acquisition::InFlight> Acquisition::begin_download(NodeState& s, uint8_t node, bool behind) {
+  InFlight f;
+  f.node = node;
+  f.request = protocol::make_download(node, s.request_seq++, s.cursor, s.max_bins);
+  f.sent_unix = now();
+  f.sent_exact = !behind;
+  f.request_bins = s.max_bins;
+  bus::timing::mark(bus::timing::kClientSend);
+  Result<uint32_t> id = client_.submit(f.request);
+  if (!id.ok()) return id.status();
+  f.id = id.value();
+  return f;
+}
+
+Result<size_t> Acquisition::finish_download(NodeState& s, const InFlight& f) {
+  const uint8_t node = f.node;
+  const double sent = f.sent_unix;
+  Result<protocol::ReplyFrame> r = client_.await(f.id, f.request);
+  bus::timing::mark(bus::timing::kClientAnswer);
   const double received = now();
   if (!r.ok()) return r.status();
   Result<std::vector<protocol::Bin>> bins = protocol::parse_download(r.value());
@@ -199,7 +218,11 @@ Result<size_t> Acquisition::download(NodeState& s, uint8_t node) {
       s.have_offset = false;
     }
     const double seq_t = static_cast<double>(rows.back().seq) * s.period_s;
-    if (rows.size() < s.max_bins) {
+    if (rows.size() < f.request_bins && !f.sent_exact) {
+      // Queued behind another request: when it left is not known, only when it came back.
+      const double hi = received - seq_t;
+      if (s.have_offset && hi >= s.offset_lo) s.offset_hi = std::min(hi, s.offset_hi);
+    } else if (rows.size() < f.request_bins) {
       double lo = sent - s.period_s - seq_t, hi = received - seq_t;
       if (!s.have_offset || std::max(lo, s.offset_lo) > std::min(hi, s.offset_hi)) {
         s.offset_lo = lo;
@@ -215,7 +238,8 @@ Result<size_t> Acquisition::download(NodeState& s, uint8_t node) {
   }
   // When the next poll is worth it: at once if the reply was full (more may be queued), else
   // just after the next bin is due, or soon if the model does not predict yet.
-  if (rows.size() >= s.max_bins) {
+  s.backlog = rows.size() >= f.request_bins;
+  if (s.backlog) {
     s.not_before_unix = 0;
   } else if (s.have_offset && s.period_s > 0) {
     const double offset = 0.5 * (s.offset_lo + s.offset_hi);
@@ -227,6 +251,7 @@ Result<size_t> Acquisition::download(NodeState& s, uint8_t node) {
   }
   if (rows.empty() && gaps.empty()) return size_t{0};  // nothing to store or acknowledge
   Result<size_t> added = storage_.store(rows, gaps);
+  bus::timing::mark(bus::timing::kClientStored);
   if (!added.ok()) {  // cursor not advanced: nothing acknowledged
     storage_error_ = added.status();
     return added;
@@ -247,10 +272,36 @@ Result<size_t> Acquisition::download(NodeState& s, uint8_t node) {
   return added.value();
 }
 
-Result<size_t> Acquisition::poll_once() {
+Result<size_t> Acquisition::poll_once() { return pass(false); }
+
+Result<size_t> Acquisition::pass(bool keep_last) {
   size_t total = 0;
   bool any_full = false;
   double earliest = now() + options_.idle_pause_s;
+  std::vector<InFlight>& flight = flight_;
+  // Reads the oldest answer, stores its bins; false only when storage failed.
+  auto finish_oldest = [&]() -> bool {
+    InFlight f = std::move(flight.front());
+    flight.erase(flight.begin());
+    NodeState& s = nodes_[f.node];
+    Result<size_t> n = finish_download(s, f);
+    if (!n.ok()) {
+      if (!storage_error_.ok()) return false;
+      failed(s, f.node, n.status());
+      return true;
+    }
+    succeeded(s, f.node);
+    total += n.value();
+    if (s.backlog) any_full = true;
+    return true;
+  };
+  auto drain = [&]() -> bool {
+    while (!flight.empty()) {
+      if (!finish_oldest()) return false;
+    }
+    return true;
+  };
+  const size_t depth = static_cast<size_t>(std::max(1, options_.pipeline_depth));
   for (auto& [node, s] : nodes_) {
     if (s.next_try_unix > 0 && now() < s.next_try_unix) {
       earliest = std::min(earliest, s.next_try_unix);
@@ -260,6 +311,14 @@ Result<size_t> Acquisition::poll_once() {
       earliest = std::min(earliest, s.not_before_unix);
       continue;
     }
+    // Only a node with a backlog goes ahead of an unanswered request: its reply will be full,
+    // so not knowing when its request reached the wire costs the time model nothing. A node
+    // never has two requests in flight.
+    const bool mine = std::any_of(flight.begin(), flight.end(),
+                                  [&, n = node](const InFlight& f) { return f.node == n; });
+    if (!s.synced || !s.backlog || mine) {
+      if (!drain()) return storage_error_;
+    }
     if (!s.synced) {
       if (Status st = sync(s, node); !st.ok()) {
         if (!storage_error_.ok()) return storage_error_;
@@ -267,15 +326,19 @@ Result<size_t> Acquisition::poll_once() {
         continue;
       }
     }
-    Result<size_t> n = download(s, node);
-    if (!n.ok()) {
-      if (!storage_error_.ok()) return storage_error_;
-      failed(s, node, n.status());
+    Result<InFlight> f = begin_download(s, node, !flight.empty());
+    if (!f.ok()) {
+      failed(s, node, f.status());
       continue;
     }
-    succeeded(s, node);
-    total += n.value();
-    if (n.value() >= s.max_bins) any_full = true;
+    flight.push_back(std::move(f.value()));
+    while (flight.size() >= depth) {
+      if (!finish_oldest()) return storage_error_;
+    }
+  }
+  // Leave the last request in flight if the next pass will have work at once (a backlog).
+  if (!(keep_last && any_full && flight.size() == 1 && nodes_.size() > 1)) {
+    if (!drain()) return storage_error_;
   }
   if (total == 0 && !any_full) {
     const double wait_s = earliest - now();
@@ -286,8 +349,18 @@ Result<size_t> Acquisition::poll_once() {
 
 Status Acquisition::run(const std::function<bool()>& stop) {
   while (!stop()) {
-    Result<size_t> n = poll_once();
+    Result<size_t> n = pass(true);
     if (!n.ok()) return n.status();
+  }
+  // Finish what is still in flight (its bins are stored, then acknowledged by nobody: the
+  // next run's cursor comes from the database).
+  while (!flight_.empty()) {
+    InFlight f = std::move(flight_.front());
+    flight_.erase(flight_.begin());
+    NodeState& s = nodes_[f.node];
+    Result<size_t> n = finish_download(s, f);
+    if (!n.ok() && !storage_error_.ok()) return storage_error_;
+    if (n.ok()) succeeded(s, f.node);
   }
   return Status::Ok();
 }

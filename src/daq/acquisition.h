@@ -44,14 +44,23 @@ namespace plumb::daq {
 
 struct AcquisitionOptions {
   std::vector<uint8_t> nodes;
-  uint8_t max_bins = protocol::kMaxBinsPerReply;  // per download, 1..7
-  int failures_before_backoff = 5;                // consecutive timeouts; CRC errors never count
+  // Per download, 1..7. The DAQ also caps it at half the queue the node reports (4 of 8): the
+  // bins of a reply stay queued until the next request acknowledges them, so a node whose
+  // queue is full can only offer queue - max_bins new bins to the next request (7 then 1, or
+  // 4 then 4: the same bins per two transactions, but 4 + 4 keeps every reply full).
+  uint8_t max_bins = protocol::kMaxBinsPerReply;
+  int failures_before_backoff = 5;  // consecutive timeouts; CRC errors never count
   double backoff_initial_s = 0.25;
   double backoff_max_s = 5.0;
   // Pause after a pass in which no node had a bin (keeps an idle bus from being saturated by
   // empty polls; bounds the added latency).
   double idle_pause_s = 0.004;
   double poll_guard_s = 0.002;
+  // Downloads kept in flight at the bridge (1 = strictly one at a time; 2 = the next node's
+  // request waits in the bridge's queue while this one is on the wire or being stored, so the
+  // bus does not idle for the DAQ's round trip and commit). Only nodes with a backlog (their
+  // last reply was full) are sent ahead; a node never has two requests in flight.
+  int pipeline_depth = 2;
   // Node seconds per host second: 1 on hardware; the simulator's speed on `plumb sim` (the
   // bridge reports it in its statistics). Bin periods are divided by it.
   double time_scale = 1.0;
@@ -102,10 +111,25 @@ class Acquisition {
     double offset_lo = 0, offset_hi = 0;
     bool have_offset = false;
     double not_before_unix = 0;  // next poll when the queue was found empty
+    uint8_t bins_limit = 0;      // max_bins capped at half the node's queue
+    bool backlog = false;        // the last reply was full: more bins are waiting
+  };
+  // A download request sent to the bridge whose answer has not been read yet.
+  struct InFlight {
+    uint8_t node = 0;
+    protocol::Request request;
+    uint32_t id = 0;
+    uint8_t request_bins = 0;  // max_bins asked for
+    double sent_unix = 0;
+    bool sent_exact = true;  // false: queued behind another request of ours at the bridge
   };
 
+  // One pass; with `keep_last`, the last request of a pass that found a backlog stays in
+  // flight into the next pass (run() does this; poll_once() always finishes its requests).
+  Result<size_t> pass(bool keep_last);
   Status sync(NodeState& s, uint8_t node);
-  Result<size_t> download(NodeState& s, uint8_t node);
+  Result<InFlight> begin_download(NodeState& s, uint8_t node, bool behind);
+  Result<size_t> finish_download(NodeState& s, const InFlight& f);
   void failed(NodeState& s, uint8_t node, const Status& why);
   void succeeded(NodeState& s, uint8_t node);
   void log(const std::string& line) const;
@@ -115,7 +139,8 @@ class Acquisition {
   Storage& storage_;
   AcquisitionOptions options_;
   std::map<uint8_t, NodeState> nodes_;
-  Status storage_error_;  // set when the database failed: the DAQ must stop
+  std::vector<InFlight> flight_;  // oldest first; the bridge answers in this order
+  Status storage_error_;          // set when the database failed: the DAQ must stop
 };
 
 // Parses "1,2,5-7" into node addresses (1..239); kInvalidInput naming the bad item.

@@ -7,6 +7,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <charconv>
 #include <cstring>
@@ -108,37 +109,54 @@ BridgeClient::BridgeClient(int fd, std::string address, std::string token)
 
 BridgeClient::~BridgeClient() { ::close(fd_); }
 
-Result<BridgeAnswer> BridgeClient::exchange(const ClientRequest& request,
-                                            std::chrono::milliseconds wait) {
-  auto deadline = Clock::now() + wait;
-  auto lost = [&](const std::string& what) {
-    return Status(StatusCode::kUnavailable, "bridge " + address_ + ": " + what);
-  };
+Status BridgeClient::send_request(const ClientRequest& request, Clock::time_point deadline) {
   std::vector<uint8_t> out = encode_request(request);
   size_t done = 0;
   while (done < out.size()) {
     ssize_t n = ::send(fd_, out.data() + done, out.size() - done, MSG_NOSIGNAL);
     if (n < 0 && (errno == EAGAIN || errno == EINTR)) {
-      if (!wait_fd(fd_, POLLOUT, deadline)) return lost("cannot send (connection stalled)");
+      if (!wait_fd(fd_, POLLOUT, deadline)) {
+        return Status(StatusCode::kUnavailable,
+                      "bridge " + address_ + ": cannot send (connection stalled)");
+      }
       continue;
     }
-    if (n <= 0) return lost(std::string("connection lost: ") + std::strerror(errno));
+    if (n <= 0) {
+      return Status(StatusCode::kUnavailable,
+                    "bridge " + address_ + ": connection lost: " + std::strerror(errno));
+    }
     done += static_cast<size_t>(n);
   }
-  // Read answers until ours (a previous call that gave up may have left a late one behind).
+  return Status::Ok();
+}
+
+Result<BridgeAnswer> BridgeClient::wait_answer(uint32_t id, Clock::time_point deadline,
+                                               std::chrono::milliseconds wait) {
+  auto lost = [&](const std::string& what) {
+    return Status(StatusCode::kUnavailable, "bridge " + address_ + ": " + what);
+  };
+  auto forget = [&](uint32_t i) {
+    outstanding_.erase(std::remove(outstanding_.begin(), outstanding_.end(), i),
+                       outstanding_.end());
+  };
+  if (auto it = early_.find(id); it != early_.end()) {
+    BridgeAnswer a = std::move(it->second);
+    early_.erase(it);
+    return a;
+  }
+  // Read answers until ours. Answers to other outstanding requests are kept for their await();
+  // any other id is a late answer to a call that gave up, and is dropped.
   for (;;) {
     std::vector<uint8_t> buf(4);
     size_t have = 0;
-    uint32_t body = 0;
     bool header = true;
     while (true) {
       if (have == buf.size()) {
         if (!header) break;
         Result<uint32_t> n = decode_length(std::span<const uint8_t, 4>(buf.data(), 4));
         if (!n.ok()) return lost(n.status().message());
-        body = n.value();
         header = false;
-        buf.assign(body, 0);
+        buf.assign(n.value(), 0);
         have = 0;
         continue;
       }
@@ -146,6 +164,7 @@ Result<BridgeAnswer> BridgeClient::exchange(const ClientRequest& request,
       if (n == 0) return lost("the bridge closed the connection");
       if (n < 0 && (errno == EAGAIN || errno == EINTR)) {
         if (!wait_fd(fd_, POLLIN, deadline)) {
+          forget(id);  // its answer, if it ever comes, is dropped
           return lost("no answer within " + std::to_string(wait.count()) + " ms");
         }
         continue;
@@ -155,12 +174,27 @@ Result<BridgeAnswer> BridgeClient::exchange(const ClientRequest& request,
     }
     Result<BridgeAnswer> a = decode_answer(buf);
     if (!a.ok()) return lost(a.status().message());
-    if (a->id == request.id || a->id == 0) return a;
+    if (a->id == id || a->id == 0) {
+      forget(id);
+      return a;
+    }
+    if (std::find(outstanding_.begin(), outstanding_.end(), a->id) != outstanding_.end()) {
+      forget(a->id);
+      early_[a->id] = std::move(a.value());
+    }
   }
 }
 
-Result<BridgeAnswer> BridgeClient::transact(uint8_t node, const std::vector<uint8_t>& frame,
-                                            uint16_t timeout_ms) {
+Result<BridgeAnswer> BridgeClient::exchange(const ClientRequest& request,
+                                            std::chrono::milliseconds wait) {
+  auto deadline = Clock::now() + wait;
+  if (Status st = send_request(request, deadline); !st.ok()) return st;
+  outstanding_.push_back(request.id);
+  return wait_answer(request.id, deadline, wait);
+}
+
+ClientRequest BridgeClient::transaction_request(uint8_t node, const std::vector<uint8_t>& frame,
+                                                uint16_t timeout_ms) {
   ClientRequest r;
   r.kind = RequestKind::kTransaction;
   r.id = next_id_++;
@@ -169,18 +203,28 @@ Result<BridgeAnswer> BridgeClient::transact(uint8_t node, const std::vector<uint
   r.node = node;
   r.timeout_ms = timeout_ms;
   r.frame = frame;
-  // The bridge answers within its own limit (2 s at most) after queueing behind the other
-  // clients' transactions; 10 s is a generous bound on both.
-  Result<BridgeAnswer> a = exchange(r, std::chrono::milliseconds(10000 + timeout_ms));
+  return r;
+}
+
+// The bridge answers within its own limit (2 s at most) after queueing behind the other
+// clients' transactions (and this client's earlier ones); 10 s is a generous bound on both.
+static std::chrono::milliseconds answer_wait(uint16_t timeout_ms) {
+  return std::chrono::milliseconds(10000 + timeout_ms);
+}
+
+Result<BridgeAnswer> BridgeClient::transact(uint8_t node, const std::vector<uint8_t>& frame,
+                                            uint16_t timeout_ms) {
+  Result<BridgeAnswer> a =
+      exchange(transaction_request(node, frame, timeout_ms), answer_wait(timeout_ms));
   last_status_ = a.ok() ? a->status : BridgeStatus::kBusError;
   return a;
 }
 
-Result<protocol::ReplyFrame> BridgeClient::call(const protocol::Request& request,
-                                                uint16_t timeout_ms) {
+Result<protocol::ReplyFrame> BridgeClient::check_answer(const protocol::Request& request,
+                                                        Result<BridgeAnswer> a) {
+  last_status_ = a.ok() ? a->status : BridgeStatus::kBusError;
   const std::string what =
       "node " + std::to_string(request.address) + ": " + protocol::command_name(request.cmd) + ": ";
-  Result<BridgeAnswer> a = transact(request.address, request.bytes(), timeout_ms);
   if (!a.ok()) return Status(StatusCode::kUnavailable, what + a.status().message());
   switch (a->status) {
     case BridgeStatus::kOk:
@@ -203,6 +247,27 @@ Result<protocol::ReplyFrame> BridgeClient::call(const protocol::Request& request
     return Status(StatusCode::kInvalidInput, what + m.message());
   }
   return f;
+}
+
+Result<protocol::ReplyFrame> BridgeClient::call(const protocol::Request& request,
+                                                uint16_t timeout_ms) {
+  return check_answer(request, transact(request.address, request.bytes(), timeout_ms));
+}
+
+Result<uint32_t> BridgeClient::submit(const protocol::Request& request, uint16_t timeout_ms) {
+  ClientRequest r = transaction_request(request.address, request.bytes(), timeout_ms);
+  if (Status st = send_request(r, Clock::now() + answer_wait(timeout_ms)); !st.ok()) {
+    last_status_ = BridgeStatus::kBusError;
+    return st;
+  }
+  outstanding_.push_back(r.id);
+  return r.id;
+}
+
+Result<protocol::ReplyFrame> BridgeClient::await(uint32_t id, const protocol::Request& request,
+                                                 uint16_t timeout_ms) {
+  const auto wait = answer_wait(timeout_ms);
+  return check_answer(request, wait_answer(id, Clock::now() + wait, wait));
 }
 
 Result<std::string> BridgeClient::statistics() {

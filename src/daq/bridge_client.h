@@ -1,18 +1,29 @@
 // BridgeClient: the client side of the bridge's TCP protocol (bridge_protocol.h).
 //
-// Shared by `plumb daq`, the campaign tool and the INDI driver. One request at a time per
-// client, blocking with a deadline; open several clients for parallel work (the bridge serves
-// them round-robin).
+// Shared by `plumb daq`, the campaign tool and the INDI driver. call() and transact() send one
+// request and block until its answer (with a deadline). A client may also keep several
+// requests in flight (the bridge queues up to --queue per client and answers them in order):
+// submit() sends one and returns its id, await() collects that answer; answers that arrive for
+// other outstanding ids are kept until they are awaited. This lets the DAQ put node k+1's
+// request in the bridge's queue while node k's reply is still on the wire or being stored, so
+// the bus never idles between the two. Open several clients for independent work (the bridge
+// serves clients round-robin).
 //
 //   auto c = BridgeClient::connect("127.0.0.1:7430", token);
 //   Result<protocol::ReplyFrame> r = c.value()->call(protocol::make_identify(3, seq));
 //   if (!r.ok()) ... r.status().message(): "node 3: Identify: no reply within 7.0 ms; ..."
+//
+//   Result<uint32_t> a = c.value()->submit(protocol::make_download(1, s1, cursor1, 4));
+//   Result<uint32_t> b = c.value()->submit(protocol::make_download(2, s2, cursor2, 4));
+//   Result<protocol::ReplyFrame> ra = c.value()->await(a.value(), request1);   // in any order
 #pragma once
 
 #include <chrono>
 #include <cstdint>
+#include <map>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "core/status.h"
 #include "daq/bridge_protocol.h"
@@ -42,6 +53,14 @@ class BridgeClient {
   // retry), kInvalidInput for refusals and mismatches.
   Result<protocol::ReplyFrame> call(const protocol::Request& request, uint16_t timeout_ms = 0);
 
+  // Sends a transaction request without waiting for its answer; its id for await().
+  // kUnavailable if the connection breaks. The caller must await() every id it submits.
+  Result<uint32_t> submit(const protocol::Request& request, uint16_t timeout_ms = 0);
+  // The answer to a submitted request, checked as by call() (`request` is the one submitted
+  // under `id`). Sets last_status(). Waits as long as call() would.
+  Result<protocol::ReplyFrame> await(uint32_t id, const protocol::Request& request,
+                                     uint16_t timeout_ms = 0);
+
   // The bridge's status for the last call() or transact() (kBusError when the connection
   // failed): lets a caller tell a corrupted reply (the node is alive) from silence.
   BridgeStatus last_status() const { return last_status_; }
@@ -54,12 +73,22 @@ class BridgeClient {
  private:
   BridgeClient(int fd, std::string address, std::string token);
   Result<BridgeAnswer> exchange(const ClientRequest& request, std::chrono::milliseconds wait);
+  Status send_request(const ClientRequest& request, std::chrono::steady_clock::time_point deadline);
+  // Reads answers until the one for `id`; answers for other outstanding ids are kept.
+  Result<BridgeAnswer> wait_answer(uint32_t id, std::chrono::steady_clock::time_point deadline,
+                                   std::chrono::milliseconds wait);
+  ClientRequest transaction_request(uint8_t node, const std::vector<uint8_t>& frame,
+                                    uint16_t timeout_ms);
+  Result<protocol::ReplyFrame> check_answer(const protocol::Request& request,
+                                            Result<BridgeAnswer> a);
 
   int fd_;
   std::string address_;
   std::string token_;
   uint32_t next_id_ = 1;
   BridgeStatus last_status_ = BridgeStatus::kOk;
+  std::vector<uint32_t> outstanding_;       // submitted, answer not yet read
+  std::map<uint32_t, BridgeAnswer> early_;  // read before they were awaited
 };
 
 // Splits "HOST:PORT" / "[V6]:PORT". kInvalidInput with the accepted forms otherwise.

@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <thread>
 
+#include "bus/timing_marks.h"
 #include "protocol/master.h"
 
 namespace plumb::daq {
@@ -68,7 +69,9 @@ BridgeAnswer TransactionEngine::execute(std::span<const uint8_t> frame,
   words[0] = bus::address_word(node);
   transport_.discard_input();
   const auto t0 = Clock::now();
+  bus::timing::mark(bus::timing::kBridgeStart);
   Status sent = transport_.send(words);
+  bus::timing::mark(bus::timing::kBridgeSent);
   auto finish = [&](BridgeAnswer a) {
     std::lock_guard<std::mutex> lock(mutex_);
     NodeCounters& c = counters_[node];
@@ -122,6 +125,7 @@ BridgeAnswer TransactionEngine::execute(std::span<const uint8_t> frame,
     }
     deadline = std::min(hard, Clock::now() + seconds(2 * char_s + timing_.margin_s));
   }
+  bus::timing::mark(bus::timing::kBridgeComplete);
   const double waited_s = std::chrono::duration<double>(Clock::now() - t0).count();
   const std::string who = "node " + std::to_string(node) + ": ";
   if (!reply.complete()) {

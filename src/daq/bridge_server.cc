@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 #include <thread>
 
+#include "bus/timing_marks.h"
 #include "protocol/frame.h"
 #include "protocol/master.h"
 
@@ -175,6 +176,7 @@ class Session : public std::enable_shared_from_this<Session> {
     asio::io_context& io = server_.io;
     job.done = [weak, &io](BridgeAnswer a) {
       asio::post(io, [weak, a = std::move(a)]() mutable {
+        bus::timing::mark(bus::timing::kBridgePosted);
         if (auto s = weak.lock()) s->send(std::move(a));
       });
     };

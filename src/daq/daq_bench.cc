@@ -9,6 +9,7 @@
 #include <thread>
 #include <vector>
 
+#include "bus/timing_marks.h"
 #include "daq/acquisition.h"
 #include "daq/bridge_client.h"
 #include "daq/daq_test_support.h"
@@ -109,11 +110,26 @@ DaqRun run_daqs(SimRig& rig, const std::vector<uint8_t>& nodes, int daqs, double
   return out;
 }
 
-void capacity(int node_count, uint16_t bin_samples, int daqs, bool sync_full) {
+// Where the time of a transaction goes (one node, one DAQ: one transaction at a time).
+void print_breakdown() {
+  const bus::timing::Breakdown b = bus::timing::breakdown();
+  std::printf("    per transaction (mean of %lld), ms:", static_cast<long long>(b.transactions));
+  for (int i = 0; i < bus::timing::kMarkCount; ++i) {
+    std::printf("%s %s %.3f", i % 3 == 0 ? "\n     " : ";", bus::timing::interval_name(i).c_str(),
+                b.intervals_ms[i]);
+  }
+  std::printf("\n    request sent -> bins stored %.3f ms\n", b.send_to_stored_ms);
+}
+
+void capacity(int node_count, uint16_t bin_samples, int daqs, bool sync_full,
+              bool breakdown = false) {
   std::vector<uint8_t> nodes;
   for (int i = 1; i <= node_count; ++i) nodes.push_back(static_cast<uint8_t>(i));
   SimRig rig(nodes, real_time_bus(), {}, bin_samples);
+  bus::timing::reset();
+  bus::timing::enable(breakdown);
   DaqRun r = run_daqs(rig, nodes, daqs, 4.0, sync_full, false);
+  bus::timing::enable(false);
   const double offered = node_count * 800.0 / bin_samples;
   std::printf(
       "  %2d nodes x %5.1f bins/s (offered %5.0f/s), %d DAQ%s, sync=%s: %6.1f bins/s = "
@@ -121,6 +137,7 @@ void capacity(int node_count, uint16_t bin_samples, int daqs, bool sync_full) {
       node_count, 800.0 / bin_samples, offered, daqs, daqs > 1 ? "s" : " ",
       sync_full ? "full  " : "normal", r.bins_per_s,
       100.0 * r.bins_per_s / theoretical_bins_per_s());
+  if (breakdown) print_breakdown();
 }
 
 void latency(bool stagger, bool sync_full) {
@@ -196,8 +213,8 @@ int main() {
       chars, chars * 11.0 / kBaud * 1e3, theoretical_bins_per_s(),
       kBaud / 11.0 / plumb::protocol::kBinSize);
   // Offered load twice the capacity, so that every queue is full when it is polled.
-  capacity(1, 1, 1, true);
-  capacity(1, 1, 1, false);
+  capacity(1, 1, 1, true, true);
+  capacity(1, 1, 1, false, true);
   capacity(8, 8, 1, true);
   capacity(8, 8, 8, true);
   capacity(32, 32, 1, true);

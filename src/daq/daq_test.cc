@@ -293,6 +293,13 @@ TEST(Bridge, RefusesUpgradesAndBadFrames) {
   EXPECT_NE(up.status().message().find("refused: firmware-upgrade command"), std::string::npos)
       << up.status().message();
   EXPECT_NE(up.status().message().find("--allow-upgrade"), std::string::npos);
+  // Boot-CRC only reads flash: it reaches the node (whose application does not know it).
+  auto crc = c.value()->transact(1, protocol::make_boot_crc(1, 3, 0, 64).bytes());
+  ASSERT_TRUE(crc.ok());
+  EXPECT_EQ(crc->status, BridgeStatus::kOk) << crc->text();
+  auto crc_reply = protocol::parse_reply(crc->data);
+  ASSERT_TRUE(crc_reply.ok());
+  EXPECT_EQ(crc_reply->status, protocol::kStatusUnknownCommand);
 
   std::vector<uint8_t> frame = protocol::make_identify(1, 1).bytes();
   frame.back() ^= 0x01;
@@ -305,6 +312,33 @@ TEST(Bridge, RefusesUpgradesAndBadFrames) {
   EXPECT_EQ(mismatch->status, BridgeStatus::kBadRequest);
   // The connection still works after refusals.
   EXPECT_TRUE(c.value()->call(protocol::make_identify(1, 2)).ok());
+}
+
+TEST(BridgeClient, SeveralRequestsInFlightAreAnsweredToTheirIds) {
+  SimRig rig({1, 2}, fast_bus());
+  auto c = BridgeClient::connect(rig.address());
+  ASSERT_TRUE(c.ok());
+  const protocol::Request r1 = protocol::make_identify(1, 5);
+  const protocol::Request r2 = protocol::make_queue_status(2, 6);
+  const protocol::Request r3 = protocol::make_identify(2, 7);
+  auto a = c.value()->submit(r1);
+  auto b = c.value()->submit(r2);
+  auto d = c.value()->submit(r3);
+  ASSERT_TRUE(a.ok() && b.ok() && d.ok());
+  // Awaited out of order: the earlier answers are kept until asked for.
+  auto got3 = c.value()->await(d.value(), r3);
+  ASSERT_TRUE(got3.ok()) << got3.status().message();
+  EXPECT_EQ(got3->address, 2);
+  EXPECT_EQ(got3->seq, 7);
+  auto got1 = c.value()->await(a.value(), r1);
+  ASSERT_TRUE(got1.ok()) << got1.status().message();
+  EXPECT_EQ(got1->address, 1);
+  EXPECT_EQ(got1->cmd, protocol::kCmdIdentify);
+  auto got2 = c.value()->await(b.value(), r2);
+  ASSERT_TRUE(got2.ok()) << got2.status().message();
+  EXPECT_TRUE(protocol::parse_queue_status(got2.value()).ok());
+  // A plain call still works after the pipelined ones.
+  EXPECT_TRUE(c.value()->call(protocol::make_identify(1, 8)).ok());
 }
 
 TEST(Bridge, TokenIsRequiredWhenConfiguredAndOffLoopback) {

@@ -38,8 +38,10 @@ void HostNode::reset() {
 
 void HostNode::pump_tx() {
   if (hal_.tx_started) {
+    // The transmit interrupt starts when the application calls hal_tx_start, in the middle of
+    // a loop pass (the AVR's UART runs beside the I2C traffic that follows in the same pass).
     hal_.tx_started = false;
-    tx_free_s_ = std::max(tx_free_s_, hal_.now_s);
+    tx_free_s_ = std::max(tx_free_s_, hal_.tx_start_s);
   }
   // Pull each word when the transmitter is free for it; stamp it with its stop bit's end.
   while (!hal_.tx_idle && tx_free_s_ <= hal_.now_s) {

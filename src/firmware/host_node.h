@@ -15,8 +15,9 @@
 //
 // Time only moves forward, through advance_to(). Between two calls the firmware runs main-
 // loop passes whose duration is modelled (I2C bus time at 204.8 kHz, EEPROM writes, a fixed
-// CPU overhead per pass; see host_hal.h). Transmitted words leave back to back, one character
-// (11 bits at `baud`) each; a word's time stamp is the end of its stop bit.
+// CPU overhead per pass; see host_hal.h). A reply starts at the instant the application starts
+// the transmitter (mid-pass, as the AVR's interrupt-driven UART does); its words leave back to
+// back, one character (11 bits at `baud`) each; a word's time stamp is the end of its stop bit.
 #pragma once
 
 #include <array>

@@ -5,42 +5,16 @@
 #include <limits>
 
 #include "protocol/crc16.h"
+#include "protocol/motor.h"
+#include "protocol/reply_check.h"
 
 namespace plumb::protocol {
 namespace {
 
-Request request(uint8_t address, uint8_t cmd, uint8_t seq, std::vector<uint8_t> payload = {}) {
-  Request r;
-  r.address = address;
-  r.cmd = cmd;
-  r.seq = seq;
-  r.payload = std::move(payload);
-  return r;
-}
-
-std::string node_prefix(const ReplyFrame& f) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "node %u: %s (seq %u): ", f.address, command_name(f.cmd), f.seq);
-  return buf;
-}
-
-Status bad(const ReplyFrame& f, const std::string& what) {
-  return Status(StatusCode::kInvalidInput, node_prefix(f) + what);
-}
-
-// OK status and the expected command, else the Status to return.
-Status expect(const ReplyFrame& f, uint8_t cmd) {
-  if (f.cmd != cmd) {
-    return bad(f, std::string("expected a reply to ") + command_name(cmd));
-  }
-  return reply_status(f);
-}
-
-Status size_error(const ReplyFrame& f, size_t want) {
-  return bad(f, "payload has " + std::to_string(f.payload.size()) + " bytes after the status, " +
-                    "expected " + std::to_string(want) + "; node firmware and host disagree on " +
-                    "the protocol version");
-}
+using detail::expect_reply;
+using detail::make_request;
+using detail::payload_size_error;
+using detail::reply_problem;
 
 }  // namespace
 
@@ -63,59 +37,61 @@ std::vector<uint16_t> Request::words() const {
   return w;
 }
 
-Request make_identify(uint8_t address, uint8_t seq) { return request(address, kCmdIdentify, seq); }
+Request make_identify(uint8_t address, uint8_t seq) {
+  return make_request(address, kCmdIdentify, seq);
+}
 Request make_get_config(uint8_t address, uint8_t seq) {
-  return request(address, kCmdGetConfig, seq);
+  return make_request(address, kCmdGetConfig, seq);
 }
 Request make_configure(uint8_t address, uint8_t seq, const Config& config, bool persist) {
   std::vector<uint8_t> p(kConfigureRequestSize);
   encode_configure_request({config, static_cast<uint8_t>(persist ? kConfigurePersist : 0)},
                            p.data());
-  return request(address, kCmdConfigure, seq, std::move(p));
+  return make_request(address, kCmdConfigure, seq, std::move(p));
 }
 Request make_read_latest(uint8_t address, uint8_t seq) {
-  return request(address, kCmdReadLatest, seq);
+  return make_request(address, kCmdReadLatest, seq);
 }
 Request make_queue_status(uint8_t address, uint8_t seq) {
-  return request(address, kCmdQueueStatus, seq);
+  return make_request(address, kCmdQueueStatus, seq);
 }
 Request make_download(uint8_t address, uint8_t seq, uint16_t cursor, uint8_t max_bins) {
   std::vector<uint8_t> p(kDownloadRequestSize);
   encode_download_request({cursor, max_bins}, p.data());
-  return request(address, kCmdDownload, seq, std::move(p));
+  return make_request(address, kCmdDownload, seq, std::move(p));
 }
 Request make_set_address(uint8_t address, uint8_t seq, uint32_t uid, uint8_t new_address) {
   std::vector<uint8_t> p(kSetAddressRequestSize);
   encode_set_address_request({uid, new_address}, p.data());
-  return request(address, kCmdSetAddress, seq, std::move(p));
+  return make_request(address, kCmdSetAddress, seq, std::move(p));
 }
-Request make_sync_start(uint8_t seq) { return request(kAddressMulticast, kCmdSyncStart, seq); }
+Request make_sync_start(uint8_t seq) { return make_request(kAddressMulticast, kCmdSyncStart, seq); }
 Request make_get_counters(uint8_t address, uint8_t seq) {
-  return request(address, kCmdGetCounters, seq);
+  return make_request(address, kCmdGetCounters, seq);
 }
 Request make_enter_bootloader(uint8_t address, uint8_t seq) {
   std::vector<uint8_t> p(4);
   put_u32(p.data(), kBootMagic);
-  return request(address, kCmdEnterBootloader, seq, std::move(p));
+  return make_request(address, kCmdEnterBootloader, seq, std::move(p));
 }
 Request make_boot_write_page(uint8_t address, uint8_t seq, uint16_t page_address,
                              std::span<const uint8_t> page) {
   std::vector<uint8_t> p(kBootWritePageHeader + page.size());
   put_u16(p.data(), page_address);
   std::copy(page.begin(), page.end(), p.begin() + kBootWritePageHeader);
-  return request(address, kCmdBootWritePage, seq, std::move(p));
+  return make_request(address, kCmdBootWritePage, seq, std::move(p));
 }
 Request make_boot_crc(uint8_t address, uint8_t seq, uint16_t flash_address, uint16_t length) {
   std::vector<uint8_t> p(kBootCrcRequestSize);
   put_u16(p.data(), flash_address);
   put_u16(p.data() + 2, length);
-  return request(address, kCmdBootCrc, seq, std::move(p));
+  return make_request(address, kCmdBootCrc, seq, std::move(p));
 }
 Request make_boot_start_app(uint8_t address, uint8_t seq, uint16_t app_length, uint16_t app_crc) {
   std::vector<uint8_t> p(kBootStartAppRequestSize);
   put_u16(p.data(), app_length);
   put_u16(p.data() + 2, app_crc);
-  return request(address, kCmdBootStartApp, seq, std::move(p));
+  return make_request(address, kCmdBootStartApp, seq, std::move(p));
 }
 
 bool ReplyAssembler::add(uint8_t byte) {
@@ -181,7 +157,7 @@ Status reply_status(const ReplyFrame& reply) {
   if (reply.status == kStatusOk) return Status::Ok();
   const StatusCode code =
       reply.status == kStatusNoData ? StatusCode::kUnavailable : StatusCode::kInvalidInput;
-  return Status(code, node_prefix(reply) + "node answered " + status_name(reply.status));
+  return Status(code, detail::reply_prefix(reply) + "node answered " + status_name(reply.status));
 }
 
 const char* command_name(uint8_t cmd) {
@@ -212,6 +188,20 @@ const char* command_name(uint8_t cmd) {
       return "boot-crc";
     case kCmdBootStartApp:
       return "boot-start-app";
+    case kCmdMotorStatus:
+      return "motor-status";
+    case kCmdMotorMove:
+      return "motor-move";
+    case kCmdMotorHome:
+      return "motor-home";
+    case kCmdMotorConfigure:
+      return "motor-configure";
+    case kCmdMotorGetConfig:
+      return "motor-get-config";
+    case kCmdMotorStop:
+      return "motor-stop";
+    case kCmdSkyPosition:
+      return "sky-position";
     default:
       return cmd >= kCmdMotorFirst && cmd <= kCmdMotorLast ? "motor-command" : "unknown";
   }
@@ -243,73 +233,74 @@ const char* status_name(uint8_t status) {
 }
 
 Result<IdentifyReply> parse_identify(const ReplyFrame& reply) {
-  if (Status s = expect(reply, kCmdIdentify); !s.ok()) return s;
+  if (Status s = expect_reply(reply, kCmdIdentify); !s.ok()) return s;
   IdentifyReply v;
   if (!decode_identify(reply.payload.data(), reply.payload.size(), &v)) {
-    return size_error(reply, kIdentifySize);
+    return payload_size_error(reply, kIdentifySize);
   }
   return v;
 }
 
 Result<Config> parse_config(const ReplyFrame& reply) {
   if (reply.cmd != kCmdGetConfig && reply.cmd != kCmdConfigure) {
-    return bad(reply, "expected a reply to get-config or configure");
+    return reply_problem(reply, "expected a reply to get-config or configure");
   }
   if (Status s = reply_status(reply); !s.ok()) return s;
   Config v;
-  if (reply.payload.size() != kConfigSize) return size_error(reply, kConfigSize);
+  if (reply.payload.size() != kConfigSize) return payload_size_error(reply, kConfigSize);
   if (!decode_config(reply.payload.data(), reply.payload.size(), &v)) {
-    return bad(reply, "configuration out of range");
+    return reply_problem(reply, "configuration out of range");
   }
   return v;
 }
 
 Result<Bin> parse_read_latest(const ReplyFrame& reply) {
-  if (Status s = expect(reply, kCmdReadLatest); !s.ok()) return s;
+  if (Status s = expect_reply(reply, kCmdReadLatest); !s.ok()) return s;
   Bin v;
-  if (reply.payload.size() != kBinSize) return size_error(reply, kBinSize);
+  if (reply.payload.size() != kBinSize) return payload_size_error(reply, kBinSize);
   if (!decode_bin(reply.payload.data(), reply.payload.size(), &v)) {
-    return bad(reply, "bin sample count n is 0 or above 16383");
+    return reply_problem(reply, "bin sample count n is 0 or above 16383");
   }
   return v;
 }
 
 Result<QueueStatus> parse_queue_status(const ReplyFrame& reply) {
-  if (Status s = expect(reply, kCmdQueueStatus); !s.ok()) return s;
+  if (Status s = expect_reply(reply, kCmdQueueStatus); !s.ok()) return s;
   QueueStatus v;
   if (!decode_queue_status(reply.payload.data(), reply.payload.size(), &v)) {
-    return size_error(reply, kQueueStatusSize);
+    return payload_size_error(reply, kQueueStatusSize);
   }
   return v;
 }
 
 Result<std::vector<Bin>> parse_download(const ReplyFrame& reply) {
-  if (Status s = expect(reply, kCmdDownload); !s.ok()) return s;
-  if (reply.payload.empty()) return size_error(reply, 1);
+  if (Status s = expect_reply(reply, kCmdDownload); !s.ok()) return s;
+  if (reply.payload.empty()) return payload_size_error(reply, 1);
   const uint8_t count = reply.payload[0];
   const size_t want = 1 + size_t{count} * kBinSize;
-  if (reply.payload.size() != want) return size_error(reply, want);
+  if (reply.payload.size() != want) return payload_size_error(reply, want);
   std::vector<Bin> bins(count);
   for (uint8_t i = 0; i < count; ++i) {
     if (!decode_bin(reply.payload.data() + 1 + i * kBinSize, kBinSize, &bins[i])) {
-      return bad(reply, "bin " + std::to_string(i) + ": sample count n is 0 or above 16383");
+      return reply_problem(reply,
+                           "bin " + std::to_string(i) + ": sample count n is 0 or above 16383");
     }
   }
   return bins;
 }
 
 Result<Counters> parse_counters(const ReplyFrame& reply) {
-  if (Status s = expect(reply, kCmdGetCounters); !s.ok()) return s;
+  if (Status s = expect_reply(reply, kCmdGetCounters); !s.ok()) return s;
   Counters v;
   if (!decode_counters(reply.payload.data(), reply.payload.size(), &v)) {
-    return size_error(reply, kCountersSize);
+    return payload_size_error(reply, kCountersSize);
   }
   return v;
 }
 
 Result<uint16_t> parse_boot_crc(const ReplyFrame& reply) {
-  if (Status s = expect(reply, kCmdBootCrc); !s.ok()) return s;
-  if (reply.payload.size() != 2) return size_error(reply, 2);
+  if (Status s = expect_reply(reply, kCmdBootCrc); !s.ok()) return s;
+  if (reply.payload.size() != 2) return payload_size_error(reply, 2);
   return get_u16(reply.payload.data());
 }
 

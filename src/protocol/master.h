@@ -46,10 +46,11 @@ constexpr uint32_t max_reply_delay_us(uint8_t cmd) {
 }
 // UART character time for 9-bit words (start + 9 data + stop bits).
 constexpr double char_time_s(double baud) { return 11.0 / baud; }
-// Commands that change the node's firmware (enter-bootloader and the bootloader's flash
-// commands): the bridge refuses them unless it was started to allow upgrades.
+// Commands that change the node's firmware or what it runs (enter-bootloader, the
+// bootloader's page write and start-application): the bridge refuses them unless it was
+// started to allow upgrades. Boot-CRC (0x21) only reads flash and is always allowed.
 constexpr bool is_upgrade_command(uint8_t cmd) {
-  return cmd == kCmdEnterBootloader || (cmd >= kCmdBootWritePage && cmd <= kCmdBootStartApp);
+  return cmd == kCmdEnterBootloader || cmd == kCmdBootWritePage || cmd == kCmdBootStartApp;
 }
 
 // A safe reply timeout for a reply of `reply_bytes` to `cmd` at `baud`: the guaranteed delay,

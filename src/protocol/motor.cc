@@ -5,61 +5,29 @@
 #include <utility>
 #include <vector>
 
+#include "protocol/reply_check.h"
+
 namespace plumb::protocol {
 namespace {
 
-Request motor_request(uint8_t address, uint8_t cmd, uint8_t seq,
-                      std::vector<uint8_t> payload = {}) {
-  Request r;
-  r.address = address;
-  r.cmd = cmd;
-  r.seq = seq;
-  r.payload = std::move(payload);
-  return r;
-}
-
-const char* motor_command_name(uint8_t cmd) {
-  switch (cmd) {
-    case kCmdMotorStatus:
-      return "motor-status";
-    case kCmdMotorMove:
-      return "motor-move";
-    case kCmdMotorHome:
-      return "motor-home";
-    case kCmdMotorConfigure:
-      return "motor-configure";
-    case kCmdMotorGetConfig:
-      return "motor-get-config";
-    case kCmdMotorStop:
-      return "motor-stop";
-    case kCmdSkyPosition:
-      return "sky-position";
-    default:
-      return "unknown command";
-  }
-}
-
-Status reply_error(const ReplyFrame& r, const std::string& what) {
-  char buf[96];
-  std::snprintf(buf, sizeof buf, "node %u: %s (0x%02X): ", r.address, motor_command_name(r.cmd),
-                r.cmd);
-  return Status(StatusCode::kInvalidInput, buf + what);
-}
+using detail::make_request;
+using detail::payload_size_error;
+using detail::reply_problem;
 
 Status check_status(const ReplyFrame& r) {
   switch (r.status) {
     case kStatusOk:
       return Status::Ok();
     case kStatusUnknownCommand:
-      return reply_error(r, "refused as an unknown command; is this a motor node (type 2)?");
+      return reply_problem(r, "refused as an unknown command; is this a motor node (type 2)?");
     case kStatusBadLength:
-      return reply_error(r, "refused: payload length does not match");
+      return reply_problem(r, "refused: payload length does not match");
     case kStatusBadValue:
-      return reply_error(r, r.cmd == kCmdMotorMove
-                                ? "refused: the motor is not homed; send motor-home first"
-                                : "refused: a field is out of range");
+      return reply_problem(r, r.cmd == kCmdMotorMove
+                                  ? "refused: the motor is not homed; send motor-home first"
+                                  : "refused: a field is out of range");
     default:
-      return reply_error(r, "refused with status " + std::to_string(r.status));
+      return reply_problem(r, "refused with status " + std::to_string(r.status));
   }
 }
 
@@ -125,74 +93,71 @@ bool decode_sky_position(const uint8_t* in, size_t len, SkyPosition* out) {
 }
 
 Request make_sky_position(uint8_t address, uint8_t seq) {
-  return motor_request(address, kCmdSkyPosition, seq);
+  return make_request(address, kCmdSkyPosition, seq);
 }
 
 Result<SkyPositionRad> parse_sky_position(const ReplyFrame& reply) {
-  if (reply.cmd != kCmdSkyPosition) return reply_error(reply, "expected a reply to sky-position");
-  if (reply.status == kStatusNoData) return reply_error(reply, "no solved image yet; retry");
+  if (reply.cmd != kCmdSkyPosition) return reply_problem(reply, "expected a reply to sky-position");
+  if (reply.status == kStatusNoData) return reply_problem(reply, "no solved image yet; retry");
   if (Status s = check_status(reply); !s.ok()) return s;
   SkyPosition v;
   if (!decode_sky_position(reply.payload.data(), reply.payload.size(), &v)) {
-    return reply_error(reply, "reply payload has " + std::to_string(reply.payload.size()) +
-                                  " bytes after the status, expected 8");
+    return payload_size_error(reply, kSkyPositionSize);
   }
   return SkyPositionRad{v.ha_1e8rad * 1e-8, v.dec_1e8rad * 1e-8};
 }
 
 Request make_motor_status(uint8_t address, uint8_t seq) {
-  return motor_request(address, kCmdMotorStatus, seq);
+  return make_request(address, kCmdMotorStatus, seq);
 }
 
 Request make_motor_move(uint8_t address, uint8_t seq, int32_t target_steps) {
   std::vector<uint8_t> p(4);
   put_u32(p.data(), static_cast<uint32_t>(target_steps));
-  return motor_request(address, kCmdMotorMove, seq, std::move(p));
+  return make_request(address, kCmdMotorMove, seq, std::move(p));
 }
 
 Request make_motor_home(uint8_t address, uint8_t seq) {
-  return motor_request(address, kCmdMotorHome, seq);
+  return make_request(address, kCmdMotorHome, seq);
 }
 
 Request make_motor_configure(uint8_t address, uint8_t seq, const MotorConfig& config) {
   std::vector<uint8_t> p(kMotorConfigSize);
   encode_motor_config(config, p.data());
-  return motor_request(address, kCmdMotorConfigure, seq, std::move(p));
+  return make_request(address, kCmdMotorConfigure, seq, std::move(p));
 }
 
 Request make_motor_get_config(uint8_t address, uint8_t seq) {
-  return motor_request(address, kCmdMotorGetConfig, seq);
+  return make_request(address, kCmdMotorGetConfig, seq);
 }
 
 Request make_motor_stop(uint8_t address, uint8_t seq) {
-  return motor_request(address, kCmdMotorStop, seq);
+  return make_request(address, kCmdMotorStop, seq);
 }
 
 Result<MotorStatus> parse_motor_status(const ReplyFrame& reply) {
   if (reply.cmd != kCmdMotorStatus && reply.cmd != kCmdMotorMove && reply.cmd != kCmdMotorHome &&
       reply.cmd != kCmdMotorStop) {
-    return reply_error(reply, "expected a reply to motor-status, -move, -home or -stop");
+    return reply_problem(reply, "expected a reply to motor-status, -move, -home or -stop");
   }
   if (Status s = check_status(reply); !s.ok()) return s;
   MotorStatus v;
   if (!decode_motor_status(reply.payload.data(), reply.payload.size(), &v)) {
-    return reply_error(reply, "reply payload has " + std::to_string(reply.payload.size()) +
-                                  " bytes after the status, expected " +
-                                  std::to_string(kMotorStatusSize));
+    return payload_size_error(reply, kMotorStatusSize);
   }
   return v;
 }
 
 Result<MotorConfig> parse_motor_config(const ReplyFrame& reply) {
   if (reply.cmd != kCmdMotorConfigure && reply.cmd != kCmdMotorGetConfig) {
-    return reply_error(reply, "expected a reply to motor-configure or motor-get-config");
+    return reply_problem(reply, "expected a reply to motor-configure or motor-get-config");
   }
   if (Status s = check_status(reply); !s.ok()) return s;
   MotorConfig v;
   if (!decode_motor_config(reply.payload.data(), reply.payload.size(), &v)) {
-    return reply_error(reply, "malformed motor configuration (" +
-                                  std::to_string(reply.payload.size()) + " bytes, expected " +
-                                  std::to_string(kMotorConfigSize) + ", all fields >= 1)");
+    return reply_problem(reply, "malformed motor configuration (" +
+                                    std::to_string(reply.payload.size()) + " bytes, expected " +
+                                    std::to_string(kMotorConfigSize) + ", all fields >= 1)");
   }
   return v;
 }

@@ -271,9 +271,16 @@ TEST(Timing, BootFlashCommandsGetTheLongerBound) {
   // 38 bytes at 115200 baud: 5 ms + 3.63 ms + 2 ms.
   EXPECT_NEAR(reply_timeout_s(38, 115200), 0.005 + 38 * 11 / 115200.0 + 0.002, 1e-12);
   EXPECT_TRUE(is_upgrade_command(kCmdEnterBootloader));
+  EXPECT_TRUE(is_upgrade_command(kCmdBootWritePage));
   EXPECT_TRUE(is_upgrade_command(kCmdBootStartApp));
+  // Boot-CRC reads flash; it changes nothing, so a bridge without --allow-upgrade passes it.
+  EXPECT_FALSE(is_upgrade_command(kCmdBootCrc));
   EXPECT_FALSE(is_upgrade_command(kCmdConfigure));
   EXPECT_FALSE(is_upgrade_command(kCmdSetAddress));
+  // Every command byte: exactly the three above are upgrade commands.
+  int upgrades = 0;
+  for (int c = 0; c < 256; ++c) upgrades += is_upgrade_command(static_cast<uint8_t>(c)) ? 1 : 0;
+  EXPECT_EQ(upgrades, 3);
 }
 
 TEST(ReplyAssembler, CompletesAtLenPlusSix) {

@@ -51,14 +51,15 @@ void close_bin(Node* n) {
   bin_reset(&n->acc, 0);
 }
 
-void sample(Node* n) {
-  if (!(n->capabilities & kCapAccelOk)) return;
+// Reads a sample if one is ready; true when the bin is complete (the caller closes it).
+bool sample(Node* n) {
+  if (!(n->capabilities & kCapAccelOk)) return false;
   uint8_t r[7];
   if (!hal_i2c_read(n->hal, kAccelAddress, kMmaStatus, r, 7)) {
     note_i2c_error(n);
-    return;
+    return false;
   }
-  if (!(r[0] & kMmaZyxdr)) return;
+  if (!(r[0] & kMmaZyxdr)) return false;
   if (r[0] & kMmaZyxow) {
     ++n->sample_overruns;
     n->acc.flags |= kBinSampleOverrun;
@@ -66,7 +67,7 @@ void sample(Node* n) {
   int16_t counts[3];
   mma8453q_decode(r + 1, counts);
   bin_add(&n->acc, counts);
-  if (n->acc.n >= n->settings.config.bin_samples) close_bin(n);
+  return n->acc.n >= n->settings.config.bin_samples;
 }
 
 // Stores the settings in EEPROM in the background (node_poll advances the write).
@@ -309,8 +310,24 @@ void node_init(Node* n, HalContext* h) {
 
 void node_poll(Node* n) {
   hal_watchdog_kick(n->hal);
-  service_rx(n);
-  sample(n);
+  // The receiver is checked between the I2C transactions too (each blocks the loop for up to
+  // 0.45 ms at 204.8 kHz), so a frame waits for at most one of them before it is acted on:
+  // receiver, sample, [receiver, close the bin], receiver. One call site for service_rx, so
+  // the command handlers are inlined once (their stack space counts against 512 B of RAM).
+  enum : uint8_t { kSample, kClose, kLast, kDone };
+  uint8_t stage = kSample;
+  do {
+    service_rx(n);
+    if (stage == kSample) {
+      stage = sample(n) ? kClose : kLast;
+    } else if (stage == kClose) {
+      // A command just handled (configure, sync-start) may have restarted the bin.
+      if (n->acc.n >= n->settings.config.bin_samples) close_bin(n);
+      stage = kLast;
+    } else {
+      stage = kDone;
+    }
+  } while (stage != kDone);
   if (n->ee.len) ee_writer_step(&n->ee, n->hal);
   if (n->pending == kPendingBootloader && !n->tx.active && hal_tx_idle(n->hal)) {
     n->pending = kPendingNone;

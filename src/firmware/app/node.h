@@ -8,10 +8,11 @@
 //   // receive interrupt:   node_rx_word(&node, word);          (bit 8 = address flag)
 //   // transmit interrupt:  if (!node_tx_next(&node, &word)) stop transmitting;
 //
-// Reply timing: a frame is acted on in the first node_poll() after the receiver's commit gap;
-// one node_poll() does at most one accelerometer read, one bin close (two thermometer reads)
-// and one command, which keeps the reply delay well under protocol::kMaxReplyDelayUs
-// (docs/firmware.md gives the measured worst case).
+// Reply timing: node_poll() checks the receiver before, between and after its I2C transactions
+// (one accelerometer read, then at most one bin close with two thermometer reads), so a frame
+// is acted on within one I2C transaction (<= 0.45 ms) after the receiver's commit gap, and the
+// transmit interrupt starts the reply at once; this keeps the reply delay well under
+// protocol::kMaxReplyDelayUs (docs/firmware.md gives the measured worst case).
 #pragma once
 
 #include <stdint.h>

@@ -29,6 +29,7 @@ bool hal_i2c_read(HalContext* h, uint8_t addr7, uint8_t reg, uint8_t* out, uint8
 
 void hal_tx_start(HalContext* h) {
   h->tx_started = true;
+  h->tx_start_s = h->in_isr ? h->isr_time_s : h->now_s;
   h->tx_idle = false;
 }
 

@@ -26,6 +26,7 @@ struct HalContext {
   bool in_isr = false;
   double isr_time_s = 0;
   bool tx_started = false;  // set by hal_tx_start, cleared by HostNode
+  double tx_start_s = 0;    // clock when hal_tx_start was called (the UART starts then)
   bool tx_idle = true;      // maintained by HostNode
   bool has_bootloader = false;
   bool reset_by_watchdog = false;
