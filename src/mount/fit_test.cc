@@ -15,20 +15,7 @@ constexpr double kPi = std::numbers::pi;
 
 std::vector<Observation> observe(sim::Telescope& scope, int count, uint64_t seed, bool hour) {
   sim::Rng rng(seed);
-  std::vector<Observation> obs;
-  for (int k = 0; k < count; ++k) {
-    double tau, delta;
-    sim::random_position(scope, rng, 20 * kPi / 180, &tau, &delta);
-    const sim::TelescopeReading r = scope.read(tau, delta);
-    Observation o;
-    o.tau_rad = tau;
-    o.delta_rad = delta;
-    o.tube_g = r.tube_g;
-    o.has_hour = hour;
-    o.hour_g = r.hour_g;
-    obs.push_back(o);
-  }
-  return obs;
+  return sim::random_observations(scope, rng, count, 20 * kPi / 180, hour);
 }
 
 const ParameterEstimate* find(const FitResult& f, const std::string& name) {

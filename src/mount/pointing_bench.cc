@@ -31,20 +31,7 @@ constexpr double kArcsec = kDeg / 3600;
 
 std::vector<mount::Observation> observe(sim::Telescope& scope, sim::Rng& rng, int count,
                                         bool hour) {
-  std::vector<mount::Observation> obs;
-  for (int k = 0; k < count; ++k) {
-    double tau, delta;
-    sim::random_position(scope, rng, 20 * kDeg, &tau, &delta);
-    const sim::TelescopeReading r = scope.read(tau, delta);
-    mount::Observation o;
-    o.tau_rad = tau;
-    o.delta_rad = delta;
-    o.tube_g = r.tube_g;
-    o.has_hour = hour;
-    o.hour_g = r.hour_g;
-    obs.push_back(o);
-  }
-  return obs;
+  return sim::random_observations(scope, rng, count, 20 * kDeg, hour);
 }
 
 // Expected squared pointing error (Δτ cos δ)² + Δδ² at the Cramér-Rao bound.

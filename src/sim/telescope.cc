@@ -86,4 +86,19 @@ void random_position(const Telescope& scope, Rng& rng, double min_alt_rad, doubl
   }
 }
 
+std::vector<mount::Observation> random_observations(Telescope& scope, Rng& rng, int count,
+                                                    double min_alt_rad, bool hour) {
+  std::vector<mount::Observation> obs;
+  for (int k = 0; k < count; ++k) {
+    mount::Observation o;
+    random_position(scope, rng, min_alt_rad, &o.tau_rad, &o.delta_rad);
+    const TelescopeReading r = scope.read(o.tau_rad, o.delta_rad);
+    o.tube_g = r.tube_g;
+    o.has_hour = hour;
+    o.hour_g = r.hour_g;
+    obs.push_back(o);
+  }
+  return obs;
+}
+
 }  // namespace plumb::sim

@@ -19,6 +19,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "mount/fit.h"
 #include "mount/model.h"
 #include "sim/random.h"
 
@@ -69,5 +70,10 @@ class Telescope {
 // (|δ| > π/2 half of the time): uniform in τ and in sin δ of the pointing.
 void random_position(const Telescope& scope, Rng& rng, double min_alt_rad, double* tau_rad,
                      double* delta_rad);
+
+// `count` pointing-fit references: at random_position()s above `min_alt_rad`, the true (τ, δ)
+// with one binned reading of the tube sensor and, if `hour`, of the hour-axis sensor.
+std::vector<mount::Observation> random_observations(Telescope& scope, Rng& rng, int count,
+                                                    double min_alt_rad, bool hour);
 
 }  // namespace plumb::sim
