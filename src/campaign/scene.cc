@@ -239,7 +239,7 @@ class ScopeScene final : public Scene {
  public:
   explicit ScopeScene(const SceneOptions& o) : Scene(o) {
     sim::Rng rng(sim::mix_seed(o.seed, 21));
-    model_.latitude_rad = 47.5 * std::numbers::pi / 180;
+    model_.latitude_rad = o.latitude_rad;
     for (int t = mount::kTermA; t <= mount::kTermI; ++t) model_.terms[t] = 2e-3 * rng.normal();
     model_.tube_attitude = random_rotation(rng);
     model_.has_hour_sensor = true;
@@ -267,6 +267,11 @@ class ScopeScene final : public Scene {
   }
   Eigen::RowVector3d force(size_t k, double t) const override {
     const double tau = motors_[0]->output_angle_at(t);
+    if (options_.kinematics) {
+      return scope_sensor_force(
+          model_, k, k == 1 ? options_.hour_lever_m : options_.tube_lever_m,
+          [this](double s) { return *pose(s); }, t, options_.gravity);
+    }
     if (k == 1) return options_.gravity * mount::hour_reading(model_, tau);
     return options_.gravity * mount::tube_reading(model_, tau, motors_[1]->output_angle_at(t));
   }
@@ -318,10 +323,43 @@ MotorNode* Scene::add_motor(uint8_t address, const MotorNodeParams& params) {
 }
 
 void Scene::record_bin(uint8_t address, uint16_t seq, const BinTruth& truth) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  auto& m = truth_[address];
-  m[seq] = truth;
-  if (m.size() > 4096) m.erase(m.begin());
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    auto& m = truth_[address];
+    m[seq] = truth;
+    if (m.size() > 4096) m.erase(m.begin());
+  }
+  if (sink_) sink_(address, seq, truth);
+}
+
+Eigen::RowVector3d scope_sensor_force(
+    const mount::MountModel& m, size_t sensor, const Eigen::RowVector3d& lever_m,
+    const std::function<std::pair<double, double>(double t_s)>& pose, double t_s, double gravity,
+    double h_s) {
+  constexpr double kStandardGravity = 9.80665;  // m/s²
+  // World (x0 south, y0 east, z0 zenith) row vectors times R give the sensor-side frame: the
+  // optical frame (tube) or the frame after Pt (hour axis); a body-fixed r sits at r·Rᵀ.
+  auto frame = [&](const std::pair<double, double>& p) -> Eigen::Matrix3d {
+    const Eigen::Matrix3d hour =
+        mount::latitude_matrix(m.latitude_rad) * m.H() * mount::hour_matrix(p.first);
+    if (sensor == 1) return hour;
+    return hour * m.X() * mount::dec_matrix(p.second) * m.T();
+  };
+  const std::pair<double, double> p0 = pose(t_s);
+  const Eigen::Matrix3d r0 = frame(p0);
+  Eigen::RowVector3d up = gravity * mount::kUp;  // the specific force at rest, world frame
+  if (lever_m.squaredNorm() > 0) {
+    const Eigen::RowVector3d x0 = lever_m * r0.transpose();
+    const Eigen::RowVector3d x1 = lever_m * frame(pose(t_s - h_s)).transpose();
+    const Eigen::RowVector3d x2 = lever_m * frame(pose(t_s - 2 * h_s)).transpose();
+    up += (x0 - 2 * x1 + x2) / (h_s * h_s * kStandardGravity);
+  }
+  if (sensor == 1) {
+    PLUMB_CHECK(m.has_hour_sensor);
+    return up * r0 * m.hour_attitude;
+  }
+  const Eigen::RowVector3d u = mount::kUp * r0;  // the vertical in the optical frame
+  return up * r0 * mount::flexure_rotation(m.terms[mount::kTermTF], u) * m.tube_attitude;
 }
 
 std::optional<BinTruth> Scene::truth(uint8_t address, uint16_t seq) const {

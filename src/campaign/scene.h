@@ -13,8 +13,10 @@
 //          simulation moving this node does it.
 //   scope  an equatorial mount at latitude 47.5° with misalignment terms a..i drawn from the
 //          seed (mount::MountModel): motors[0] = hour axis τ, motors[1] = declination axis δ;
-//          sensors[0] on the tube (attitude A), sensors[1] on the hour axis (A1). The
-//          centripetal term of a slew (Sec. 4.4) is not modelled. The astrometry node (address
+//          sensors[0] on the tube (attitude A), sensors[1] on the hour axis (A1). While the
+//          axes move, each sensor also feels the acceleration of its own point, ω×(ω×r) + α×r
+//          and the cross terms of the two axes (Sec. 4.4), from the motors' true motion and
+//          the lever arms of SceneOptions (scope_sensor_force). The astrometry node (address
 //          `astrometry`) answers sky-position (protocol/motor.h) with the true (τ, δ) plus
 //          astrometric noise.
 //   static every sensor at rest in a fixed random attitude.
@@ -32,9 +34,11 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
+#include <numbers>
 #include <optional>
 #include <string>
 #include <vector>
@@ -58,6 +62,15 @@ struct SceneOptions {
   uint16_t bin_samples = 400;
   double gravity = 1.0;                            // local gravity / standard gravity
   double astrometry_sigma_rad = 1.0 / 206264.806;  // 1″ per coordinate
+  // Scope only. Site latitude φ, radians (north positive).
+  double latitude_rad = 47.5 * std::numbers::pi / 180;
+  // Scope only: where the sensors sit, metres, from the intersection of the axes. The tube
+  // sensor's in the optical frame (x = optical axis: 0.3 m up the tube), the hour-axis
+  // sensor's in the frame that turns with the hour axis (z = polar axis: 0.1 m off it).
+  // Zero vectors, or kinematics = false, leave only gravity.
+  Eigen::RowVector3d tube_lever_m = Eigen::RowVector3d(0.3, 0, 0);
+  Eigen::RowVector3d hour_lever_m = Eigen::RowVector3d(0.1, 0, 0);
+  bool kinematics = true;
 };
 
 // What one bin really saw: the specific force in the sensor frame (standard g) at the
@@ -90,6 +103,10 @@ class Scene {
   // Scope only: the true (τ, δ) at t_s (SimBus thread; the recent past or now).
   virtual std::optional<std::pair<double, double>> pose(double) const { return std::nullopt; }
   void record_bin(uint8_t address, uint16_t seq, const BinTruth& truth);
+  // Also hands every recorded bin to `sink` (on the SimBus thread, in the order the bins
+  // close), e.g. a campaign::TruthWriter. Set it before the bus starts.
+  using TruthSink = std::function<void(uint8_t address, uint16_t seq, const BinTruth& truth)>;
+  void set_truth_sink(TruthSink sink) { sink_ = std::move(sink); }
 
  protected:
   explicit Scene(SceneOptions options) : options_(std::move(options)) {}
@@ -103,6 +120,7 @@ class Scene {
  private:
   mutable std::mutex mutex_;
   std::map<uint8_t, std::map<uint16_t, BinTruth>> truth_;
+  TruthSink sink_;
 };
 
 // Builds a scene; kInvalidInput naming the option when the kind is unknown or the number of
@@ -110,6 +128,21 @@ class Scene {
 // holder), >= 1 sensor; scope: 2 motors, 2 sensors; static: no motors, >= 1 sensor), or
 // when addresses repeat or leave 1..239.
 Result<std::unique_ptr<Scene>> make_scene(const SceneOptions& options);
+
+// The specific force, standard g, in the frame of a scope sensor fixed at `lever_m` (metres)
+// on the mount `m` whose axes follow pose(t) = (τ, δ) radians: gravity · (the ideal reading of
+// mount::tube_reading / hour_reading) plus the acceleration of the sensor's point, taken
+// from the exact rotations by second differences of its position over pose(t), pose(t − h),
+// pose(t − 2h): for a single axis turning at rate ω with angular acceleration α this is
+// ω×(ω×r) + α×r (centripetal ω²r⊥ towards the axis, tangential α r⊥); for two axes moving at
+// once it includes their cross terms. Backward differences, so `pose` is only asked about the
+// recent past (accurate to O(h) in α, O(h²) in ω for smooth motion). sensor 0 = tube (lever
+// arm in the optical frame, Eq. 28 without F), 1 = hour axis (lever arm in the frame after
+// Pt, Eq. 19 with A1). Units: lever arm m, accelerations / 9.80665 m/s².
+Eigen::RowVector3d scope_sensor_force(
+    const mount::MountModel& m, size_t sensor, const Eigen::RowVector3d& lever_m,
+    const std::function<std::pair<double, double>(double t_s)>& pose, double t_s, double gravity,
+    double h_s = 2e-3);
 
 // The chip temperature of every simulated unit, °C: 20 + 0.3 sin(2π t / 900 s).
 double scene_temperature_c(double t_s);

@@ -13,6 +13,7 @@
 
 #include "campaign/local_observatory.h"
 #include "campaign/runner.h"
+#include "campaign/truth_file.h"
 #include "cli/campaign_cmd.h"
 #include "cli/command.h"
 #include "daq/acquisition.h"
@@ -82,6 +83,11 @@ int run_impl(const Options& o) {
                        std::to_string(protocol::kMaxBinSamples));
   }
 
+  if (!o.truth.empty() && !o.sim.empty()) {
+    throw CommandError("--truth goes with --connect (with --sim the truth is in-process)");
+  }
+  std::unique_ptr<campaign::TruthReader> truth_file;
+  if (!o.truth.empty()) truth_file = std::make_unique<campaign::TruthReader>(o.truth);
   std::unique_ptr<campaign::LocalObservatory> local;
   std::unique_ptr<daq::BridgeClient> remote;
   daq::BridgeClient* client = nullptr;
@@ -130,6 +136,10 @@ int run_impl(const Options& o) {
       campaign::Scene* scene = &local->scene();
       so.truth = [scene](uint8_t n, uint16_t seq) { return scene->truth(n, seq); };
       so.true_model = scene->scope_model();
+    } else if (truth_file) {
+      campaign::TruthReader* tr = truth_file.get();
+      so.truth = [tr](uint8_t n, uint16_t seq) { return tr->find(n, seq); };
+      so.true_model = tr->model();
     }
     auto r = campaign::run_slew(link, legs, so);
     if (!r.ok()) throw CommandError(r.status().message());
@@ -171,6 +181,9 @@ int run_impl(const Options& o) {
   if (local) {
     campaign::Scene* scene = &local->scene();
     co.truth = [scene](uint8_t n, uint16_t seq) { return scene->truth(n, seq); };
+  } else if (truth_file) {
+    campaign::TruthReader* tr = truth_file.get();
+    co.truth = [tr](uint8_t n, uint16_t seq) { return tr->find(n, seq); };
   }
   std::signal(SIGINT, on_signal);
   std::signal(SIGTERM, on_signal);
@@ -191,6 +204,8 @@ void common_impl(CLI::App* sub, Options& o) {
   sub->add_option("--connect", o.connect, "bridge address HOST:PORT");
   sub->add_option("--token", o.token, "bridge token (when the bridge requires one)");
   sub->add_option("--sim", o.sim, "run this scene in-process instead: rig2, rig1, scope, static");
+  sub->add_option("--truth", o.truth,
+                  "with --connect to plumb sim --scene: its --truth file (adds the truth columns)");
   sub->add_option("--speed", o.speed, "with --sim: simulated seconds per real second")
       ->capture_default_str();
   sub->add_option("--seed", o.seed, "with --sim: seed of the mechanics and noise");

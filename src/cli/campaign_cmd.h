@@ -13,6 +13,7 @@ struct CampaignCliOptions {
   std::string connect;
   std::string token;
   std::string sim;
+  std::string truth;  // with --connect: the truth file of plumb sim --scene (campaign/truth_file.h)
   double speed = 20;
   uint64_t seed = 1;
   uint64_t units_seed = 7;

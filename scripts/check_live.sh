@@ -1,0 +1,93 @@
+#!/usr/bin/env bash
+# Checks the live solutions `plumb daq --model` printed during the demo's slew session
+# (OUT/live.csv) against the simulator's truth (OUT/truth-scope.csv, docs/formats.md "Scene
+# truth"). Used by scripts/demo.sh (step 8); docs/demo.md explains the criteria.
+# Usage: scripts/check_live.sh PLUMB OUT TUBE HOUR LIMIT_DEG [K]
+#
+#  1. The solver's own 1σ of every reading comes from `plumb pointing solve` on the same
+#     calibrated readings (daq prints the solution, not its σ); its (τ, δ) must equal daq's.
+#  2. Pointing, readings at rest (the true axes moved < 10″ over the bin and over the second
+#     before it): error on the sky e = sqrt((Δτ cos δ)² + Δδ²) against the true mean (τ, δ).
+#     Pass: RMS(e) <= K · RMS(σ) and every e <= 2K · σ. K (default 3) covers what σ leaves out:
+#     σ is the sensor noise through the model, while the calibration's and the fit's own
+#     errors (about as large, docs/demo.md) are not in it.
+#  3. Horizon flag, every reading: "below" must agree with true altitude < LIMIT outside a
+#     band of the bin's altitude smear + 3σ (+ the 0.5° hysteresis on the side it delays);
+#     no missed or false decisions, and the slew must go truly below the band.
+set -euo pipefail
+P=$1; OUT=$2; TUBE=$3; HOUR=$4; LIMIT=$5; K=${6:-3}
+LIVE="$OUT/live.csv"; TRUTH="$OUT/truth-scope.csv"
+for f in "$LIVE" "$TRUTH" "$OUT/model.json"; do
+  [ -s "$f" ] || { echo "check-live: $f missing or empty" >&2; exit 1; }
+done
+# 1. Tube rows with a solution, each with the latest hour-axis reading before it (as daq pairs
+# them), as input for plumb pointing solve.
+awk -F, -v tube="$TUBE" -v hour="$HOUR" '
+  /^#/ { next }
+  !hdr { for (i = 1; i <= NF; i++) c[$i] = i; hdr = 1
+         print "seq,ax,ay,az,hx,hy,hz,daq_ha,daq_dec,daq_horizon,daq_flag"; next }
+  $c["node"] == hour && $c["cal_x_g"] != "" { h = $c["cal_x_g"] "," $c["cal_y_g"] "," $c["cal_z_g"] }
+  $c["node"] == tube && $c["ha_deg"] != "" && h != "" {
+    print $c["seq"] "," $c["cal_x_g"] "," $c["cal_y_g"] "," $c["cal_z_g"] "," h "," \
+          $c["ha_deg"] "," $c["dec_deg"] "," $c["horizon"] "," $c["flag"] }
+' "$LIVE" > "$OUT/live-solve-in.csv"
+"$P" pointing solve --model "$OUT/model.json" --in "$OUT/live-solve-in.csv" \
+  --out "$OUT/live-solved.csv"
+# 2, 3. Join with the truth by the tube node's bin seq (the truth's latest row of each seq).
+awk -F, -v tube="$TUBE" -v limit="$LIMIT" -v K="$K" '
+  function wrap(d) { while (d > 180) d -= 360; while (d <= -180) d += 360; return d }
+  function abs(x) { return x < 0 ? -x : x }
+  BEGIN { pi = atan2(0, -1); deg = pi / 180; as = 3600 }
+  /^#/ { next }
+  FNR == 1 { file++; delete c; for (i = 1; i <= NF; i++) c[$i] = i; next }
+  file == 1 {   # truth: motion of each bin, and when the axes last moved
+    if ($c["node"] != tube || $c["ha_start_deg"] == "") next
+    s = $c["seq"]
+    dha = wrap($c["ha_end_deg"] - $c["ha_start_deg"]); ddec = $c["dec_end_deg"] - $c["dec_start_deg"]
+    cd = cos($c["dec_end_deg"] * deg)
+    mv = sqrt((dha * cd) ^ 2 + ddec ^ 2) * as
+    t = $c["t_end_s"] + 0
+    if (mv >= 10) last_move = t
+    ha[s] = $c["ha_start_deg"] + dha / 2; dec[s] = $c["dec_start_deg"] + ddec / 2
+    alt[s] = ($c["alt_start_deg"] + $c["alt_end_deg"]) / 2
+    smear[s] = abs($c["alt_end_deg"] - $c["alt_start_deg"])
+    rest[s] = (mv < 10 && t - last_move > 1) ? 1 : 0
+    next
+  }
+  {             # the solved live readings
+    s = $c["seq"]
+    if (!(s in ha)) { notruth++; next }
+    n++
+    dd = abs(wrap($c["ha_deg"] - $c["daq_ha"])) + abs($c["dec_deg"] - $c["daq_dec"])
+    if (dd * as > maxdiff) maxdiff = dd * as
+    sig = $c["sigma_arcsec"] + 0
+    # Horizon, every reading.
+    band = smear[s] + 3 * sig / as
+    below = ($c["daq_horizon"] == "below")
+    if (alt[s] < limit - band) { truly_below++; if (!below) missed++ }
+    if (alt[s] > limit + 0.5 + band && below) false_alarm++
+    if (below) tripped++
+    # Pointing, readings at rest with an ok solution.
+    if (!rest[s] || $c["daq_flag"] != "ok") next
+    e = sqrt((wrap($c["ha_deg"] - ha[s]) * cos(dec[s] * deg)) ^ 2 + ($c["dec_deg"] - dec[s]) ^ 2) * as
+    m++; se += e * e; ss += sig * sig
+    if (e > 2 * K * sig) outliers++
+    if (e / sig > worst) worst = e / sig
+  }
+  END {
+    if (n == 0) { print "check-live: no live reading matched the truth"; exit 1 }
+    rms_e = m ? sqrt(se / m) : 0; rms_s = m ? sqrt(ss / m) : 0
+    printf "live readings: %d solved (%d without truth); daq vs pointing solve: max %.3f\"\n", n, notruth + 0, maxdiff
+    printf "at rest: %d readings, error RMS %.1f\" against the solver 1-sigma RMS %.1f\" (ratio %.2f, limit %g); worst e/sigma %.2f (limit %g), %d beyond\n", m, rms_e, rms_s, rms_s ? rms_e / rms_s : 0, K, worst, 2 * K, outliers + 0
+    printf "horizon at %g deg: %d readings, %d truly below the band, %d tripped, %d missed, %d false alarms\n", limit, n, truly_below + 0, tripped + 0, missed + 0, false_alarm + 0
+    bad = 0
+    if (maxdiff > 1) { print "FAIL: daq and pointing solve disagree"; bad = 1 }
+    if (m < 10) { print "FAIL: fewer than 10 readings at rest"; bad = 1 }
+    if (rms_e > K * rms_s) { print "FAIL: pointing error RMS above K sigma"; bad = 1 }
+    if (outliers > 0) { print "FAIL: readings beyond 2K sigma"; bad = 1 }
+    if (truly_below == 0) { print "FAIL: the slew never went below the limit"; bad = 1 }
+    if (missed + false_alarm > 0) { print "FAIL: horizon decisions wrong outside the band"; bad = 1 }
+    if (!bad) print "check-live: ok"
+    exit bad
+  }
+' "$TRUTH" "$OUT/live-solved.csv"

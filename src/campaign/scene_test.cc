@@ -1,0 +1,213 @@
+// Scene truth files (write, read while being written, wrap, damage) and the scope's kinematic
+// acceleration (physical invariants of a constant-rate slew).
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <numbers>
+
+#include "campaign/scene.h"
+#include "campaign/truth_file.h"
+#include "io/csv.h"
+#include "mount/rotation.h"
+
+namespace plumb::campaign {
+namespace {
+
+constexpr double kG0 = 9.80665;
+constexpr double kDeg = std::numbers::pi / 180;
+
+std::string temp_path(const std::string& name) {
+  const auto dir =
+      std::filesystem::temp_directory_path() / ("plumb-scene-test-" + std::to_string(getpid()));
+  std::filesystem::create_directories(dir);
+  return (dir / name).string();
+}
+
+BinTruth sample_truth(double k, bool pose) {
+  BinTruth t;
+  t.f_start_g = {0.1 * k, -0.2, 0.97};
+  t.f_end_g = {0.1 * k + 1e-9, -0.2 + 1.0 / 3, 0.97};
+  t.t_end_s = 12.5 + k;
+  t.temp_c = 20.123456789;
+  if (pose) {
+    t.has_pose = true;
+    t.ha_start_rad = 0.2 + k * 1e-3;
+    t.dec_start_rad = -0.7;
+    t.ha_end_rad = 0.2 + k * 1e-3 + 1e-7;
+    t.dec_end_rad = -0.70001;
+  }
+  return t;
+}
+
+TEST(TruthFile, RoundTripWhileBeingWritten) {
+  const std::string path = temp_path("truth.csv");
+  mount::MountModel m;
+  m.latitude_rad = 0.83;
+  m.terms[mount::kTermB] = 1e-3;
+  m.has_hour_sensor = true;
+  auto w = TruthWriter::create(path, "test", &m);
+  ASSERT_TRUE(w.ok()) << w.status().message();
+  TruthReader r(path);
+  ASSERT_NE(r.model(), nullptr);
+  EXPECT_DOUBLE_EQ(r.model()->latitude_rad, 0.83);
+  EXPECT_DOUBLE_EQ(r.model()->terms[mount::kTermB], 1e-3);
+  EXPECT_FALSE(r.find(11, 0).has_value());
+  for (int k = 0; k < 5; ++k) {
+    w.value()->write(11, static_cast<uint16_t>(k), sample_truth(k, true));
+    // Each row is readable as soon as write() returns (flushed), in another reader too.
+    auto t = r.find(11, static_cast<uint16_t>(k));
+    ASSERT_TRUE(t.has_value()) << k;
+    const BinTruth e = sample_truth(k, true);
+    EXPECT_EQ(t->f_end_g, e.f_end_g);
+    EXPECT_EQ(t->f_start_g, e.f_start_g);
+    EXPECT_DOUBLE_EQ(t->t_end_s, e.t_end_s);
+    EXPECT_DOUBLE_EQ(t->temp_c, e.temp_c);
+    ASSERT_TRUE(t->has_pose);
+    EXPECT_NEAR(t->ha_start_rad, e.ha_start_rad, 1e-15);
+    EXPECT_NEAR(t->dec_end_rad, e.dec_end_rad, 1e-15);
+  }
+  w.value()->write(12, 3, sample_truth(9, false));
+  auto h = r.find(12, 3);
+  ASSERT_TRUE(h.has_value());
+  EXPECT_FALSE(h->has_pose);
+  EXPECT_EQ(r.rows_read(), 6u);
+  // The altitude column is that of the true model.
+  const io::CsvTable t = io::read_csv(path);
+  EXPECT_NEAR(
+      t.number(0, t.require("alt_end_deg")),
+      mount::altitude(m, sample_truth(0, true).ha_end_rad, sample_truth(0, true).dec_end_rad) /
+          kDeg,
+      1e-12);
+}
+
+TEST(TruthFile, LatestRowWinsAfterTheSeqWrapsAndATornLineWaits) {
+  const std::string path = temp_path("wrap.csv");
+  auto w = TruthWriter::create(path, "test", nullptr);
+  ASSERT_TRUE(w.ok());
+  TruthReader r(path);
+  EXPECT_EQ(r.model(), nullptr);
+  w.value()->write(11, 7, sample_truth(1, false));
+  ASSERT_NEAR(r.find(11, 7)->t_end_s, 13.5, 1e-12);
+  w.value()->write(11, 7, sample_truth(2, false));  // the same seq, 65536 bins later
+  EXPECT_NEAR(r.find(11, 7)->t_end_s, 14.5, 1e-12);
+  // A line still being written is not read until it is complete.
+  {
+    std::ofstream f(path, std::ios::app);
+    f << "11,8,99";
+  }
+  EXPECT_FALSE(r.find(11, 8).has_value());
+  {
+    std::ofstream f(path, std::ios::app);
+    f << ",20,0,0,1,0,0,1,,,,,,\n";
+  }
+  ASSERT_TRUE(r.find(11, 8).has_value());
+  EXPECT_DOUBLE_EQ(r.find(11, 8)->t_end_s, 99);
+  // A new simulator run truncates the file: read again from the start.
+  w = TruthWriter::create(path, "again", nullptr);
+  ASSERT_TRUE(w.ok());
+  w.value()->write(11, 1, sample_truth(0, false));
+  EXPECT_TRUE(r.find(11, 1).has_value());
+  EXPECT_FALSE(r.find(11, 7).has_value());
+}
+
+TEST(TruthFile, DamageIsReportedWithFileAndLine) {
+  const std::string path = temp_path("bad.csv");
+  {
+    std::ofstream f(path);
+    f << "# plumb sim scene truth\n"
+         "node,seq,t_end_s,temp_c,fx_start,fy_start,fz_start,fx_end,fy_end,fz_end,ha_start_deg,"
+         "dec_start_deg,ha_end_deg,dec_end_deg,alt_start_deg,alt_end_deg\n"
+         "11,1,2,20,0,0,1,0,0,1,,,,,,\n"
+         "11,2,abc,20,0,0,1,0,0,1,,,,,,\n";
+  }
+  TruthReader r(path);
+  try {
+    r.find(11, 1);
+    FAIL() << "no error";
+  } catch (const io::InputError& e) {
+    EXPECT_NE(std::string(e.what()).find(path + ":4:"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("t_end_s"), std::string::npos) << e.what();
+  }
+  TruthReader missing(temp_path("none.csv"));
+  EXPECT_THROW(missing.find(1, 1), io::InputError);
+}
+
+mount::MountModel level_mount() {
+  mount::MountModel m;
+  m.latitude_rad = 47.5 * kDeg;
+  m.has_hour_sensor = true;
+  return m;
+}
+
+// The north celestial pole, world frame (x0 south, y0 east, z0 zenith): the polar axis of a
+// mount without misalignment.
+Eigen::RowVector3d polar_axis(double phi) { return {-std::cos(phi), 0, std::sin(phi)}; }
+
+TEST(ScopeKinematics, AtRestOnlyGravity) {
+  mount::MountModel m = level_mount();
+  m.terms[mount::kTermD] = 1e-3;
+  m.tube_attitude = mount::exp_so3(Eigen::Vector3d(0.3, -0.2, 1.1));
+  auto still = [](double) { return std::make_pair(0.4, 0.2); };
+  const Eigen::RowVector3d f =
+      scope_sensor_force(m, 0, Eigen::RowVector3d(0.3, 0.05, 0), still, 10.0, 1.0);
+  EXPECT_LT((f - mount::tube_reading(m, 0.4, 0.2)).norm(), 1e-15);
+  const Eigen::RowVector3d h =
+      scope_sensor_force(m, 1, Eigen::RowVector3d(0.1, 0, 0), still, 10.0, 0.999);
+  EXPECT_LT((h - 0.999 * mount::hour_reading(m, 0.4)).norm(), 1e-15);
+}
+
+TEST(ScopeKinematics, ConstantRateHourSlewIsCentripetalOmegaSquaredRPerp) {
+  const mount::MountModel m = level_mount();
+  const double omega = 3 * kDeg;  // rad/s, the demo's slew speed
+  const double dec = 25 * kDeg;
+  const Eigen::RowVector3d r(0.3, 0.02, -0.04);  // optical frame, m
+  auto slew = [&](double t) { return std::make_pair(-0.5 + omega * t, dec); };
+  const double t = 7.0;
+  const auto [tau, d] = slew(t);
+  const Eigen::RowVector3d f = scope_sensor_force(m, 0, r, slew, t, 1.0);
+  const Eigen::RowVector3d g = mount::tube_reading(m, tau, d);
+  // The sensor's point in the world frame, and its distance from the polar axis.
+  const Eigen::Matrix3d R =
+      mount::latitude_matrix(m.latitude_rad) * mount::hour_matrix(tau) * mount::dec_matrix(d);
+  const Eigen::RowVector3d x = r * R.transpose();
+  const Eigen::RowVector3d n = polar_axis(m.latitude_rad);
+  const Eigen::RowVector3d perp = x - x.dot(n) * n;
+  const double expected = omega * omega * perp.norm() / kG0;  // ≈ 7.5e-5 g
+  EXPECT_NEAR((f - g).norm(), expected, 1e-3 * expected);
+  // Pointing at the axis: the force seen is the centripetal one, back in the world frame.
+  const Eigen::RowVector3d k_world = (f - g) * R.transpose();
+  EXPECT_GT(-k_world.normalized().dot(perp.normalized()), 0.999);
+  // The hour-axis sensor: its lever arm 0.1 m off the polar axis.
+  const Eigen::RowVector3d fh = scope_sensor_force(m, 1, Eigen::RowVector3d(0.1, 0, 0), slew, t, 1);
+  EXPECT_NEAR((fh - mount::hour_reading(m, tau)).norm(), omega * omega * 0.1 / kG0,
+              1e-3 * omega * omega * 0.1 / kG0);
+}
+
+TEST(ScopeKinematics, ConstantRateDecSlewAndTangentialAcceleration) {
+  const mount::MountModel m = level_mount();
+  const Eigen::RowVector3d r(0.3, 0, 0);  // on the optical axis, 0.3 m from the dec axis
+  const double omega = 5 * kDeg;
+  auto dec_slew = [&](double t) { return std::make_pair(0.3, -0.2 + omega * t); };
+  const auto [tau, d] = dec_slew(4.0);
+  const Eigen::RowVector3d f = scope_sensor_force(m, 0, r, dec_slew, 4.0, 1.0);
+  EXPECT_NEAR((f - mount::tube_reading(m, tau, d)).norm(), omega * omega * 0.3 / kG0,
+              2e-3 * omega * omega * 0.3 / kG0);
+  // Starting from rest with angular acceleration α: at small t the tangential α r dominates
+  // (|α r| = 0.1 m/s² here against ω² r = α² t² r).
+  const double alpha = 0.349;  // rad/s², the scope's motor acceleration
+  auto start = [&](double t) { return std::make_pair(0.3, -0.2 + 0.5 * alpha * t * t); };
+  const double t = 0.01;
+  const auto [tau2, d2] = start(t);
+  const Eigen::RowVector3d k =
+      scope_sensor_force(m, 0, r, start, t, 1.0) - mount::tube_reading(m, tau2, d2);
+  const double w = alpha * t;
+  EXPECT_NEAR(k.norm(), std::hypot(alpha * 0.3, w * w * 0.3) / kG0, 2e-3 * alpha * 0.3 / kG0);
+  // Tangential: along the optical frame's z axis (the direction the tube turns about ey).
+  EXPECT_GT(std::fabs(k.normalized()[2]), 0.999);
+}
+
+}  // namespace
+}  // namespace plumb::campaign

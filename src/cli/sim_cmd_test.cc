@@ -1,0 +1,216 @@
+// `plumb sim --scene` as its own process: the truth file written as the bins close, SIGTERM,
+// a socket already taken, and a campaign through `plumb bridge` (--connect --truth) whose truth
+// columns match the simulator's file.
+#include <fcntl.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "io/csv.h"
+
+extern char** environ;
+
+namespace {
+
+using namespace std::chrono_literals;
+namespace fs = std::filesystem;
+
+// A child process, killed (SIGKILL) and reaped if still running when it goes out of scope.
+class Child {
+ public:
+  Child(std::vector<std::string> args, const std::string& log) {
+    std::vector<char*> argv;
+    for (auto& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    posix_spawn_file_actions_t fa;
+    posix_spawn_file_actions_init(&fa);
+    posix_spawn_file_actions_addopen(&fa, 1, log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+    posix_spawn_file_actions_addopen(&fa, 2, log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+    EXPECT_EQ(posix_spawn(&pid_, argv[0], &fa, nullptr, argv.data(), environ), 0);
+    posix_spawn_file_actions_destroy(&fa);
+  }
+  ~Child() {
+    if (pid_ > 0) {
+      ::kill(pid_, SIGKILL);
+      ::waitpid(pid_, nullptr, 0);
+    }
+  }
+  void signal(int sig) { ::kill(pid_, sig); }
+  // Exit status, or -1 if it did not end within `limit`.
+  int wait(std::chrono::milliseconds limit) {
+    auto end = std::chrono::steady_clock::now() + limit;
+    while (std::chrono::steady_clock::now() < end) {
+      int status = 0;
+      if (::waitpid(pid_, &status, WNOHANG) == pid_) {
+        pid_ = -1;
+        return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+      }
+      std::this_thread::sleep_for(10ms);
+    }
+    return -1;
+  }
+
+ private:
+  pid_t pid_ = -1;
+};
+
+std::string slurp(const std::string& path) {
+  std::ifstream f(path);
+  std::stringstream s;
+  s << f.rdbuf();
+  return s.str();
+}
+
+bool wait_for_text(const std::string& path, const std::string& text,
+                   std::chrono::milliseconds limit) {
+  auto end = std::chrono::steady_clock::now() + limit;
+  while (std::chrono::steady_clock::now() < end) {
+    if (slurp(path).find(text) != std::string::npos) return true;
+    std::this_thread::sleep_for(10ms);
+  }
+  return false;
+}
+
+class SimScene : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    // Short: a Unix socket path holds at most 107 bytes.
+    dir_ = fs::temp_directory_path() /
+           ("plumb-simt-" + std::to_string(getpid()) + "-" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  std::string path(const std::string& name) const { return (dir_ / name).string(); }
+  fs::path dir_;
+};
+
+int run_plumb(const std::string& args, const std::string& log) {
+  return WEXITSTATUS(
+      std::system((std::string(PLUMB_EXE) + " " + args + " > " + log + " 2>&1").c_str()));
+}
+
+TEST_F(SimScene, TruthIsOnDiskWhileRunningAndSigtermEndsCleanly) {
+  Child sim({PLUMB_EXE, "sim", "--scene", "static", "--sensors", "5,6", "--speed", "20",
+             "--bin-samples", "80", "--socket", path("s.sock"), "--truth", path("truth.csv")},
+            path("sim.log"));
+  ASSERT_TRUE(wait_for_text(path("sim.log"), "plumb sim: serving", 10s)) << slurp(path("sim.log"));
+  // 0.1 s bins at 20x: about 200 bins per node and second. Rows appear while it runs.
+  std::this_thread::sleep_for(500ms);
+  const plumb::io::CsvTable running = plumb::io::read_csv(path("truth.csv"));
+  EXPECT_GT(running.rows(), 20u);
+  sim.signal(SIGTERM);
+  ASSERT_EQ(sim.wait(5s), 0) << slurp(path("sim.log"));
+  const plumb::io::CsvTable t = plumb::io::read_csv(path("truth.csv"));
+  EXPECT_GE(t.rows(), running.rows());
+  EXPECT_NE(slurp(path("sim.log")).find("truth rows in"), std::string::npos);
+  // Every node's bins in order, one row each; the true force of a unit at rest is gravity.
+  std::map<int, long> last_seq;
+  for (size_t r = 0; r < t.rows(); ++r) {
+    const int node = static_cast<int>(t.number(r, t.require("node")));
+    ASSERT_TRUE(node == 5 || node == 6) << t.where(r);
+    const long seq = static_cast<long>(t.number(r, t.require("seq")));
+    if (last_seq.count(node)) {
+      EXPECT_EQ(seq, last_seq[node] + 1) << t.where(r);
+    }
+    last_seq[node] = seq;
+    const double fx = t.number(r, t.require("fx_end"));
+    const double fy = t.number(r, t.require("fy_end"));
+    const double fz = t.number(r, t.require("fz_end"));
+    EXPECT_NEAR(std::sqrt(fx * fx + fy * fy + fz * fz), 1.0, 1e-12) << t.where(r);
+    EXPECT_EQ(t.text(r, t.require("ha_start_deg")), "") << "no pose outside the scope";
+  }
+  EXPECT_EQ(last_seq.size(), 2u);
+  EXPECT_FALSE(fs::exists(path("s.sock"))) << "the socket is removed at exit";
+}
+
+TEST_F(SimScene, RefusesASocketInUseOrAFileInTheWay) {
+  Child first({PLUMB_EXE, "sim", "--nodes", "1", "--socket", path("s.sock")}, path("first.log"));
+  ASSERT_TRUE(wait_for_text(path("first.log"), "plumb sim: serving", 10s));
+  EXPECT_EQ(run_plumb("sim --scene static --sensors 5 --socket " + path("s.sock"), path("2.log")),
+            1);
+  EXPECT_NE(slurp(path("2.log")).find("another simulator is serving"), std::string::npos)
+      << slurp(path("2.log"));
+  { std::ofstream(path("plain")) << "data\n"; }
+  EXPECT_EQ(run_plumb("sim --scene static --sensors 5 --socket " + path("plain"), path("3.log")),
+            1);
+  EXPECT_NE(slurp(path("3.log")).find("not a socket"), std::string::npos) << slurp(path("3.log"));
+  EXPECT_EQ(slurp(path("plain")), "data\n") << "left intact";
+  // Bad scenes are named.
+  EXPECT_EQ(run_plumb("sim --scene scope --motors 25 --sensors 11,12 --socket " + path("x.sock"),
+                      path("4.log")),
+            1);
+  EXPECT_NE(slurp(path("4.log")).find("needs 2 motor(s)"), std::string::npos)
+      << slurp(path("4.log"));
+  // The first one still serves.
+  first.signal(SIGINT);
+  EXPECT_EQ(first.wait(5s), 0);
+}
+
+TEST_F(SimScene, CampaignThroughTheBridgeGetsTheSimulatorsTruth) {
+  Child sim({PLUMB_EXE, "sim", "--scene", "rig2", "--seed", "3", "--motors", "21,22", "--sensors",
+             "11,12", "--speed", "20", "--socket", path("r.sock"), "--truth", path("truth.csv")},
+            path("sim.log"));
+  ASSERT_TRUE(wait_for_text(path("sim.log"), "plumb sim: serving", 10s)) << slurp(path("sim.log"));
+  Child bridge({PLUMB_EXE, "bridge", "--bus", "sim:" + path("r.sock"), "--listen", "127.0.0.1:0",
+                "--port-file", path("port"), "--margin-ms", "20"},
+               path("bridge.log"));
+  ASSERT_TRUE(wait_for_text(path("port"), "\n", 10s)) << slurp(path("bridge.log"));
+  const std::string addr =
+      "127.0.0.1:" + slurp(path("port")).substr(0, slurp(path("port")).find('\n'));
+  ASSERT_EQ(run_plumb("campaign sphere --connect " + addr + " --truth " + path("truth.csv") +
+                          " --motors 21,22 --sensors 11,12 --points 6 --bin 200 --out " +
+                          path("sphere.csv"),
+                      path("campaign.log")),
+            0)
+      << slurp(path("campaign.log"));
+  bridge.signal(SIGTERM);
+  EXPECT_EQ(bridge.wait(5s), 0);
+  sim.signal(SIGTERM);
+  ASSERT_EQ(sim.wait(5s), 0);
+  // Independent join: every campaign row's truth columns are the truth file's row of that bin.
+  const plumb::io::CsvTable truth = plumb::io::read_csv(path("truth.csv"));
+  std::map<std::pair<int, long>, size_t> by_bin;
+  for (size_t r = 0; r < truth.rows(); ++r) {
+    by_bin[{static_cast<int>(truth.number(r, truth.require("node"))),
+            static_cast<long>(truth.number(r, truth.require("seq")))}] = r;
+  }
+  for (int node : {11, 12}) {
+    const plumb::io::CsvTable t =
+        plumb::io::read_csv(path("sphere-node" + std::to_string(node) + ".csv"));
+    ASSERT_EQ(t.rows(), 6u);
+    for (size_t r = 0; r < t.rows(); ++r) {
+      auto it = by_bin.find({node, static_cast<long>(t.number(r, t.require("seq")))});
+      ASSERT_NE(it, by_bin.end()) << t.where(r);
+      double g2 = 0, d2 = 0;
+      for (const char* a : {"x", "y", "z"}) {
+        const double g = t.number(r, t.require(std::string("g") + a));
+        EXPECT_DOUBLE_EQ(g, truth.number(it->second, truth.require(std::string("f") + a + "_end")))
+            << t.where(r);
+        g2 += g * g;
+        const double raw = t.number(r, t.require(a));
+        d2 += (raw - g) * (raw - g);
+      }
+      EXPECT_NEAR(std::sqrt(g2), 1.0, 1e-12) << t.where(r);
+      // The uncalibrated reading is the true force within the unit's errors (~0.035 g).
+      EXPECT_LT(std::sqrt(d2), 0.1) << t.where(r);
+    }
+  }
+}
+
+}  // namespace
