@@ -40,6 +40,24 @@ sim::Simulation simulate(sim::RigKind kind, int points, uint64_t seed, double ou
   return std::move(s).value();
 }
 
+// Sphere and circle rigs of one unit, and their fit.
+struct Rigs {
+  sim::Simulation sphere, circles;
+  Result<FitReport> fit;
+};
+
+Rigs fit_rigs(int sphere_points, int circle_points, uint64_t seed, double outliers,
+              const FitOptions& opt) {
+  Rigs rigs{simulate(sim::RigKind::kSphere, sphere_points, seed, outliers),
+            simulate(sim::RigKind::kCircles, circle_points, seed, outliers),
+            Status(StatusCode::kInvalidInput, "not fitted")};
+  FitInput in;
+  in.sphere = readings_of(rigs.sphere.data, false);
+  in.circles = readings_of(rigs.circles.data, true);
+  rigs.fit = fit_calibration(in, opt);
+  return rigs;
+}
+
 struct Cut {
   int spoiled = 0, spoiled_moving = 0, spoiled_used = 0;
   int clean = 0, clean_moving = 0;
@@ -61,17 +79,13 @@ Cut tally(const sim::Table& truth, const std::vector<bool>& moving, const std::v
 }
 
 TEST(MovingCut, FindsSwingingAndKnockedBinsAndKeepsTheStaticOnes) {
-  const sim::Simulation sphere = simulate(sim::RigKind::kSphere, 2000, 5, 0.05);
-  const sim::Simulation circles = simulate(sim::RigKind::kCircles, 300, 5, 0.05);
-  FitInput in;
-  in.sphere = readings_of(sphere.data, false);
-  in.circles = readings_of(circles.data, true);
   FitOptions opt;
   opt.n_inter = 25;
-  Result<FitReport> r = fit_calibration(in, opt);
+  const Rigs rigs = fit_rigs(2000, 300, 5, 0.05, opt);
+  const Result<FitReport>& r = rigs.fit;
   ASSERT_TRUE(r.ok()) << r.status().message();
-  const Cut s = tally(sphere.truth, r->sphere_moving, r->sphere_used);
-  const Cut c = tally(circles.truth, r->circles_moving, r->circles_used);
+  const Cut s = tally(rigs.sphere.truth, r->sphere_moving, r->sphere_used);
+  const Cut c = tally(rigs.circles.truth, r->circles_moving, r->circles_used);
   ASSERT_GT(s.spoiled, 60);
   ASSERT_GT(c.spoiled, 30);
   // Every swing of ≥ 0.02 rad and every knock of ≥ 0.3 g raises the spread far above 5 σ of a
@@ -85,10 +99,9 @@ TEST(MovingCut, FindsSwingingAndKnockedBinsAndKeepsTheStaticOnes) {
   ASSERT_FALSE(r->messages.empty());
   EXPECT_NE(r->messages.front().find("rejected as moving"), std::string::npos);
 
-  // The old rule (5 × the median spread) let most swings through; with the cut disabled
-  // nothing is rejected as moving.
+  // With the cut disabled nothing is rejected as moving.
   opt.moving_sigma = 0;
-  Result<FitReport> none = fit_calibration(in, opt);
+  const Result<FitReport> none = fit_rigs(2000, 300, 5, 0.05, opt).fit;
   ASSERT_TRUE(none.ok()) << none.status().message();
   EXPECT_EQ(none->calibration.stats.points_rejected_moving, 0);
 }
@@ -146,16 +159,11 @@ Check check(const Calibration& cal, const sim::SensorParams& unit, int n) {
 // readings it ranks worst measure almost twice the error of the tenth it ranks best.
 TEST(PredictedError, MatchesTheErrorAgainstTruthOnHeldOutReadings) {
   for (uint64_t seed : {3, 4}) {
-    const sim::Simulation sphere = simulate(sim::RigKind::kSphere, 10000, seed, 0);
-    const sim::Simulation circles = simulate(sim::RigKind::kCircles, 720, seed, 0);
-    FitInput in;
-    in.sphere = readings_of(sphere.data, false);
-    in.circles = readings_of(circles.data, true);
     FitOptions opt;
     opt.n_inter = 100;
-    Result<FitReport> r = fit_calibration(in, opt);
-    ASSERT_TRUE(r.ok()) << r.status().message();
-    const Check c = check(r->calibration, sphere.unit, 3000);
+    const Rigs rigs = fit_rigs(10000, 720, seed, 0, opt);
+    ASSERT_TRUE(rigs.fit.ok()) << rigs.fit.status().message();
+    const Check c = check(rigs.fit->calibration, rigs.sphere.unit, 3000);
     SCOPED_TRACE("seed " + std::to_string(seed) + ": measured " +
                  std::to_string(c.rms_measured * 206264.806) + "\" RMS, predicted " +
                  std::to_string(c.rms_predicted * 206264.806) + "\", RMS of the ratio " +
