@@ -8,28 +8,16 @@
 #include <sstream>
 #include <string>
 
+#include "cli/test_support.h"
 #include "io/csv.h"
 
 namespace {
 
 namespace fs = std::filesystem;
 
-int run(const std::string& args, std::string* out) {
-  std::string cmd = std::string(PLUMB_EXE) + " " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  char buf[4096];
-  size_t n;
-  out->clear();
-  while ((n = fread(buf, 1, sizeof buf, p)) > 0) out->append(buf, n);
-  return WEXITSTATUS(pclose(p));
-}
+using plumb::cli::test::run_plumb;
 
-fs::path scratch(const std::string& name) {
-  fs::path d = fs::path(PLUMB_BINARY_DIR) / "test-scratch" / "apply" / name;
-  fs::remove_all(d);
-  fs::create_directories(d);
-  return d;
-}
+fs::path scratch(const std::string& name) { return plumb::cli::test::scratch("apply", name); }
 
 void write_points(const fs::path& path, int n) {
   std::ofstream f(path);
@@ -48,14 +36,14 @@ TEST(ApplyCmd, CalibratedRowsAreUnitVectorsAndOtherColumnsPassThrough) {
   fs::path d = scratch("ok");
   write_points(d / "s.csv", 300);
   std::string out;
-  ASSERT_EQ(run("calibrate --sphere " + (d / "s.csv").string() + " --n-inter 0 --out " +
-                    (d / "cal.json").string(),
-                &out),
+  ASSERT_EQ(run_plumb("calibrate --sphere " + (d / "s.csv").string() + " --n-inter 0 --out " +
+                          (d / "cal.json").string(),
+                      &out),
             0)
       << out;
-  ASSERT_EQ(run("apply --cal " + (d / "cal.json").string() + " --in " + (d / "s.csv").string() +
-                    " --out " + (d / "a.csv").string(),
-                &out),
+  ASSERT_EQ(run_plumb("apply --cal " + (d / "cal.json").string() + " --in " +
+                          (d / "s.csv").string() + " --out " + (d / "a.csv").string(),
+                      &out),
             0)
       << out;
   plumb::io::CsvTable t = plumb::io::read_csv((d / "a.csv").string());
@@ -70,15 +58,16 @@ TEST(ApplyCmd, CalibratedRowsAreUnitVectorsAndOtherColumnsPassThrough) {
   }
   // At the equator the same force is a larger fraction of local gravity (calibration site
   // given at 47.9°).
-  ASSERT_EQ(run("calibrate --sphere " + (d / "s.csv").string() +
-                    " --n-inter 0 --site-lat-deg 47.9 --site-height-m 0 --out " +
-                    (d / "cal2.json").string(),
-                &out),
+  ASSERT_EQ(run_plumb("calibrate --sphere " + (d / "s.csv").string() +
+                          " --n-inter 0 --site-lat-deg 47.9 --site-height-m 0 --out " +
+                          (d / "cal2.json").string(),
+                      &out),
             0);
-  ASSERT_EQ(run("apply --cal " + (d / "cal2.json").string() + " --in " + (d / "s.csv").string() +
+  ASSERT_EQ(
+      run_plumb("apply --cal " + (d / "cal2.json").string() + " --in " + (d / "s.csv").string() +
                     " --site-lat-deg 0 --site-height-m 0 --out " + (d / "b.csv").string(),
                 &out),
-            0)
+      0)
       << out;
   plumb::io::CsvTable b = plumb::io::read_csv((d / "b.csv").string());
   double x = b.number(0, 0), y = b.number(0, 1), z = b.number(0, 2);
@@ -93,16 +82,18 @@ TEST(ApplyCmd, PerReadingErrorsFromTheCalibrationAndTheReadingsNoise) {
   fs::path d = scratch("sigma");
   std::string s = (d / "s.csv").string(), h = (d / "h.csv").string();
   std::string out;
-  if (run("simulate sphere --points 2000 --seed 6 --out " + s, &out) != 0)
+  if (run_plumb("simulate sphere --points 2000 --seed 6 --out " + s, &out) != 0)
     GTEST_SKIP() << "plumb simulate unavailable: " << out;
-  ASSERT_EQ(run("simulate sphere --points 200 --seed 6 --noise-seed 99 --out " + h, &out), 0)
+  ASSERT_EQ(run_plumb("simulate sphere --points 200 --seed 6 --noise-seed 99 --out " + h, &out), 0)
       << out;
   ASSERT_EQ(
-      run("calibrate --sphere " + s + " --n-inter 10 --out " + (d / "cal.json").string(), &out), 0)
-      << out;
-  ASSERT_EQ(run("apply --cal " + (d / "cal.json").string() + " --in " + h + " --out " +
-                    (d / "a.csv").string(),
+      run_plumb("calibrate --sphere " + s + " --n-inter 10 --out " + (d / "cal.json").string(),
                 &out),
+      0)
+      << out;
+  ASSERT_EQ(run_plumb("apply --cal " + (d / "cal.json").string() + " --in " + h + " --out " +
+                          (d / "a.csv").string(),
+                      &out),
             0)
       << out;
   plumb::io::CsvTable t = plumb::io::read_csv((d / "a.csv").string());
@@ -133,9 +124,9 @@ TEST(ApplyCmd, PerReadingErrorsFromTheCalibrationAndTheReadingsNoise) {
   v1.replace(v1.find("\"version\": 2"), 12, "\"version\": 1");
   v1.erase(v1.find("  \"correlation\""), v1.find("\"fit\"") - v1.find("  \"correlation\""));
   std::ofstream(d / "v1.json") << v1;
-  ASSERT_EQ(run("apply --cal " + (d / "v1.json").string() + " --in " + h + " --out " +
-                    (d / "b.csv").string(),
-                &out),
+  ASSERT_EQ(run_plumb("apply --cal " + (d / "v1.json").string() + " --in " + h + " --out " +
+                          (d / "b.csv").string(),
+                      &out),
             0)
       << out;
   EXPECT_NE(out.find("no parameter correlations (a version-1 file)"), std::string::npos) << out;
@@ -148,18 +139,18 @@ TEST(ApplyCmd, BadInputLeavesNoOutput) {
   fs::path d = scratch("bad");
   write_points(d / "s.csv", 100);
   std::string out;
-  ASSERT_EQ(run("calibrate --sphere " + (d / "s.csv").string() + " --n-inter 0 --out " +
-                    (d / "cal.json").string(),
-                &out),
+  ASSERT_EQ(run_plumb("calibrate --sphere " + (d / "s.csv").string() + " --n-inter 0 --out " +
+                          (d / "cal.json").string(),
+                      &out),
             0);
   {
     std::ofstream f(d / "in.csv");
     f << "x,y,z\n0,0,1\n0,abc,1\n";
   }
   std::string target = (d / "a.csv").string();
-  EXPECT_EQ(run("apply --cal " + (d / "cal.json").string() + " --in " + (d / "in.csv").string() +
-                    " --out " + target,
-                &out),
+  EXPECT_EQ(run_plumb("apply --cal " + (d / "cal.json").string() + " --in " +
+                          (d / "in.csv").string() + " --out " + target,
+                      &out),
             1);
   EXPECT_NE(out.find((d / "in.csv").string() + ":3: column 'y'"), std::string::npos) << out;
   EXPECT_FALSE(fs::exists(target));
@@ -167,9 +158,9 @@ TEST(ApplyCmd, BadInputLeavesNoOutput) {
     std::ofstream f(d / "broken.json");
     f << "{\"format\": \"plumb-calibration\", \"version\": 1}";
   }
-  EXPECT_EQ(run("apply --cal " + (d / "broken.json").string() + " --in " + (d / "s.csv").string() +
-                    " --out " + target,
-                &out),
+  EXPECT_EQ(run_plumb("apply --cal " + (d / "broken.json").string() + " --in " +
+                          (d / "s.csv").string() + " --out " + target,
+                      &out),
             1);
   EXPECT_NE(out.find("broken.json: missing key 'prescale'"), std::string::npos) << out;
   EXPECT_FALSE(fs::exists(target));

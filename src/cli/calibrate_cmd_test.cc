@@ -8,6 +8,8 @@
 #include <sstream>
 #include <string>
 
+#include "cli/test_support.h"
+
 namespace {
 
 namespace fs = std::filesystem;
@@ -18,22 +20,12 @@ struct CmdResult {
 };
 
 CmdResult run(const std::string& args) {
-  std::string cmd = std::string(PLUMB_EXE) + " " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  std::string out;
-  char buf[4096];
-  size_t n;
-  while ((n = fread(buf, 1, sizeof buf, p)) > 0) out.append(buf, n);
-  int status = pclose(p);
-  return {WEXITSTATUS(status), out};
+  CmdResult r;
+  r.rc = plumb::cli::test::run_plumb(args, &r.out);
+  return r;
 }
 
-fs::path scratch(const std::string& name) {
-  fs::path d = fs::path(PLUMB_BINARY_DIR) / "test-scratch" / "calibrate" / name;
-  fs::remove_all(d);
-  fs::create_directories(d);
-  return d;
-}
+fs::path scratch(const std::string& name) { return plumb::cli::test::scratch("calibrate", name); }
 
 // A sphere file written here: golden-angle spiral, a known affine distortion, deterministic
 // pseudo-noise; `upper_only` keeps z > 0.1 (poor coverage).

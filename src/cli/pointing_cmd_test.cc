@@ -11,8 +11,7 @@
 #include <sstream>
 #include <string>
 
-#include <sys/wait.h>
-
+#include "cli/test_support.h"
 #include "io/csv.h"
 
 namespace {
@@ -80,10 +79,7 @@ std::string slurp(const std::string& path) {
 
 // Runs plumb with `args`; returns the exit status, stdout+stderr in *out.
 int plumb(const std::string& args, std::string* out) {
-  const std::string log = dir() + "/last.log";
-  const int rc = std::system((std::string(PLUMB_EXE) + " " + args + " > " + log + " 2>&1").c_str());
-  *out = slurp(log);
-  return WEXITSTATUS(rc);
+  return plumb::cli::test::run_plumb(args, out);
 }
 
 std::string obs_csv(bool with_hour) {
