@@ -26,30 +26,52 @@ struct CalibrationScore {
   double angle_rms_rad = 0;
   double angle_max_rad = 0;
   double frame_rotation_rad = 0;  // angle of that best rotation
+  // With the held-out bins' standard errors: the part of the figures above that is the
+  // held-out readings' own white noise (RMS angle √2·σ), and what remains of the angle and
+  // of |a| − 1 after removing it in quadrature — the calibration's own error. A held-out bin
+  // of 400 samples (σ ≈ 2e-4 g) alone scatters by ≈ 57″.
+  double noise_angle_rms_rad = 0;
+  double angle_rms_net_rad = 0;
+  double norm_rms_net_g = 0;
 };
 
 // raw: bin means (g, nominal scale); temp_c: their temperatures; truth: the true specific
-// force in the sensor frame (standard g; |truth| = local gravity).
+// force in the sensor frame (standard g; |truth| = local gravity); sem_g: per point the
+// per-axis standard error of the bin mean (sx,sy,sz RMS / √n), g, or empty.
 CalibrationScore score_calibration(const sensor::Calibration& cal,
                                    const std::vector<Eigen::RowVector3d>& raw,
                                    const std::vector<double>& temp_c,
-                                   const std::vector<Eigen::RowVector3d>& truth);
+                                   const std::vector<Eigen::RowVector3d>& truth,
+                                   const std::vector<double>& sem_g = {});
 
 struct PointingScore {
-  size_t readings = 0;
+  size_t readings = 0;       // solutions made (windows, with window > 1)
   size_t flagged = 0;        // solutions not flagged ok (excluded from the errors)
+  size_t window = 1;         // bins averaged per solution
   double error_rms_rad = 0;  // on the sky: sqrt((Δτ cos δ)² + Δδ²)
   double error_max_rad = 0;
-  double predicted_rms_rad = 0;           // RMS of the solver's own 1σ
-  std::vector<double> dha_rad, ddec_rad;  // per reading (Δτ·cos δ, Δδ), ok ones only
+  double predicted_rms_rad = 0;  // RMS of the solver's own 1σ
+  // The error split by how fast it changes (no truth of the parts needed): `noise` is what
+  // differs from one solution to the next, RMS over consecutive pairs of |e_k − e_{k−1}|/√2
+  // (pairs across a jump of the true position by > 1° left out); `systematic` the rest,
+  // sqrt(error² − noise²): calibration and pointing-model error, which change slowly along a
+  // track.
+  double noise_rms_rad = 0;
+  double systematic_rms_rad = 0;
+  std::vector<double> dha_rad, ddec_rad;  // per solution (Δτ·cos δ, Δδ), ok ones only
 };
 
 // tube, hour: calibrated readings (units of local g); true_*: the truth, radians.
+// window > 1: the readings are averaged over `window` consecutive bins (never across a jump
+// of the true position by more than 1°, e.g. a slew between two tracks) and solved once per
+// window, the solver's noise divided by √window. noise_g: the per-axis 1σ of one bin, g
+// (0: the model's noise_g, the pointing fit's residual).
 PointingScore score_pointing(const mount::MountModel& model,
                              const std::vector<Eigen::RowVector3d>& tube,
                              const std::vector<Eigen::RowVector3d>& hour,
                              const std::vector<double>& true_ha_rad,
-                             const std::vector<double>& true_dec_rad);
+                             const std::vector<double>& true_dec_rad, size_t window = 1,
+                             double noise_g = 0);
 
 struct HorizonScore {
   size_t readings = 0;

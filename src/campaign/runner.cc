@@ -172,9 +172,13 @@ class AppendLog {
 
 Result<protocol::ReplyFrame> Link::call(protocol::Request request) {
   Status last;
+  ++calls_;
   for (int attempt = 0; attempt <= retries_; ++attempt) {
     // Back off a little more after each failure (a busy host, a node that was away).
-    if (attempt > 0) pause_ms(20 * attempt);
+    if (attempt > 0) {
+      ++retries_done_;
+      pause_ms(20 * attempt);
+    }
     request.seq = seq_++;
     auto answer = client_.transact(request.address, request.bytes());
     if (!answer.ok()) {
@@ -370,11 +374,136 @@ Result<std::vector<protocol::Bin>> Link::read_static(const std::vector<uint8_t>&
   return out;
 }
 
+Result<std::vector<protocol::Bin>> Link::read_sync_bins(const std::vector<uint8_t>& sensors,
+                                                        std::vector<uint16_t>* cursors, int poll_us,
+                                                        double timeout_s) {
+  PLUMB_CHECK(!sensors.empty());
+  if (cursors->size() != sensors.size()) {
+    cursors->assign(sensors.size(), 0);
+    for (size_t i = 0; i < sensors.size(); ++i) {
+      auto q = queue_status(sensors[i]);
+      if (!q.ok()) return q.status();
+      (*cursors)[i] = q->next_seq;
+    }
+  }
+  // After the multicast the line stays quiet for a moment: a request right behind it can
+  // reach a node of a loaded simulated bus within its frame gap. The bin takes far longer.
+  auto sync = [&]() -> Status {
+    Status s = sync_start();
+    std::this_thread::sleep_for(std::chrono::microseconds(std::max(poll_us, 2000)));
+    return s;
+  };
+  if (Status s = sync(); !s.ok()) return s;
+  std::vector<std::optional<protocol::Bin>> got(sensors.size());
+  std::vector<int> unsynced(sensors.size(), 0);  // bins without the flag since the sync-start
+  const Clock::time_point t0 = Clock::now();
+  bool resynced = false;
+  // Every sensor in turn, so that each queue (8 bins) is drained of the move's bins before
+  // the sync bin closes: a full queue drops new bins.
+  while (true) {
+    bool all = true, again_now = false, missed = false;
+    for (size_t i = 0; i < sensors.size(); ++i) {
+      if (got[i]) continue;
+      uint16_t& cursor = (*cursors)[i];
+      auto bins = download(sensors[i], cursor);
+      if (!bins.ok()) return bins.status();
+      for (const protocol::Bin& b : bins.value()) {
+        if (protocol::seq_before(b.seq, cursor)) continue;
+        // Every bin before the sync bin closed during the move: release it.
+        cursor = static_cast<uint16_t>(b.seq + 1);
+        if (b.status & protocol::kBinSync) {
+          got[i] = b;
+          break;
+        }
+        // Twice as many bins without the flag as the queue holds: most closed after the
+        // sync-start, so the node missed it (a multicast has no reply to retry on) or lost
+        // the sync bin to a full queue.
+        if (++unsynced[i] > 16) missed = true;
+      }
+      if (!got[i]) all = false;
+      // A full reply may hide more bins behind it: ask again at once.
+      if (!got[i] && bins->size() == protocol::kMaxBinsPerReply) again_now = true;
+    }
+    if (all) break;
+    if (missed) {
+      ++resyncs_;
+      resynced = true;
+      if (Status s = sync(); !s.ok()) return s;
+      std::fill(unsynced.begin(), unsynced.end(), 0);
+      continue;
+    }
+    if (seconds_since(t0) > timeout_s) {
+      for (size_t i = 0; i < sensors.size(); ++i) {
+        if (!got[i]) {
+          return Status(StatusCode::kUnavailable, "node " + std::to_string(sensors[i]) +
+                                                      ": no bin after sync-start within " +
+                                                      std::to_string(static_cast<int>(timeout_s)) +
+                                                      " s; is it a sensor node and sampling?");
+        }
+      }
+    }
+    if (!again_now) std::this_thread::sleep_for(std::chrono::microseconds(poll_us));
+  }
+  // After a repeated sync-start a node may hold a second bin flagged sync, from this pose:
+  // the next call must not take it, so it asks for the queue positions again.
+  if (resynced) cursors->clear();
+  std::vector<protocol::Bin> out;
+  for (auto& g : got) out.push_back(*g);
+  return out;
+}
+
 // ---- Plans ----------------------------------------------------------------------------------
 
-Plan sphere_plan(const std::vector<Eigen::RowVector3d>& mesh, const std::vector<uint8_t>& motors,
-                 const std::vector<protocol::MotorConfig>& configs) {
+std::vector<size_t> sphere_tour(const std::vector<Eigen::RowVector3d>& mesh) {
+  const size_t n = mesh.size();
+  std::vector<size_t> order(n);
+  for (size_t k = 0; k < n; ++k) order[k] = k;
+  if (n < 3) return order;
+  // Rig angles of every point; bands of θ with about the mesh spacing as height.
+  std::vector<double> theta(n), psi(n);
+  for (size_t k = 0; k < n; ++k) {
+    const sim::RigAngles a = sim::TwoAxisRig::angles_for(mesh[k]);
+    theta[k] = 0.5 * (a.gear1_rad + a.gear2_rad);
+    psi[k] = 0.5 * (a.gear1_rad - a.gear2_rad);
+  }
+  const double spacing = std::sqrt(4 * std::numbers::pi / static_cast<double>(n));
+  const int bands = std::max(1, static_cast<int>(std::lround(std::numbers::pi / spacing)));
+  auto band_of = [&](size_t k) {
+    const double u = (theta[k] + std::numbers::pi / 2) / std::numbers::pi;  // 0..1
+    return std::clamp(static_cast<int>(u * bands), 0, bands - 1);
+  };
+  std::sort(order.begin(), order.end(), [&](size_t a, size_t b) {
+    const int ba = band_of(a), bb = band_of(b);
+    if (ba != bb) return ba < bb;
+    // Even bands sweep ψ upwards, odd ones downwards; ties by index keep the sort strict.
+    if (psi[a] != psi[b]) return (ba % 2 == 0) ? psi[a] < psi[b] : psi[a] > psi[b];
+    return a < b;
+  });
+  return order;
+}
+
+double plan_travel_steps(const Plan& plan) {
+  double total = 0;
+  for (size_t k = 1; k < plan.steps.size(); ++k) {
+    double most = 0;
+    for (size_t m = 0; m < plan.steps[k].targets.size(); ++m) {
+      most = std::max(most, std::abs(static_cast<double>(plan.steps[k].targets[m]) -
+                                     plan.steps[k - 1].targets[m]));
+    }
+    total += most;
+  }
+  return total;
+}
+
+Plan sphere_plan(const std::vector<Eigen::RowVector3d>& mesh_in, const std::vector<uint8_t>& motors,
+                 const std::vector<protocol::MotorConfig>& configs, bool tour) {
   PLUMB_CHECK(motors.size() == 2 && configs.size() == 2);
+  std::vector<Eigen::RowVector3d> mesh;
+  if (tour) {
+    for (size_t k : sphere_tour(mesh_in)) mesh.push_back(mesh_in[k]);
+  } else {
+    mesh = mesh_in;
+  }
   Plan p;
   p.kind = "sphere";
   p.motors = motors;
@@ -388,7 +517,8 @@ Plan sphere_plan(const std::vector<Eigen::RowVector3d>& mesh, const std::vector<
     p.steps.push_back(std::move(s));
   }
   p.signature = "sphere points=" + std::to_string(mesh.size()) +
-                " motors=" + std::to_string(motors[0]) + "," + std::to_string(motors[1]);
+                " motors=" + std::to_string(motors[0]) + "," + std::to_string(motors[1]) +
+                (tour ? " order=tour" : "");
   return p;
 }
 
@@ -529,6 +659,42 @@ Result<CampaignReport> run_campaign(Link& link, const Plan& plan, const Campaign
   progress.resumed = done.size();
   progress.done = done.size();
   if (options.progress) options.progress(progress);
+
+  CampaignTiming& timing = report.timing;
+  const uint64_t calls0 = link.calls(), retries0 = link.retries(), resyncs0 = link.resyncs();
+  auto sim_now = [&] { return options.sim_clock ? options.sim_clock() : 0.0; };
+  // Adds the time since (*real, *sim) to `phase` and restarts the clocks.
+  auto lap = [&](PhaseTime* phase, Clock::time_point* real, double* sim) {
+    const Clock::time_point r = Clock::now();
+    const double s = sim_now();
+    phase->real_s += std::chrono::duration<double>(r - *real).count();
+    phase->sim_s += s - *sim;
+    *real = r;
+    *sim = s;
+  };
+  const double sim0 = sim_now();
+  auto start_move = [&](size_t k) -> Status {
+    for (size_t i = 0; i < plan.motors.size(); ++i) {
+      auto s = link.motor_move(plan.motors[i], plan.steps[k].targets[i]);
+      if (!s.ok()) return s.status();
+    }
+    return Status::Ok();
+  };
+  // The next step still to measure after k (plan.steps.size() if none, or if the run stops
+  // after k: then no move is started that nobody reads).
+  auto next_step = [&](size_t k) {
+    if (options.max_steps && report.steps_done_now + 1 >= options.max_steps) {
+      return plan.steps.size();
+    }
+    for (size_t j = k + 1; j < plan.steps.size(); ++j) {
+      if (!done.count(j)) return j;
+    }
+    return plan.steps.size();
+  };
+  std::vector<uint16_t> cursors;
+  bool moving = false;  // the current step's move was started during the previous step
+  Clock::time_point lap_real = Clock::now();
+  double lap_sim = sim0;
   for (size_t k = 0; k < plan.steps.size(); ++k) {
     if (done.count(k)) continue;
     if ((options.stop && options.stop->load()) ||
@@ -537,21 +703,62 @@ Result<CampaignReport> run_campaign(Link& link, const Plan& plan, const Campaign
       break;
     }
     const PlanStep& step = plan.steps[k];
-    if (Status s = link.move_and_settle(plan.motors, step.targets); !s.ok()) return s;
-    auto bins = link.read_static(options.sensors);
-    if (!bins.ok()) return bins.status();
-    std::vector<std::string> motor_pos;
-    for (uint8_t m : plan.motors) {
-      auto st = link.motor_status(m);
-      if (!st.ok()) return st.status();
-      motor_pos.push_back(std::to_string(st->position));
+    if (!moving) {
+      lap(&timing.record, &lap_real, &lap_sim);
+      if (Status s = start_move(k); !s.ok()) return s;
     }
+    moving = false;
+    // Wait for the motors: first until none moves, then until none settles. The positions
+    // at rest are the last status of each motor.
+    std::vector<int32_t> position(plan.motors.size(), 0);
+    for (int phase = 0; phase < 2; ++phase) {
+      const uint8_t flags =
+          phase == 0 ? protocol::kMotorMoving : (protocol::kMotorMoving | protocol::kMotorSettling);
+      const Clock::time_point w0 = Clock::now();
+      std::vector<size_t> pending(plan.motors.size());
+      for (size_t i = 0; i < pending.size(); ++i) pending[i] = i;
+      while (!pending.empty()) {
+        std::vector<size_t> still;
+        for (size_t i : pending) {
+          auto st = link.motor_status(plan.motors[i]);
+          ++timing.polls;
+          if (!st.ok()) return st.status();
+          position[i] = st->position;
+          if (st->flags & flags) still.push_back(i);
+        }
+        pending = still;
+        if (pending.empty()) break;
+        if (seconds_since(w0) > 600) {
+          return Status(StatusCode::kUnavailable,
+                        "node " + std::to_string(plan.motors[pending.front()]) +
+                            ": still moving after 600 s; check the mechanics and the motor "
+                            "configuration");
+        }
+        std::this_thread::sleep_for(std::chrono::microseconds(options.poll_us));
+      }
+      lap(phase == 0 ? &timing.move : &timing.settle, &lap_real, &lap_sim);
+    }
+    const uint64_t calls_before = link.calls();
+    auto bins = link.read_sync_bins(options.sensors, &cursors, options.poll_us);
+    if (!bins.ok()) return bins.status();
+    timing.polls += link.calls() - calls_before - 1;  // all but the sync-start
     std::optional<protocol::SkyPositionRad> sky;
     if (plan.astrometry) {
       auto r = link.sky_position(*plan.astrometry);
       if (!r.ok()) return r.status();
       sky = r.value();
     }
+    lap(&timing.bin, &lap_real, &lap_sim);
+    // The bins are in hand: the next move can start while they are written.
+    if (options.overlap) {
+      const size_t next = next_step(k);
+      if (next < plan.steps.size() && !(options.stop && options.stop->load())) {
+        if (Status s = start_move(next); !s.ok()) return s;
+        moving = true;
+      }
+    }
+    std::vector<std::string> motor_pos;
+    for (int32_t p : position) motor_pos.push_back(std::to_string(p));
     for (size_t i = 0; i < options.sensors.size(); ++i) {
       const protocol::Bin& b = bins.value()[i];
       const protocol::BinStats st = protocol::bin_stats(b);
@@ -597,7 +804,18 @@ Result<CampaignReport> run_campaign(Link& link, const Plan& plan, const Campaign
     const size_t left = progress.total - progress.done;
     progress.eta_s = progress.elapsed_s / report.steps_done_now * left;
     if (options.progress) options.progress(progress);
+    // With `overlap` the writing overlaps the next move: the move phase absorbs it.
+    if (!moving) lap(&timing.record, &lap_real, &lap_sim);
   }
+  // A move started for a step that was not measured (stopped meanwhile): let it finish.
+  if (moving) {
+    if (Status s = link.wait_settled(plan.motors, 600); !s.ok()) return s;
+  }
+  timing.total.real_s = seconds_since(t0);
+  timing.total.sim_s = sim_now() - sim0;
+  timing.calls = link.calls() - calls0;
+  timing.retries = link.retries() - retries0;
+  timing.resyncs = link.resyncs() - resyncs0;
   return report;
 }
 
@@ -753,8 +971,8 @@ Result<SlewReport> run_slew(Link& link, const std::vector<SlewLeg>& legs, const 
   pause_ms(50);
   if (Status s = drain("track"); !s.ok()) return s;
 
-  std::vector<std::string> cols = {"t_s", "phase", "ax", "ay",   "az",
-                                   "hx",  "hy",    "hz", "temp", "htemp"};
+  std::vector<std::string> cols = {"t_s", "phase", "ax",   "ay",    "az",   "hx",
+                                   "hy",  "hz",    "temp", "htemp", "asem", "hsem"};
   if (o.truth) {
     cols.push_back("true_ha_deg");
     cols.push_back("true_dec_deg");
@@ -783,6 +1001,15 @@ Result<SlewReport> run_slew(Link& link, const std::vector<SlewLeg>& legs, const 
     for (int c = 0; c < 3; ++c) f.push_back(num(h.mean_g[c]));
     f.push_back(num(0.5 * (a.temp_lo_c + a.temp_hi_c)));
     f.push_back(num(0.5 * (h.temp_lo_c + h.temp_hi_c)));
+    // The standard error of each bin mean, RMS over the axes (its white noise; while the
+    // mount moves the spread also holds the motion within the bin).
+    auto sem = [](const protocol::BinStats& st, int n) {
+      const double v = st.stddev_g[0] * st.stddev_g[0] + st.stddev_g[1] * st.stddev_g[1] +
+                       st.stddev_g[2] * st.stddev_g[2];
+      return std::sqrt(v / (3.0 * std::max(1, n)));
+    };
+    f.push_back(num(sem(a, bins[0][j].n)));
+    f.push_back(num(sem(h, bins[1][j].n)));
     if (o.truth) {
       std::optional<BinTruth> t = o.truth(o.sensors[0], bins[0][j].seq);
       if (!t || !t->has_pose) {

@@ -69,11 +69,30 @@ class Link {
   // Sync-start, then the first complete bin after it from each sensor (in that order).
   Result<std::vector<protocol::Bin>> read_static(const std::vector<uint8_t>& sensors,
                                                  double timeout_s = 60);
+  // The same with the download cursors kept by the caller (one per sensor; empty: asked with
+  // queue-status first). It sync-starts, then polls the first sensor every `poll_us` (real
+  // microseconds) until its sync bin has closed, releasing the bins of the move on the way
+  // (download of cursor = their seq + 1), then downloads the others' (the multicast starts
+  // every node's bin together). On return `cursors` point past the bins returned, so the next
+  // call needs no queue-status. A node that missed the sync-start (its bins keep coming
+  // without the flag) gets it again.
+  Result<std::vector<protocol::Bin>> read_sync_bins(const std::vector<uint8_t>& sensors,
+                                                    std::vector<uint16_t>* cursors, int poll_us,
+                                                    double timeout_s = 60);
+
+  // Requests sent and attempts repeated (timeouts, CRC errors, late replies) since the start.
+  uint64_t calls() const { return calls_; }
+  uint64_t retries() const { return retries_done_; }
+  // Sync-starts repeated by read_sync_bins because a node had missed one.
+  uint64_t resyncs() const { return resyncs_; }
 
  private:
   daq::BridgeClient& client_;
   int retries_;
   uint8_t seq_ = 1;
+  uint64_t calls_ = 0;
+  uint64_t retries_done_ = 0;
+  uint64_t resyncs_ = 0;
 };
 
 // One step of a plan.
@@ -93,9 +112,23 @@ struct Plan {
 
 // Sphere (two-axis rig): `mesh` directions in the platform frame; the inverse kinematics of
 // the differential (sim::TwoAxisRig::angles_for) gives the gear angles, the motors' own
-// configuration (steps per output revolution) the microsteps.
+// configuration (steps per output revolution) the microsteps. With `tour`, the points are
+// visited in the order of sphere_tour (short moves) instead of the mesh's; the signature says
+// which, so a file of one order is never resumed with the other.
 Plan sphere_plan(const std::vector<Eigen::RowVector3d>& mesh, const std::vector<uint8_t>& motors,
-                 const std::vector<protocol::MotorConfig>& configs);
+                 const std::vector<protocol::MotorConfig>& configs, bool tour = false);
+
+// An order of the mesh points for the two-axis rig that keeps the gear moves short: the
+// directions in rig angles θ = (α1 + α2)/2 ∈ [−π/2, π/2] (tilt) and ψ = (α1 − α2)/2 (roll,
+// sim::TwoAxisRig::angles_for) are cut into bands of θ about sqrt(4π/N) high (the mesh
+// spacing), each band is swept in ψ, alternately up and down (a boustrophedon), so consecutive
+// points are neighbours on the sphere and ψ never wraps around. Returns a permutation of
+// 0..N−1. For a Fibonacci lattice (consecutive points 137.5° apart in longitude) it cuts the
+// total gear travel by a factor of ≈ 20 (campaign_bench).
+std::vector<size_t> sphere_tour(const std::vector<Eigen::RowVector3d>& mesh);
+// The travel of a plan: Σ over consecutive steps of the largest |Δ| of the motors'
+// targets, microsteps (both motors move at once, so the slower decides).
+double plan_travel_steps(const Plan& plan);
 // Circles (single-axis rig): motors = {shaft, holder}; for each of the four holder attitudes,
 // `steps_per_circle` shaft positions over one revolution.
 Plan circles_plan(int steps_per_circle, const std::vector<uint8_t>& motors,
@@ -127,6 +160,33 @@ struct CampaignOptions {
   std::function<std::optional<BinTruth>(uint8_t node, uint16_t seq)> truth;
   const std::atomic<bool>* stop = nullptr;  // set to stop after the current step
   size_t max_steps = 0;                     // stop after this many new steps (0 = all)
+  // Pause between two polls of motor-status (waiting for the motors) and of download
+  // (waiting for the bin), real microseconds. Every poll is a request on the bus.
+  int poll_us = 1000;
+  // Start the next step's move as soon as this step's bins have closed, and download and
+  // write them while the motors run (the bins are already in the nodes' queues). Off: move,
+  // settle, read, write, one step after the other.
+  bool overlap = true;
+  // In simulation: the simulated clock (seconds), for the timing profile of the report.
+  std::function<double()> sim_clock;
+};
+
+// Where the time of a campaign went, summed over the steps of this run; real seconds
+// (wall clock) and, with CampaignOptions::sim_clock, simulated seconds.
+struct PhaseTime {
+  double real_s = 0;
+  double sim_s = 0;
+};
+struct CampaignTiming {
+  PhaseTime move;        // from the first motor-move until no motor reports moving
+  PhaseTime settle;      // then until no motor reports settling
+  PhaseTime bin;         // then sync-start until every sensor's sync bin is downloaded
+  PhaseTime record;      // the rows: truth, write + fsync (overlaps the next move with `overlap`)
+  PhaseTime total;       // the whole loop over the steps
+  uint64_t polls = 0;    // motor-status and download requests made while waiting
+  uint64_t calls = 0;    // every request of the run
+  uint64_t retries = 0;  // attempts repeated after a timeout, CRC error or late reply
+  uint64_t resyncs = 0;  // sync-starts repeated (a node missed one)
 };
 
 struct CampaignReport {
@@ -135,6 +195,7 @@ struct CampaignReport {
   size_t steps_done_now = 0;
   bool stopped = false;  // by `stop` or `max_steps`
   std::vector<std::string> files;
+  CampaignTiming timing;
 };
 
 // The file of one sensor.
@@ -161,7 +222,8 @@ namespace plumb::campaign {
 // A slew session of the scope: both sensors read continuously (short bins) while the mount
 // tracks at about the sidereal rate and slews between waypoints, e.g. across the horizon
 // limit. One row per pair of simultaneous bins: t_s (since the session's sync-start), phase
-// (track | slew), ax..az (tube, raw g), hx..hz (hour axis, raw g), temp, htemp; with `truth`
+// (track | slew), ax..az (tube, raw g), hx..hz (hour axis, raw g), temp, htemp, asem, hsem
+// (the standard error of each bin mean, RMS over the axes, g); with `truth`
 // also true_ha_deg, true_dec_deg (mean over the bin) and, with `true_model`, true_alt_deg.
 struct SlewLeg {
   double ha_rad = 0, dec_rad = 0;  // where to go

@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -148,6 +149,77 @@ TEST(Runner, ResumeLosesAndDuplicatesNothing) {
     ASSERT_FALSE(r.ok());
     EXPECT_NE(r.status().message().find("another campaign"), std::string::npos)
         << r.status().message();
+  }
+}
+
+TEST(SphereTour, VisitsEveryPointOnceWithShortMoves) {
+  const auto mesh = sim::fibonacci_sphere(2000);
+  const std::vector<size_t> order = sphere_tour(mesh);
+  ASSERT_EQ(order.size(), mesh.size());
+  std::vector<size_t> sorted = order;
+  std::sort(sorted.begin(), sorted.end());
+  for (size_t k = 0; k < sorted.size(); ++k) ASSERT_EQ(sorted[k], k);
+  const protocol::MotorConfig c = {3200, 300, 48000, 96000, 400, 0};
+  const Plan given = sphere_plan(mesh, {21, 22}, {c, c});
+  const Plan tour = sphere_plan(mesh, {21, 22}, {c, c}, true);
+  EXPECT_NE(given.signature, tour.signature);
+  // The largest gear move between neighbours in the tour: a few mesh spacings
+  // (sqrt(4π/N) = 4.5° here) except near the rig's poles θ = ±90°, where ψ is degenerate;
+  // against the mesh order, whose consecutive points are 137.5° apart in longitude.
+  const double given_travel = plan_travel_steps(given), tour_travel = plan_travel_steps(tour);
+  EXPECT_LT(tour_travel, given_travel / 10) << given_travel << " vs " << tour_travel;
+  // The same points: the tour's step k is mesh point order[k].
+  for (size_t k = 0; k < mesh.size(); k += 97) {
+    EXPECT_EQ(tour.steps[k].targets, given.steps[order[k]].targets);
+  }
+}
+
+TEST(Runner, TourWithOverlapReadsAtRestAndReportsTheTime) {
+  auto obs = LocalObservatory::start(rig2_options(), 40.0);
+  ASSERT_TRUE(obs.ok()) << obs.status().message();
+  Link link(obs.value()->client());
+  const auto mesh = sim::fibonacci_sphere(16);
+  Plan plan = sphere_plan(mesh, {21, 22}, configs(link, {21, 22}), true);
+  CampaignOptions o;
+  o.sensors = {11, 12};
+  o.stem = temp_stem("tour");
+  o.bin_samples = 200;
+  Scene* scene = &obs.value()->scene();
+  LocalObservatory* lo = obs.value().get();
+  o.truth = [scene](uint8_t n, uint16_t seq) { return scene->truth(n, seq); };
+  o.sim_clock = [lo] { return lo->sim_time_s(); };
+  std::filesystem::remove(campaign_file(o.stem, 11));
+  std::filesystem::remove(campaign_file(o.stem, 12));
+  auto r = run_campaign(link, plan, o);
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  ASSERT_EQ(r->steps_done_now, mesh.size());
+  const CampaignTiming& t = r->timing;
+  const double n = static_cast<double>(mesh.size());
+  // Each point: a settle of 400 ms (the motors' settle_ms) and a fresh bin of 200 samples
+  // (0.25 s) at least, in simulated time; the phases add up to the whole.
+  // (The moving flag is seen clear at the next poll: some settling counts as moving.)
+  EXPECT_GE((t.move.sim_s + t.settle.sim_s) / n, 0.38);
+  EXPECT_GE(t.bin.sim_s / n, 0.24);
+  EXPECT_NEAR(t.move.sim_s + t.settle.sim_s + t.bin.sim_s + t.record.sim_s, t.total.sim_s,
+              0.02 * t.total.sim_s);
+  EXPECT_GT(t.calls, 4 * mesh.size());
+  for (uint8_t node : {11, 12}) {
+    io::CsvTable f = io::read_csv(campaign_file(o.stem, node));
+    ASSERT_EQ(f.rows(), mesh.size());
+    for (size_t row = 0; row < f.rows(); ++row) {
+      auto truth = scene->truth(node, static_cast<uint16_t>(f.number(row, f.require("seq"))));
+      ASSERT_TRUE(truth);
+      // The next move starts only after the bin closed: at rest from start to end, at this
+      // step's direction (not the last step's: the bin is this step's sync bin).
+      EXPECT_LT((truth->f_start_g - truth->f_end_g).norm(), 5e-5) << "row " << row;
+      const size_t dx = f.require("dir_x"), gx = f.require("gx");
+      const Eigen::RowVector3d dir(f.number(row, dx), f.number(row, dx + 1), f.number(row, dx + 2));
+      const Eigen::RowVector3d g(f.number(row, gx), f.number(row, gx + 1), f.number(row, gx + 2));
+      EXPECT_LT((g - dir).norm(), 0.05) << "row " << row;
+      // The recorded motor positions are the plan's targets (the moves end on them).
+      EXPECT_EQ(f.number(row, f.require("motor21_steps")), plan.steps[row].targets[0]);
+      EXPECT_EQ(f.number(row, f.require("motor22_steps")), plan.steps[row].targets[1]);
+    }
   }
 }
 

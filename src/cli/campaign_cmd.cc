@@ -155,9 +155,10 @@ int run_impl(const Options& o) {
     if ((o.points > 0) == (o.level > 0)) {
       throw CommandError("give --points N (Fibonacci lattice) or --level L (geodesic mesh)");
     }
+    if (o.order != "tour" && o.order != "mesh") throw CommandError("--order: tour or mesh");
     plan = campaign::sphere_plan(
         o.points > 0 ? sim::fibonacci_sphere(o.points) : sim::geodesic_mesh(o.level), motors,
-        configs);
+        configs, o.order == "tour");
   } else if (o.kind == "circles") {
     if (o.steps < 3) throw CommandError("--steps: at least 3 shaft positions per circle");
     plan = campaign::circles_plan(o.steps, motors, configs);
@@ -176,11 +177,15 @@ int run_impl(const Options& o) {
   co.stem = stem_of(o.out);
   co.bin_samples = static_cast<uint16_t>(o.bin);
   co.stop = &g_stop;
+  co.poll_us = o.poll_us;
+  co.overlap = !o.no_overlap;
   const bool tty = isatty(STDERR_FILENO);
   co.progress = [tty](const campaign::Progress& p) { show(p, tty); };
   if (local) {
     campaign::Scene* scene = &local->scene();
     co.truth = [scene](uint8_t n, uint16_t seq) { return scene->truth(n, seq); };
+    campaign::LocalObservatory* lo = local.get();
+    co.sim_clock = [lo] { return lo->sim_time_s(); };
   } else if (truth_file) {
     campaign::TruthReader* tr = truth_file.get();
     co.truth = [tr](uint8_t n, uint16_t seq) { return tr->find(n, seq); };
@@ -193,6 +198,24 @@ int run_impl(const Options& o) {
               r->steps_total, r->steps_resumed, r->steps_done_now,
               r->stopped ? " (stopped: run the same command again to resume)" : "");
   for (const std::string& f : r->files) std::printf("  %s\n", f.c_str());
+  if (r->steps_done_now > 0) {
+    // Where the time went, per point (docs/calibration.md, "Campaign time").
+    const campaign::CampaignTiming& t = r->timing;
+    const double n = static_cast<double>(r->steps_done_now);
+    std::printf("  per point, real s: move %.3f, settle %.3f, bin %.3f, write %.3f, total %.3f",
+                t.move.real_s / n, t.settle.real_s / n, t.bin.real_s / n, t.record.real_s / n,
+                t.total.real_s / n);
+    if (local) {
+      std::printf("; simulated s: move %.3f, settle %.3f, bin %.3f, write %.3f, total %.3f",
+                  t.move.sim_s / n, t.settle.sim_s / n, t.bin.sim_s / n, t.record.sim_s / n,
+                  t.total.sim_s / n);
+    }
+    std::printf(
+        "\n  %.1f requests per point (%.1f polls); %llu attempts repeated, %llu "
+        "sync-starts repeated\n",
+        static_cast<double>(t.calls) / n, static_cast<double>(t.polls) / n,
+        static_cast<unsigned long long>(t.retries), static_cast<unsigned long long>(t.resyncs));
+  }
   if (o.kind == "pointing" && !r->stopped) {
     campaign::write_pointing_obs(co.stem, sensors[0], sensors[1], o.out);
     std::printf("  %s (observations for plumb pointing fit)\n", o.out.c_str());
@@ -214,6 +237,10 @@ void common_impl(CLI::App* sub, Options& o) {
   sub->add_option("--sensors", o.sensors, "sensor nodes, e.g. 11,12,13")->required();
   sub->add_option("--out", o.out, "FILE.csv: writes FILE-node<ID>.csv per sensor")->required();
   sub->add_option("--bin", o.bin, "samples per bin (800 per second)")->capture_default_str();
+  sub->add_option("--poll-us", o.poll_us, "pause between polls of the motors and bins, real us")
+      ->capture_default_str();
+  sub->add_flag("--no-overlap", o.no_overlap,
+                "do not start the next move while the last bins are written");
 }
 
 const bool registered = register_command(
@@ -224,6 +251,8 @@ const bool registered = register_command(
       common_impl(sphere, *o);
       sphere->add_option("--points", o->points, "Fibonacci lattice of N points");
       sphere->add_option("--level", o->level, "geodesic mesh of frequency L (10 L² + 2 points)");
+      sphere->add_option("--order", o->order, "tour (short moves) or mesh (the mesh's order)")
+          ->capture_default_str();
       CLI::App* circles = app.add_subcommand("circles", "single-axis rig, four holder attitudes");
       common_impl(circles, *o);
       circles->add_option("--steps", o->steps, "shaft positions per circle")->capture_default_str();

@@ -30,6 +30,9 @@ struct CampaignCliOptions {
   int astrometry = 30;
   double track_s = 20;
   double slew_deg_s = 3;
+  std::string order = "tour";  // sphere: tour (short moves, campaign::sphere_tour) | mesh
+  int poll_us = 1000;          // pause between polls of the motors and of the bins
+  bool no_overlap = false;     // measure and write one step after the other
 };
 
 // --connect/--sim/--motors/--sensors/--out/--bin and the simulation options.

@@ -2,10 +2,12 @@
 // what the earlier steps left in DIR (calibrations, held-out sphere points with truth, the
 // pointing model, the slew session), measures everything against the simulator's truth,
 // draws the paper's figures with gnuplot, and writes DIR/report.txt.
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <memory>
 #include <numbers>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <utility>
@@ -56,6 +58,7 @@ Eigen::RowVector3d vec(const io::CsvTable& t, size_t row, const char* a, const c
 struct SphereData {
   std::vector<Eigen::RowVector3d> raw, truth;
   std::vector<double> temp;
+  std::vector<double> sem;  // per-axis standard error of each bin mean, g
 };
 
 SphereData read_sphere(const std::string& path, bool with_truth) {
@@ -65,6 +68,8 @@ SphereData read_sphere(const std::string& path, bool with_truth) {
     d.raw.push_back(vec(t, r, "x", "y", "z"));
     d.temp.push_back(t.number(r, t.require("temp")));
     if (with_truth) d.truth.push_back(vec(t, r, "gx", "gy", "gz"));
+    const Eigen::RowVector3d sd = vec(t, r, "sx", "sy", "sz");
+    d.sem.push_back(sd.norm() / std::sqrt(3 * std::max(1.0, t.number(r, t.require("n")))));
   }
   return d;
 }
@@ -246,14 +251,19 @@ int run(const Options& o) {
     cals.push_back(load_cal(d + "cal-node" + n + ".json"));
     const SphereData h = read_sphere(d + "heldout-node" + n + ".csv", true);
     const campaign::CalibrationScore s =
-        campaign::score_calibration(cals.back(), h.raw, h.temp, h.truth);
-    char buf[512];
+        campaign::score_calibration(cals.back(), h.raw, h.temp, h.truth, h.sem);
+    char buf[640];
     std::snprintf(buf, sizeof buf,
                   "  node %s (%s): %zu points; RMS |r|-1 raw %.4f g -> calibrated %.2e g (%.0f\")"
                   "; direction error after the frame rotation (%.0f\") RMS %.0f\", max %.0f\"\n",
                   n.c_str(), what[i], s.points, s.raw_norm_rms_g, s.norm_rms_g,
                   s.norm_rms_g / kArcsec, s.frame_rotation_rad / kArcsec, s.angle_rms_rad / kArcsec,
                   s.angle_max_rad / kArcsec);
+    rep << buf;
+    std::snprintf(buf, sizeof buf,
+                  "    of which the held-out bins' own noise %.0f\"; the calibration's error "
+                  "without it %.0f\" RMS, |a|-1 %.2e g\n",
+                  s.noise_angle_rms_rad / kArcsec, s.angle_rms_net_rad / kArcsec, s.norm_rms_net_g);
     rep << buf;
     if (o.max_cal_g > 0 && !(s.norm_rms_g <= o.max_cal_g)) {
       failures.push_back("node " + n + " calibrated RMS |a|-1 " +
@@ -288,8 +298,9 @@ int run(const Options& o) {
   }
   const io::CsvTable slew = io::read_csv(d + "slew.csv");
   std::vector<Eigen::RowVector3d> tube, hour, tube_all;
-  std::vector<double> tha, tdec, talt, t_s;
+  std::vector<double> tha, tdec, talt, t_s, sem;
   const size_t c_phase = slew.require("phase");
+  const std::optional<size_t> c_asem = slew.find("asem"), c_hsem = slew.find("hsem");
   for (size_t r = 0; r < slew.rows(); ++r) {
     const Eigen::RowVector3d a =
         cals[0].apply(vec(slew, r, "ax", "ay", "az"), slew.number(r, slew.require("temp")));
@@ -303,6 +314,10 @@ int run(const Options& o) {
       hour.push_back(h);
       tha.push_back(slew.number(r, slew.require("true_ha_deg")) * kDeg);
       tdec.push_back(slew.number(r, slew.require("true_dec_deg")) * kDeg);
+      if (c_asem && c_hsem) {
+        sem.push_back(slew.number(r, *c_asem));
+        sem.push_back(slew.number(r, *c_hsem));
+      }
     }
   }
   if (tube.empty() || tube_all.empty()) {
@@ -313,10 +328,35 @@ int run(const Options& o) {
     char buf[320];
     std::snprintf(buf, sizeof buf,
                   "Pointing while tracking (%zu readings of %.2f s, both sensors): error on the "
-                  "sky RMS %.0f\", max %.0f\"; solver's own 1-sigma RMS %.0f\"; %zu flagged\n\n",
+                  "sky RMS %.0f\", max %.0f\"; solver's own 1-sigma RMS %.0f\"; %zu flagged\n",
                   ps.readings, o.bin_s, ps.error_rms_rad / kArcsec, ps.error_max_rad / kArcsec,
                   ps.predicted_rms_rad / kArcsec, ps.flagged);
     rep << buf;
+    // The error budget: white noise of a bin (its standard error, measured), and the error
+    // split into its fast part (changes between consecutive solutions) and slow part
+    // (calibration and pointing model), per bin and averaged over windows of bins.
+    if (!sem.empty()) {
+      std::vector<double> v = sem;
+      std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+      std::snprintf(buf, sizeof buf,
+                    "  white noise of one bin (median standard error, both sensors) %.2e g per "
+                    "axis = %.0f\"\n",
+                    v[v.size() / 2], v[v.size() / 2] / kArcsec);
+      rep << buf;
+    }
+    for (size_t w : {size_t{1}, size_t{10}, size_t{50}}) {
+      const campaign::PointingScore s =
+          w == 1 ? ps : campaign::score_pointing(model, tube, hour, tha, tdec, w);
+      if (s.readings == 0) continue;
+      std::snprintf(buf, sizeof buf,
+                    "  averaged over %3zu bin(s) (%.1f s): %3zu solutions, error RMS %4.0f\" = "
+                    "fast (noise) %4.0f\" + slow (calibration, model) %4.0f\" in quadrature; "
+                    "%zu flagged\n",
+                    w, w * o.bin_s, s.readings, s.error_rms_rad / kArcsec,
+                    s.noise_rms_rad / kArcsec, s.systematic_rms_rad / kArcsec, s.flagged);
+      rep << buf;
+    }
+    rep << "\n";
     if (o.max_pointing_arcsec > 0 &&
         !(ps.error_rms_rad / kArcsec <= o.max_pointing_arcsec && ps.flagged * 10 < ps.readings)) {
       failures.push_back("pointing error RMS " + io::format_number(ps.error_rms_rad / kArcsec, 3) +
@@ -397,6 +437,7 @@ const bool registered = register_command(
       auto o = std::make_shared<Options>();
       app.require_subcommand(1);
       CLI::App* report = app.add_subcommand("report", "measure and plot what DIR holds");
+      (void)report;
       report->add_option("--dir", o->dir, "the demo's output folder")->capture_default_str();
       report->add_option("--tube", o->tube, "tube sensor node")->capture_default_str();
       report->add_option("--hour", o->hour, "hour-axis sensor node")->capture_default_str();
@@ -408,7 +449,27 @@ const bool registered = register_command(
                          "fail (exit 3) if a held-out calibrated RMS |a|-1 exceeds this");
       report->add_option("--max-pointing-arcsec", o->max_pointing_arcsec,
                          "fail (exit 3) if the tracking pointing error RMS exceeds this");
-      return [o] { return run(*o); };
+      auto cal_path = std::make_shared<std::string>();
+      auto heldout_path = std::make_shared<std::string>();
+      CLI::App* score = app.add_subcommand(
+          "score-cal", "one calibration against held-out sphere points with truth (gx, gy, gz)");
+      score->add_option("--cal", *cal_path, "calibration file (plumb calibrate)")->required();
+      score->add_option("--heldout", *heldout_path, "campaign file with truth columns")->required();
+      return [o, score, cal_path, heldout_path] {
+        if (!score->parsed()) return run(*o);
+        const sensor::Calibration cal = load_cal(*cal_path);
+        const SphereData h = read_sphere(*heldout_path, true);
+        const campaign::CalibrationScore s =
+            campaign::score_calibration(cal, h.raw, h.temp, h.truth, h.sem);
+        std::printf(
+            "%zu points; RMS |r|-1 raw %.4f g -> calibrated %.3e g (%.1f\"); direction "
+            "error after the frame rotation (%.0f\") RMS %.1f\", max %.0f\"; held-out "
+            "noise %.1f\"; net of it %.1f\", |a|-1 %.2e g\n",
+            s.points, s.raw_norm_rms_g, s.norm_rms_g, s.norm_rms_g / kArcsec,
+            s.frame_rotation_rad / kArcsec, s.angle_rms_rad / kArcsec, s.angle_max_rad / kArcsec,
+            s.noise_angle_rms_rad / kArcsec, s.angle_rms_net_rad / kArcsec, s.norm_rms_net_g);
+        return 0;
+      };
     });
 
 }  // namespace
