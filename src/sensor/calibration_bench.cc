@@ -24,6 +24,7 @@
 #include "io/csv.h"
 #include "mount/rotation.h"
 #include "sensor/fit.h"
+#include "sensor/sim_readings.h"
 #include "sensor/static_intervals.h"
 #include "sim/rigs.h"
 #include "sim/sensor.h"
@@ -38,18 +39,6 @@ using plumb::sensor::Reading;
 namespace sim = plumb::sim;
 
 constexpr double kArcsec = 206264.806;
-
-std::vector<Reading> readings_from(const sim::Table& t, bool circles) {
-  std::vector<Reading> out;
-  for (size_t r = 0; r < t.rows.size(); ++r) {
-    Reading g = plumb::sensor::bin_reading({t.at(r, "x"), t.at(r, "y"), t.at(r, "z")},
-                                           {t.at(r, "sx"), t.at(r, "sy"), t.at(r, "sz")},
-                                           static_cast<int>(t.at(r, "n")), t.at(r, "temp"));
-    if (circles) g.run = static_cast<int>(t.at(r, "run"));
-    out.push_back(g);
-  }
-  return out;
-}
 
 sim::Simulation run_sim(sim::RigKind kind, int points, double temp_c, uint64_t seed,
                         double outliers = 0) {
@@ -146,8 +135,8 @@ int run_sim_bench(bool quick, uint64_t seed) {
   sim::Simulation sphere = run_sim(sim::RigKind::kSphere, n_sphere, 20, seed);
   sim::Simulation circles = run_sim(sim::RigKind::kCircles, n_circle, 20, seed);
   FitInput in;
-  in.sphere = readings_from(sphere.data, false);
-  in.circles = readings_from(circles.data, true);
+  in.sphere = plumb::sensor::sim_readings(sphere.data, false);
+  in.circles = plumb::sensor::sim_readings(circles.data, true);
 
   std::vector<Variant> variants;
   FitOptions def;
@@ -208,7 +197,7 @@ int run_sim_bench(bool quick, uint64_t seed) {
                 quick ? 1000 : 2000);
     sim::Simulation cold = run_sim(sim::RigKind::kSphere, quick ? 1000 : 2000, 8, seed);
     FitInput tin = in;
-    auto extra = readings_from(cold.data, false);
+    auto extra = plumb::sensor::sim_readings(cold.data, false);
     tin.sphere.insert(tin.sphere.end(), extra.begin(), extra.end());
     auto t0 = std::chrono::steady_clock::now();
     auto r = plumb::sensor::fit_calibration(tin, def);
@@ -246,8 +235,8 @@ int run_moving_bench(bool quick, uint64_t seed) {
   sim::Simulation sphere = run_sim(sim::RigKind::kSphere, n_sphere, 20, seed, fraction);
   sim::Simulation circles = run_sim(sim::RigKind::kCircles, n_circle, 20, seed, fraction);
   FitInput in;
-  in.sphere = readings_from(sphere.data, false);
-  in.circles = readings_from(circles.data, true);
+  in.sphere = plumb::sensor::sim_readings(sphere.data, false);
+  in.circles = plumb::sensor::sim_readings(circles.data, true);
   auto spoiled = [&](size_t i) {
     return i < in.sphere.size() ? sphere.truth.at(i, "outlier") != 0
                                 : circles.truth.at(i - in.sphere.size(), "outlier") != 0;

@@ -213,9 +213,12 @@ class Problem {
     Calibration::SparseJacobian jac;
     int idx[Calibration::kMaxJacobianEntries + 4];
     double grad[Calibration::kMaxJacobianEntries + 4];
-    auto accumulate = [&](int count, double r, double w) {
+    // One residual row r of weight w, gradient grad[0..count) at parameters idx[0..count): into
+    // χ² and, with H, into the normal equations. Data rows are counted (the reduced χ²), prior
+    // rows are not.
+    auto add_row = [&](int count, double r, double w, bool data) {
       chi2 += w * r * r;
-      ++rows;
+      rows += data;
       if (!H) return;
       for (int i = 0; i < count; ++i) {
         double wi = w * grad[i];
@@ -234,7 +237,7 @@ class Problem {
             idx[c] = jac.index[i];
             grad[c++] = 2 * a.dot(jac.value[i]);
           }
-        accumulate(c, a.squaredNorm() - 1, w_sphere_[k]);
+        add_row(c, a.squaredNorm() - 1, w_sphere_[k], true);
       }
       if (p.planar_res && has_plane(p)) {
         const Eigen::RowVector3d& nv = plane_n_[p.plane];
@@ -252,7 +255,7 @@ class Problem {
           idx[c] = o + 3;
           grad[c++] = -1;
         }
-        accumulate(c, nv.dot(a) - plane_c_[p.plane], w_planar_[k]);
+        add_row(c, nv.dot(a) - plane_c_[p.plane], w_planar_[k], true);
       }
     }
     data_chi2 = chi2;
@@ -270,15 +273,6 @@ class Problem {
     } else {
       wg = wg_;
     }
-    auto prior = [&](int count, double r, double w) {
-      chi2 += w * r * r;
-      if (!H) return;
-      for (int i = 0; i < count; ++i) {
-        double wi = w * grad[i];
-        (*b)(idx[i]) += wi * r;
-        for (int j = 0; j < count; ++j) (*H)(idx[i], idx[j]) += wi * grad[j];
-      }
-    };
     const int N = cal_.n_inter();
     if (N > 0) {
       const int ts = cal_.table_size();
@@ -311,7 +305,7 @@ class Problem {
           for (int m = 1; m + 1 < ts; ++m) {
             idx[0] = base + m - 1, idx[1] = base + m, idx[2] = base + m + 1;
             grad[0] = 1, grad[1] = -2, grad[2] = 1;
-            prior(3, tab[k][m - 1] - 2 * tab[k][m] + tab[k][m + 1], w);
+            add_row(3, tab[k][m - 1] - 2 * tab[k][m] + tab[k][m + 1], w, false);
           }
         }
       }
@@ -319,7 +313,7 @@ class Problem {
     for (size_t j = 0; j < plane_n_.size(); ++j) {
       int o = plane_index(j);
       for (int q = 0; q < 3; ++q) idx[q] = o + q, grad[q] = 2 * plane_n_[j](q);
-      prior(3, plane_n_[j].squaredNorm() - 1, wg);
+      add_row(3, plane_n_[j].squaredNorm() - 1, wg, false);
     }
     return chi2;
   }

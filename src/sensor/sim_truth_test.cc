@@ -10,24 +10,13 @@
 #include "mount/rotation.h"
 #include "sensor/calibration.h"
 #include "sensor/fit.h"
+#include "sensor/sim_readings.h"
 #include "sim/rigs.h"
 #include "sim/sensor.h"
 #include "sim/simulate.h"
 
 namespace plumb::sensor {
 namespace {
-
-std::vector<Reading> readings_of(const sim::Table& t, bool circles) {
-  std::vector<Reading> out;
-  for (size_t r = 0; r < t.rows.size(); ++r) {
-    Reading g = bin_reading({t.at(r, "x"), t.at(r, "y"), t.at(r, "z")},
-                            {t.at(r, "sx"), t.at(r, "sy"), t.at(r, "sz")},
-                            static_cast<int>(t.at(r, "n")), t.at(r, "temp"));
-    if (circles) g.run = static_cast<int>(t.at(r, "run"));
-    out.push_back(g);
-  }
-  return out;
-}
 
 sim::Simulation simulate(sim::RigKind kind, int points, uint64_t seed, double outliers) {
   sim::SimulationRequest req;
@@ -52,8 +41,8 @@ Rigs fit_rigs(int sphere_points, int circle_points, uint64_t seed, double outlie
             simulate(sim::RigKind::kCircles, circle_points, seed, outliers),
             Status(StatusCode::kInvalidInput, "not fitted")};
   FitInput in;
-  in.sphere = readings_of(rigs.sphere.data, false);
-  in.circles = readings_of(rigs.circles.data, true);
+  in.sphere = sim_readings(rigs.sphere.data, false);
+  in.circles = sim_readings(rigs.circles.data, true);
   rigs.fit = fit_calibration(in, opt);
   return rigs;
 }
