@@ -213,4 +213,42 @@ TEST_F(SimScene, CampaignThroughTheBridgeGetsTheSimulatorsTruth) {
   }
 }
 
+// The AVR images under simavr instead of the host build, slowed down to what simavr keeps up
+// with on a loaded machine (docs/simulator.md): every bin arrives, none lost.
+TEST_F(SimScene, SimavrNodesServeBinsThroughTheBridge) {
+  std::string images;
+  for (const std::string d : {std::string(PLUMB_BINARY_DIR) + "/firmware",
+                              std::string(PLUMB_SOURCE_DIR) + "/build/firmware"}) {
+    if (fs::exists(d + "/node-atmega8.elf") && fs::exists(d + "/boot-atmega8.elf")) {
+      images = d;
+      break;
+    }
+  }
+  ASSERT_FALSE(images.empty()) << "no atmega8 images: run make firmware";
+  Child sim({PLUMB_EXE, "sim", "--nodes", "3", "--simavr", images, "--speed", "0.25",
+             "--bin-samples", "80", "--socket", path("a.sock")},
+            path("sim.log"));
+  ASSERT_TRUE(wait_for_text(path("sim.log"), "under simavr", 20s)) << slurp(path("sim.log"));
+  Child bridge({PLUMB_EXE, "bridge", "--bus", "sim:" + path("a.sock"), "--listen", "127.0.0.1:0",
+                "--port-file", path("port")},
+               path("bridge.log"));
+  ASSERT_TRUE(wait_for_text(path("port"), "\n", 10s)) << slurp(path("bridge.log"));
+  const std::string port = slurp(path("port"));
+  const std::string addr = "127.0.0.1:" + port.substr(0, port.find('\n'));
+  ASSERT_EQ(run_plumb("daq --connect " + addr + " --nodes 3 --duration 8 --csv " + path("d.csv"),
+                      path("daq.log")),
+            0)
+      << slurp(path("daq.log"));
+  const plumb::io::CsvTable t = plumb::io::read_csv(path("d.csv"));
+  // 8 s at 0.25: 2 s simulated, 20 bins of 0.1 s; allow for the start-up.
+  EXPECT_GE(t.rows(), 10u) << slurp(path("daq.log"));
+  EXPECT_NE(slurp(path("daq.log")).find("0 lost (gaps)"), std::string::npos)
+      << slurp(path("daq.log"));
+  for (size_t r = 0; r < t.rows(); ++r) {
+    const double x = t.number(r, t.require("x_g")), y = t.number(r, t.require("y_g")),
+                 z = t.number(r, t.require("z_g"));
+    EXPECT_NEAR(std::sqrt(x * x + y * y + z * z), 1.0, 0.1) << t.where(r);
+  }
+}
+
 }  // namespace
