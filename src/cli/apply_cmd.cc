@@ -46,6 +46,11 @@ int run(const Options& o) {
                  "plumb apply: note: %s has no parameter correlations (a version-1 file); no "
                  "per-reading error columns; recalibrate to get them\n",
                  o.cal.c_str());
+  for (const char* name : {"cal_sigma_arcsec", "sigma_arcsec"})
+    if (with_sigma && t.find(name))
+      throw io::InputError(o.in + ": already has a '" + name +
+                           "' column (an output of plumb apply?); apply the calibration to raw "
+                           "readings");
   std::vector<std::string> columns = t.columns();
   if (with_sigma) columns.push_back("cal_sigma_arcsec");
   if (with_sigma && with_noise) columns.push_back("sigma_arcsec");

@@ -132,6 +132,14 @@ TEST(ApplyCmd, PerReadingErrorsFromTheCalibrationAndTheReadingsNoise) {
   EXPECT_NE(out.find("no parameter correlations (a version-1 file)"), std::string::npos) << out;
   plumb::io::CsvTable b = plumb::io::read_csv((d / "b.csv").string());
   EXPECT_FALSE(b.find("cal_sigma_arcsec"));
+
+  // Applying twice would calibrate calibrated readings: refused, nothing written.
+  EXPECT_EQ(run_plumb("apply --cal " + (d / "cal.json").string() + " --in " +
+                          (d / "a.csv").string() + " --out " + (d / "c.csv").string(),
+                      &out),
+            1);
+  EXPECT_NE(out.find("a.csv: already has a 'cal_sigma_arcsec' column"), std::string::npos) << out;
+  EXPECT_FALSE(fs::exists(d / "c.csv"));
   EXPECT_EQ(b.number(0, b.require("x")), t.number(0, t.require("x")));
 }
 
