@@ -66,14 +66,15 @@ PointingScore score_pointing(const mount::MountModel& model,
                              const std::vector<Eigen::RowVector3d>& tube,
                              const std::vector<Eigen::RowVector3d>& hour,
                              const std::vector<double>& true_ha_rad,
-                             const std::vector<double>& true_dec_rad, size_t window,
-                             double noise_g) {
+                             const std::vector<double>& true_dec_rad, size_t window, double noise_g,
+                             double floor_g) {
   PLUMB_CHECK(tube.size() == hour.size() && tube.size() == true_ha_rad.size() &&
               tube.size() == true_dec_rad.size() && window >= 1);
   PointingScore s;
   s.window = window;
   mount::SolveOptions so;
-  so.noise_g = (noise_g > 0 ? noise_g : model.noise_g) / std::sqrt(static_cast<double>(window));
+  const double white = noise_g > 0 ? noise_g : model.noise_g;
+  so.noise_g = std::sqrt(white * white / static_cast<double>(window) + floor_g * floor_g);
   const mount::Solver solver(model, so);
   constexpr double kJump = 3.14159265358979323846 / 180;  // 1°
   auto jump = [&](size_t a, size_t b) {

@@ -64,14 +64,16 @@ struct PointingScore {
 // tube, hour: calibrated readings (units of local g); true_*: the truth, radians.
 // window > 1: the readings are averaged over `window` consecutive bins (never across a jump
 // of the true position by more than 1°, e.g. a slew between two tracks) and solved once per
-// window, the solver's noise divided by √window. noise_g: the per-axis 1σ of one bin, g
-// (0: the model's noise_g, the pointing fit's residual).
+// window. The solver's per-axis noise is sqrt(noise_g² / window + floor_g²), g: noise_g the
+// white noise of one bin (0: the model's noise_g, the pointing fit's residual), floor_g the
+// part that averaging does not remove (calibration and model error; e.g. the fit's residual),
+// so that the χ² test does not flag every long window.
 PointingScore score_pointing(const mount::MountModel& model,
                              const std::vector<Eigen::RowVector3d>& tube,
                              const std::vector<Eigen::RowVector3d>& hour,
                              const std::vector<double>& true_ha_rad,
                              const std::vector<double>& true_dec_rad, size_t window = 1,
-                             double noise_g = 0);
+                             double noise_g = 0, double floor_g = 0);
 
 struct HorizonScore {
   size_t readings = 0;

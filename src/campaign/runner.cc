@@ -891,8 +891,13 @@ Result<SlewReport> run_slew(Link& link, const std::vector<SlewLeg>& legs, const 
     auto q = link.queue_status(o.sensors[i]);
     if (!q.ok()) return q.status();
     cursor[i] = q->next_seq;
+    // Release the bins of the moves so far: a full queue (8 bins) would drop the sync bin
+    // (measured: 2 sessions of 3 without a single bin at 50x before this).
+    auto d = link.download(o.sensors[i], cursor[i]);
+    if (!d.ok()) return d.status();
   }
   if (Status s = link.sync_start(); !s.ok()) return s;
+  pause_ms(2);  // the line quiet after the multicast (see Link::read_sync_bins)
   std::vector<std::vector<protocol::Bin>> bins(2);
   std::vector<std::vector<std::string>> phase(2);
   std::vector<bool> synced(2, false);

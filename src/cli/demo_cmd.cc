@@ -323,7 +323,19 @@ int run(const Options& o) {
   if (tube.empty() || tube_all.empty()) {
     throw io::InputError(d + "slew.csv: no tracking readings; run the slew session again");
   }
-  const campaign::PointingScore ps = campaign::score_pointing(model, tube, hour, tha, tdec);
+  // The solver's noise: the bins' own white noise (their median standard error) plus, in
+  // quadrature, the fit's residual (calibration and model error, which averaging does not
+  // remove). The model's noise_g alone is the residual of the fit's longer bins: with 0.1 s
+  // bins it flags good readings as inconsistent (measured: 14 of 332 against 1).
+  double white_g = 0;
+  if (!sem.empty()) {
+    std::vector<double> v = sem;
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    white_g = v[v.size() / 2];
+  }
+  const double floor_g = white_g > 0 ? model.noise_g : 0;
+  const campaign::PointingScore ps =
+      campaign::score_pointing(model, tube, hour, tha, tdec, 1, white_g, floor_g);
   {
     char buf[320];
     std::snprintf(buf, sizeof buf,
@@ -335,25 +347,25 @@ int run(const Options& o) {
     // The error budget: white noise of a bin (its standard error, measured), and the error
     // split into its fast part (changes between consecutive solutions) and slow part
     // (calibration and pointing model), per bin and averaged over windows of bins.
-    if (!sem.empty()) {
-      std::vector<double> v = sem;
-      std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    if (white_g > 0) {
       std::snprintf(buf, sizeof buf,
-                    "  white noise of one bin (median standard error, both sensors) %.2e g per "
-                    "axis = %.0f\"\n",
-                    v[v.size() / 2], v[v.size() / 2] / kArcsec);
+                    "  error budget: white noise of one bin (median standard error, both sensors) "
+                    "%.2e g per axis = %.0f\"; the fit's residual %.2e g. Solved with their sum "
+                    "in quadrature as the noise (noise / sqrt(bins averaged) + residual):\n",
+                    white_g, white_g / kArcsec, model.noise_g);
       rep << buf;
     }
-    for (size_t w : {size_t{1}, size_t{10}, size_t{50}}) {
+    for (size_t w : {size_t{1}, size_t{10}, size_t{30}}) {
       const campaign::PointingScore s =
-          w == 1 ? ps : campaign::score_pointing(model, tube, hour, tha, tdec, w);
+          w == 1 ? ps : campaign::score_pointing(model, tube, hour, tha, tdec, w, white_g, floor_g);
       if (s.readings == 0) continue;
       std::snprintf(buf, sizeof buf,
                     "  averaged over %3zu bin(s) (%.1f s): %3zu solutions, error RMS %4.0f\" = "
                     "fast (noise) %4.0f\" + slow (calibration, model) %4.0f\" in quadrature; "
-                    "%zu flagged\n",
+                    "solver's 1-sigma %3.0f\"; %zu flagged\n",
                     w, w * o.bin_s, s.readings, s.error_rms_rad / kArcsec,
-                    s.noise_rms_rad / kArcsec, s.systematic_rms_rad / kArcsec, s.flagged);
+                    s.noise_rms_rad / kArcsec, s.systematic_rms_rad / kArcsec,
+                    s.predicted_rms_rad / kArcsec, s.flagged);
       rep << buf;
     }
     rep << "\n";
