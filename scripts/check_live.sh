@@ -32,14 +32,15 @@ awk -F, -v tube="$TUBE" -v hour="$HOUR" '
           $c["ha_deg"] "," $c["dec_deg"] "," $c["horizon"] "," $c["flag"] }
 ' "$LIVE" > "$OUT/live-solve-in.csv"
 "$P" pointing solve --model "$OUT/model.json" --in "$OUT/live-solve-in.csv" \
-  --out "$OUT/live-solved.csv"
+  --out "$OUT/live-solved.csv" > "$OUT/live-solve.log" 2>&1
 # 2, 3. Join with the truth by the tube node's bin seq (the truth's latest row of each seq).
 awk -F, -v tube="$TUBE" -v limit="$LIMIT" -v K="$K" '
   function wrap(d) { while (d > 180) d -= 360; while (d <= -180) d += 360; return d }
   function abs(x) { return x < 0 ? -x : x }
   BEGIN { pi = atan2(0, -1); deg = pi / 180; as = 3600 }
+  FNR == 1 { file++; have = 0 }
   /^#/ { next }
-  FNR == 1 { file++; delete c; for (i = 1; i <= NF; i++) c[$i] = i; next }
+  !have { delete c; for (i = 1; i <= NF; i++) c[$i] = i; have = 1; next }
   file == 1 {   # truth: motion of each bin, and when the axes last moved
     if ($c["node"] != tube || $c["ha_start_deg"] == "") next
     s = $c["seq"]

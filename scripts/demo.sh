@@ -1,52 +1,199 @@
 #!/usr/bin/env bash
 # The paper's whole procedure on the simulator (docs/demo.md):
 #   sphere + circle campaigns -> plumb calibrate -> pointing campaign -> plumb pointing fit
-#   -> a slew session across the horizon limit -> plumb demo report (figures against truth).
-# Usage: scripts/demo.sh [BUILD_DIR] [OUT_DIR] [quick]
+#   -> a slew session across the horizon limit -> plumb demo report (figures against truth)
+#   -> plumb daq --model solving live while plumb motor slews the mount, checked against truth.
+# Usage: scripts/demo.sh [BUILD_DIR] [OUT_DIR] [quick|full] [plumb demo report options...]
 #   quick: fewer points (the end-to-end test); the full demo still takes a few minutes.
+# As on hardware, every scene runs as separate processes: `plumb sim --scene ...` (the
+# simulated bus, writing its ground truth to OUT/truth-*.csv) and `plumb bridge`, and the
+# campaigns connect to the bridge (--connect). PLUMB_DEMO_PROCESSES=inprocess runs each
+# campaign with --sim SCENE instead (the same stack inside the campaign process).
 set -euo pipefail
 BUILD=${1:-build}
 OUT=${2:-demo-out}
 MODE=${3:-full}
 P="$BUILD/plumb"
 SPEED=${PLUMB_DEMO_SPEED:-20}
+PROCESSES=${PLUMB_DEMO_PROCESSES:-separate}
 if [ "$MODE" = quick ]; then
   POINTS=260; HELDOUT=60; STEPS=18; TRACK=8
 else
   POINTS=1500; HELDOUT=150; STEPS=72; TRACK=20
 fi
+case "$PROCESSES" in separate|inprocess) ;; *)
+  echo "demo: PLUMB_DEMO_PROCESSES must be 'separate' or 'inprocess'" >&2; exit 1 ;;
+esac
 [ -x "$P" ] || { echo "demo: $P not found; run make first" >&2; exit 1; }
 mkdir -p "$OUT"
 # A fresh run: the campaign files are resumable, so old ones would be resumed, not replaced.
-rm -f "$OUT"/*.csv "$OUT"/*.json "$OUT"/*.png "$OUT"/*.gp "$OUT"/*.dat "$OUT"/*.log "$OUT"/report.txt
-start=$(date +%s)
-step() { echo; echo "== $* ($(( $(date +%s) - start )) s)"; }
+rm -f "$OUT"/*.csv "$OUT"/*.json "$OUT"/*.png "$OUT"/*.gp "$OUT"/*.dat "$OUT"/*.log \
+  "$OUT"/report.txt "$OUT"/timing.txt
 
-step "1/7 sphere campaign: two-axis rig, $POINTS Fibonacci points (the paper used 10,000), sensors 11 and 12"
-"$P" campaign sphere --sim rig2 --seed 1 --motors 21,22 --sensors 11,12 --points "$POINTS" \
-  --bin 400 --speed "$SPEED" --out "$OUT/sphere.csv"
-step "2/7 held-out sphere points for the accuracy check (another rig run, $HELDOUT points)"
-"$P" campaign sphere --sim rig2 --seed 2 --motors 21,22 --sensors 11,12 --points "$HELDOUT" \
-  --bin 400 --speed "$SPEED" --out "$OUT/heldout.csv"
-step "3/7 circle campaign: single-axis rig, 4 holder attitudes x $STEPS shaft positions"
-"$P" campaign circles --sim rig1 --seed 3 --motors 23,24 --sensors 11,12 --steps "$STEPS" \
-  --bin 400 --speed "$SPEED" --out "$OUT/circles.csv"
-step "4/7 calibrate both sensors (plumb calibrate)"
+# Background processes: every one is stopped on exit, whatever the exit.
+RUN=$(mktemp -d "${TMPDIR:-/tmp}/plumb-demo.XXXXXX")  # short: Unix socket paths <= 107 bytes
+PIDS=()
+stop_pid() {  # stop_pid PID: SIGTERM, then wait for it (SIGKILL after 10 s)
+  local pid=$1 i
+  kill -TERM "$pid" 2>/dev/null || return 0
+  for i in $(seq 100); do kill -0 "$pid" 2>/dev/null || break; sleep 0.1; done
+  kill -KILL "$pid" 2>/dev/null || true
+  wait "$pid" 2>/dev/null || true
+}
+cleanup() {
+  local rc=$? k
+  for ((k = ${#PIDS[@]} - 1; k >= 0; k--)); do stop_pid "${PIDS[k]}"; done
+  [ $rc = 0 ] || echo "demo: FAILED (exit $rc); logs in $OUT/" >&2
+  rm -rf "$RUN"
+  exit $rc
+}
+trap cleanup EXIT
+trap 'exit 130' INT
+trap 'exit 143' TERM
+# wait_for PID WHAT CMD...: until CMD succeeds (10 s at most), while PID is alive.
+wait_for() {
+  local pid=$1 what=$2 i
+  shift 2
+  for i in $(seq 200); do
+    "$@" && return 0
+    kill -0 "$pid" 2>/dev/null || { echo "demo: $what exited early" >&2; return 1; }
+    sleep 0.05
+  done
+  echo "demo: $what not ready after 10 s" >&2
+  return 1
+}
+
+# observatory NAME SCENE SEED MOTORS SENSORS: starts plumb sim + plumb bridge for a scene and
+# sets CONNECT (the campaign options: --connect ADDR --truth FILE, or --sim SCENE ...).
+observatory() {
+  local name=$1 scene=$2 seed=$3 motors=$4 sensors=$5
+  if [ "$PROCESSES" = inprocess ]; then
+    CONNECT=(--sim "$scene" --seed "$seed" --speed "$SPEED")
+    return 0
+  fi
+  local sock="$RUN/$name.sock" port="$RUN/$name.port" extra=()
+  [ "$scene" = scope ] && extra=(--astrometry 30 --latitude 47.5)
+  "$P" sim --scene "$scene" --seed "$seed" --motors "$motors" --sensors "$sensors" "${extra[@]}" \
+    --speed "$SPEED" --socket "$sock" --truth "$OUT/truth-$name.csv" 2> "$OUT/sim-$name.log" &
+  SIM_PID=$!
+  PIDS+=("$SIM_PID")
+  wait_for "$SIM_PID" "plumb sim ($name, see $OUT/sim-$name.log)" \
+    grep -qs "plumb sim: serving" "$OUT/sim-$name.log"
+  # Port 0: the kernel picks a free port; the bridge writes it once it listens.
+  "$P" bridge --bus "sim:$sock" --listen 127.0.0.1:0 --port-file "$port" --margin-ms "${PLUMB_DEMO_MARGIN_MS:-50}" \
+    2> "$OUT/bridge-$name.log" &
+  BRIDGE_PID=$!
+  PIDS+=("$BRIDGE_PID")
+  wait_for "$BRIDGE_PID" "plumb bridge ($name, see $OUT/bridge-$name.log)" test -s "$port"
+  CONNECT=(--connect "127.0.0.1:$(cat "$port")" --truth "$OUT/truth-$name.csv")
+  echo "   plumb sim --scene $scene (pid $SIM_PID) + plumb bridge on 127.0.0.1:$(cat "$port") (pid $BRIDGE_PID)"
+}
+# Stops the bridge, then the simulator (which flushes its truth file), of the last observatory.
+close_observatory() {
+  [ "$PROCESSES" = inprocess ] && return 0
+  stop_pid "$BRIDGE_PID"
+  stop_pid "$SIM_PID"
+  forget "$BRIDGE_PID" "$SIM_PID"
+}
+forget() {  # forget PID...: drop stopped processes from PIDS
+  local keep=() p q drop
+  for p in ${PIDS[@]+"${PIDS[@]}"}; do
+    drop=0
+    for q in "$@"; do [ "$p" = "$q" ] && drop=1; done
+    [ $drop = 1 ] || keep+=("$p")
+  done
+  PIDS=(${keep[@]+"${keep[@]}"})
+}
+
+# resume CMD...: runs a campaign; the campaigns are resumable, so when one fails (on a loaded
+# machine the simulated bus can miss the bridge's deadlines seven times in a row) it is run
+# again and carries on where it stopped, without losing or duplicating a point. Counted in
+# timing.txt.
+resume() {
+  local attempt rc
+  for attempt in 1 2 3; do
+    rc=0
+    "$@" || rc=$?
+    [ $rc = 0 ] && return 0
+    [ $rc = 1 ] || return $rc
+    echo "demo: the campaign failed (attempt $attempt of 3); running it again to resume" >&2
+    echo "resumed after a failure: $3 $4" >> "$OUT/timing.txt"
+    sleep 2  # let late replies to the failed attempt drain from the bus
+  done
+  return 1
+}
+
+start=$(date +%s)
+last=$start
+last_name=""
+step() {
+  local now
+  now=$(date +%s)
+  [ -n "$last_name" ] && echo "$last_name: $((now - last)) s" >> "$OUT/timing.txt"
+  last=$now
+  last_name=$1
+  echo
+  echo "== $* ($((now - start)) s)"
+}
+
+step "1/8 sphere campaign: two-axis rig, $POINTS Fibonacci points (the paper used 10,000), sensors 11 and 12"
+observatory rig2 rig2 1 21,22 11,12
+resume "$P" campaign sphere "${CONNECT[@]}" --motors 21,22 --sensors 11,12 --points "$POINTS" \
+  --bin 400 --out "$OUT/sphere.csv"
+close_observatory
+step "2/8 held-out sphere points for the accuracy check (another rig run, $HELDOUT points)"
+observatory heldout rig2 2 21,22 11,12
+resume "$P" campaign sphere "${CONNECT[@]}" --motors 21,22 --sensors 11,12 --points "$HELDOUT" \
+  --bin 400 --out "$OUT/heldout.csv"
+close_observatory
+step "3/8 circle campaign: single-axis rig, 4 holder attitudes x $STEPS shaft positions"
+observatory rig1 rig1 3 23,24 11,12
+resume "$P" campaign circles "${CONNECT[@]}" --motors 23,24 --sensors 11,12 --steps "$STEPS" \
+  --bin 400 --out "$OUT/circles.csv"
+close_observatory
+step "4/8 calibrate both sensors (plumb calibrate)"
 for n in 11 12; do
   "$P" calibrate --sphere "$OUT/sphere-node$n.csv" --circles "$OUT/circles-node$n.csv" \
     --out "$OUT/cal-node$n.json" > "$OUT/calibrate-node$n.log"
   tail -n 4 "$OUT/calibrate-node$n.log"
 done
-step "5/7 pointing campaign: the sensors on the simulated telescope (tube 11, hour axis 12), 23 positions"
-"$P" campaign pointing --sim scope --seed 4 --motors 25,26 --sensors 11,12 --astrometry 30 \
-  --positions 23 --latitude 47.5 --bin 400 --speed "$SPEED" --out "$OUT/obs.csv"
+step "5/8 pointing campaign: the sensors on the simulated telescope (tube 11, hour axis 12), 23 positions"
+observatory scope scope 4 25,26 11,12
+resume "$P" campaign pointing "${CONNECT[@]}" --motors 25,26 --sensors 11,12 --astrometry 30 \
+  --positions 23 --latitude 47.5 --bin 400 --out "$OUT/obs.csv"
 "$P" pointing fit --latitude 47.5 --obs "$OUT/obs.csv" --cal "$OUT/cal-node11.json" \
   --cal-hour "$OUT/cal-node12.json" --out "$OUT/model.json" > "$OUT/pointing-fit.log"
 tail -n 6 "$OUT/pointing-fit.log"
-step "6/7 slew session: track, slew below the 10 deg limit and back, solving live"
-"$P" campaign slew --sim scope --seed 4 --motors 25,26 --sensors 11,12 --bin 80 \
-  --track "$TRACK" --slew-speed 3 --speed "$SPEED" --out "$OUT/slew.csv"
-step "7/7 report"
+step "6/8 slew session: track, slew below the 10 deg limit and back, reading both sensors"
+resume "$P" campaign slew "${CONNECT[@]}" --motors 25,26 --sensors 11,12 --bin 80 \
+  --track "$TRACK" --slew-speed 3 --out "$OUT/slew.csv"
+if [ "$PROCESSES" = separate ]; then
+  step "6b/8 live solving: plumb daq --model watches the sensors while plumb motor slews the mount across the limit"
+  # The bins of a node have one reader: daq runs after the slew session, the motors are moved
+  # by plumb motor (no sensor reads). The bins stay at 80 samples (0.1 s).
+  "$P" daq "${CONNECT[@]:0:2}" --nodes 11,12 --cal 11="$OUT/cal-node11.json" \
+    --cal 12="$OUT/cal-node12.json" --model "$OUT/model.json" --tube 11 --hour 12 \
+    --horizon-deg 10 --csv "$OUT/live.csv" 2> "$OUT/daq-live.log" &
+  DAQ_PID=$!
+  PIDS+=("$DAQ_PID")
+  sleep 1
+  kill -0 "$DAQ_PID" 2>/dev/null || { echo "demo: plumb daq exited early (see $OUT/daq-live.log)" >&2; exit 1; }
+  for leg in -20,30 -20,-75 30,10; do
+    resume "$P" motor "${CONNECT[@]:0:2}" --motors 25,26 --to "$leg" --speed 3 > /dev/null
+    sleep 1  # 20 s simulated at rest
+  done
+  stop_pid "$DAQ_PID"
+  forget "$DAQ_PID"
+fi
+close_observatory
+step "7/8 report"
 "$P" demo report --dir "$OUT" --limit 10 --slew-speed 3 --bin-s 0.1 "${@:4}"
+step "8/8 live solutions of plumb daq --model against the simulator's truth"
+if [ "$PROCESSES" = separate ]; then
+  bash "$(dirname "$0")/check_live.sh" "$P" "$OUT" 11 12 10 | tee "$OUT/live-check.txt"
+else
+  echo "(separate processes only)"
+fi
+step done
 echo
-echo "demo: done in $(( $(date +%s) - start )) s; everything is in $OUT/ (report.txt, *.png)"
+echo "demo: done in $(( $(date +%s) - start )) s; everything is in $OUT/ (report.txt, *.png, timing.txt)"
