@@ -217,8 +217,8 @@ TEST_F(SimScene, CampaignThroughTheBridgeGetsTheSimulatorsTruth) {
 // with on a loaded machine (docs/simulator.md): every bin arrives, none lost.
 TEST_F(SimScene, SimavrNodesServeBinsThroughTheBridge) {
   std::string images;
-  for (const std::string d : {std::string(PLUMB_BINARY_DIR) + "/firmware",
-                              std::string(PLUMB_SOURCE_DIR) + "/build/firmware"}) {
+  for (const std::string& d : {std::string(PLUMB_BINARY_DIR) + "/firmware",
+                               std::string(PLUMB_SOURCE_DIR) + "/build/firmware"}) {
     if (fs::exists(d + "/node-atmega8.elf") && fs::exists(d + "/boot-atmega8.elf")) {
       images = d;
       break;
