@@ -1,5 +1,6 @@
 #include "bus/firmware_node.h"
 
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 
@@ -36,13 +37,19 @@ class FirmwareSimNode final : public SimNode {
 
   void advance_to(double t_s) override {
     if (t_s < options_.power_on_s) return;
-    node_->advance_to(t_s - options_.power_on_s);
-    const firmware::Node& n = node_->node();
-    if (n.next_seq != last_next_seq_ && n.have_latest) {
-      last_next_seq_ = n.next_seq;
-      protocol::Bin b;
-      if (options_.on_bin && protocol::decode_bin(n.latest, protocol::kBinSize, &b)) {
-        options_.on_bin(options_.address, b, node_->now() + options_.power_on_s);
+    // In steps of at most half a millisecond, so that every bin the firmware closes is seen
+    // (its `latest` holds only the newest) and stamped within a step of its close, even when
+    // the bus thread was held up (a loaded host) and catches up in one call.
+    const double target = t_s - options_.power_on_s;
+    while (node_->now() < target) {
+      node_->advance_to(std::min(target, node_->now() + kTruthStep_s));
+      const firmware::Node& n = node_->node();
+      if (n.next_seq != last_next_seq_ && n.have_latest) {
+        last_next_seq_ = n.next_seq;
+        protocol::Bin b;
+        if (options_.on_bin && protocol::decode_bin(n.latest, protocol::kBinSize, &b)) {
+          options_.on_bin(options_.address, b, node_->now() + options_.power_on_s);
+        }
       }
     }
   }
@@ -60,6 +67,7 @@ class FirmwareSimNode final : public SimNode {
   }
 
  private:
+  static constexpr double kTruthStep_s = 0.5e-3;  // shorter than a 1-sample bin (1.25 ms)
   static double temp_c(double t) { return 20.0 + 0.5 * std::sin(2 * std::numbers::pi * t / 600.0); }
 
   FirmwareNodeOptions options_;

@@ -2,6 +2,7 @@
 
 #include <fcntl.h>
 #include <poll.h>
+#include <sys/prctl.h>
 #include <sys/socket.h>
 #include <sys/un.h>
 #include <unistd.h>
@@ -117,6 +118,9 @@ Status SimBus::serve(const std::string& socket_path) {
     ::close(lfd);
     return Status(StatusCode::kUnavailable, "cannot listen on " + socket_path + ": " + why);
   }
+  // The loop sleeps until the next word's stop bit (95 us at 115200 baud); Linux's default
+  // timer slack (50 us) would make every such wake-up late by up to half a character.
+  ::prctl(PR_SET_TIMERSLACK, 1UL, 0UL, 0UL, 0UL);
   start_ns_ = steady_ns();
   const auto step_ns = static_cast<int64_t>(config_.node_step_s / config_.speed * 1e9);
   while (!stop_) {

@@ -45,6 +45,7 @@ struct Options {
   double duration_s = 0;
   int max_bins = protocol::kMaxBinsPerReply;
   std::string sync = "full";
+  std::string stagger = "auto";
 };
 
 std::string iso_time(double t_unix) {
@@ -78,6 +79,9 @@ int run(const Options& o) {
     throw CommandError("--max-bins must be 1.." + std::to_string(protocol::kMaxBinsPerReply));
   }
   if (o.sync != "full" && o.sync != "normal") throw CommandError("--sync is 'full' or 'normal'");
+  if (o.stagger != "auto" && o.stagger != "on" && o.stagger != "off") {
+    throw CommandError("--stagger is 'auto', 'on' or 'off'");
+  }
 
   std::map<uint8_t, sensor::Calibration> cals;
   for (const std::string& spec : o.cal) {
@@ -143,6 +147,9 @@ int run(const Options& o) {
   daq::AcquisitionOptions ao;
   ao.nodes = nodes.value();
   ao.max_bins = static_cast<uint8_t>(o.max_bins);
+  // auto: stagger three or more nodes, never a pointing setup (--model wants the tube and
+  // hour sensors' bins simultaneous).
+  ao.stagger = o.stagger == "on" || (o.stagger == "auto" && nodes->size() >= 3 && !solver);
   ao.time_scale = time_scale > 0 ? time_scale : 1.0;
   ao.log = [](const std::string& line) { std::fprintf(stderr, "plumb daq: %s\n", line.c_str()); };
   ao.on_bin = [&](const daq::StoredBin& b) {
@@ -225,10 +232,15 @@ const bool registered = register_command(
       app.add_option("--duration", o->duration_s,
                      "stop after this many seconds (default: at "
                      "SIGINT/SIGTERM)");
-      app.add_option("--max-bins", o->max_bins, "bins per download request (1..7)")
+      app.add_option("--max-bins", o->max_bins,
+                     "bins per download request (1..7; never more than half the node's queue)")
           ->capture_default_str();
       app.add_option("--sync", o->sync,
                      "full: a stored bin survives power loss; normal: survives kill -9 only")
+          ->capture_default_str();
+      app.add_option("--stagger", o->stagger,
+                     "spread the nodes' bin ends over the bin period (a staggered sync-start at "
+                     "start-up): on, off, or auto = on for 3 or more nodes without --model")
           ->capture_default_str();
       return [o] { return run(*o); };
     });

@@ -304,6 +304,48 @@ TEST(DaqEndToEnd, CalibratedAndPointingColumns) {
   }
 }
 
+TEST(DaqEndToEnd, StaggerSpreadsTheBinEndsOverThePeriod) {
+  Dir dir;
+  const std::string exe = PLUMB_EXE;
+  // Three nodes powered together: their 80-sample bins (0.1 s) end at the same instant.
+  Child sim({exe, "sim", "--socket", dir / "bus.sock", "--nodes", "1-3", "--speed", "2", "--truth",
+             dir / "truth.csv"},
+            dir / "sim.log");
+  ASSERT_TRUE(wait_for_file(dir / "bus.sock", 5s)) << slurp(dir / "sim.log");
+  Child bridge({exe, "bridge", "--bus", "sim:" + (dir / "bus.sock"), "--listen", "127.0.0.1:0",
+                "--port-file", dir / "port", "--margin-ms", "20"},
+               dir / "bridge.log");
+  ASSERT_TRUE(wait_for_file(dir / "port", 5s)) << slurp(dir / "bridge.log");
+  std::string port = slurp(dir / "port");
+  port.erase(port.find_last_not_of("\n") + 1);
+  // --stagger auto: three nodes without --model are staggered.
+  Child daq({exe, "daq", "--connect", "127.0.0.1:" + port, "--nodes", "1-3", "--out",
+             dir / "log.db", "--duration", "2"},
+            dir / "daq.log");
+  EXPECT_EQ(daq.wait(20s), 0) << slurp(dir / "daq.log");
+  sim.signal(SIGTERM);
+  ASSERT_EQ(sim.wait(5s), 0) << slurp(dir / "sim.log");
+  EXPECT_NE(slurp(dir / "daq.log").find("staggered by 26 samples"), std::string::npos)
+      << slurp(dir / "daq.log");
+  auto events = query(dir / "log.db", "SELECT kind FROM events WHERE kind = 'stagger'");
+  EXPECT_EQ(events.size(), 1u);
+  Check c = check({dir / "log.db"}, dir / "truth.csv");
+  EXPECT_GT(c.stored, 60u);
+  EXPECT_EQ(c.mismatched, 0u);
+  EXPECT_EQ(c.unaccounted, 0u);
+  // The last bins: node k ends (k - 1) x 26 samples (32.5 ms) after node 1, modulo the period.
+  plumb::io::CsvTable t = plumb::io::read_csv(dir / "truth.csv");
+  std::map<int, double> last_end;
+  for (size_t r = 0; r < t.rows(); ++r) {
+    last_end[static_cast<int>(t.number(r, t.require("node")))] = t.number(r, t.require("t_sim_s"));
+  }
+  ASSERT_EQ(last_end.size(), 3u);
+  for (int k = 2; k <= 3; ++k) {
+    double lag = std::fmod(last_end[k] - last_end[1] + 1.0, 0.1);
+    EXPECT_NEAR(lag, (k - 1) * 26 / 800.0, 0.003) << "node " << k;
+  }
+}
+
 TEST(DaqEndToEnd, ClearErrors) {
   Dir dir;
   const std::string exe = PLUMB_EXE;

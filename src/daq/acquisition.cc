@@ -274,7 +274,56 @@ Result<size_t> Acquisition::finish_download(NodeState& s, const InFlight& f) {
 
 Result<size_t> Acquisition::poll_once() { return pass(false); }
 
+void Acquisition::stagger_bins() {
+  staggered_ = true;
+  if (nodes_.empty()) return;
+  // The bin length from the nodes' configuration (the first that answers; they should agree).
+  int bin_samples = 0;
+  uint8_t seq = 0;
+  for (auto& [node, s] : nodes_) {
+    Result<protocol::ReplyFrame> r = client_.call(protocol::make_get_config(node, s.request_seq++));
+    Result<protocol::Config> c =
+        r.ok() ? protocol::parse_config(r.value()) : Result<protocol::Config>(r.status());
+    if (!c.ok()) {
+      log("stagger: node " + std::to_string(node) + ": " + c.status().message());
+      continue;
+    }
+    if (bin_samples == 0) {
+      bin_samples = c->bin_samples;
+      seq = s.request_seq;
+    } else if (c->bin_samples != bin_samples) {
+      log("stagger: node " + std::to_string(node) + " has " + std::to_string(c->bin_samples) +
+          "-sample bins, not " + std::to_string(bin_samples) + "; its phase will drift");
+    }
+  }
+  if (bin_samples == 0) {
+    log("stagger: no node told its bin length; bins not staggered");
+    return;
+  }
+  const uint8_t first = nodes_.begin()->first, last = nodes_.rbegin()->first;
+  protocol::SyncStartRequest req;
+  req.first = first;
+  req.slots = static_cast<uint8_t>(last - first + 1);
+  req.slot_samples = static_cast<uint16_t>(std::max(1, bin_samples / req.slots));
+  Result<protocol::ReplyFrame> r = client_.call(protocol::make_sync_start(seq, req));
+  if (!r.ok()) {
+    log("stagger: " + r.status().message());
+    return;
+  }
+  // Every node's bins restart at a new phase: their time models start again.
+  for (auto& [node, s] : nodes_) {
+    s.have_offset = false;
+    s.not_before_unix = 0;
+  }
+  const std::string what = "bins of nodes " + std::to_string(first) + ".." + std::to_string(last) +
+                           " staggered by " + std::to_string(req.slot_samples) +
+                           " samples per address";
+  log(what);
+  static_cast<void>(storage_.record_event(now(), 0, "stagger", what));
+}
+
 Result<size_t> Acquisition::pass(bool keep_last) {
+  if (options_.stagger && !staggered_) stagger_bins();
   size_t total = 0;
   bool any_full = false;
   double earliest = now() + options_.idle_pause_s;

@@ -25,6 +25,12 @@
 // from a bin's end to its row in storage near one transaction, and leaves the bus free for
 // other clients between bins.
 //
+// Throughput: a download asks for at most half the node's queue (4 of 8 bins), so a node with a
+// backlog fills every reply; and a node with a backlog has its request sent while the previous
+// node's reply is still on the wire or being stored (pipeline_depth 2), so the bus never waits
+// for the DAQ's round trip and commit. Latency: with `stagger`, a staggered sync-start spreads
+// the nodes' bin ends over the period, so their downloads do not queue behind each other.
+//
 //   Acquisition daq(client, storage, options);
 //   while (running) daq.poll_once();        // returns the bins stored in this pass
 #pragma once
@@ -61,6 +67,13 @@ struct AcquisitionOptions {
   // bus does not idle for the DAQ's round trip and commit). Only nodes with a backlog (their
   // last reply was full) are sent ahead; a node never has two requests in flight.
   int pipeline_depth = 2;
+  // Before the first poll, spread the nodes' bin ends over the bin period with a staggered
+  // multicast sync-start (docs/protocol.md): slots = the span of the node addresses, each
+  // slot bin_samples / slots samples. Bins that end together queue their downloads on the
+  // wire (8 one-bin downloads take 36.7 ms at 115200 baud); staggered, each has the wire to
+  // itself. Off by default: a pointing setup wants its tube and hour sensors' bins
+  // simultaneous, and the sync-start restarts the bins of every node in the address range.
+  bool stagger = false;
   // Node seconds per host second: 1 on hardware; the simulator's speed on `plumb sim` (the
   // bridge reports it in its statistics). Bin periods are divided by it.
   double time_scale = 1.0;
@@ -128,6 +141,8 @@ class Acquisition {
   // flight into the next pass (run() does this; poll_once() always finishes its requests).
   Result<size_t> pass(bool keep_last);
   Status sync(NodeState& s, uint8_t node);
+  // The staggered sync-start (options.stagger); failures are logged, not fatal.
+  void stagger_bins();
   Result<InFlight> begin_download(NodeState& s, uint8_t node, bool behind);
   Result<size_t> finish_download(NodeState& s, const InFlight& f);
   void failed(NodeState& s, uint8_t node, const Status& why);
@@ -140,7 +155,8 @@ class Acquisition {
   AcquisitionOptions options_;
   std::map<uint8_t, NodeState> nodes_;
   std::vector<InFlight> flight_;  // oldest first; the bridge answers in this order
-  Status storage_error_;          // set when the database failed: the DAQ must stop
+  bool staggered_ = false;
+  Status storage_error_;  // set when the database failed: the DAQ must stop
 };
 
 // Parses "1,2,5-7" into node addresses (1..239); kInvalidInput naming the bad item.

@@ -6,6 +6,8 @@
 #include <cstdio>
 #include <map>
 #include <numeric>
+#include <random>
+#include <string>
 #include <thread>
 #include <vector>
 
@@ -42,11 +44,13 @@ struct DaqRun {
   double bins_per_s = 0;
   std::vector<double> latency_s;
   uint64_t gap_bins = 0;
+  uint64_t failures = 0;
+  std::string last_error;
 };
 
 // `daqs` DAQ threads share the nodes round-robin; counts bins stored in [warmup, warmup+window].
 DaqRun run_daqs(SimRig& rig, const std::vector<uint8_t>& nodes, int daqs, double window_s,
-                bool sync_full, bool measure_latency) {
+                bool sync_full, bool measure_latency, bool stagger = false) {
   const double warmup_s = 1.0;
   std::atomic<bool> stop{false};
   std::atomic<uint64_t> counted{0};
@@ -65,6 +69,7 @@ DaqRun run_daqs(SimRig& rig, const std::vector<uint8_t>& nodes, int daqs, double
       PLUMB_CHECK(client.ok() && db.ok());
       AcquisitionOptions o;
       o.nodes = mine;
+      o.stagger = stagger;
       o.on_bin = [&](const StoredBin& b) {
         double now = wall_unix();
         if (now - t0 < warmup_s || now - t0 > warmup_s + window_s) return;
@@ -78,7 +83,12 @@ DaqRun run_daqs(SimRig& rig, const std::vector<uint8_t>& nodes, int daqs, double
       };
       Acquisition a(*client.value(), *db.value(), o);
       static_cast<void>(a.run([&] { return stop.load(); }));
-      for (const NodeReport& r : a.reports()) out.gap_bins += r.gap_bins;
+      std::lock_guard<std::mutex> lock(mutex);
+      for (const NodeReport& r : a.reports()) {
+        out.gap_bins += r.gap_bins;
+        out.failures += r.failures;
+        if (!r.last_error.empty()) out.last_error = r.last_error;
+      }
     });
   }
   std::this_thread::sleep_for(std::chrono::duration<double>(warmup_s + window_s + 0.2));
@@ -137,13 +147,26 @@ void capacity(int node_count, uint16_t bin_samples, int daqs, bool sync_full,
       node_count, 800.0 / bin_samples, offered, daqs, daqs > 1 ? "s" : " ",
       sync_full ? "full  " : "normal", r.bins_per_s,
       100.0 * r.bins_per_s / theoretical_bins_per_s());
+  if (r.failures > 0) {
+    std::printf("    %llu failed requests, e.g. %s\n", static_cast<unsigned long long>(r.failures),
+                r.last_error.c_str());
+  }
   if (breakdown) print_breakdown();
 }
 
-void latency(bool stagger, bool sync_full) {
+enum class Phases { kAligned, kRandom, kDaqStaggers };
+
+void latency(Phases phases, bool sync_full) {
   std::vector<uint8_t> nodes = {1, 2, 3, 4, 5, 6, 7, 8};
-  SimRig rig(nodes, real_time_bus(), {}, 80, stagger);
-  DaqRun r = run_daqs(rig, nodes, 1, 8.0, sync_full, true);
+  std::vector<double> power_on;
+  if (phases == Phases::kRandom) {
+    // Nodes powered at random instants within a bin period (seeded: the same every run).
+    std::mt19937_64 rng(20261212);
+    std::uniform_real_distribution<double> u(0.0, 0.1);
+    for (size_t i = 0; i < nodes.size(); ++i) power_on.push_back(u(rng));
+  }
+  SimRig rig(nodes, real_time_bus(), {}, 80, false, power_on);
+  DaqRun r = run_daqs(rig, nodes, 1, 8.0, sync_full, true, phases == Phases::kDaqStaggers);
   std::vector<double>& v = r.latency_s;
   std::sort(v.begin(), v.end());
   if (v.empty()) {
@@ -152,11 +175,14 @@ void latency(bool stagger, bool sync_full) {
   }
   auto pct = [&](double p) { return v[static_cast<size_t>(p * (v.size() - 1))] * 1e3; };
   double mean = std::accumulate(v.begin(), v.end(), 0.0) / v.size() * 1e3;
+  const char* what = phases == Phases::kAligned  ? "bins end together, no stagger"
+                     : phases == Phases::kRandom ? "bins at random phases"
+                                                 : "bins end together, DAQ --stagger";
   std::printf(
       "  8 nodes x 10 Hz (%s), one DAQ, sync=%s: %zu bins, %.1f bins/s; latency mean "
       "%.1f ms, median %.1f, p95 %.1f, p99 %.1f, max %.1f ms (target <= 20 ms)\n",
-      stagger ? "bins end at 8 phases" : "all bins end together", sync_full ? "full" : "normal",
-      v.size(), r.bins_per_s, mean, pct(0.5), pct(0.95), pct(0.99), v.back() * 1e3);
+      what, sync_full ? "full" : "normal", v.size(), r.bins_per_s, mean, pct(0.5), pct(0.95),
+      pct(0.99), v.back() * 1e3);
 }
 
 void bridge_throughput() {
@@ -200,8 +226,11 @@ void bridge_throughput() {
 }  // namespace
 }  // namespace plumb::daq
 
-int main() {
+// `daq_bench [capacity|latency|bridge]` runs one section; no argument runs all.
+int main(int argc, char** argv) {
   using namespace plumb::daq;
+  const std::string only = argc > 1 ? argv[1] : "";
+  auto want = [&](const char* section) { return only.empty() || only == section; };
   const double chars = plumb::protocol::frame_size(plumb::protocol::kDownloadRequestSize) +
                        plumb::protocol::frame_size(plumb::protocol::download_reply_size(7));
   std::printf("daq_bench: simulated bus of firmware nodes, 115200 baud, real time\n");
@@ -212,18 +241,36 @@ int main() {
       static_cast<double>(plumb::protocol::frame_size(plumb::protocol::download_reply_size(7))),
       chars, chars * 11.0 / kBaud * 1e3, theoretical_bins_per_s(),
       kBaud / 11.0 / plumb::protocol::kBinSize);
-  // Offered load twice the capacity, so that every queue is full when it is polled.
-  capacity(1, 1, 1, true, true);
-  capacity(1, 1, 1, false, true);
-  capacity(8, 8, 1, true);
-  capacity(8, 8, 8, true);
-  capacity(32, 32, 1, true);
-  capacity(32, 32, 8, true);
-  std::printf("latency (end of a bin to its row committed in storage):\n");
-  latency(true, true);
-  latency(true, false);
-  latency(false, true);
-  std::printf("bridge throughput:\n");
-  bridge_throughput();
+  if (want("capacity")) {
+    // Offered load twice the capacity, so that every queue is full when it is polled.
+    capacity(1, 1, 1, true, true);
+    capacity(1, 1, 1, false, true);
+    capacity(8, 8, 1, true);
+    capacity(8, 8, 8, true);
+    capacity(32, 32, 1, true);
+    capacity(32, 32, 8, true);
+  }
+  if (want("latency")) {
+    std::printf("latency (end of a bin to its row committed in storage):\n");
+    // 8 one-bin downloads back to back: the k-th waits for k of them.
+    const double one_bin_s =
+        (plumb::protocol::frame_size(plumb::protocol::kDownloadRequestSize) +
+         plumb::protocol::frame_size(plumb::protocol::download_reply_size(1))) *
+        11.0 / kBaud;
+    std::printf(
+        "  bound when 8 bins end together: a 1-bin download is %.0f + %.0f chars = %.2f ms, 8 "
+        "back to back %.1f ms; the k-th waits k of them: mean >= %.1f ms, max >= %.1f ms\n",
+        static_cast<double>(plumb::protocol::frame_size(plumb::protocol::kDownloadRequestSize)),
+        static_cast<double>(plumb::protocol::frame_size(plumb::protocol::download_reply_size(1))),
+        one_bin_s * 1e3, 8 * one_bin_s * 1e3, 4.5 * one_bin_s * 1e3, 8 * one_bin_s * 1e3);
+    latency(Phases::kAligned, true);
+    latency(Phases::kRandom, true);
+    latency(Phases::kDaqStaggers, true);
+    latency(Phases::kDaqStaggers, false);
+  }
+  if (want("bridge")) {
+    std::printf("bridge throughput:\n");
+    bridge_throughput();
+  }
   return 0;
 }

@@ -41,18 +41,21 @@ inline std::string temp_path(const std::string& tag) {
 class SimRig {
  public:
   // `stagger`: node k is powered on k/8 of a bin period after node 0 (k mod 8), so their bins
-  // end at different phases; otherwise all start together.
+  // end at different phases; otherwise all start together. `power_on_s`, if given, is each
+  // node's power-on time instead (simulated seconds).
   SimRig(std::vector<uint8_t> addresses, bus::SimBusConfig config, BridgeOptions bridge = {},
-         uint16_t bin_samples = 80, bool stagger = false)
+         uint16_t bin_samples = 80, bool stagger = false, std::vector<double> power_on_s = {})
       : socket_(temp_path("sim") + ".sock"), speed_(config.speed) {
     std::vector<std::unique_ptr<bus::SimNode>> nodes;
-    for (uint8_t a : addresses) {
+    for (size_t i = 0; i < addresses.size(); ++i) {
+      const uint8_t a = addresses[i];
       bus::FirmwareNodeOptions o;
       o.address = a;
       o.seed = 1000 + a;
       o.baud = config.baud;
       o.bin_samples = bin_samples;
       if (stagger) o.power_on_s = ((a - 1) % 8) * (bin_samples / 800.0) / 8.0;
+      if (i < power_on_s.size()) o.power_on_s = power_on_s[i];
       o.on_bin = [this](uint8_t node, const protocol::Bin& b, double t) {
         std::lock_guard<std::mutex> lock(mutex_);
         truth_[node][b.seq] = {b, t, wall_unix()};

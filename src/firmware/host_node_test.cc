@@ -83,10 +83,11 @@ ReplyFrame call(HostNode& node, const Request& r) {
   return f.value();
 }
 
-std::vector<Bin> download_all(HostNode& node, uint16_t& cursor, uint8_t& seq) {
+std::vector<Bin> download_all(HostNode& node, uint16_t& cursor, uint8_t& seq, uint8_t address = 3) {
   std::vector<Bin> all;
   for (;;) {
-    Result<std::vector<Bin>> bins = parse_download(call(node, make_download(3, seq++, cursor, 7)));
+    Result<std::vector<Bin>> bins =
+        parse_download(call(node, make_download(address, seq++, cursor, 7)));
     EXPECT_TRUE(bins.ok()) << bins.status().message();
     if (!bins.ok() || bins.value().empty()) return all;
     for (const Bin& b : bins.value()) all.push_back(b);
@@ -341,6 +342,91 @@ TEST(HostNode, SyncStartIsNeverAnsweredAndFlagsTheNextBin) {
   int synced = 0;
   for (const Bin& b : bins) synced += (b.status & kBinSync) ? 1 : 0;
   EXPECT_EQ(synced, 2);  // power-up and the sync-start
+}
+
+// Feeds the same words to several nodes at the same instants (one bus).
+void broadcast(std::vector<HostNode*> nodes, const std::vector<uint16_t>& words) {
+  double t = nodes[0]->now();
+  for (HostNode* n : nodes) t = std::max(t, n->now());
+  for (uint16_t w : words) {
+    t += nodes[0]->char_time_s();
+    for (HostNode* n : nodes) {
+      n->advance_to(t);
+      n->receive(w, t);
+    }
+  }
+}
+
+// Runs the node in 0.1 ms steps until it closes a bin; the time it did (s).
+double next_bin_close(HostNode& node) {
+  const uint16_t seq = node.node().next_seq;
+  while (node.node().next_seq == seq) node.advance_to(node.now() + 1e-4);
+  return node.now();
+}
+
+TEST(HostNode, StaggeredSyncStartDelaysEachNodesBinsBySlot) {
+  HostNode a(options(3)), b(options(5)), outside(options(9));
+  for (HostNode* n : {&a, &b, &outside}) n->advance_to(0.33);
+  // Slots of 10 samples from address 3, 4 slots (3, 4, 5, 6): node 5 skips 20 samples.
+  const SyncStartRequest stagger{10, 3, 4};
+  EXPECT_EQ(sync_start_skip(stagger, 3), 0);
+  EXPECT_EQ(sync_start_skip(stagger, 5), 20);
+  EXPECT_EQ(sync_start_skip(stagger, 9), -1);
+  const Request r = make_sync_start(0x31, stagger);
+  ASSERT_EQ(r.payload.size(), kSyncStartRequestSize);
+  const uint16_t outside_seq = outside.node().next_seq;
+  broadcast({&a, &b, &outside}, r.words());
+  const double ta = next_bin_close(a), tb = next_bin_close(b);
+  // 80-sample bins at 800 Hz: node 3's first bin ends 100 ms after the sync, node 5's 25 ms
+  // (20 samples) later, within a sample period of each.
+  EXPECT_NEAR(tb - ta, 20 / 800.0, 1.5 / 800.0);
+  // The next bins keep the offset.
+  EXPECT_NEAR(next_bin_close(b) - next_bin_close(a), 20 / 800.0, 1.5 / 800.0);
+  // The node outside the range ignored the frame: its bins were not restarted.
+  outside.advance_to(b.now());
+  Result<QueueStatus> q = parse_queue_status(call(outside, make_queue_status(9, 2)));
+  ASSERT_TRUE(q.ok());
+  uint16_t cursor = 0;
+  uint8_t seq = 3;
+  int synced = 0;
+  for (const Bin& bin : download_all(outside, cursor, seq, 9)) {
+    synced += (bin.status & kBinSync) ? 1 : 0;
+  }
+  EXPECT_EQ(synced, 1) << "only the power-up bin; seq before " << outside_seq;
+  // The staggered first bins carry the sync flag and a full sample count.
+  cursor = 0;
+  seq = 9;
+  std::vector<Bin> bins = download_all(b, cursor, seq, 5);
+  ASSERT_GE(bins.size(), 3u);
+  int b_synced = 0;
+  for (const Bin& bin : bins) {
+    if (bin.status & kBinSync) ++b_synced;
+    EXPECT_EQ(bin.n, 80);
+  }
+  EXPECT_EQ(b_synced, 2);  // power-up and the staggered sync-start
+}
+
+TEST(HostNode, SyncStartPayloadIsChecked) {
+  HostNode node(options(3));
+  node.advance_to(0.05);
+  // Unicast: a malformed payload is refused with a status, the node outside the slots too.
+  Request bad_len = make_sync_start(1, {10, 3, 2});
+  bad_len.address = 3;
+  bad_len.payload.pop_back();
+  EXPECT_EQ(call(node, bad_len).status, kStatusBadLength);
+  Request too_long_skip = make_sync_start(2, {0x4000, 3, 3});  // 2 x 0x4000 > 0x7FFF
+  too_long_skip.address = 3;
+  EXPECT_EQ(call(node, too_long_skip).status, kStatusBadValue);
+  Request not_mine = make_sync_start(3, {10, 4, 2});
+  not_mine.address = 3;
+  EXPECT_EQ(call(node, not_mine).status, kStatusBadValue);
+  Request mine = make_sync_start(4, {10, 2, 2});  // node 3 is slot 1
+  mine.address = 3;
+  EXPECT_EQ(call(node, mine).status, kStatusOk);
+  // The empty form is still answered at once.
+  Request plain = make_sync_start(5);
+  plain.address = 3;
+  EXPECT_EQ(call(node, plain).status, kStatusOk);
 }
 
 TEST(HostNode, SetAddressByUidOverMulticast) {

@@ -66,6 +66,11 @@ Request make_set_address(uint8_t address, uint8_t seq, uint32_t uid, uint8_t new
   return make_request(address, kCmdSetAddress, seq, std::move(p));
 }
 Request make_sync_start(uint8_t seq) { return make_request(kAddressMulticast, kCmdSyncStart, seq); }
+Request make_sync_start(uint8_t seq, const SyncStartRequest& stagger) {
+  std::vector<uint8_t> p(kSyncStartRequestSize);
+  encode_sync_start_request(stagger, p.data());
+  return make_request(kAddressMulticast, kCmdSyncStart, seq, std::move(p));
+}
 Request make_get_counters(uint8_t address, uint8_t seq) {
   return make_request(address, kCmdGetCounters, seq);
 }

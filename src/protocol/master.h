@@ -76,6 +76,9 @@ Request make_queue_status(uint8_t address, uint8_t seq);
 Request make_download(uint8_t address, uint8_t seq, uint16_t cursor, uint8_t max_bins);
 Request make_set_address(uint8_t address, uint8_t seq, uint32_t uid, uint8_t new_address);
 Request make_sync_start(uint8_t seq);  // multicast
+// Multicast sync-start that staggers the bins of nodes first .. first + slots - 1 by
+// slot_samples each (wire.h, SyncStartRequest).
+Request make_sync_start(uint8_t seq, const SyncStartRequest& stagger);
 Request make_get_counters(uint8_t address, uint8_t seq);
 Request make_enter_bootloader(uint8_t address, uint8_t seq);
 Request make_boot_write_page(uint8_t address, uint8_t seq, uint16_t page_address,

@@ -29,6 +29,8 @@ const Bytes kBin = {0x02, 0x01, 0x04, 0x00, 0x2B, 0x00, 0x00, 0xF4, 0xFF, 0xFF, 
 const Bytes kReadLatestReq = {0x03, 0x00, 0x04, 0x13, 0x8A, 0xF1};
 const Bytes kDownloadReq = {0x03, 0x03, 0x06, 0x14, 0x02, 0x01, 0x07, 0xC9, 0xD6};
 const Bytes kSyncStart = {0xFF, 0x00, 0x08, 0x15, 0x5E, 0x04};
+// Staggered: slots of 10 samples from node 1, 8 slots (docs/protocol.md).
+const Bytes kSyncStartStagger = {0xFF, 0x04, 0x08, 0x21, 0x0A, 0x00, 0x01, 0x08, 0x82, 0x11};
 const Bytes kSetAddressReq = {0xF0, 0x05, 0x07, 0x16, 0x01, 0xEE, 0xFF, 0xC0, 0x05, 0xF7, 0xCF};
 const Bytes kQueueStatusReply = {0x03, 0x09, 0x85, 0x17, 0x00, 0x03, 0x09, 0x02,
                                  0x01, 0x05, 0x01, 0x02, 0x00, 0x03, 0x58};
@@ -105,8 +107,36 @@ TEST(Requests, MatchDocumentedBytes) {
   EXPECT_EQ(make_read_latest(3, 0x13).bytes(), kReadLatestReq);
   EXPECT_EQ(make_download(3, 0x14, 0x0102, 7).bytes(), kDownloadReq);
   EXPECT_EQ(make_sync_start(0x15).bytes(), kSyncStart);
+  EXPECT_EQ(make_sync_start(0x21, {10, 1, 8}).bytes(), kSyncStartStagger);
   EXPECT_EQ(make_set_address(kAddressUnassigned, 0x16, 0xC0FFEE01, 5).bytes(), kSetAddressReq);
   EXPECT_EQ(make_enter_bootloader(3, 0x18).bytes(), kEnterBootReq);
+}
+
+TEST(Requests, SyncStartStaggerPayload) {
+  SyncStartRequest r{};
+  ASSERT_TRUE(decode_sync_start_request(kSyncStartStagger.data() + 4, 4, &r));
+  EXPECT_EQ(r.slot_samples, 10);
+  EXPECT_EQ(r.first, 1);
+  EXPECT_EQ(r.slots, 8);
+  // Node k of 1..8 skips (k - 1) x 10 samples; 9 and 0 are not addressed.
+  for (int k = 1; k <= 8; ++k) EXPECT_EQ(sync_start_skip(r, static_cast<uint8_t>(k)), (k - 1) * 10);
+  EXPECT_EQ(sync_start_skip(r, 9), -1);
+  EXPECT_EQ(sync_start_skip(r, 0), -1);
+  const uint8_t short_payload[3] = {10, 0, 1};
+  EXPECT_FALSE(decode_sync_start_request(short_payload, 3, &r));
+  const uint8_t no_slots[4] = {10, 0, 1, 0};
+  EXPECT_FALSE(decode_sync_start_request(no_slots, 4, &r));
+  const uint8_t first_reserved[4] = {10, 0, 0, 2};
+  EXPECT_FALSE(decode_sync_start_request(first_reserved, 4, &r));
+  // (slots - 1) x slot_samples must fit 0x7FFF: 0x4000 x 1 does, 0x4000 x 2 does not.
+  const uint8_t fits[4] = {0x00, 0x40, 1, 2};
+  EXPECT_TRUE(decode_sync_start_request(fits, 4, &r));
+  const uint8_t too_long[4] = {0x00, 0x40, 1, 3};
+  EXPECT_FALSE(decode_sync_start_request(too_long, 4, &r));
+  // Slots to the top of the address range: u8 arithmetic does not wrap.
+  const SyncStartRequest top{1, 200, 255};
+  EXPECT_EQ(sync_start_skip(top, 239), 39);
+  EXPECT_EQ(sync_start_skip(top, 199), -1);
 }
 
 TEST(Requests, WordsCarryTheAddressFlagOnTheFirstWordOnly) {

@@ -166,6 +166,22 @@ bool decode_download_request(const uint8_t* in, size_t len, DownloadRequest* out
   return true;
 }
 
+void encode_sync_start_request(const SyncStartRequest& v, uint8_t* out) {
+  put_u16(out, v.slot_samples);
+  out[2] = v.first;
+  out[3] = v.slots;
+}
+
+bool decode_sync_start_request(const uint8_t* in, size_t len, SyncStartRequest* out) {
+  if (len != kSyncStartRequestSize || !is_node_address(in[2]) || in[3] == 0) return false;
+  const uint16_t slot = get_u16(in);
+  if (static_cast<uint32_t>(in[3] - 1) * slot > kSyncStartMaxSkip) return false;
+  out->slot_samples = slot;
+  out->first = in[2];
+  out->slots = in[3];
+  return true;
+}
+
 void encode_set_address_request(const SetAddressRequest& v, uint8_t* out) {
   put_u32(out, v.uid);
   out[4] = v.new_address;

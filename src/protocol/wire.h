@@ -67,7 +67,7 @@ enum Command : uint8_t {
   kCmdQueueStatus = 0x05,      // -> QueueStatus
   kCmdDownload = 0x06,         // DownloadRequest -> count, then count Bins
   kCmdSetAddress = 0x07,       // SetAddressRequest -> (status only); multicast allowed
-  kCmdSyncStart = 0x08,        // (empty) -> (status only); normally multicast
+  kCmdSyncStart = 0x08,        // (empty) or SyncStartRequest -> (status only); normally multicast
   kCmdGetCounters = 0x09,      // -> Counters
   kCmdEnterBootloader = 0x0A,  // u32 kBootMagic -> (status only), then reset into bootloader
   kCmdBootWritePage = 0x20,    // u16 page byte address, kPageSize bytes -> (status only)
@@ -228,6 +228,28 @@ struct SetAddressRequest {
 };
 constexpr uint8_t kSetAddressRequestSize = 5;
 
+// ---- Sync start ------------------------------------------------------------------------------
+// Empty payload: every node discards the bin it is collecting and starts a new one at once.
+// With this 4-byte payload the new bins are staggered by address: a node with
+// first <= address < first + slots discards the bin it is collecting, then skips
+// (address - first) * slot_samples samples (at its ODR) before its new bin starts; a node
+// outside that range ignores the frame. So the DAQ can spread its nodes' bin ends over the
+// bin period (e.g. 8 nodes of 80-sample bins: slot_samples 10, first 1, slots 8) and each
+// node's bin is downloaded alone instead of 8 replies queueing on the wire.
+struct SyncStartRequest {
+  uint16_t slot_samples;  // samples per slot
+  uint8_t first;          // address of slot 0 (a node address)
+  uint8_t slots;          // 1..; (slots - 1) * slot_samples <= kSyncStartMaxSkip
+};
+constexpr uint8_t kSyncStartRequestSize = 4;
+constexpr uint16_t kSyncStartMaxSkip = 0x7FFF;  // samples a node may skip (41 s at 800 Hz)
+// The samples the node at `address` skips; -1 if the request does not address it.
+constexpr int32_t sync_start_skip(const SyncStartRequest& r, uint8_t address) {
+  return address >= r.first && address - r.first < r.slots
+             ? static_cast<int32_t>(address - r.first) * r.slot_samples
+             : -1;
+}
+
 // ---- Counters --------------------------------------------------------------------------------
 // Wrap modulo 2^16.
 struct Counters {
@@ -301,6 +323,10 @@ void encode_queue_status(const QueueStatus& v, uint8_t* out);
 bool decode_queue_status(const uint8_t* in, size_t len, QueueStatus* out);
 void encode_download_request(const DownloadRequest& v, uint8_t* out);
 bool decode_download_request(const uint8_t* in, size_t len, DownloadRequest* out);
+void encode_sync_start_request(const SyncStartRequest& v, uint8_t* out);
+// False unless len == kSyncStartRequestSize, first is a node address, slots >= 1 and the
+// largest skip fits kSyncStartMaxSkip.
+bool decode_sync_start_request(const uint8_t* in, size_t len, SyncStartRequest* out);
 void encode_set_address_request(const SetAddressRequest& v, uint8_t* out);
 bool decode_set_address_request(const uint8_t* in, size_t len, SetAddressRequest* out);
 void encode_counters(const Counters& v, uint8_t* out);

@@ -8,6 +8,10 @@ namespace {
 
 using namespace protocol;  // NOLINT: the wire vocabulary is used throughout
 
+// acc.n with this bit set counts samples still to skip before a staggered first bin (n is at
+// most 16383 in a bin, so the bit is free).
+constexpr uint16_t kAccSkipping = 0x8000;
+
 bool mma_write(Node* n, uint8_t reg, uint8_t value) {
   const uint8_t b[2] = {reg, value};
   return hal_i2c_write(n->hal, kAccelAddress, b, 2);
@@ -63,6 +67,10 @@ bool sample(Node* n) {
   if (r[0] & kMmaZyxow) {
     ++n->sample_overruns;
     n->acc.flags |= kBinSampleOverrun;
+  }
+  if (n->acc.n & kAccSkipping) {  // staggered sync-start: this sample precedes the new bin
+    if (--n->acc.n == kAccSkipping) bin_reset(&n->acc, kBinSync);
+    return false;
   }
   int16_t counts[3];
   mma8453q_decode(r + 1, counts);
@@ -190,11 +198,17 @@ void handle_set_address(Node* n, const uint8_t* p, uint8_t len, bool multicast) 
   store_settings(n);
 }
 
-void handle_sync_start(Node* n) {
+// skip: samples to discard before the new bin starts (a staggered sync-start).
+void handle_sync_start(Node* n, uint16_t skip) {
   // Restarting the accelerometer restarts its sample clock, so the nodes' bins start within
   // the loop jitter of each other.
   node_start_accel(n);
   bin_reset(&n->acc, kBinSync);
+  if (skip) n->acc.n = static_cast<uint16_t>(kAccSkipping | skip);
+}
+
+bool bin_complete(const Node* n) {
+  return !(n->acc.n & kAccSkipping) && n->acc.n >= n->settings.config.bin_samples;
 }
 
 void handle_counters(Node* n) {
@@ -218,7 +232,22 @@ void handle_frame(Node* n) {
   const uint8_t* p = n->rx.frame_payload();
   const bool multicast = n->rx.frame_is_multicast();
   if (cmd == kCmdSyncStart) {
-    handle_sync_start(n);
+    uint16_t skip = 0;
+    if (len != 0) {
+      SyncStartRequest req;
+      if (!decode_sync_start_request(p, len, &req)) {
+        if (!multicast)
+          reply_status(n, len != kSyncStartRequestSize ? kStatusBadLength : kStatusBadValue);
+        return;
+      }
+      const int32_t s = sync_start_skip(req, n->settings.address);
+      if (s < 0) {
+        if (!multicast) reply_status(n, kStatusBadValue);  // not one of the addressed nodes
+        return;
+      }
+      skip = static_cast<uint16_t>(s);
+    }
+    handle_sync_start(n, skip);
     if (!multicast) reply_status(n, kStatusOk);
     return;
   }
@@ -322,7 +351,7 @@ void node_poll(Node* n) {
       stage = sample(n) ? kClose : kLast;
     } else if (stage == kClose) {
       // A command just handled (configure, sync-start) may have restarted the bin.
-      if (n->acc.n >= n->settings.config.bin_samples) close_bin(n);
+      if (bin_complete(n)) close_bin(n);
       stage = kLast;
     } else {
       stage = kDone;
