@@ -8,14 +8,20 @@
 #     calibrated readings (daq prints the solution, not its σ); its (τ, δ) must equal daq's.
 #  2. Pointing, readings at rest (the true axes moved < 10″ over the bin and over the second
 #     before it): error on the sky e = sqrt((Δτ cos δ)² + Δδ²) against the true mean (τ, δ).
-#     Pass: RMS(e) <= K · RMS(σ) and every e <= 2K · σ. K (default 3) covers what σ leaves out:
-#     σ is the sensor noise through the model, while the calibration's and the fit's own
-#     errors (about as large, docs/demo.md) are not in it.
+#     Pass: RMS(e) <= K · RMS(σ) and every e <= 2K · σ. K (default 2) covers what σ may leave
+#     out (σ is the model's noise through the solver; the calibration's own error is in it
+#     only as far as the fit's residual carries it). Measured over four quick runs
+#     (2026-12-12): RMS(e)/RMS(σ) 1.02-1.16, worst e/σ 1.79-2.07; K = 2 is worst × 1.5
+#     rounded up (ratio limit 2 >= 1.74, per-reading limit 4 >= 3.1).
 #  3. Horizon flag, every reading: "below" must agree with true altitude < LIMIT outside a
-#     band of the bin's altitude smear + 3σ (+ the 0.5° hysteresis on the side it delays);
-#     no missed or false decisions, and the slew must go truly below the band.
+#     band around the limit; no missed or false decisions, and the slew must go truly below
+#     the band. The switch (mount/horizon.h) trips when the measured altitude − 3σ < LIMIT and
+#     clears when it exceeds LIMIT + 0.5° (hysteresis). So a "missed" reading (truly below,
+#     flag ok) needs an error > 3σ: band smear + 3σ; a "false alarm" (truly above, flag below)
+#     is one above LIMIT + 0.5° + the switch's own 3σ + 3σ of error: band 0.5° + smear + 6σ
+#     (smear: how far the true altitude moved over the bin).
 set -euo pipefail
-P=$1; OUT=$2; TUBE=$3; HOUR=$4; LIMIT=$5; K=${6:-3}
+P=$1; OUT=$2; TUBE=$3; HOUR=$4; LIMIT=$5; K=${6:-2}
 LIVE="$OUT/live.csv"; TRUTH="$OUT/truth-scope.csv"
 for f in "$LIVE" "$TRUTH" "$OUT/model.json"; do
   [ -s "$f" ] || { echo "check-live: $f missing or empty" >&2; exit 1; }
@@ -66,7 +72,7 @@ awk -F, -v tube="$TUBE" -v limit="$LIMIT" -v K="$K" '
     band = smear[s] + 3 * sig / as
     below = ($c["daq_horizon"] == "below")
     if (alt[s] < limit - band) { truly_below++; if (!below) missed++ }
-    if (alt[s] > limit + 0.5 + band && below) false_alarm++
+    if (alt[s] > limit + 0.5 + band + 3 * sig / as && below) false_alarm++
     if (below) tripped++
     # Pointing, readings at rest with an ok solution.
     if (!rest[s] || $c["daq_flag"] != "ok") next
