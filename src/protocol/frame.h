@@ -64,6 +64,9 @@ class FrameReceiver {
   // True while a frame is partly received or complete but not yet handed over: the line is
   // busy, the node must not start a transmission.
   bool busy() const { return state_ == kFill || state_ == kComplete; }
+  // A good frame for this node is in: only its quiet gap (commit_gap ticks) is left before
+  // poll() hands it over.
+  bool committing() const { return state_ == kComplete; }
 
   // The pending frame (valid while poll() returns true).
   uint8_t frame_address() const { return buf_[0]; }

@@ -348,6 +348,9 @@ void node_poll(Node* n) {
   do {
     service_rx(n);
     if (stage == kSample) {
+      // A frame that waits only for its commit gap (<= 2 characters) is acted on before the
+      // pass starts its I2C traffic: return and come back (the sample waits in the chip).
+      if (n->rx.committing() && !n->tx.active) return;
       stage = sample(n) ? kClose : kLast;
     } else if (stage == kClose) {
       // A command just handled (configure, sync-start) may have restarted the bin.
