@@ -339,20 +339,24 @@ Eigen::RowVector3d scope_sensor_force(
   constexpr double kStandardGravity = 9.80665;  // m/s²
   // World (x0 south, y0 east, z0 zenith) row vectors times R give the sensor-side frame: the
   // optical frame (tube) or the frame after Pt (hour axis); a body-fixed r sits at r·Rᵀ.
+  const Eigen::Matrix3d site = mount::latitude_matrix(m.latitude_rad) * m.H();
+  const Eigen::Matrix3d x = m.X(), tt = m.T();
   auto frame = [&](const std::pair<double, double>& p) -> Eigen::Matrix3d {
-    const Eigen::Matrix3d hour =
-        mount::latitude_matrix(m.latitude_rad) * m.H() * mount::hour_matrix(p.first);
+    const Eigen::Matrix3d hour = site * mount::hour_matrix(p.first);
     if (sensor == 1) return hour;
-    return hour * m.X() * mount::dec_matrix(p.second) * m.T();
+    return hour * x * mount::dec_matrix(p.second) * tt;
   };
   const std::pair<double, double> p0 = pose(t_s);
   const Eigen::Matrix3d r0 = frame(p0);
   Eigen::RowVector3d up = gravity * mount::kUp;  // the specific force at rest, world frame
   if (lever_m.squaredNorm() > 0) {
-    const Eigen::RowVector3d x0 = lever_m * r0.transpose();
-    const Eigen::RowVector3d x1 = lever_m * frame(pose(t_s - h_s)).transpose();
-    const Eigen::RowVector3d x2 = lever_m * frame(pose(t_s - 2 * h_s)).transpose();
-    up += (x0 - 2 * x1 + x2) / (h_s * h_s * kStandardGravity);
+    const std::pair<double, double> p1 = pose(t_s - h_s), p2 = pose(t_s - 2 * h_s);
+    if (p1 != p0 || p2 != p0) {  // at rest the point does not accelerate
+      const Eigen::RowVector3d x0 = lever_m * r0.transpose();
+      const Eigen::RowVector3d x1 = lever_m * frame(p1).transpose();
+      const Eigen::RowVector3d x2 = lever_m * frame(p2).transpose();
+      up += (x0 - 2 * x1 + x2) / (h_s * h_s * kStandardGravity);
+    }
   }
   if (sensor == 1) {
     PLUMB_CHECK(m.has_hour_sensor);
