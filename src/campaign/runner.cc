@@ -384,6 +384,10 @@ Result<std::vector<protocol::Bin>> Link::read_sync_bins(const std::vector<uint8_
       auto q = queue_status(sensors[i]);
       if (!q.ok()) return q.status();
       (*cursors)[i] = q->next_seq;
+      // Release what the queue holds (e.g. the bins of the homing): a full queue would drop
+      // the sync bin if this node's first download came late.
+      auto d = download(sensors[i], q->next_seq);
+      if (!d.ok()) return d.status();
     }
   }
   // After the multicast the line stays quiet for a moment: a request right behind it can
