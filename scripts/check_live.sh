@@ -2,17 +2,20 @@
 # Checks the live solutions `plumb daq --model` printed during the demo's slew session
 # (OUT/live.csv) against the simulator's truth (OUT/truth-scope.csv, docs/formats.md "Scene
 # truth"). Used by scripts/demo.sh (step 8); docs/demo.md explains the criteria.
-# Usage: scripts/check_live.sh PLUMB OUT TUBE HOUR LIMIT_DEG [K]
+# Usage: scripts/check_live.sh PLUMB OUT TUBE HOUR LIMIT_DEG [K [M [BIN]]]
 #
 #  1. The solver's own 1σ of every reading comes from `plumb pointing solve` on the same
 #     calibrated readings (daq prints the solution, not its σ); its (τ, δ) must equal daq's.
+#     The noise it is given (--noise-g) is what a live reading carries: the bin's white noise
+#     (median standard error of a bin mean, sample spread / sqrt(BIN samples), both sensors) and
+#     the pointing fit's residual noise (model.json noise_g) in quadrature, as the demo report
+#     does; with the fit's alone, σ leaves out a 0.1 s bin's own noise (4.5e-4 g, 92″).
 #  2. Pointing, readings at rest (the true axes moved < 10″ over the bin and over the second
 #     before it): error on the sky e = sqrt((Δτ cos δ)² + Δδ²) against the true mean (τ, δ).
-#     Pass: RMS(e) <= K · RMS(σ) and every e <= 2K · σ. K (default 2) covers what σ may leave
-#     out (σ is the model's noise through the solver; the calibration's own error is in it
-#     only as far as the fit's residual carries it). Measured over four quick runs
-#     (2026-12-12): RMS(e)/RMS(σ) 1.02-1.16, worst e/σ 1.79-2.07; K = 2 is worst × 1.5
-#     rounded up (ratio limit 2 >= 1.74, per-reading limit 4 >= 3.1).
+#     Pass: RMS(e) <= K · RMS(σ) and every e <= M · σ (defaults K = 2, M = 5). Measured
+#     (2026-12-12, with this noise): RMS(e)/RMS(σ) 0.96-1.08 over four quick runs, 0.87 in a
+#     full run; worst e/σ 1.68-1.94 (quick, ~800-1800 readings at rest each) and 3.02 (full);
+#     K and M are the worst × 1.5 rounded up.
 #  3. Horizon flag, every reading: "below" must agree with true altitude < LIMIT outside a
 #     band around the limit; no missed or false decisions, and the slew must go truly below
 #     the band. The switch (mount/horizon.h) trips when the measured altitude − 3σ < LIMIT and
@@ -21,7 +24,7 @@
 #     is one above LIMIT + 0.5° + the switch's own 3σ + 3σ of error: band 0.5° + smear + 6σ
 #     (smear: how far the true altitude moved over the bin).
 set -euo pipefail
-P=$1; OUT=$2; TUBE=$3; HOUR=$4; LIMIT=$5; K=${6:-2}
+P=$1; OUT=$2; TUBE=$3; HOUR=$4; LIMIT=$5; K=${6:-2}; M=${7:-5}; BIN=${8:-80}
 LIVE="$OUT/live.csv"; TRUTH="$OUT/truth-scope.csv"
 for f in "$LIVE" "$TRUTH" "$OUT/model.json"; do
   [ -s "$f" ] || { echo "check-live: $f missing or empty" >&2; exit 1; }
@@ -37,10 +40,16 @@ awk -F, -v tube="$TUBE" -v hour="$HOUR" '
     print $c["seq"] "," $c["cal_x_g"] "," $c["cal_y_g"] "," $c["cal_z_g"] "," h "," \
           $c["ha_deg"] "," $c["dec_deg"] "," $c["horizon"] "," $c["flag"] }
 ' "$LIVE" > "$OUT/live-solve-in.csv"
-"$P" pointing solve --model "$OUT/model.json" --in "$OUT/live-solve-in.csv" \
+WHITE=$(awk -F, -v n="$BIN" '/^#/ { next } !hdr { for (i = 1; i <= NF; i++) c[$i] = i; hdr = 1; next }
+  $c["sx_g"] != "" { print sqrt(($c["sx_g"] ^ 2 + $c["sy_g"] ^ 2 + $c["sz_g"] ^ 2) / 3 / n) }' "$LIVE" |
+  sort -g | awk '{ v[NR] = $1 } END { print NR ? v[int((NR + 1) / 2)] : 0 }')
+FIT=$(grep -o '"noise_g": *[0-9.eE+-]*' "$OUT/model.json" | head -n 1 | sed 's/.*: *//')
+NOISE=$(awk -v a="$WHITE" -v b="${FIT:-0}" 'BEGIN { printf "%.6g", sqrt(a * a + b * b) }')
+echo "noise of a live reading: bin white noise $WHITE g (+) fit residual ${FIT:-0} g = $NOISE g per axis"
+"$P" pointing solve --model "$OUT/model.json" --in "$OUT/live-solve-in.csv" --noise-g "$NOISE" \
   --out "$OUT/live-solved.csv" > "$OUT/live-solve.log" 2>&1
 # 2, 3. Join with the truth by the tube node's bin seq (the truth's latest row of each seq).
-awk -F, -v tube="$TUBE" -v limit="$LIMIT" -v K="$K" '
+awk -F, -v tube="$TUBE" -v limit="$LIMIT" -v K="$K" -v M="$M" '
   function wrap(d) { while (d > 180) d -= 360; while (d <= -180) d += 360; return d }
   function abs(x) { return x < 0 ? -x : x }
   BEGIN { pi = atan2(0, -1); deg = pi / 180; as = 3600 }
@@ -78,20 +87,20 @@ awk -F, -v tube="$TUBE" -v limit="$LIMIT" -v K="$K" '
     if (!rest[s] || $c["daq_flag"] != "ok") next
     e = sqrt((wrap($c["ha_deg"] - ha[s]) * cos(dec[s] * deg)) ^ 2 + ($c["dec_deg"] - dec[s]) ^ 2) * as
     m++; se += e * e; ss += sig * sig
-    if (e > 2 * K * sig) outliers++
+    if (e > M * sig) outliers++
     if (e / sig > worst) worst = e / sig
   }
   END {
     if (n == 0) { print "check-live: no live reading matched the truth"; exit 1 }
     rms_e = m ? sqrt(se / m) : 0; rms_s = m ? sqrt(ss / m) : 0
     printf "live readings: %d solved (%d without truth); daq vs pointing solve: max %.3f\"\n", n, notruth + 0, maxdiff
-    printf "at rest: %d readings, error RMS %.1f\" against the solver 1-sigma RMS %.1f\" (ratio %.2f, limit %g); worst e/sigma %.2f (limit %g), %d beyond\n", m, rms_e, rms_s, rms_s ? rms_e / rms_s : 0, K, worst, 2 * K, outliers + 0
+    printf "at rest: %d readings, error RMS %.1f\" against the solver 1-sigma RMS %.1f\" (ratio %.2f, limit %g); worst e/sigma %.2f (limit %g), %d beyond\n", m, rms_e, rms_s, rms_s ? rms_e / rms_s : 0, K, worst, M, outliers + 0
     printf "horizon at %g deg: %d readings, %d truly below the band, %d tripped, %d missed, %d false alarms\n", limit, n, truly_below + 0, tripped + 0, missed + 0, false_alarm + 0
     bad = 0
     if (maxdiff > 1) { print "FAIL: daq and pointing solve disagree"; bad = 1 }
     if (m < 10) { print "FAIL: fewer than 10 readings at rest"; bad = 1 }
     if (rms_e > K * rms_s) { print "FAIL: pointing error RMS above K sigma"; bad = 1 }
-    if (outliers > 0) { print "FAIL: readings beyond 2K sigma"; bad = 1 }
+    if (outliers > 0) { print "FAIL: readings beyond M sigma"; bad = 1 }
     if (truly_below == 0) { print "FAIL: the slew never went below the limit"; bad = 1 }
     if (missed + false_alarm > 0) { print "FAIL: horizon decisions wrong outside the band"; bad = 1 }
     if (!bad) print "check-live: ok"
