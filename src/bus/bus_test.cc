@@ -251,6 +251,9 @@ struct RunningBus {
   RunningBus(SimBusConfig config, std::vector<uint8_t> addresses, const char* tag,
              double turnaround_s = 50e-6)
       : bus(config, make_nodes(addresses, config.baud, turnaround_s)), path(temp_socket(tag)) {
+    // A stale socket file (an earlier run whose pid this one reuses) would pass the wait below
+    // before the bus has bound its own.
+    std::filesystem::remove(path);
     thread = std::thread([this] { EXPECT_TRUE(bus.serve(path).ok()); });
     for (int i = 0; i < 200 && !std::filesystem::exists(path); ++i)
       std::this_thread::sleep_for(1ms);

@@ -63,6 +63,7 @@ class SimRig {
       nodes.push_back(bus::make_firmware_node(o));
     }
     bus_ = std::make_unique<bus::SimBus>(config, std::move(nodes));
+    std::filesystem::remove(socket_);  // a stale file would pass the wait below too early
     sim_thread_ = std::thread([this] { static_cast<void>(bus_->serve(socket_)); });
     for (int i = 0; i < 500 && !std::filesystem::exists(socket_); ++i) {
       std::this_thread::sleep_for(std::chrono::milliseconds(1));
