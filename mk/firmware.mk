@@ -52,7 +52,8 @@ firmware-check: firmware
 
 FUZZ_OUT := $(BUILD)/fuzz
 $(FUZZ_OUT)/frame_fuzz: src/protocol/frame_fuzz_main.cc src/protocol/frame.cc src/protocol/crc16.cc \
-    src/protocol/wire.cc src/protocol/master.cc src/core/status.cc $(wildcard src/protocol/*.h)
+    src/protocol/wire.cc src/protocol/master.cc src/protocol/reply_check.cc src/core/status.cc \
+    $(wildcard src/protocol/*.h)
 	@mkdir -p $(FUZZ_OUT)
 	@echo "clang++ (libFuzzer) $@"
 	@clang++ -std=c++20 -O1 -g -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all \
