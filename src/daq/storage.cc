@@ -65,7 +65,11 @@ void bind_real_or_null(sqlite3_stmt* s, int i, double v) {
 
 Storage::Storage(sqlite3* db, std::string path) : db_(db), path_(std::move(path)) {}
 
-Storage::~Storage() { sqlite3_close(db_); }
+Storage::~Storage() {
+  sqlite3_finalize(insert_bin_);
+  sqlite3_finalize(insert_gap_);
+  sqlite3_close(db_);
+}
 
 Status Storage::error(const std::string& what) const {
   return Status(StatusCode::kUnavailable,
@@ -122,18 +126,21 @@ Result<std::unique_ptr<Storage>> Storage::open(const std::string& path, StorageO
 Result<size_t> Storage::store(std::span<const StoredBin> bins, std::span<const Gap> gaps) {
   if (Status st = exec("BEGIN IMMEDIATE;"); !st.ok()) return st;
   size_t added = 0;
-  Stmt ins, gap;
-  bool ok =
-      sqlite3_prepare_v2(db_,
-                         "INSERT OR IGNORE INTO bins VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,"
-                         "?,?,?,?,?)",
-                         -1, &ins.s, nullptr) == SQLITE_OK &&
-      sqlite3_prepare_v2(db_, "INSERT OR IGNORE INTO gaps VALUES (?,?,?,?,?)", -1, &gap.s,
-                         nullptr) == SQLITE_OK;
+  bool ok = true;
+  if (!insert_bin_) {
+    ok = sqlite3_prepare_v2(db_,
+                            "INSERT OR IGNORE INTO bins VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,"
+                            "?,?,?,?,?,?)",
+                            -1, &insert_bin_, nullptr) == SQLITE_OK;
+  }
+  if (ok && !insert_gap_) {
+    ok = sqlite3_prepare_v2(db_, "INSERT OR IGNORE INTO gaps VALUES (?,?,?,?,?)", -1, &insert_gap_,
+                            nullptr) == SQLITE_OK;
+  }
   for (size_t k = 0; ok && k < bins.size(); ++k) {
     const StoredBin& b = bins[k];
     protocol::BinStats st = protocol::bin_stats(b.bin);
-    sqlite3_stmt* s = ins.s;
+    sqlite3_stmt* s = insert_bin_;
     sqlite3_reset(s);
     int i = 1;
     sqlite3_bind_int(s, i++, b.node);
@@ -153,16 +160,19 @@ Result<size_t> Storage::store(std::span<const StoredBin> bins, std::span<const G
     sqlite3_bind_int(s, i++, b.bin.status);
     ok = sqlite3_step(s) == SQLITE_DONE;
     added += static_cast<size_t>(sqlite3_changes(db_));
+    sqlite3_reset(s);  // a statement left stepped would hold a read lock past the commit
   }
   for (size_t k = 0; ok && k < gaps.size(); ++k) {
     const Gap& g = gaps[k];
-    sqlite3_reset(gap.s);
-    sqlite3_bind_int(gap.s, 1, g.node);
-    sqlite3_bind_int64(gap.s, 2, g.first_seq);
-    sqlite3_bind_int64(gap.s, 3, g.count);
-    sqlite3_bind_text(gap.s, 4, g.reason.c_str(), -1, SQLITE_TRANSIENT);
-    sqlite3_bind_double(gap.s, 5, g.detected_unix);
-    ok = sqlite3_step(gap.s) == SQLITE_DONE;
+    sqlite3_stmt* s = insert_gap_;
+    sqlite3_reset(s);
+    sqlite3_bind_int(s, 1, g.node);
+    sqlite3_bind_int64(s, 2, g.first_seq);
+    sqlite3_bind_int64(s, 3, g.count);
+    sqlite3_bind_text(s, 4, g.reason.c_str(), -1, SQLITE_TRANSIENT);
+    sqlite3_bind_double(s, 5, g.detected_unix);
+    ok = sqlite3_step(s) == SQLITE_DONE;
+    sqlite3_reset(s);
   }
   if (!ok) {
     Status e = error("cannot store bins");

@@ -27,6 +27,7 @@
 #include "protocol/wire.h"
 
 struct sqlite3;
+struct sqlite3_stmt;
 
 namespace plumb::daq {
 
@@ -83,6 +84,9 @@ class Storage {
 
   sqlite3* db_;
   std::string path_;
+  // store()'s two INSERTs, prepared once (a download is stored every few milliseconds).
+  sqlite3_stmt* insert_bin_ = nullptr;
+  sqlite3_stmt* insert_gap_ = nullptr;
 };
 
 }  // namespace plumb::daq
