@@ -27,12 +27,18 @@ int64_t steady_ns() {
 }
 
 // Waits on up to three fds (negative ones ignored) until one is readable or `timeout_ns`.
-void wait_any(int a, int b, int c, int64_t timeout_ns) {
+// Returns a bit per fd that is readable (or has an error or hang-up): 1 a, 2 b, 4 c.
+unsigned wait_any(int a, int b, int c, int64_t timeout_ns) {
   pollfd p[3] = {{a, POLLIN, 0}, {b, POLLIN, 0}, {c, POLLIN, 0}};
   if (timeout_ns < 0) timeout_ns = 0;
   timespec ts{static_cast<time_t>(timeout_ns / 1000000000),
               static_cast<long>(timeout_ns % 1000000000)};
-  ::ppoll(p, 3, &ts, nullptr);
+  if (::ppoll(p, 3, &ts, nullptr) < 0) return 7;  // EINTR: look at everything
+  unsigned ready = 0;
+  for (int i = 0; i < 3; ++i) {
+    if (p[i].revents & (POLLIN | POLLERR | POLLHUP)) ready |= 1u << i;
+  }
+  return ready;
 }
 
 void send_all(int fd, const void* data, size_t size) {
@@ -157,10 +163,13 @@ void SimBus::run_connection(int fd, int listen_fd) {
   bool first_out = true;
   std::vector<uint8_t> out;
   uint8_t buf[2048];
+  // What the last wait saw readable: the master's socket (1), the listening socket (2). Each
+  // skipped read or accept is a system call saved per character time while the bus is busy.
+  unsigned ready = 3;
   for (;;) {
     double t = now_s();
     // Words from the master: they take the wire in arrival order.
-    for (;;) {
+    for (; ready & 1;) {
       ssize_t n = ::read(fd, buf, sizeof buf);
       if (n == 0) return;  // the master disconnected
       if (n < 0) {
@@ -246,7 +255,8 @@ void SimBus::run_connection(int fd, int listen_fd) {
       counters_.words_to_master += out.size() / 2;
     }
     // Another master knocking: the bus has one master.
-    int other = ::accept4(listen_fd, nullptr, nullptr, SOCK_CLOEXEC | SOCK_NONBLOCK);
+    int other =
+        (ready & 2) ? ::accept4(listen_fd, nullptr, nullptr, SOCK_CLOEXEC | SOCK_NONBLOCK) : -1;
     if (other >= 0) {
       static const char kBusy[] = "plumb-sim busy\n";
       send_all(other, kBusy, sizeof kBusy - 1);
@@ -260,7 +270,7 @@ void SimBus::run_connection(int fd, int listen_fd) {
     if (!to_nodes.empty()) next = std::min(next, to_nodes.front().end_s);
     if (!to_master.empty()) next = std::min(next, to_master.front().end_s);
     auto wait_ns = static_cast<int64_t>((next - now_s()) / config_.speed * 1e9);
-    if (wait_ns > 0) wait_any(fd, listen_fd, stop_pipe_[0], wait_ns);
+    ready = wait_ns > 0 ? wait_any(fd, listen_fd, stop_pipe_[0], wait_ns) : 3u;
   }
 }
 
