@@ -47,9 +47,25 @@ cleanup() {
   rm -rf "$RUN"
   exit $rc
 }
+# run CMD...: runs a step in the background and waits for it, so that a signal to the script
+# is handled at once (bash defers traps while a foreground command runs) and the step is
+# stopped with the rest.
+CHILD=""
+run() {
+  local rc=0
+  "$@" &
+  CHILD=$!
+  wait "$CHILD" || rc=$?
+  CHILD=""
+  return $rc
+}
+on_signal() {
+  [ -z "$CHILD" ] || stop_pid "$CHILD"
+  exit "$1"
+}
 trap cleanup EXIT
-trap 'exit 130' INT
-trap 'exit 143' TERM
+trap 'on_signal 130' INT
+trap 'on_signal 143' TERM
 # wait_for PID WHAT CMD...: until CMD succeeds (10 s at most), while PID is alive.
 wait_for() {
   local pid=$1 what=$2 i
@@ -113,7 +129,7 @@ resume() {
   local attempt rc
   for attempt in 1 2 3; do
     rc=0
-    "$@" || rc=$?
+    run "$@" || rc=$?
     [ $rc = 0 ] && return 0
     [ $rc = 1 ] || return $rc
     echo "demo: the campaign failed (attempt $attempt of 3); running it again to resume" >&2
@@ -153,7 +169,7 @@ resume "$P" campaign circles "${CONNECT[@]}" --motors 23,24 --sensors 11,12 --st
 close_observatory
 step "4/8 calibrate both sensors (plumb calibrate)"
 for n in 11 12; do
-  "$P" calibrate --sphere "$OUT/sphere-node$n.csv" --circles "$OUT/circles-node$n.csv" \
+  run "$P" calibrate --sphere "$OUT/sphere-node$n.csv" --circles "$OUT/circles-node$n.csv" \
     --out "$OUT/cal-node$n.json" > "$OUT/calibrate-node$n.log"
   tail -n 4 "$OUT/calibrate-node$n.log"
 done
@@ -161,7 +177,7 @@ step "5/8 pointing campaign: the sensors on the simulated telescope (tube 11, ho
 observatory scope scope 4 25,26 11,12
 resume "$P" campaign pointing "${CONNECT[@]}" --motors 25,26 --sensors 11,12 --astrometry 30 \
   --positions 23 --latitude 47.5 --bin 400 --out "$OUT/obs.csv"
-"$P" pointing fit --latitude 47.5 --obs "$OUT/obs.csv" --cal "$OUT/cal-node11.json" \
+run "$P" pointing fit --latitude 47.5 --obs "$OUT/obs.csv" --cal "$OUT/cal-node11.json" \
   --cal-hour "$OUT/cal-node12.json" --out "$OUT/model.json" > "$OUT/pointing-fit.log"
 tail -n 6 "$OUT/pointing-fit.log"
 step "6/8 slew session: track, slew below the 10 deg limit and back, reading both sensors"
@@ -187,7 +203,7 @@ if [ "$PROCESSES" = separate ]; then
 fi
 close_observatory
 step "7/8 report"
-"$P" demo report --dir "$OUT" --limit 10 --slew-speed 3 --bin-s 0.1 "${@:4}"
+run "$P" demo report --dir "$OUT" --limit 10 --slew-speed 3 --bin-s 0.1 "${@:4}"
 step "8/8 live solutions of plumb daq --model against the simulator's truth"
 if [ "$PROCESSES" = separate ]; then
   bash "$(dirname "$0")/check_live.sh" "$P" "$OUT" 11 12 10 | tee "$OUT/live-check.txt"
