@@ -113,17 +113,44 @@ BridgeAnswer TransactionEngine::execute(std::span<const uint8_t> frame,
                          timing_.margin_s));
   protocol::ReplyAssembler reply;
   bool ninth_bit_error = false;
+  uint64_t stale = 0;
   std::vector<bus::Word> got;
+  std::vector<bus::Word> rest;  // words after a skipped stale frame
+  auto answers_this = [&](const std::vector<uint8_t>& b) {
+    return b.size() >= protocol::kFrameOverhead && b[0] == node &&
+           b[2] == (frame[2] | protocol::kReplyFlag) && b[3] == frame[3];
+  };
   while (!reply.complete()) {
-    got.clear();
-    Result<size_t> n = transport_.receive(got, deadline);
-    if (!n.ok()) return finish(answer(BridgeStatus::kBusError, n.status().message()));
-    if (n.value() == 0) break;
-    for (bus::Word w : got) {
-      if (bus::is_address(w)) ninth_bit_error = true;
-      if (reply.add(bus::word_byte(w))) break;
+    got.swap(rest);
+    rest.clear();
+    if (got.empty()) {
+      Result<size_t> n = transport_.receive(got, deadline);
+      if (!n.ok()) return finish(answer(BridgeStatus::kBusError, n.status().message()));
+      if (n.value() == 0) break;
     }
+    for (size_t i = 0; i < got.size(); ++i) {
+      if (bus::is_address(got[i])) ninth_bit_error = true;
+      if (reply.add(bus::word_byte(got[i]))) {
+        rest.assign(got.begin() + static_cast<std::ptrdiff_t>(i) + 1, got.end());
+        break;
+      }
+    }
+    if (reply.complete() && !ninth_bit_error && !answers_this(reply.bytes()) &&
+        protocol::check_frame(reply.bytes().data(), reply.bytes().size())) {
+      // A late reply to an earlier request: skip it and wait for ours.
+      ++stale;
+      reply = protocol::ReplyAssembler{};
+      deadline = std::min(
+          hard, Clock::now() + seconds(protocol::max_reply_delay_us(frame[2]) * 1e-6 / speed +
+                                       timing_.margin_s));
+      continue;
+    }
+    rest.clear();
     deadline = std::min(hard, Clock::now() + seconds(2 * char_s + timing_.margin_s));
+  }
+  if (stale > 0) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    counters_[node].stale_replies += stale;
   }
   bus::timing::mark(bus::timing::kBridgeComplete);
   const double waited_s = std::chrono::duration<double>(Clock::now() - t0).count();
@@ -131,9 +158,11 @@ BridgeAnswer TransactionEngine::execute(std::span<const uint8_t> frame,
   if (!reply.complete()) {
     wait_quiet();
     if (reply.bytes().empty()) {
-      return finish(answer(BridgeStatus::kTimeout, who + "no reply within " + ms_text(waited_s) +
-                                                       "; is the node powered, addressed " +
-                                                       std::to_string(node) + " and on the bus?"));
+      return finish(answer(BridgeStatus::kTimeout,
+                           who + "no reply within " + ms_text(waited_s) +
+                               (stale ? " (only late replies to earlier requests)" : "") +
+                               "; is the node powered, addressed " + std::to_string(node) +
+                               " and on the bus?"));
     }
     return finish(answer(BridgeStatus::kTimeout, who + "reply cut off after " +
                                                      std::to_string(reply.bytes().size()) +

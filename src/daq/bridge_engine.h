@@ -14,7 +14,9 @@
 // latency timer, 16 ms by default on FTDI; see docs/bus.md). A complete frame whose CRC fails,
 // or any reply word with the 9th bit set, is kCrcError. After a failed exchange the engine
 // waits until the line has been quiet for a few character times, so the tail of a late reply
-// cannot corrupt the next transaction.
+// cannot corrupt the next transaction. A complete, good frame that does not answer this request
+// (another address, command or seq: the late reply to an earlier one) is counted and skipped,
+// and the engine keeps listening for the right one until its deadline.
 //
 // BusScheduler gives each client a bounded FIFO and serves the clients round-robin (one
 // transaction per client per turn), on its own thread. A client that goes away loses its
@@ -47,7 +49,8 @@ struct NodeCounters {
   uint64_t refused = 0;     // refused before reaching the wire (token, upgrade, malformed)
   uint64_t multicasts = 0;  // requests to the multicast address (no reply expected)
   uint64_t reply_bytes = 0;
-  double bus_seconds = 0;  // real time the bus spent on this node's transactions
+  uint64_t stale_replies = 0;  // good frames that answered an earlier request (late), skipped
+  double bus_seconds = 0;      // real time the bus spent on this node's transactions
 };
 
 struct EngineTiming {

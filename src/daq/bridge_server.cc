@@ -248,10 +248,15 @@ std::string BridgeServer::Impl::stats() const {
   NodeCounters total;
   nlohmann::json nodes = nlohmann::json::object();
   for (const auto& [node, c] : engine.counters()) {
-    nodes[std::to_string(node)] = {{"transactions", c.transactions}, {"ok", c.ok},
-                                   {"timeouts", c.timeouts},         {"crc_errors", c.crc_errors},
-                                   {"refused", c.refused},           {"multicasts", c.multicasts},
-                                   {"reply_bytes", c.reply_bytes},   {"bus_s", c.bus_seconds}};
+    nodes[std::to_string(node)] = {{"transactions", c.transactions},
+                                   {"ok", c.ok},
+                                   {"timeouts", c.timeouts},
+                                   {"crc_errors", c.crc_errors},
+                                   {"refused", c.refused},
+                                   {"multicasts", c.multicasts},
+                                   {"reply_bytes", c.reply_bytes},
+                                   {"bus_s", c.bus_seconds},
+                                   {"stale_replies", c.stale_replies}};
     total.transactions += c.transactions;
     total.ok += c.ok;
     total.timeouts += c.timeouts;

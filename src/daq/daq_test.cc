@@ -129,6 +129,41 @@ class FakeTransport : public bus::Transport {
   std::vector<uint8_t> pending;
 };
 
+// Answers every request with the late reply to the previous one (seq - 1) first, then its own.
+class StaleFirstTransport : public FakeTransport {
+ public:
+  Status send(std::span<const bus::Word> words) override {
+    Status st = FakeTransport::send(words);
+    std::vector<uint8_t> own = pending;
+    uint8_t payload[1] = {0x77};
+    uint8_t out[16];
+    size_t n =
+        protocol::encode_frame(own[0], own[2], static_cast<uint8_t>(own[3] - 1), payload, 1, out);
+    pending.assign(out, out + n);
+    if (!stale_only) pending.insert(pending.end(), own.begin(), own.end());
+    return st;
+  }
+  bool stale_only = false;
+};
+
+TEST(TransactionEngine, SkipsALateReplyToAnEarlierRequest) {
+  StaleFirstTransport fake;
+  TransactionEngine engine(fake, {});
+  const std::vector<uint8_t> req = protocol::make_identify(3, 9).bytes();
+  BridgeAnswer a = engine.execute(req, std::chrono::milliseconds(0));
+  ASSERT_EQ(a.status, BridgeStatus::kOk) << a.text();
+  auto reply = protocol::parse_reply(a.data);
+  ASSERT_TRUE(reply.ok()) << reply.status().message();
+  EXPECT_EQ(reply->seq, 9);  // ours, not the stale seq 8
+  EXPECT_EQ(engine.counters()[3].stale_replies, 1u);
+  // Only the stale one: a timeout that says so.
+  fake.stale_only = true;
+  a = engine.execute(protocol::make_identify(3, 10).bytes(), std::chrono::milliseconds(50));
+  EXPECT_EQ(a.status, BridgeStatus::kTimeout);
+  EXPECT_NE(a.text().find("only late replies"), std::string::npos) << a.text();
+  EXPECT_EQ(engine.counters()[3].stale_replies, 2u);
+}
+
 TEST(BusScheduler, ServesClientsRoundRobin) {
   FakeTransport fake;
   TransactionEngine engine(fake, {});
