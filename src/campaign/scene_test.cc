@@ -19,11 +19,20 @@ namespace {
 constexpr double kG0 = 9.80665;
 constexpr double kDeg = std::numbers::pi / 180;
 
-std::string temp_path(const std::string& name) {
-  const auto dir =
+// A scratch directory for this process, removed when the test program exits.
+struct ScratchDir {
+  std::filesystem::path dir =
       std::filesystem::temp_directory_path() / ("plumb-scene-test-" + std::to_string(getpid()));
-  std::filesystem::create_directories(dir);
-  return (dir / name).string();
+  ~ScratchDir() {
+    std::error_code ec;
+    std::filesystem::remove_all(dir, ec);
+  }
+};
+
+std::string temp_path(const std::string& name) {
+  static ScratchDir scratch;
+  std::filesystem::create_directories(scratch.dir);
+  return (scratch.dir / name).string();
 }
 
 BinTruth sample_truth(double k, bool pose) {
