@@ -61,7 +61,18 @@ LiveSample LiveSolver::solve(SensorSample tube, const SensorSample* hour) const 
     out.sensors.push_back(h);
   }
 
-  const mount::Solution s = solver_.solve(tube_g, hour_used);
+  // The noise this reading carries: its bins' own (spread / sqrt(n)) and the model's residual
+  // in quadrature (mount::reading_noise_g); the model's alone when the bin size is unknown.
+  double noise_g = 0;
+  const SensorSample* h = hour_used != nullptr ? &out.sensors.back() : nullptr;
+  if (tube.samples > 0 && (h == nullptr || h->samples > 0)) {
+    const mount::BinSpread ts{Eigen::RowVector3d::Constant(tube.spread_g), tube.samples};
+    noise_g = h == nullptr ? mount::reading_noise_g(solver_.model(), {ts})
+                           : mount::reading_noise_g(
+                                 solver_.model(),
+                                 {ts, {Eigen::RowVector3d::Constant(h->spread_g), h->samples}});
+  }
+  const mount::Solution s = solver_.solve(tube_g, hour_used, nullptr, noise_g);
   out.mech = {s.ha_rad, s.dec_rad};
   out.pointing = mount::pointing_of(solver_.model(), out.mech);
   out.alt_rad = solver_.altitude_from_tube(tube_g);

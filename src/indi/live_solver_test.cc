@@ -60,5 +60,33 @@ TEST(LiveSolver, AnUncalibratedOffsetShowsInTheNormError) {
   EXPECT_NEAR(s.sensors[0].norm_error, 0.01, 1e-12);
 }
 
+// A short bin's own noise widens σ: with the spreads and n of both bins, σ is the model-noise σ
+// scaled by reading_noise_g / noise_g (the solver's σ is linear in the noise); without n, the
+// model's noise alone.
+TEST(LiveSolver, SigmaIncludesTheBinsOwnNoise) {
+  mount::MountModel truth = sim::paper_telescope().truth;
+  truth.has_hour_sensor = true;
+  truth.noise_g = 2e-4;
+  const LiveSolver solver(truth, sensor::Calibration(), sensor::Calibration());
+  const Eigen::RowVector3d tube = mount::tube_reading(truth, 0.5, 0.4);
+  const Eigen::RowVector3d hour = mount::hour_reading(truth, 0.5);
+  SensorSample t, h;
+  for (int k = 0; k < 3; ++k) {
+    t.raw_g[k] = tube[k];
+    h.raw_g[k] = hour[k];
+  }
+  const double model_sigma = solver.solve(t, &h).sigma_rad;
+  t.spread_g = 4e-3;
+  t.samples = 80;
+  h.spread_g = 3e-3;
+  h.samples = 80;
+  const LiveSample s = solver.solve(t, &h);
+  const double noise = std::sqrt((16e-6 + 9e-6) / 2 / 80 + 4e-8);
+  EXPECT_NEAR(s.sigma_rad / model_sigma, noise / 2e-4, 1e-9);
+  EXPECT_EQ(s.flag, SolutionFlag::kOk);
+  h.samples = 0;  // unknown bin size on one sensor: the model's noise
+  EXPECT_NEAR(solver.solve(t, &h).sigma_rad, model_sigma, 1e-15);
+}
+
 }  // namespace
 }  // namespace plumb::indi

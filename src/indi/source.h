@@ -27,6 +27,8 @@ struct SensorSample {
   double raw_g[3] = {0, 0, 0};         // bin mean at the node's nominal scale, g (uncalibrated)
   double calibrated_g[3] = {0, 0, 0};  // after the calibration, units of local gravity
   double spread_g = 0;                 // RMS of the per-axis spreads of the raw samples, g
+  int samples = 0;                     // samples in the bin (0: unknown; the solver then
+                                       // takes the model's noise alone)
   double temp_lo_c = 0;                // thermometer below the chip, °C
   double temp_hi_c = 0;                // thermometer above the chip, °C
   double norm_error = 0;               // |calibrated| − 1: a calibration health figure

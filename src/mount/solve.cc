@@ -112,7 +112,9 @@ double Solver::altitude_from_tube(const Eigen::RowVector3d& tube_g) const {
 }
 
 Solution Solver::solve(const Eigen::RowVector3d& tube_g, const Eigen::RowVector3d* hour_g,
-                       const double* ha_hint_rad) const {
+                       const double* ha_hint_rad, double noise_g) const {
+  PLUMB_CHECK(noise_g >= 0);
+  const double sigma = noise_g > 0 ? noise_g : sigma_;
   Solution s;
   const Eigen::RowVector3d z = tube_to_axes(tube_g);
   const double zn = z.norm();
@@ -124,7 +126,7 @@ Solution Solver::solve(const Eigen::RowVector3d& tube_g, const Eigen::RowVector3
   bool off_stripe = false;
   double c = q;
   if (std::abs(q) > 1.0) {
-    off_stripe = (std::abs(q) - 1.0) * radius_ > options_.stripe_tolerance_sigma * sigma_;
+    off_stripe = (std::abs(q) - 1.0) * radius_ > options_.stripe_tolerance_sigma * sigma;
     c = std::clamp(q, -1.0, 1.0);
   }
   const double half = std::acos(c);
@@ -192,13 +194,13 @@ Solution Solver::solve(const Eigen::RowVector3d& tube_g, const Eigen::RowVector3
   s.alt_rad = std::asin(std::clamp(e.y.dot(t_col0_.transpose()), -1.0, 1.0));
   const double det = normal.determinant();
   if (det > 1e-300) {
-    s.covariance = sigma_ * sigma_ * normal.inverse();
+    s.covariance = sigma * sigma * normal.inverse();
   } else {
     s.covariance = Eigen::Matrix2d::Identity() * 4.0 * std::numbers::pi * std::numbers::pi;
   }
   const double cd = std::cos(delta);
   s.sigma_rad = std::sqrt(s.covariance(0, 0) * cd * cd + s.covariance(1, 1));
-  s.chi2 = rss / (sigma_ * sigma_);
+  s.chi2 = rss / (sigma * sigma);
   s.dof = channels - 2;
   s.residual_g = std::sqrt(rss / channels);
   if (!have_ref) {
@@ -223,6 +225,17 @@ Solution Solver::solve(const Eigen::RowVector3d& tube_g, const Eigen::RowVector3
     s.flag = Flag::kNearPole;
   }
   return s;
+}
+
+double reading_noise_g(const MountModel& model, std::initializer_list<BinSpread> bins) {
+  PLUMB_CHECK(bins.size() > 0);
+  double white2 = 0;
+  for (const BinSpread& b : bins) {
+    PLUMB_CHECK(b.samples > 0);
+    white2 += b.spread_g.squaredNorm() / (3.0 * b.samples);
+  }
+  white2 /= static_cast<double>(bins.size());
+  return std::sqrt(white2 + model.noise_g * model.noise_g);
 }
 
 Solution solve(const MountModel& model, const Eigen::RowVector3d& tube_g,

@@ -27,6 +27,8 @@
 
 #include <Eigen/Core>
 
+#include <initializer_list>
+
 #include "mount/model.h"
 
 namespace plumb::mount {
@@ -69,9 +71,12 @@ class Solver {
 
   // tube_g: calibrated tube reading, g. hour_g: the hour-axis reading or nullptr (ignored when
   // the model has no hour sensor). ha_hint_rad: a rough τ (e.g. from the mount's own encoder)
-  // that picks the branch when there is no hour sensor, or nullptr. Allocation-free.
+  // that picks the branch when there is no hour sensor, or nullptr. noise_g: per-axis 1σ of
+  // this reading, g (e.g. a bin's standard error of the mean and the model's residual in
+  // quadrature, see reading_noise_g); 0 takes the solver's (SolveOptions / model noise_g).
+  // It scales the covariance, σ, χ² and the off-stripe test. Allocation-free.
   Solution solve(const Eigen::RowVector3d& tube_g, const Eigen::RowVector3d* hour_g = nullptr,
-                 const double* ha_hint_rad = nullptr) const;
+                 const double* ha_hint_rad = nullptr, double noise_g = 0) const;
 
   // The altitude of the optical axis from the tube reading alone, radians, without solving
   // for (τ, δ): sin h = x component of the reading carried into the optical frame (Eq. 50
@@ -96,6 +101,16 @@ class Solver {
   double alpha_ = 0, beta_ = 0, gamma_ = 0, radius_ = 0, theta_ = 0;
   double hour_phase_ = 0;  // atan2(u'_y, u'_x)
 };
+
+// The per-axis 1σ a live reading carries, g: its bins' own white noise (standard error of the
+// mean, spread / sqrt(n), mean square over the axes and the sensors given) and the model's
+// residual noise (model.noise_g: calibration and model systematics, fitted on long bins) in
+// quadrature. spread_g: per-axis sample spreads of one sensor's bin, g; samples: its n (> 0).
+struct BinSpread {
+  Eigen::RowVector3d spread_g = Eigen::RowVector3d::Zero();
+  int samples = 0;
+};
+double reading_noise_g(const MountModel& model, std::initializer_list<BinSpread> bins);
 
 // A Solver built for one call.
 Solution solve(const MountModel& model, const Eigen::RowVector3d& tube_g,

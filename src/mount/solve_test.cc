@@ -71,6 +71,45 @@ TEST(Solve, RoundTripWholeSkyBothSidesNoiseFree) {
   }
 }
 
+// A per-reading noise must give what a Solver built with that noise gives (second method),
+// and change only the uncertainty: the position is a property of the reading alone.
+TEST(Solve, PerReadingNoiseEqualsASolverBuiltWithIt) {
+  const MountModel m = misaligned_model(true);
+  const Solver by_model(m);
+  SolveOptions o;
+  o.noise_g = 7e-4;
+  const Solver by_options(m, o);
+  const Eigen::RowVector3d noise(3e-4, -2e-4, 1e-4), hnoise(-1e-4, 2e-4, 2e-4);
+  for (double tau : {-1.0, 0.2, 1.3})
+    for (double delta : {-0.4, 0.5, 2.5}) {
+      const Eigen::RowVector3d a = tube_reading(m, tau, delta) + noise;
+      const Eigen::RowVector3d h = hour_reading(m, tau) + hnoise;
+      const Solution want = by_options.solve(a, &h);
+      const Solution got = by_model.solve(a, &h, nullptr, 7e-4);
+      const Solution plain = by_model.solve(a, &h);
+      EXPECT_EQ(got.flag, want.flag);
+      EXPECT_DOUBLE_EQ(got.ha_rad, want.ha_rad);
+      EXPECT_DOUBLE_EQ(got.dec_rad, want.dec_rad);
+      EXPECT_DOUBLE_EQ(got.sigma_rad, want.sigma_rad);
+      EXPECT_DOUBLE_EQ(got.chi2, want.chi2);
+      EXPECT_NEAR(got.sigma_rad / plain.sigma_rad, 7e-4 / m.noise_g, 1e-12);
+      EXPECT_DOUBLE_EQ(got.ha_rad, plain.ha_rad);
+    }
+}
+
+TEST(Solve, ReadingNoiseAddsTheBinsStandardErrorToTheModelsInQuadrature) {
+  MountModel m = misaligned_model(true);
+  m.noise_g = 3e-4;
+  // Two sensors with per-axis spreads of 4e-3 g, 80 samples: 4e-3/sqrt(80) = 4.472e-4 g.
+  const Eigen::RowVector3d s(4e-3, 4e-3, 4e-3);
+  const double want = std::sqrt(4e-3 * 4e-3 / 80 + 3e-4 * 3e-4);
+  EXPECT_NEAR(reading_noise_g(m, {{s, 80}, {s, 80}}), want, 1e-15);
+  // Unequal axes, sensors and bin sizes: the mean square over all six channels.
+  const Eigen::RowVector3d t(1e-3, 2e-3, 3e-3), u(2e-3, 2e-3, 2e-3);
+  EXPECT_NEAR(reading_noise_g(m, {{t, 10}, {u, 40}}),
+              std::sqrt(((1 + 4 + 9) * 1e-6 / 10 + 12e-6 / 40) / 6 + 9e-8), 1e-15);
+}
+
 TEST(Solve, TubeAloneIsAmbiguousUnlessHintedAndGivesBothBranches) {
   const MountModel m = misaligned_model(false);
   const Solver solver(m);
