@@ -14,12 +14,18 @@ BUILD=${1:-build}
 OUT=${2:-demo-out}
 MODE=${3:-full}
 P="$BUILD/plumb"
-SPEED=${PLUMB_DEMO_SPEED:-20}
 PROCESSES=${PLUMB_DEMO_PROCESSES:-separate}
+# Bins in samples at 800 Hz: sphere points, held-out points, circle steps, pointing references.
+# The full run's long held-out bins keep the score's own noise small (docs/calibration.md); its
+# circles set the direction error (it falls as 1/sqrt(circle time)).
 if [ "$MODE" = quick ]; then
+  SPEED=${PLUMB_DEMO_SPEED:-20}
   POINTS=260; HELDOUT=60; STEPS=18; TRACK=8
+  SPHERE_BIN=400; HELDOUT_BIN=400; CIRCLE_BIN=400; POINTING_BIN=400
 else
-  POINTS=1500; HELDOUT=150; STEPS=72; TRACK=20
+  SPEED=${PLUMB_DEMO_SPEED:-50}
+  POINTS=1500; HELDOUT=150; STEPS=360; TRACK=60
+  SPHERE_BIN=400; HELDOUT_BIN=3200; CIRCLE_BIN=1600; POINTING_BIN=4000
 fi
 case "$PROCESSES" in separate|inprocess) ;; *)
   echo "demo: PLUMB_DEMO_PROCESSES must be 'separate' or 'inprocess'" >&2; exit 1 ;;
@@ -155,17 +161,17 @@ step() {
 step "1/8 sphere campaign: two-axis rig, $POINTS Fibonacci points (the paper used 10,000), sensors 11 and 12"
 observatory rig2 rig2 1 21,22 11,12
 resume "$P" campaign sphere "${CONNECT[@]}" --motors 21,22 --sensors 11,12 --points "$POINTS" \
-  --bin 400 --out "$OUT/sphere.csv"
+  --bin "$SPHERE_BIN" --out "$OUT/sphere.csv"
 close_observatory
 step "2/8 held-out sphere points for the accuracy check (another rig run, $HELDOUT points)"
 observatory heldout rig2 2 21,22 11,12
 resume "$P" campaign sphere "${CONNECT[@]}" --motors 21,22 --sensors 11,12 --points "$HELDOUT" \
-  --bin 400 --out "$OUT/heldout.csv"
+  --bin "$HELDOUT_BIN" --out "$OUT/heldout.csv"
 close_observatory
 step "3/8 circle campaign: single-axis rig, 4 holder attitudes x $STEPS shaft positions"
 observatory rig1 rig1 3 23,24 11,12
 resume "$P" campaign circles "${CONNECT[@]}" --motors 23,24 --sensors 11,12 --steps "$STEPS" \
-  --bin 400 --out "$OUT/circles.csv"
+  --bin "$CIRCLE_BIN" --out "$OUT/circles.csv"
 close_observatory
 step "4/8 calibrate both sensors (plumb calibrate)"
 for n in 11 12; do
@@ -176,7 +182,7 @@ done
 step "5/8 pointing campaign: the sensors on the simulated telescope (tube 11, hour axis 12), 23 positions"
 observatory scope scope 4 25,26 11,12
 resume "$P" campaign pointing "${CONNECT[@]}" --motors 25,26 --sensors 11,12 --astrometry 30 \
-  --positions 23 --latitude 47.5 --bin 400 --out "$OUT/obs.csv"
+  --positions 23 --latitude 47.5 --bin "$POINTING_BIN" --out "$OUT/obs.csv"
 run "$P" pointing fit --latitude 47.5 --obs "$OUT/obs.csv" --cal "$OUT/cal-node11.json" \
   --cal-hour "$OUT/cal-node12.json" --out "$OUT/model.json" > "$OUT/pointing-fit.log"
 tail -n 6 "$OUT/pointing-fit.log"

@@ -125,7 +125,8 @@ int run(const Options& o) {
                                       "sx_g",     "sy_g", "sz_g", "temp_lo_c", "temp_hi_c"};
   if (!cals.empty()) columns.insert(columns.end(), {"cal_x_g", "cal_y_g", "cal_z_g"});
   if (solver) {
-    columns.insert(columns.end(), {"ha_deg", "dec_deg", "alt_deg", "horizon", "flag"});
+    columns.insert(columns.end(),
+                   {"ha_deg", "dec_deg", "alt_deg", "horizon", "flag", "sigma_arcsec"});
   }
   std::string csv_path = o.csv.empty() && o.out.empty() ? "-" : o.csv;
   std::unique_ptr<io::CsvWriter> csv;
@@ -144,6 +145,7 @@ int run(const Options& o) {
     if (j.is_object() && j.contains("speed") && j["speed"].is_number()) time_scale = j["speed"];
   }
   std::map<uint8_t, Eigen::RowVector3d> latest_cal;
+  std::map<uint8_t, mount::BinSpread> latest_spread;  // each node's latest bin: spreads and n
   daq::AcquisitionOptions ao;
   ao.nodes = nodes.value();
   ao.max_bins = static_cast<uint8_t>(o.max_bins);
@@ -167,6 +169,8 @@ int run(const Options& o) {
         Eigen::RowVector3d raw(s.mean_g[0], s.mean_g[1], s.mean_g[2]);
         Eigen::RowVector3d a = it->second.apply(raw, chip_temp_c(s));
         latest_cal[b.node] = a;
+        latest_spread[b.node] = {Eigen::RowVector3d(s.stddev_g[0], s.stddev_g[1], s.stddev_g[2]),
+                                 std::max<int>(1, b.bin.n)};
         row.insert(row.end(), {num(a[0], 7), num(a[1], 7), num(a[2], 7)});
       }
     }
@@ -174,13 +178,18 @@ int run(const Options& o) {
       if (b.node == tube && latest_cal.count(tube)) {
         const Eigen::RowVector3d* hour_g =
             hour != 0 && latest_cal.count(hour) ? &latest_cal[hour] : nullptr;
-        mount::Solution sol = solver->solve(latest_cal[tube], hour_g);
+        // The noise this reading carries: its bins' own and the model's residual in quadrature.
+        const double noise_g = hour_g != nullptr && solver->model().has_hour_sensor
+                                   ? mount::reading_noise_g(solver->model(), {latest_spread[tube],
+                                                                              latest_spread[hour]})
+                                   : mount::reading_noise_g(solver->model(), {latest_spread[tube]});
+        mount::Solution sol = solver->solve(latest_cal[tube], hour_g, nullptr, noise_g);
         bool below = horizon->update(solver->altitude_from_tube(latest_cal[tube]), sol.sigma_rad);
         row.insert(row.end(), {num(sol.ha_rad * kDeg, 7), num(sol.dec_rad * kDeg, 7),
                                num(sol.alt_rad * kDeg, 7), below ? "below" : "ok",
-                               mount::flag_name(sol.flag)});
+                               mount::flag_name(sol.flag), num(sol.sigma_rad * kDeg * 3600, 4)});
       } else {
-        row.insert(row.end(), {"", "", "", "", ""});
+        row.insert(row.end(), {"", "", "", "", "", ""});
       }
     }
     csv->row(row);
