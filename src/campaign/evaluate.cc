@@ -1,8 +1,6 @@
 #include "campaign/evaluate.h"
 
 #include <Eigen/Geometry>
-#include <Eigen/LU>
-#include <Eigen/SVD>
 #include <algorithm>
 #include <cmath>
 
@@ -35,11 +33,8 @@ CalibrationScore score_calibration(const sensor::Calibration& cal,
   }
   s.raw_norm_rms_g = std::sqrt(raw2 / raw.size());
   s.norm_rms_g = std::sqrt(n2 / raw.size());
-  // Kabsch: the rotation R minimising Σ |a_k·R − t_k|².
-  Eigen::JacobiSVD<Eigen::Matrix3d> svd(m, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  Eigen::Matrix3d d = Eigen::Matrix3d::Identity();
-  if ((svd.matrixU() * svd.matrixV().transpose()).determinant() < 0) d(2, 2) = -1;
-  const Eigen::Matrix3d r = svd.matrixU() * d * svd.matrixV().transpose();
+  // Kabsch: the rotation R minimising Σ |a_k·R − t_k|² is the nearest rotation to Σ a_kᵀ t_k.
+  const Eigen::Matrix3d r = mount::nearest_rotation(m);
   s.frame_rotation_rad = mount::log_so3(r).norm();
   double e2 = 0;
   for (size_t k = 0; k < a.size(); ++k) {
