@@ -79,12 +79,9 @@ std::vector<sensor::Reading> readings(const std::string& path, bool circles) {
   std::vector<sensor::Reading> out;
   const size_t n = t.require("n");
   for (size_t r = 0; r < t.rows(); ++r) {
-    sensor::Reading s;
-    s.raw = vec(t, r, "x", "y", "z");
-    const Eigen::RowVector3d sd = vec(t, r, "sx", "sy", "sz");
-    s.sigma = sd / std::sqrt(t.number(r, n));
-    s.spread = sd.norm() / std::sqrt(3.0);
-    s.temp_c = t.number(r, t.require("temp"));
+    sensor::Reading s =
+        sensor::bin_reading(vec(t, r, "x", "y", "z"), vec(t, r, "sx", "sy", "sz"),
+                            static_cast<int>(t.number(r, n)), t.number(r, t.require("temp")));
     if (circles) s.run = static_cast<int>(t.number(r, t.require("run")));
     out.push_back(s);
   }
