@@ -528,7 +528,9 @@ Plan sphere_plan(const std::vector<Eigen::RowVector3d>& mesh_in, const std::vect
 
 Plan circles_plan(int steps_per_circle, const std::vector<uint8_t>& motors,
                   const std::vector<protocol::MotorConfig>& configs) {
-  PLUMB_CHECK(motors.size() == 2 && configs.size() == 2 && steps_per_circle >= 3);
+  PLUMB_CHECK((motors.size() == 1 || motors.size() == 2) && configs.size() == motors.size() &&
+              steps_per_circle >= 3);
+  const bool manual = motors.size() == 1;
   Plan p;
   p.kind = "circles";
   p.motors = motors;
@@ -537,13 +539,19 @@ Plan circles_plan(int steps_per_circle, const std::vector<uint8_t>& motors,
     for (int k = 0; k < steps_per_circle; ++k) {
       const double shaft = 2 * std::numbers::pi * k / steps_per_circle;
       PlanStep s;
-      s.targets = {steps_for(shaft, configs[0]), run - 1};
+      s.targets = {steps_for(shaft, configs[0])};
+      if (!manual) s.targets.push_back(run - 1);
       s.extra = {std::to_string(run), std::to_string(k), num(shaft * 180 / std::numbers::pi)};
+      if (manual) {
+        s.operator_prompt = "turn the holder to attitude " + std::to_string(run) +
+                            " of 4 (a face not used before), fix it, and keep hands off the rig";
+      }
       p.steps.push_back(std::move(s));
     }
   }
   p.signature = "circles steps=" + std::to_string(steps_per_circle) +
-                " motors=" + std::to_string(motors[0]) + "," + std::to_string(motors[1]);
+                " motors=" + std::to_string(motors[0]) +
+                (manual ? " holder=manual" : "," + std::to_string(motors[1]));
   return p;
 }
 
@@ -651,6 +659,14 @@ Result<CampaignReport> run_campaign(Link& link, const Plan& plan, const Campaign
     if (Status s = log->open(done); !s.ok()) return s;
   }
   report.steps_resumed = done.size();
+  if (!options.operator_action) {
+    for (const PlanStep& st : plan.steps) {
+      if (!st.operator_prompt.empty()) {
+        return Status(StatusCode::kInvalidInput, "this campaign needs an operator at the rig (" +
+                                                     st.operator_prompt + "), but none was given");
+      }
+    }
+  }
 
   for (uint8_t s : options.sensors) {
     if (Status st = link.configure_bins(s, options.bin_samples); !st.ok()) return st;
@@ -696,7 +712,8 @@ Result<CampaignReport> run_campaign(Link& link, const Plan& plan, const Campaign
     return plan.steps.size();
   };
   std::vector<uint16_t> cursors;
-  bool moving = false;  // the current step's move was started during the previous step
+  std::string confirmed;  // the operator prompt last done (none yet in this run)
+  bool moving = false;    // the current step's move was started during the previous step
   Clock::time_point lap_real = Clock::now();
   double lap_sim = sim0;
   for (size_t k = 0; k < plan.steps.size(); ++k) {
@@ -707,6 +724,14 @@ Result<CampaignReport> run_campaign(Link& link, const Plan& plan, const Campaign
       break;
     }
     const PlanStep& step = plan.steps[k];
+    if (!step.operator_prompt.empty() && step.operator_prompt != confirmed) {
+      PLUMB_CHECK(!moving);  // no overlapping move across a prompt (below)
+      lap(&timing.record, &lap_real, &lap_sim);
+      if (Status s = options.operator_action(step.operator_prompt); !s.ok()) return s;
+      confirmed = step.operator_prompt;
+      lap_real = Clock::now();  // the operator's time is no phase of the rig
+      lap_sim = sim_now();
+    }
     if (!moving) {
       lap(&timing.record, &lap_real, &lap_sim);
       if (Status s = start_move(k); !s.ok()) return s;
@@ -756,7 +781,8 @@ Result<CampaignReport> run_campaign(Link& link, const Plan& plan, const Campaign
     // The bins are in hand: the next move can start while they are written.
     if (options.overlap) {
       const size_t next = next_step(k);
-      if (next < plan.steps.size() && !(options.stop && options.stop->load())) {
+      if (next < plan.steps.size() && !(options.stop && options.stop->load()) &&
+          plan.steps[next].operator_prompt == step.operator_prompt) {
         if (Status s = start_move(next); !s.ok()) return s;
         moving = true;
       }

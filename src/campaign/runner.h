@@ -99,6 +99,10 @@ class Link {
 struct PlanStep {
   std::vector<int32_t> targets;    // per motor, microsteps
   std::vector<std::string> extra;  // values of Plan::columns
+  // What the operator must do by hand before this step (e.g. turn the holder of the
+  // single-axis rig); empty: nothing. run_campaign asks (CampaignOptions::operator_action)
+  // whenever it differs from the last step's, and after a resume.
+  std::string operator_prompt;
 };
 
 struct Plan {
@@ -129,8 +133,10 @@ std::vector<size_t> sphere_tour(const std::vector<Eigen::RowVector3d>& mesh);
 // The travel of a plan: Σ over consecutive steps of the largest |Δ| of the motors'
 // targets, microsteps (both motors move at once, so the slower decides).
 double plan_travel_steps(const Plan& plan);
-// Circles (single-axis rig): motors = {shaft, holder}; for each of the four holder attitudes,
-// `steps_per_circle` shaft positions over one revolution.
+// Circles (single-axis rig): for each of the four holder attitudes, `steps_per_circle` shaft
+// positions over one revolution. motors = {shaft, holder}: a motorised holder (attitude k at
+// holder position k − 1, as the simulated rig has it); motors = {shaft}: the holder is turned
+// by hand, and the first step of each attitude carries an operator prompt.
 Plan circles_plan(int steps_per_circle, const std::vector<uint8_t>& motors,
                   const std::vector<protocol::MotorConfig>& configs);
 // Pointing: motors = {hour axis, declination axis}; positions (τ, δ) in radians.
@@ -169,6 +175,10 @@ struct CampaignOptions {
   bool overlap = true;
   // In simulation: the simulated clock (seconds), for the timing profile of the report.
   std::function<double()> sim_clock;
+  // Called with a step's operator prompt (PlanStep::operator_prompt) before its move; returns
+  // when the operator has done it. An error stops the campaign (what is recorded stays; run it
+  // again to resume). Required by plans with prompts.
+  std::function<Status(const std::string& prompt)> operator_action;
 };
 
 // Where the time of a campaign went, summed over the steps of this run; real seconds

@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 #include <unistd.h>
+#include <Eigen/Eigenvalues>
 
 #include <algorithm>
 #include <filesystem>
@@ -150,6 +151,74 @@ TEST(Runner, ResumeLosesAndDuplicatesNothing) {
     EXPECT_NE(r.status().message().find("another campaign"), std::string::npos)
         << r.status().message();
   }
+}
+
+// A holder turned by hand: the plan commands the shaft alone and asks the operator once per
+// attitude (and again after a resume); here the "operator" turns the simulated rig's holder
+// motor. The true gravity of the circles must lie in four different planes.
+TEST(Runner, ManualHolderPromptsOncePerAttitudeAndOnResume) {
+  SceneOptions so;
+  so.kind = "rig1";
+  so.motors = {23, 24};
+  so.sensors = {11};
+  so.bin_samples = 100;
+  CampaignOptions o;
+  o.sensors = {11};
+  o.stem = temp_stem("manual");
+  o.bin_samples = 100;
+  std::filesystem::remove(campaign_file(o.stem, 11));
+  std::vector<std::string> prompts;
+  const int steps = 4;
+  for (size_t max_steps : {6, 0}) {  // stop inside attitude 2, then resume
+    auto obs = LocalObservatory::start(so, 40.0);
+    ASSERT_TRUE(obs.ok()) << obs.status().message();
+    Link link(obs.value()->client());
+    const Plan plan = circles_plan(steps, {23}, configs(link, {23}));
+    EXPECT_EQ(plan.motors.size(), 1u);
+    ASSERT_TRUE(link.home_all({24}).ok());  // the stand-in operator's own motor
+    Scene* scene = &obs.value()->scene();
+    o.truth = [scene](uint8_t n, uint16_t seq) { return scene->truth(n, seq); };
+    {
+      CampaignOptions none = o;
+      none.max_steps = 1;
+      none.operator_action = nullptr;
+      auto r = run_campaign(link, plan, none);
+      ASSERT_FALSE(r.ok());
+      EXPECT_NE(r.status().message().find("needs an operator"), std::string::npos);
+    }
+    o.max_steps = max_steps;
+    o.operator_action = [&](const std::string& prompt) -> Status {
+      prompts.push_back(prompt);
+      const int attitude = prompt[prompt.find("attitude ") + 9] - '1';
+      return link.move_and_settle({24}, {attitude}, 60);
+    };
+    auto r = run_campaign(link, plan, o);
+    ASSERT_TRUE(r.ok()) << r.status().message();
+  }
+  ASSERT_EQ(prompts.size(), 5u);  // 1, 2 | 2 again after the resume, 3, 4
+  for (int k : {0, 1, 3, 4}) {
+    EXPECT_NE(prompts[k].find("attitude " + std::to_string(k < 2 ? k + 1 : k)), std::string::npos)
+        << prompts[k];
+  }
+  EXPECT_NE(prompts[2].find("attitude 2"), std::string::npos);
+  io::CsvTable t = io::read_csv(campaign_file(o.stem, 11));
+  ASSERT_EQ(t.rows(), 4u * steps);
+  // Each circle's true gravity lies in a plane; its normal differs from attitude to attitude.
+  std::vector<Eigen::Vector3d> normals;
+  for (int run = 0; run < 4; ++run) {
+    Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
+    for (int k = 0; k < steps; ++k) {
+      const size_t row = static_cast<size_t>(run * steps + k);
+      const Eigen::Vector3d g(t.number(row, t.require("gx")), t.number(row, t.require("gy")),
+                              t.number(row, t.require("gz")));
+      scatter += g * g.transpose();
+    }
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(scatter);
+    normals.push_back(eig.eigenvectors().col(0));
+  }
+  for (int a = 0; a < 4; ++a)
+    for (int b = a + 1; b < 4; ++b)
+      EXPECT_LT(std::abs(normals[a].dot(normals[b])), 0.99) << a << " " << b;
 }
 
 TEST(SphereTour, VisitsEveryPointOnceWithShortMoves) {

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <csignal>
 #include <cstdio>
+#include <iostream>
 #include <memory>
 #include <numbers>
 #include <string>
@@ -74,7 +75,12 @@ int run_impl(const Options& o) {
   }
   const std::vector<uint8_t> motors = nodes(o.motors, "--motors");
   const std::vector<uint8_t> sensors = nodes(o.sensors, "--sensors");
-  if (motors.size() != 2) throw CommandError("--motors: give two motor nodes");
+  if (o.kind == "circles" ? motors.empty() || motors.size() > 2 : motors.size() != 2) {
+    throw CommandError(o.kind == "circles"
+                           ? "--motors: give the shaft motor, then the holder's (or the shaft "
+                             "motor alone: the holder is turned by hand, when prompted)"
+                           : "--motors: give two motor nodes");
+  }
   if (o.kind == "pointing" && sensors.size() != 2) {
     throw CommandError("--sensors: give the tube sensor, then the hour-axis sensor");
   }
@@ -181,6 +187,20 @@ int run_impl(const Options& o) {
   co.overlap = !o.no_overlap;
   const bool tty = isatty(STDERR_FILENO);
   co.progress = [tty](const campaign::Progress& p) { show(p, tty); };
+  // A holder turned by hand (circles with the shaft motor alone): ask at the terminal.
+  co.operator_action = [](const std::string& prompt) -> Status {
+    std::fprintf(stderr,
+                 "\nplumb campaign: %s; then press Enter (Ctrl-D stops here; the same command "
+                 "resumes)\n",
+                 prompt.c_str());
+    std::string line;
+    if (!std::getline(std::cin, line)) {
+      return Status(StatusCode::kUnavailable,
+                    "stopped at the operator prompt (end of input); what was measured is kept: "
+                    "run the same command again to resume");
+    }
+    return Status::Ok();
+  };
   if (local) {
     campaign::Scene* scene = &local->scene();
     co.truth = [scene](uint8_t n, uint16_t seq) { return scene->truth(n, seq); };
@@ -233,7 +253,10 @@ void common_impl(CLI::App* sub, Options& o) {
       ->capture_default_str();
   sub->add_option("--seed", o.seed, "with --sim: seed of the mechanics and noise");
   sub->add_option("--units-seed", o.units_seed, "with --sim: seed of the sensor units");
-  sub->add_option("--motors", o.motors, "motor nodes, e.g. 21,22")->required();
+  sub->add_option("--motors", o.motors,
+                  "motor nodes, e.g. 21,22 (circles: shaft,holder; the shaft alone: the holder "
+                  "is turned by hand when prompted)")
+      ->required();
   sub->add_option("--sensors", o.sensors, "sensor nodes, e.g. 11,12,13")->required();
   sub->add_option("--out", o.out, "FILE.csv: writes FILE-node<ID>.csv per sensor")->required();
   sub->add_option("--bin", o.bin, "samples per bin (800 per second)")->capture_default_str();
