@@ -21,8 +21,10 @@
 #     the band. The switch (mount/horizon.h) trips when the measured altitude − 3σ < LIMIT and
 #     clears when it exceeds LIMIT + 0.5° (hysteresis). So a "missed" reading (truly below,
 #     flag ok) needs an error > 3σ: band smear + 3σ; a "false alarm" (truly above, flag below)
-#     is one above LIMIT + 0.5° + the switch's own 3σ + 3σ of error: band 0.5° + smear + 6σ
-#     (smear: how far the true altitude moved over the bin).
+#     is one above LIMIT + 0.5° + the switch's own 3σ + 3σ of error: band 0.5° + smear + 3σ +
+#     3σ_daq (smear: how far the true altitude moved over the bin; σ_daq: daq's sigma_arcsec of
+#     that reading, which its switch used: the reading's own bins' noise, so it varies from
+#     reading to reading around the median σ used here).
 set -euo pipefail
 P=$1; OUT=$2; TUBE=$3; HOUR=$4; LIMIT=$5; K=${6:-2}; M=${7:-5}; BIN=${8:-80}
 LIVE="$OUT/live.csv"; TRUTH="$OUT/truth-scope.csv"
@@ -34,11 +36,13 @@ done
 awk -F, -v tube="$TUBE" -v hour="$HOUR" '
   /^#/ { next }
   !hdr { for (i = 1; i <= NF; i++) c[$i] = i; hdr = 1
-         print "seq,ax,ay,az,hx,hy,hz,daq_ha,daq_dec,daq_horizon,daq_flag"; next }
+         for (k = split("node seq cal_x_g cal_y_g cal_z_g ha_deg dec_deg horizon flag sigma_arcsec", need, " "); k > 0; k--)
+           if (!(need[k] in c)) { printf "check-live: %s has no column %s (written by plumb daq --model of this version?)\n", FILENAME, need[k] > "/dev/stderr"; bad = 1; exit 1 }
+         print "seq,ax,ay,az,hx,hy,hz,daq_ha,daq_dec,daq_horizon,daq_flag,daq_sigma"; next }
   $c["node"] == hour && $c["cal_x_g"] != "" { h = $c["cal_x_g"] "," $c["cal_y_g"] "," $c["cal_z_g"] }
   $c["node"] == tube && $c["ha_deg"] != "" && h != "" {
     print $c["seq"] "," $c["cal_x_g"] "," $c["cal_y_g"] "," $c["cal_z_g"] "," h "," \
-          $c["ha_deg"] "," $c["dec_deg"] "," $c["horizon"] "," $c["flag"] }
+          $c["ha_deg"] "," $c["dec_deg"] "," $c["horizon"] "," $c["flag"] "," $c["sigma_arcsec"] }
 ' "$LIVE" > "$OUT/live-solve-in.csv"
 WHITE=$(awk -F, -v n="$BIN" '/^#/ { next } !hdr { for (i = 1; i <= NF; i++) c[$i] = i; hdr = 1; next }
   $c["sx_g"] != "" { print sqrt(($c["sx_g"] ^ 2 + $c["sy_g"] ^ 2 + $c["sz_g"] ^ 2) / 3 / n) }' "$LIVE" |
@@ -81,7 +85,8 @@ awk -F, -v tube="$TUBE" -v limit="$LIMIT" -v K="$K" -v M="$M" '
     band = smear[s] + 3 * sig / as
     below = ($c["daq_horizon"] == "below")
     if (alt[s] < limit - band) { truly_below++; if (!below) missed++ }
-    if (alt[s] > limit + 0.5 + band + 3 * sig / as && below) false_alarm++
+    # The switch margin is 3 sigma of the daq solution (its per-reading noise), not of this one.
+    if (alt[s] > limit + 0.5 + band + 3 * $c["daq_sigma"] / as && below) false_alarm++
     if (below) tripped++
     # Pointing, readings at rest with an ok solution.
     if (!rest[s] || $c["daq_flag"] != "ok") next
