@@ -80,17 +80,18 @@ struct HorizonScore {
   size_t true_below = 0;  // readings truly below the limit
   size_t tripped = 0;     // readings where the switch said "below"
   size_t agree = 0;
-  size_t missed = 0;             // truly below by more than `band`, switch said fine
-  size_t false_alarm = 0;        // truly above by more than `band` (+ hysteresis), switch tripped
-  size_t in_band = 0;            // disagreements within the band around the limit (allowed)
+  size_t missed = 0;       // truly below by more than `band`, switch said fine
+  size_t false_alarm = 0;  // truly above by more than `band` + trip margin + hysteresis, tripped
+  size_t in_band = 0;      // disagreements within the band around the limit (allowed)
   double alt_error_rms_rad = 0;  // altitude from the tube sensor vs true altitude
   std::vector<bool> decisions;
 };
 
 // HorizonLimit (mount/horizon.h) fed with Solver::altitude_from_tube of every tube reading in
 // order; a disagreement with the truth counts as missed / false alarm only outside `band_rad`
-// of the limit (the bin's motion smear plus the switch's 3σ) — on the side of hysteresis the
-// band also includes the hysteresis.
+// of the limit (the bin's motion smear plus 3σ of error); a false alarm (truly above, switch
+// tripped) also only beyond the switch's own trip margin (margin_rad + its 3σ) and the
+// hysteresis, since the switch clears only above trip altitude + hysteresis.
 HorizonScore score_horizon(const mount::MountModel& model,
                            const std::vector<Eigen::RowVector3d>& tube,
                            const std::vector<double>& true_alt_rad, double limit_rad,

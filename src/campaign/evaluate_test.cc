@@ -123,5 +123,44 @@ TEST(ScoreCalibration, HeldOutNoiseIsRemovedInQuadrature) {
   EXPECT_EQ(plain.angle_rms_rad, s.angle_rms_rad);
 }
 
+// Exact readings along a dive below the limit and back: the switch, with its 3σ margin and
+// hysteresis, stays tripped a little above the limit on the way up; that is the design, not a
+// false alarm. A reading that claims a low altitude while the mount is truly high is one.
+TEST(ScoreHorizon, HysteresisAndMarginAreNotFalseAlarmsAWrongReadingIs) {
+  mount::MountModel m = scope();
+  m.noise_g = 1e-3;  // 3σ = 0.17°
+  const double deg = std::numbers::pi / 180, limit = 10 * deg, hyst = 0.5 * deg;
+  const double tau = 0.0;
+  // On the meridian the altitude is 90° − φ + δ: declinations for the wanted altitudes.
+  auto reading = [&](double alt_rad) {
+    const double delta = alt_rad - (std::numbers::pi / 2 - m.latitude_rad);
+    return mount::tube_reading(m, tau, delta);
+  };
+  std::vector<double> alts;
+  for (double a = 20; a >= 5; a -= 0.25) alts.push_back(a * deg);
+  for (double a = 5; a <= 20; a += 0.25) alts.push_back(a * deg);
+  std::vector<Eigen::RowVector3d> tube;
+  for (double a : alts) tube.push_back(reading(a));
+  for (size_t k = 0; k < alts.size(); ++k)
+    ASSERT_NEAR(mount::altitude(m, tau, alts[k] - (std::numbers::pi / 2 - m.latitude_rad)), alts[k],
+                1e-9);
+  // On the way up, the reading at a true 10.75° errs by −0.15° (< 3σ): the switch, whose trip
+  // altitude + hysteresis is 10.67°, is still tripped, which is within what the band allows.
+  for (size_t k = alts.size() / 2; k < alts.size(); ++k) {
+    if (std::abs(alts[k] - 10.75 * deg) < 1e-9) tube[k] = reading(10.6 * deg);
+  }
+  const double band = 3 * m.noise_g;
+  HorizonScore h = score_horizon(m, tube, alts, limit, hyst, 0, band);
+  EXPECT_EQ(h.missed, 0u);
+  EXPECT_EQ(h.false_alarm, 0u);
+  EXPECT_GT(h.in_band, 0u);  // tripped on the way up between 10° and 10.5° + 3σ
+  EXPECT_GT(h.true_below, 0u);
+  // The mount is truly at 20° but the last reading says 5°: the switch trips wrongly.
+  tube.push_back(reading(5 * deg));
+  alts.push_back(20 * deg);
+  h = score_horizon(m, tube, alts, limit, hyst, 0, band);
+  EXPECT_EQ(h.false_alarm, 1u);
+}
+
 }  // namespace
 }  // namespace plumb::campaign
