@@ -170,6 +170,24 @@ class AppendLog {
 
 // ---- Link -----------------------------------------------------------------------------------
 
+namespace {
+
+// The error for the first sensor in `sensors` whose bin `got` still lacks after timeout_s.
+Status no_bin_yet(const std::vector<uint8_t>& sensors,
+                  const std::vector<std::optional<protocol::Bin>>& got, double timeout_s) {
+  for (size_t i = 0; i < sensors.size(); ++i) {
+    if (!got[i]) {
+      return Status(StatusCode::kUnavailable, "node " + std::to_string(sensors[i]) +
+                                                  ": no bin after sync-start within " +
+                                                  std::to_string(static_cast<int>(timeout_s)) +
+                                                  " s; is it a sensor node and sampling?");
+    }
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
 Result<protocol::ReplyFrame> Link::call(protocol::Request request) {
   Status last;
   ++calls_;
@@ -358,14 +376,7 @@ Result<std::vector<protocol::Bin>> Link::read_static(const std::vector<uint8_t>&
     }
     if (all) break;
     if (seconds_since(t0) > timeout_s) {
-      for (size_t i = 0; i < sensors.size(); ++i) {
-        if (!got[i]) {
-          return Status(StatusCode::kUnavailable, "node " + std::to_string(sensors[i]) +
-                                                      ": no bin after sync-start within " +
-                                                      std::to_string(static_cast<int>(timeout_s)) +
-                                                      " s; is it a sensor node and sampling?");
-        }
-      }
+      if (Status s = no_bin_yet(sensors, got, timeout_s); !s.ok()) return s;
     }
     pause_ms(10);
   }
@@ -437,14 +448,7 @@ Result<std::vector<protocol::Bin>> Link::read_sync_bins(const std::vector<uint8_
       continue;
     }
     if (seconds_since(t0) > timeout_s) {
-      for (size_t i = 0; i < sensors.size(); ++i) {
-        if (!got[i]) {
-          return Status(StatusCode::kUnavailable, "node " + std::to_string(sensors[i]) +
-                                                      ": no bin after sync-start within " +
-                                                      std::to_string(static_cast<int>(timeout_s)) +
-                                                      " s; is it a sensor node and sampling?");
-        }
-      }
+      if (Status s = no_bin_yet(sensors, got, timeout_s); !s.ok()) return s;
     }
     if (!again_now) std::this_thread::sleep_for(std::chrono::microseconds(poll_us));
   }
