@@ -54,6 +54,8 @@ class FirmwareSimNode final : public SimNode {
     }
   }
 
+  bool takes_words_early() const override { return true; }
+
   void on_word(Word w, double end_s) override {
     if (end_s >= options_.power_on_s) node_->receive(w, end_s - options_.power_on_s);
   }

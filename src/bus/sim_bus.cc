@@ -185,7 +185,12 @@ void SimBus::run_connection(int fd, int listen_fd) {
         odd = -1;
         double start = std::max(t, wire_free_s_);
         wire_free_s_ = start + word_s;
-        to_nodes.push_back({w, wire_free_s_});
+        to_nodes.push_back({w, wire_free_s_, maybe_corrupt(w)});
+        for (size_t k = 0; k < nodes_.size(); ++k) {
+          if (nodes_[k]->takes_words_early() && !vanished(nodes_[k]->address(), wire_free_s_)) {
+            nodes_[k]->on_word(to_nodes.back().heard, wire_free_s_);
+          }
+        }
         if (timing::enabled()) {
           timing::mark_at(timing::kRequestWireEnd, to_steady_ns(wire_free_s_));
           timing::request_started();
@@ -200,7 +205,6 @@ void SimBus::run_connection(int fd, int listen_fd) {
       PendingWord pw = to_nodes.front();
       to_nodes.pop_front();
       step_nodes(pw.end_s);
-      Word heard = maybe_corrupt(pw.word);
       last_activity_s = pw.end_s;
       timing::mark(timing::kRequestDelivered);
       for (size_t k = 0; k < nodes_.size(); ++k) {
@@ -209,7 +213,7 @@ void SimBus::run_connection(int fd, int listen_fd) {
           ++counters_.words_missed_while_vanished;
           continue;
         }
-        nodes_[k]->on_word(heard, pw.end_s);
+        if (!nodes_[k]->takes_words_early()) nodes_[k]->on_word(pw.heard, pw.end_s);
         state[k].replying = false;
       }
     }
@@ -230,7 +234,7 @@ void SimBus::run_connection(int fd, int listen_fd) {
         if (state[k].dropping || vanished(nodes_[k]->address(), tw.end_s)) continue;
         wire_free_s_ = std::max(tw.end_s, wire_free_s_ + word_s);
         last_activity_s = wire_free_s_;
-        to_master.push_back({maybe_corrupt(tw.word), wire_free_s_});
+        to_master.push_back({maybe_corrupt(tw.word), wire_free_s_, 0});
         if (timing::take_first_reply_word()) {
           timing::mark_at(timing::kReplyWireStart, to_steady_ns(wire_free_s_ - word_s));
         }

@@ -48,8 +48,13 @@ class SimNode {
   // Runs the node's firmware up to simulated time `t_s` (seconds since the simulation
   // started; never decreases): sampling, binning, answering frames.
   virtual void advance_to(double t_s) = 0;
-  // A word whose stop bit reached the node's UART at `end_s` (<= the last advance_to time).
+  // A word whose stop bit reached the node's UART at `end_s` (<= the last advance_to time,
+  // unless the node takes words early).
   virtual void on_word(Word w, double end_s) = 0;
+  // True for a node that takes each word as soon as the master has sent it, with its future
+  // end_s, and keeps it until its own clock gets there (firmware::HostNode): its receive
+  // interrupt then runs in the middle of a main-loop pass, as on the AVR, instead of after it.
+  virtual bool takes_words_early() const { return false; }
   // The words the node has transmitted up to the last advance_to, oldest first, each stamped
   // with the end of its stop bit (the node models its own reply delay and character timing).
   virtual std::vector<TimedWord> take_output() = 0;
@@ -104,6 +109,7 @@ class SimBus {
   struct PendingWord {
     Word word;
     double end_s;  // simulated time its last bit leaves the wire
+    Word heard;    // the word as the nodes hear it (corrupted by a fault, or the same)
   };
   void step_nodes(double t_s);
   // Steady-clock nanoseconds of simulated time t_s (for timing marks).

@@ -98,6 +98,7 @@ class SceneSensorNode final : public bus::SimNode {
     }
   }
 
+  bool takes_words_early() const override { return true; }
   void on_word(bus::Word w, double end_s) override { node_->receive(w, end_s); }
 
   std::vector<bus::TimedWord> take_output() override {

@@ -30,6 +30,7 @@ HostNode::HostNode(HostNodeOptions options) : options_(std::move(options)) {
 
 void HostNode::reset() {
   node_ = std::make_unique<Node>();
+  hal_.on_clock = [this] { deliver_due(); };
   hal_.tx_started = false;
   hal_.tx_idle = true;
   hal_.reset_to_bootloader = false;
@@ -61,6 +62,7 @@ void HostNode::pump_tx() {
 
 void HostNode::advance_to(double t_s) {
   while (hal_.now_s < t_s) {
+    deliver_due();
     pump_tx();
     const double before = hal_.now_s;
     node_poll(node_.get());
@@ -71,13 +73,27 @@ void HostNode::advance_to(double t_s) {
 }
 
 void HostNode::receive(uint16_t word, double t_s) {
-  // A word from the future: run the firmware up to its arrival first, so the receiver's quiet
-  // time never runs backwards.
-  if (t_s > hal_.now_s) advance_to(t_s);
+  if (t_s > hal_.now_s || !rx_pending_.empty()) {
+    PLUMB_CHECK(rx_pending_.empty() || rx_pending_.back().t_s <= t_s);
+    rx_pending_.push_back({t_s, word});
+    deliver_due();
+    return;
+  }
   hal_.in_isr = true;
   hal_.isr_time_s = t_s;
   node_rx_word(node_.get(), word);
   hal_.in_isr = false;
+}
+
+void HostNode::deliver_due() {
+  while (!rx_pending_.empty() && rx_pending_.front().t_s <= hal_.now_s) {
+    const TxWord w = rx_pending_.front();
+    rx_pending_.pop_front();
+    hal_.in_isr = true;
+    hal_.isr_time_s = w.t_s;
+    node_rx_word(node_.get(), w.word);
+    hal_.in_isr = false;
+  }
 }
 
 std::vector<HostNode::TxWord> HostNode::take_output() {

@@ -8,7 +8,7 @@
 //   HostNode node(o);                          // EEPROM programmed, firmware booted at t = 0
 //   node.advance_to(0.5);                      // run the firmware for half a second
 //   for (uint16_t w : request.words()) {       // words arrive one character apart
-//     t += node.char_time_s(); node.advance_to(t); node.receive(w, t);
+//     t += node.char_time_s(); node.receive(w, t);   // ahead of the node's clock is fine
 //   }
 //   node.advance_to(t + 0.01);
 //   for (const HostNode::TxWord& w : node.take_output()) ...   // the reply, time-stamped
@@ -22,6 +22,7 @@
 
 #include <array>
 #include <cstdint>
+#include <deque>
 #include <memory>
 #include <vector>
 
@@ -80,6 +81,7 @@ class HostNode {
 
  private:
   void pump_tx();
+  void deliver_due();  // runs the receive interrupt for the words that have arrived by now()
 
   HostNodeOptions options_;
   HostHal hal_;
@@ -87,7 +89,8 @@ class HostNode {
   std::unique_ptr<VirtualMma8453q> accel_;
   std::unique_ptr<VirtualTmp117> temp_lo_, temp_hi_;
   std::vector<TxWord> out_;
-  double tx_free_s_ = 0;  // when the transmitter can start the next word
+  std::deque<TxWord> rx_pending_;  // words from the future, in time order
+  double tx_free_s_ = 0;           // when the transmitter can start the next word
   uint64_t passes_ = 0;
 };
 

@@ -46,12 +46,12 @@ struct Exchange {
 Exchange transact(HostNode& node, const std::vector<uint16_t>& words, double wait_s = 0.006) {
   Exchange ex;
   double t = node.now();
-  for (uint16_t w : words) {
+  for (uint16_t w : words) {  // handed over ahead: the receive interrupt runs mid-pass
     t += node.char_time_s();
-    node.advance_to(t);
     node.receive(w, t);
   }
   ex.request_end_s = t;
+  node.advance_to(t);
   node.take_output();
   node.advance_to(t + wait_s);
   ReplyAssembler a;
@@ -507,6 +507,9 @@ TEST(HostNode, ReplyStartsWithinTheGuaranteedDelay) {
   }
   EXPECT_LE(worst, kMaxReplyDelayUs * 1e-6);
   EXPECT_GE(best, 2 * node.char_time_s() - 1e-9) << "never before the commit gap";
+  // The loop holds its I2C for an arriving frame: the gap, the modelled reply set-up and one
+  // pass's overhead, never a whole I2C transaction (0.45 ms) on top (538 us without the hold).
+  EXPECT_LE(worst, 2 * node.char_time_s() + node.hal().reply_setup_s + 30e-6);
   std::printf("reply delay (host model): %.0f..%.0f us\n", best * 1e6, worst * 1e6);
 }
 

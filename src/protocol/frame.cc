@@ -134,6 +134,21 @@ PLUMB_OUT_OF_LINE bool FrameReceiver::poll(uint16_t now) {
   }
 }
 
+PLUMB_OUT_OF_LINE bool FrameReceiver::ready_within(uint16_t now, uint16_t ticks,
+                                                   uint16_t char_ticks) const {
+  const uint16_t quiet = static_cast<uint16_t>(now - last_);
+  uint16_t left;
+  if (state_ == kComplete) {
+    left = commit_gap_;
+  } else if (state_ == kFill && pos_ >= 2 && quiet <= 2 * char_ticks) {
+    const uint8_t bytes = static_cast<uint8_t>(frame_size(buf_[1]) - pos_);
+    left = static_cast<uint16_t>(bytes * char_ticks + commit_gap_);
+  } else {
+    return false;
+  }
+  return left <= quiet || static_cast<uint16_t>(left - quiet) <= ticks;
+}
+
 void FrameReceiver::release() {
   if (state_ == kReady) state_ = kIdle;
   if (state_ == kReadySkip) state_ = kSkip;

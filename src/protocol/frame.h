@@ -64,9 +64,12 @@ class FrameReceiver {
   // True while a frame is partly received or complete but not yet handed over: the line is
   // busy, the node must not start a transmission.
   bool busy() const { return state_ == kFill || state_ == kComplete; }
-  // A good frame for this node is in: only its quiet gap (commit_gap ticks) is left before
-  // poll() hands it over.
-  bool committing() const { return state_ == kComplete; }
+  // True when poll() will hand over a frame for this node within `ticks` of `now`, if the rest
+  // of it follows back to back at `char_ticks` per character: it is complete and only its quiet
+  // gap is left, or its length is known and its bytes are still arriving (a line quiet for more
+  // than two characters is not waited for: its frame may take up to `timeout`). The node uses
+  // this to hold an I2C transaction that would otherwise delay its reply.
+  bool ready_within(uint16_t now, uint16_t ticks, uint16_t char_ticks) const;
 
   // The pending frame (valid while poll() returns true).
   uint8_t frame_address() const { return buf_[0]; }

@@ -357,6 +357,29 @@ TEST(FrameReceiver, AcceptsAWellFormedFrameAfterTheQuietGap) {
   EXPECT_FALSE(r.rx.poll(r.t));
 }
 
+TEST(FrameReceiver, SaysWhenAnArrivingFrameWillBeReady) {
+  Rx r(3);
+  const Bytes& f = kIdentifyReq;  // 6 bytes
+  EXPECT_FALSE(r.rx.ready_within(r.t, 1000, 11)) << "nothing coming";
+  r.rx.push(address_word(f[0]), r.t);
+  r.t += 11;
+  EXPECT_FALSE(r.rx.ready_within(r.t, 1000, 11)) << "length not known yet";
+  for (size_t i = 1; i < 4; ++i, r.t += 11) r.rx.push(data_word(f[i]), r.t);
+  // 4 of 6 bytes in, the last one pushed 11 ticks ago: ready in 2 x 11 + gap - 11 ticks.
+  const uint16_t left = 2 * 11 + kGap - 11;
+  EXPECT_TRUE(r.rx.ready_within(r.t, left, 11));
+  EXPECT_FALSE(r.rx.ready_within(r.t, left - 1, 11));
+  EXPECT_FALSE(r.rx.ready_within(r.t + 12, 1000, 11)) << "a line quiet for over 2 characters";
+  for (size_t i = 4; i < f.size(); ++i, r.t += 11) r.rx.push(data_word(f[i]), r.t);
+  EXPECT_TRUE(r.rx.ready_within(r.t, kGap - 11, 11)) << "complete: only the gap is left";
+  EXPECT_FALSE(r.rx.poll(r.t));
+  EXPECT_TRUE(r.settle());
+  EXPECT_FALSE(r.rx.ready_within(r.t, 1000, 11)) << "handed over";
+  Rx other(4);
+  other.send(f);
+  EXPECT_FALSE(other.rx.ready_within(other.t, 1000, 11)) << "another node's frame";
+}
+
 TEST(FrameReceiver, AcceptsMulticastAndPayload) {
   Rx r(7);
   r.send(kSyncStart);

@@ -35,7 +35,12 @@ constexpr uint16_t kBootStart = 0x1800;
 
 // Receiver timing in ticks (115200 per second): the quiet gap after a frame before it is acted
 // on (2 characters of 11 bits) and the silence that cuts off a frame (20 ms).
+constexpr uint16_t kCharTicks = 11;
 constexpr uint16_t kCommitGapTicks = 22;
+// The longest I2C step of the main loop in ticks: the two thermometer reads of a bin close,
+// 2 x (2 + 9 x 5) bits at 204.8 kHz = 0.459 ms (the sample read, 2 + 9 x 10 bits, is 0.449 ms).
+// A frame that will be ready sooner than that is waited for instead (node_poll).
+constexpr uint16_t kI2cStepTicks = 53;
 constexpr uint16_t kFrameTimeoutTicks = 2304;
 
 // Defaults when the EEPROM holds no valid configuration: 800 Hz, +-2 g, 80 samples per bin

@@ -279,6 +279,15 @@ void handle_frame(Node* n) {
   }
 }
 
+// True when a frame for this node will be ready for service_rx within one I2C step.
+bool rx_ready_soon(Node* n) {
+  if (!n->rx.busy()) return false;  // one byte, read atomically: the usual case costs no more
+  const uint8_t s = hal_irq_save(n->hal);
+  const bool soon = n->rx.ready_within(hal_ticks(n->hal), kI2cStepTicks, kCharTicks);
+  hal_irq_restore(n->hal, s);
+  return soon;
+}
+
 void service_rx(Node* n) {
   if (n->tx.active) return;
   uint8_t s = hal_irq_save(n->hal);
@@ -340,17 +349,21 @@ void node_init(Node* n, HalContext* h) {
 void node_poll(Node* n) {
   hal_watchdog_kick(n->hal);
   // The receiver is checked between the I2C transactions too (each blocks the loop for up to
-  // 0.45 ms at 204.8 kHz), so a frame waits for at most one of them before it is acted on:
+  // 0.46 ms at 204.8 kHz), so a frame waits for at most one of them before it is acted on:
   // receiver, sample, [receiver, close the bin], receiver. One call site for service_rx, so
   // the command handlers are inlined once (their stack space counts against 512 B of RAM).
+  // A bin left complete by a held pass (below) is closed first.
   enum : uint8_t { kSample, kClose, kLast, kDone };
-  uint8_t stage = kSample;
+  uint8_t stage = bin_complete(n) ? kClose : kSample;
   do {
     service_rx(n);
+    if (stage != kLast && !n->tx.active && rx_ready_soon(n)) {
+      // A frame that will be ready before the next I2C step would end (its last bytes are
+      // arriving, or only its commit gap is left) is acted on first: return and come back.
+      // The sample waits in the chip; a complete bin is closed by the next pass.
+      return;
+    }
     if (stage == kSample) {
-      // A frame that waits only for its commit gap (<= 2 characters) is acted on before the
-      // pass starts its I2C traffic: return and come back (the sample waits in the chip).
-      if (n->rx.committing() && !n->tx.active) return;
       stage = sample(n) ? kClose : kLast;
     } else if (stage == kClose) {
       // A command just handled (configure, sync-start) may have restarted the bin.

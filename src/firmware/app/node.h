@@ -9,10 +9,11 @@
 //   // transmit interrupt:  if (!node_tx_next(&node, &word)) stop transmitting;
 //
 // Reply timing: node_poll() checks the receiver before, between and after its I2C transactions
-// (one accelerometer read, then at most one bin close with two thermometer reads), so a frame
-// is acted on within one I2C transaction (<= 0.45 ms) after the receiver's commit gap, and the
-// transmit interrupt starts the reply at once; this keeps the reply delay well under
-// protocol::kMaxReplyDelayUs (docs/firmware.md gives the measured worst case).
+// (one accelerometer read, then at most one bin close with two thermometer reads), and holds an
+// I2C step when a frame for the node will be ready before the step would end, so a frame is
+// usually acted on right after the receiver's commit gap, and the transmit interrupt starts the
+// reply at once; this keeps the reply delay well under protocol::kMaxReplyDelayUs
+// (docs/firmware.md gives the measured figures).
 #pragma once
 
 #include <stdint.h>

@@ -29,7 +29,7 @@ bool hal_i2c_read(HalContext* h, uint8_t addr7, uint8_t reg, uint8_t* out, uint8
 
 void hal_tx_start(HalContext* h) {
   h->tx_started = true;
-  h->tx_start_s = h->in_isr ? h->isr_time_s : h->now_s;
+  h->tx_start_s = (h->in_isr ? h->isr_time_s : h->now_s) + h->reply_setup_s;
   h->tx_idle = false;
 }
 
@@ -42,6 +42,7 @@ void hal_eeprom_write(HalContext* h, uint16_t addr, uint8_t value) {
   h->eeprom[addr & 511] = value;
   h->now_s += h->eeprom_write_s;
   ++h->eeprom_writes;
+  if (h->on_clock) h->on_clock();
 }
 
 bool hal_eeprom_busy(HalContext* h) { return h->now_s < h->eeprom_busy_until_s; }

@@ -9,6 +9,7 @@
 
 #include <array>
 #include <cstdint>
+#include <functional>
 
 #include "firmware/app/hal.h"
 #include "firmware/hal/host/virtual_devices.h"
@@ -19,6 +20,10 @@ struct HalContext {
   double now_s = 0;
   double scl_hz = 204800;          // TWBR = 10 at 7.3728 MHz
   double loop_overhead_s = 20e-6;  // CPU time of one main-loop pass besides its I2C traffic
+  // CPU time from a frame's hand-over to the start of its reply (decoding it, releasing
+  // acknowledged bins, building the header): the ATmega8 image under simavr answers downloads
+  // 250 us after the request on average, of which 191 us are the commit gap (fil_bench).
+  double reply_setup_s = 60e-6;
   double eeprom_write_s = 8.5e-3;
   double eeprom_busy_until_s = 0;
   VirtualI2cBus i2c;
@@ -35,7 +40,13 @@ struct HalContext {
   uint64_t eeprom_writes = 0;
 
   HalContext() { eeprom.fill(0xFF); }
-  void spend_i2c(uint8_t bytes) { now_s += (2.0 + 9.0 * bytes) / scl_hz; }
+  // Called whenever the clock moves inside a pass (I2C traffic, EEPROM writes): HostNode
+  // runs the receive interrupt there for words that arrived meanwhile, as the AVR's does.
+  std::function<void()> on_clock;
+  void spend_i2c(uint8_t bytes) {
+    now_s += (2.0 + 9.0 * bytes) / scl_hz;
+    if (on_clock) on_clock();
+  }
 };
 using HostHal = HalContext;
 
