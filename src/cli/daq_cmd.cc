@@ -46,6 +46,7 @@ struct Options {
   int max_bins = protocol::kMaxBinsPerReply;
   std::string sync = "full";
   std::string stagger = "auto";
+  std::string overlap = "on";
 };
 
 std::string iso_time(double t_unix) {
@@ -81,6 +82,9 @@ int run(const Options& o) {
   if (o.sync != "full" && o.sync != "normal") throw CommandError("--sync is 'full' or 'normal'");
   if (o.stagger != "auto" && o.stagger != "on" && o.stagger != "off") {
     throw CommandError("--stagger is 'auto', 'on' or 'off'");
+  }
+  if (o.overlap != "on" && o.overlap != "off") {
+    throw CommandError("--overlap is 'on' or 'off'");
   }
 
   std::map<uint8_t, sensor::Calibration> cals;
@@ -152,6 +156,7 @@ int run(const Options& o) {
   // auto: stagger three or more nodes, never a pointing setup (--model wants the tube and
   // hour sensors' bins simultaneous).
   ao.stagger = o.stagger == "on" || (o.stagger == "auto" && nodes->size() >= 3 && !solver);
+  ao.overlap_commit = o.overlap == "on";
   ao.time_scale = time_scale > 0 ? time_scale : 1.0;
   ao.log = [](const std::string& line) { std::fprintf(stderr, "plumb daq: %s\n", line.c_str()); };
   ao.on_bin = [&](const daq::StoredBin& b) {
@@ -250,6 +255,11 @@ const bool registered = register_command(
       app.add_option("--stagger", o->stagger,
                      "spread the nodes' bin ends over the bin period (a staggered sync-start at "
                      "start-up): on, off, or auto = on for 3 or more nodes without --model")
+          ->capture_default_str();
+      app.add_option("--overlap", o->overlap,
+                     "on: a node with a backlog has its next request travel while its bins are "
+                     "committed (the bridge holds the request's CRC until the commit is done); "
+                     "off: each request after its commit")
           ->capture_default_str();
       return [o] { return run(*o); };
     });

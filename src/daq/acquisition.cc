@@ -64,6 +64,7 @@ Result<std::vector<uint8_t>> parse_node_list(const std::string& text) {
 Acquisition::Acquisition(BridgeClient& client, Storage& storage, AcquisitionOptions options)
     : client_(client), storage_(storage), options_(std::move(options)) {
   PLUMB_CHECK(options_.max_bins >= 1 && options_.max_bins <= protocol::kMaxBinsPerReply);
+  overlap_ = options_.overlap_commit;
   for (uint8_t n : options_.nodes) {
     nodes_[n].report.node = n;
     nodes_[n].max_bins = options_.max_bins;
@@ -154,21 +155,24 @@ Status Acquisition::sync(NodeState& s, uint8_t node) {
   return Status::Ok();
 }
 
-Result<Acquisition::InFlight> Acquisition::begin_download(NodeState& s, uint8_t node, bool behind) {
+Result<Acquisition::InFlight> Acquisition::begin_download(NodeState& s, uint8_t node, bool behind,
+                                                          std::optional<uint16_t> cursor,
+                                                          BridgeClient::Submit how) {
   InFlight f;
   f.node = node;
-  f.request = protocol::make_download(node, s.request_seq++, s.cursor, s.max_bins);
+  f.request = protocol::make_download(node, s.request_seq++, cursor.value_or(s.cursor), s.max_bins);
   f.sent_unix = now();
   f.sent_exact = !behind;
   f.request_bins = s.max_bins;
+  f.ahead = how == BridgeClient::Submit::kHeld;
   bus::timing::mark(bus::timing::kClientSend);
-  Result<uint32_t> id = client_.submit(f.request);
+  Result<uint32_t> id = client_.submit(f.request, 0, how);
   if (!id.ok()) return id.status();
   f.id = id.value();
   return f;
 }
 
-Result<size_t> Acquisition::finish_download(NodeState& s, const InFlight& f) {
+Result<size_t> Acquisition::finish_download(NodeState& s, const InFlight& f, bool may_send_ahead) {
   const uint8_t node = f.node;
   const double sent = f.sent_unix;
   Result<protocol::ReplyFrame> r = client_.await(f.id, f.request);
@@ -250,8 +254,20 @@ Result<size_t> Acquisition::finish_download(NodeState& s, const InFlight& f) {
     s.not_before_unix = received + options_.poll_guard_s;
   }
   if (rows.empty() && gaps.empty()) return size_t{0};  // nothing to store or acknowledge
+  // The next request, acknowledging these bins, travels while they are committed; its CRC
+  // (which makes the node act on it) goes out only once they are on disk.
+  std::optional<InFlight> ahead;
+  if (may_send_ahead && overlap_ && s.backlog && flight_.empty()) {
+    Result<InFlight> g = begin_download(s, node, true, cursor, BridgeClient::Submit::kHeld);
+    if (g.ok()) ahead = std::move(g.value());
+  }
   Result<size_t> added = storage_.store(rows, gaps);
   bus::timing::mark(bus::timing::kClientStored);
+  if (ahead) {
+    // Withdrawn, the request never takes effect: the bins stay on the node.
+    static_cast<void>(added.ok() ? client_.release(ahead->id) : client_.withdraw(ahead->id));
+    flight_.push_back(std::move(*ahead));
+  }
   if (!added.ok()) {  // cursor not advanced: nothing acknowledged
     storage_error_ = added.status();
     return added;
@@ -328,14 +344,25 @@ Result<size_t> Acquisition::pass(bool keep_last) {
   bool any_full = false;
   double earliest = now() + options_.idle_pause_s;
   std::vector<InFlight>& flight = flight_;
-  // Reads the oldest answer, stores its bins; false only when storage failed.
-  auto finish_oldest = [&]() -> bool {
+  // Reads the oldest answer, stores its bins; false only when storage failed. With `ahead`
+  // (run() only), the node's next request may be sent held during the commit.
+  auto finish_oldest = [&](bool ahead) -> bool {
     InFlight f = std::move(flight.front());
     flight.erase(flight.begin());
     NodeState& s = nodes_[f.node];
-    Result<size_t> n = finish_download(s, f);
+    Result<size_t> n = finish_download(s, f, ahead && keep_last);
     if (!n.ok()) {
       if (!storage_error_.ok()) return false;
+      if (f.ahead && client_.last_status() == BridgeStatus::kWithheld) {
+        // The commit outlasted the bridge's hold: not the node's fault. Its cursor is right
+        // (the bins were stored); the next request goes after the commit from now on.
+        overlap_ = false;
+        log("node " + std::to_string(f.node) +
+            ": a commit took longer than the bridge's hold limit; requests now follow their "
+            "commits (" +
+            n.status().message() + ")");
+        return true;
+      }
       failed(s, f.node, n.status());
       return true;
     }
@@ -344,9 +371,15 @@ Result<size_t> Acquisition::pass(bool keep_last) {
     if (s.backlog) any_full = true;
     return true;
   };
-  auto drain = [&]() -> bool {
-    while (!flight.empty()) {
-      if (!finish_oldest()) return false;
+  // Finishes the requests in flight now (not the ones sent ahead meanwhile, when `ahead`).
+  auto drain = [&](bool ahead) -> bool {
+    for (size_t n = flight.size(); n > 0 && !flight.empty(); --n) {
+      if (!finish_oldest(ahead)) return false;
+    }
+    if (!ahead) {
+      while (!flight.empty()) {
+        if (!finish_oldest(false)) return false;
+      }
     }
     return true;
   };
@@ -363,10 +396,20 @@ Result<size_t> Acquisition::pass(bool keep_last) {
     // Only a node with a backlog goes ahead of an unanswered request: its reply will be full,
     // so not knowing when its request reached the wire costs the time model nothing. A node
     // never has two requests in flight.
-    const bool mine = std::any_of(flight.begin(), flight.end(),
-                                  [&, n = node](const InFlight& f) { return f.node == n; });
+    const auto my = std::find_if(flight.begin(), flight.end(),
+                                 [&, n = node](const InFlight& f) { return f.node == n; });
+    if (my != flight.end() && my->ahead) {
+      // Its next download was sent during the last commit: finish everything up to it (it may
+      // send the one after ahead in turn).
+      for (bool last = false; !last && !flight.empty();) {
+        last = flight.front().node == node && flight.front().ahead;
+        if (!finish_oldest(last)) return storage_error_;
+      }
+      continue;
+    }
+    const bool mine = my != flight.end();
     if (!s.synced || !s.backlog || mine) {
-      if (!drain()) return storage_error_;
+      if (!drain(false)) return storage_error_;
     }
     if (!s.synced) {
       if (Status st = sync(s, node); !st.ok()) {
@@ -382,12 +425,12 @@ Result<size_t> Acquisition::pass(bool keep_last) {
     }
     flight.push_back(std::move(f.value()));
     while (flight.size() >= depth) {
-      if (!finish_oldest()) return storage_error_;
+      if (!finish_oldest(false)) return storage_error_;
     }
   }
   // Leave the last request in flight if the next pass will have work at once (a backlog).
   if (!(keep_last && any_full && flight.size() == 1 && nodes_.size() > 1)) {
-    if (!drain()) return storage_error_;
+    if (!drain(keep_last)) return storage_error_;
   }
   if (total == 0 && !any_full) {
     const double wait_s = earliest - now();

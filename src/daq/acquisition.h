@@ -67,6 +67,15 @@ struct AcquisitionOptions {
   // bus does not idle for the DAQ's round trip and commit). Only nodes with a backlog (their
   // last reply was full) are sent ahead; a node never has two requests in flight.
   int pipeline_depth = 2;
+  // A node whose reply was full (a backlog), with no other request of ours in flight, would
+  // leave the bus idle while its bins are committed: its next request (whose cursor
+  // acknowledges them) is sent held instead, travels while the commit runs, and gets its CRC,
+  // which makes it take effect, only when the commit is done (BridgeClient::Submit::kHeld).
+  // So one node with fsync-per-commit storage keeps the bus busy. Turned off for the run, with
+  // a log line, the first time the commit outlasts the bridge's hold limit (10 ms of bus
+  // time, e.g. a slow SD card, or the simulator at high speed): then each request follows its
+  // commit, as without it. Used by run() only; poll_once() finishes every request it sends.
+  bool overlap_commit = true;
   // Before the first poll, spread the nodes' bin ends over the bin period with a staggered
   // multicast sync-start (docs/protocol.md): slots = the span of the node addresses, each
   // slot bin_samples / slots samples. Bins that end together queue their downloads on the
@@ -135,6 +144,7 @@ class Acquisition {
     uint8_t request_bins = 0;  // max_bins asked for
     double sent_unix = 0;
     bool sent_exact = true;  // false: queued behind another request of ours at the bridge
+    bool ahead = false;      // sent held while the previous reply's bins were committed
   };
 
   // One pass; with `keep_last`, the last request of a pass that found a backlog stays in
@@ -143,8 +153,14 @@ class Acquisition {
   Status sync(NodeState& s, uint8_t node);
   // The staggered sync-start (options.stagger); failures are logged, not fatal.
   void stagger_bins();
-  Result<InFlight> begin_download(NodeState& s, uint8_t node, bool behind);
-  Result<size_t> finish_download(NodeState& s, const InFlight& f);
+  // A download request with the node's cursor (or `cursor`), submitted to the bridge.
+  Result<InFlight> begin_download(NodeState& s, uint8_t node, bool behind,
+                                  std::optional<uint16_t> cursor = std::nullopt,
+                                  BridgeClient::Submit how = BridgeClient::Submit::kNow);
+  // Awaits the answer, stores its bins and advances the cursor. With `may_send_ahead`, a node
+  // with a backlog and nothing else in flight has its next request sent held before the
+  // commit and released after it (options.overlap_commit); it is left in flight_.
+  Result<size_t> finish_download(NodeState& s, const InFlight& f, bool may_send_ahead = false);
   void failed(NodeState& s, uint8_t node, const Status& why);
   void succeeded(NodeState& s, uint8_t node);
   void log(const std::string& line) const;
@@ -157,6 +173,7 @@ class Acquisition {
   std::vector<InFlight> flight_;  // oldest first; the bridge answers in this order
   bool staggered_ = false;
   Status storage_error_;  // set when the database failed: the DAQ must stop
+  bool overlap_ = true;   // options.overlap_commit, until a hold is not released in time
 };
 
 // Parses "1,2,5-7" into node addresses (1..239); kInvalidInput naming the bad item.

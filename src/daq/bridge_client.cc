@@ -233,6 +233,7 @@ Result<protocol::ReplyFrame> BridgeClient::check_answer(const protocol::Request&
     case BridgeStatus::kCrcError:
     case BridgeStatus::kBusy:
     case BridgeStatus::kBusError:
+    case BridgeStatus::kWithheld:
       return Status(StatusCode::kUnavailable,
                     what + bridge_status_name(a->status) + ": " + a->text());
     case BridgeStatus::kRefused:
@@ -254,8 +255,10 @@ Result<protocol::ReplyFrame> BridgeClient::call(const protocol::Request& request
   return check_answer(request, transact(request.address, request.bytes(), timeout_ms));
 }
 
-Result<uint32_t> BridgeClient::submit(const protocol::Request& request, uint16_t timeout_ms) {
+Result<uint32_t> BridgeClient::submit(const protocol::Request& request, uint16_t timeout_ms,
+                                      Submit how) {
   ClientRequest r = transaction_request(request.address, request.bytes(), timeout_ms);
+  if (how == Submit::kHeld) r.kind = RequestKind::kHeldTransaction;
   if (Status st = send_request(r, Clock::now() + answer_wait(timeout_ms)); !st.ok()) {
     last_status_ = BridgeStatus::kBusError;
     return st;
@@ -263,6 +266,20 @@ Result<uint32_t> BridgeClient::submit(const protocol::Request& request, uint16_t
   outstanding_.push_back(r.id);
   return r.id;
 }
+
+Status BridgeClient::end_hold(uint32_t id, RequestKind kind) {
+  ClientRequest r;
+  r.kind = kind;
+  r.id = id;
+  r.token = token_;
+  Status st = send_request(r, Clock::now() + std::chrono::milliseconds(5000));
+  if (!st.ok()) last_status_ = BridgeStatus::kBusError;
+  return st;
+}
+
+Status BridgeClient::release(uint32_t id) { return end_hold(id, RequestKind::kRelease); }
+
+Status BridgeClient::withdraw(uint32_t id) { return end_hold(id, RequestKind::kWithdraw); }
 
 Result<protocol::ReplyFrame> BridgeClient::await(uint32_t id, const protocol::Request& request,
                                                  uint16_t timeout_ms) {

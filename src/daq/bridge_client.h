@@ -55,7 +55,16 @@ class BridgeClient {
 
   // Sends a transaction request without waiting for its answer; its id for await().
   // kUnavailable if the connection breaks. The caller must await() every id it submits.
-  Result<uint32_t> submit(const protocol::Request& request, uint16_t timeout_ms = 0);
+  // kHeld: the bridge sends the frame without its CRC and waits for release(id) (or
+  // withdraw(id)) before it sends the rest; the node acts only on a complete frame, so the
+  // request may travel while the caller commits what it acknowledges. A hold not released
+  // within the bridge's limit (10 ms of bus time) is answered kWithheld (await: kUnavailable).
+  enum class Submit { kNow, kHeld };
+  Result<uint32_t> submit(const protocol::Request& request, uint16_t timeout_ms = 0,
+                          Submit how = Submit::kNow);
+  // Lets a held request's CRC go out; or makes sure it never does. Not answered by the bridge.
+  Status release(uint32_t id);
+  Status withdraw(uint32_t id);
   // The answer to a submitted request, checked as by call() (`request` is the one submitted
   // under `id`). Sets last_status(). Waits as long as call() would.
   Result<protocol::ReplyFrame> await(uint32_t id, const protocol::Request& request,
@@ -77,6 +86,7 @@ class BridgeClient {
   // Reads answers until the one for `id`; answers for other outstanding ids are kept.
   Result<BridgeAnswer> wait_answer(uint32_t id, std::chrono::steady_clock::time_point deadline,
                                    std::chrono::milliseconds wait);
+  Status end_hold(uint32_t id, RequestKind kind);
   ClientRequest transaction_request(uint8_t node, const std::vector<uint8_t>& frame,
                                     uint16_t timeout_ms);
   Result<protocol::ReplyFrame> check_answer(const protocol::Request& request,

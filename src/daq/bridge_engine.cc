@@ -31,6 +31,25 @@ std::string ms_text(double s) {
 
 }  // namespace
 
+void TailGate::release() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (state_ == State::kHeld) state_ = State::kReleased;
+  cv_.notify_all();
+}
+
+void TailGate::withdraw() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (state_ == State::kHeld) state_ = State::kWithdrawn;
+  cv_.notify_all();
+}
+
+bool TailGate::wait(bus::Clock::time_point until) {
+  std::unique_lock<std::mutex> lock(mutex_);
+  cv_.wait_until(lock, until, [&] { return state_ != State::kHeld; });
+  if (state_ == State::kHeld) state_ = State::kWithdrawn;  // too late: it must never go out
+  return state_ == State::kReleased;
+}
+
 TransactionEngine::TransactionEngine(bus::Transport& transport, EngineTiming timing)
     : transport_(transport), timing_(timing) {}
 
@@ -58,7 +77,7 @@ void TransactionEngine::wait_quiet() {
 }
 
 BridgeAnswer TransactionEngine::execute(std::span<const uint8_t> frame,
-                                        std::chrono::milliseconds timeout) {
+                                        std::chrono::milliseconds timeout, TailGate* gate) {
   PLUMB_CHECK(frame.size() >= protocol::kFrameOverhead);
   const uint8_t node = frame[0];
   const double speed = transport_.speed();
@@ -69,8 +88,19 @@ BridgeAnswer TransactionEngine::execute(std::span<const uint8_t> frame,
   words[0] = bus::address_word(node);
   transport_.discard_input();
   const auto t0 = Clock::now();
+  auto tr = t0;  // when the request was complete on the transport: the reply's deadlines
   bus::timing::mark(bus::timing::kBridgeStart);
-  Status sent = transport_.send(words);
+  const std::span<const bus::Word> all(words);
+  const size_t head = gate ? words.size() - protocol::kCrcSize : words.size();
+  Status sent = transport_.send(all.first(head));
+  bool released = true;
+  if (gate && sent.ok()) {
+    released = gate->wait(Clock::now() + seconds(timing_.hold_limit_s / speed));
+    if (released) {
+      sent = transport_.send(all.subspan(head));
+      tr = Clock::now();
+    }
+  }
   bus::timing::mark(bus::timing::kBridgeSent);
   auto finish = [&](BridgeAnswer a) {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -94,6 +124,19 @@ BridgeAnswer TransactionEngine::execute(std::span<const uint8_t> frame,
     return a;
   };
   if (!sent.ok()) return finish(answer(BridgeStatus::kBusError, sent.message()));
+  if (gate) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    ++counters_[node].held;
+    if (!released) ++counters_[node].withheld;
+  }
+  if (!released) {
+    // The frame stays without its CRC: no node acts on it, and the next address word on the
+    // line cuts it off.
+    return finish(answer(BridgeStatus::kWithheld,
+                         "node " + std::to_string(node) +
+                             ": held request withdrawn or not released within " +
+                             ms_text(timing_.hold_limit_s) + "; the node did not act on it"));
+  }
 
   if (node == protocol::kAddressMulticast) {
     {
@@ -101,15 +144,15 @@ BridgeAnswer TransactionEngine::execute(std::span<const uint8_t> frame,
       ++counters_[node].multicasts;
     }
     std::this_thread::sleep_until(
-        t0 + seconds(request_wire_s + protocol::kMulticastSettleUs * 1e-6 / speed));
+        tr + seconds(request_wire_s + protocol::kMulticastSettleUs * 1e-6 / speed));
     return finish(BridgeAnswer{});
   }
 
   const auto hard = timeout.count() > 0
-                        ? t0 + std::min<Clock::duration>(timeout, seconds(timing_.max_timeout_s))
-                        : t0 + seconds(timing_.max_timeout_s);
+                        ? tr + std::min<Clock::duration>(timeout, seconds(timing_.max_timeout_s))
+                        : tr + seconds(timing_.max_timeout_s);
   auto deadline = std::min(
-      hard, t0 + seconds(request_wire_s + protocol::max_reply_delay_us(frame[2]) * 1e-6 / speed +
+      hard, tr + seconds(request_wire_s + protocol::max_reply_delay_us(frame[2]) * 1e-6 / speed +
                          timing_.margin_s));
   protocol::ReplyAssembler reply;
   bool ninth_bit_error = false;
@@ -153,7 +196,7 @@ BridgeAnswer TransactionEngine::execute(std::span<const uint8_t> frame,
     counters_[node].stale_replies += stale;
   }
   bus::timing::mark(bus::timing::kBridgeComplete);
-  const double waited_s = std::chrono::duration<double>(Clock::now() - t0).count();
+  const double waited_s = std::chrono::duration<double>(Clock::now() - tr).count();
   const std::string who = "node " + std::to_string(node) + ": ";
   if (!reply.complete()) {
     wait_quiet();
@@ -230,7 +273,7 @@ void BusScheduler::run() {
       q.pop_front();
       if (!q.empty()) ready_.push_back(client);  // its next job waits for the others' turn
     }
-    BridgeAnswer a = engine_.execute(job.frame, job.timeout);
+    BridgeAnswer a = engine_.execute(job.frame, job.timeout, job.gate.get());
     a.id = job.id;
     job.done(std::move(a));
   }

@@ -18,6 +18,10 @@
 // (another address, command or seq: the late reply to an earlier one) is counted and skipped,
 // and the engine keeps listening for the right one until its deadline.
 //
+// A held request (bridge_protocol.h) goes out without its last two bytes (the CRC); the engine
+// sends them when the client's TailGate is released, or answers kWithheld if it is withdrawn or
+// not released within the hold limit. The reply's deadlines start when the CRC has gone out.
+//
 // BusScheduler gives each client a bounded FIFO and serves the clients round-robin (one
 // transaction per client per turn), on its own thread. A client that goes away loses its
 // queued requests; the one in flight completes and its answer is dropped by the server.
@@ -50,12 +54,33 @@ struct NodeCounters {
   uint64_t multicasts = 0;  // requests to the multicast address (no reply expected)
   uint64_t reply_bytes = 0;
   uint64_t stale_replies = 0;  // good frames that answered an earlier request (late), skipped
+  uint64_t held = 0;           // held requests (their CRC waited for the client's release)
+  uint64_t withheld = 0;       // ... whose CRC never went out (withdrawn, or released too late)
   double bus_seconds = 0;      // real time the bus spent on this node's transactions
 };
 
 struct EngineTiming {
   double margin_s = 2e-3;  // host latency allowance added to every protocol deadline
   double max_timeout_s = 2.0;
+  // How long a held request's CRC waits for the client's release, in bus time (divided by the
+  // transport's speed): half the 20 ms of silence after which a node drops a partial frame.
+  double hold_limit_s = 10e-3;
+};
+
+// The end of a held request: released by the client when the request may take effect, or
+// withdrawn. Shared by the session that receives the client's messages and the engine.
+class TailGate {
+ public:
+  void release();
+  void withdraw();
+  // True once released; false when withdrawn or at `until`.
+  bool wait(bus::Clock::time_point until);
+
+ private:
+  enum class State { kHeld, kReleased, kWithdrawn };
+  std::mutex mutex_;
+  std::condition_variable cv_;
+  State state_ = State::kHeld;
 };
 
 class TransactionEngine {
@@ -63,8 +88,10 @@ class TransactionEngine {
   TransactionEngine(bus::Transport& transport, EngineTiming timing);
 
   // Runs one exchange. `frame` is a well-formed request (the server has checked it);
-  // `timeout` 0 means no client limit beyond the protocol's deadlines.
-  BridgeAnswer execute(std::span<const uint8_t> frame, std::chrono::milliseconds timeout);
+  // `timeout` 0 means no client limit beyond the protocol's deadlines. With a `gate`, the
+  // frame's CRC waits for its release.
+  BridgeAnswer execute(std::span<const uint8_t> frame, std::chrono::milliseconds timeout,
+                       TailGate* gate = nullptr);
 
   const bus::Transport& transport() const { return transport_; }
   std::map<uint8_t, NodeCounters> counters() const;
@@ -85,6 +112,7 @@ class BusScheduler {
     uint32_t id = 0;
     std::vector<uint8_t> frame;
     std::chrono::milliseconds timeout{0};
+    std::shared_ptr<TailGate> gate;  // a held request
     Done done;
   };
 

@@ -80,6 +80,8 @@ const char* bridge_status_name(BridgeStatus s) {
       return "bus-error";
     case BridgeStatus::kBadRequest:
       return "bad-request";
+    case BridgeStatus::kWithheld:
+      return "withheld";
   }
   return "unknown";
 }
@@ -133,7 +135,7 @@ Result<ClientRequest> decode_request(std::span<const uint8_t> body) {
                       " is not supported (this bridge speaks version 1)");
   }
   if (!r.u8(kind)) return malformed("request", r.pos(), "kind");
-  if (kind != 1 && kind != 2) return malformed("request", r.pos() - 1, "unknown kind");
+  if (kind < 1 || kind > 5) return malformed("request", r.pos() - 1, "unknown kind");
   q.kind = static_cast<RequestKind>(kind);
   if (!r.u32(q.id)) return malformed("request", r.pos(), "id");
   if (!r.u8(token_len) || !r.bytes(token_len, token)) return malformed("request", r.pos(), "token");
@@ -155,7 +157,7 @@ Result<BridgeAnswer> decode_answer(std::span<const uint8_t> body) {
   if (!r.u8(version) || version != kBridgeProtocolVersion) {
     return malformed("answer", 0, "version");
   }
-  if (!r.u8(status) || status > static_cast<uint8_t>(BridgeStatus::kBadRequest)) {
+  if (!r.u8(status) || status > static_cast<uint8_t>(BridgeStatus::kWithheld)) {
     return malformed("answer", 1, "status");
   }
   a.status = static_cast<BridgeStatus>(status);

@@ -6,7 +6,8 @@
 //
 // Client -> bridge (ClientRequest):
 //   u8  version        kBridgeProtocolVersion
-//   u8  kind           1 = transaction, 2 = statistics
+//   u8  kind           1 = transaction, 2 = statistics, 3 = held transaction, 4 = release,
+//                      5 = withdraw
 //   u32 id             chosen by the client, echoed in the answer
 //   u8  token_len      then token_len bytes of the shared token (may be 0 on loopback)
 //   u8  node           target node address (must equal frame[0])
@@ -22,6 +23,16 @@
 //
 // A multicast request (node 0xFF) gets kOk with no data once it is on the wire. Answers to one
 // client come in the order of its requests.
+//
+// Held transaction (kind 3): the bridge puts the frame on the wire except its last two bytes
+// (the CRC) and waits for the client's release (kind 4, same id, node 0, empty frame; never
+// answered) before it sends them. A node acts on a frame only once its CRC is in, so the client
+// can have the request travel while it is still making the request true, e.g. while it commits
+// the bins that the request's cursor acknowledges. A withdraw (kind 5), a client that goes away,
+// or a release that does not come within the hold limit (half the nodes' 20 ms frame timeout)
+// leaves the frame without its end: no node acts on it (the next address word cuts it off), and
+// the held request is answered kWithheld. A release or withdraw for an id that is not held is
+// ignored (the hold may have ended already).
 #pragma once
 
 #include <cstdint>
@@ -37,7 +48,13 @@ namespace plumb::daq {
 inline constexpr uint8_t kBridgeProtocolVersion = 1;
 inline constexpr uint32_t kMaxMessageBytes = 4096;
 
-enum class RequestKind : uint8_t { kTransaction = 1, kStatistics = 2 };
+enum class RequestKind : uint8_t {
+  kTransaction = 1,
+  kStatistics = 2,
+  kHeldTransaction = 3,
+  kRelease = 4,
+  kWithdraw = 5,
+};
 
 enum class BridgeStatus : uint8_t {
   kOk = 0,
@@ -47,6 +64,7 @@ enum class BridgeStatus : uint8_t {
   kBusy = 4,        // this client already has the maximum number of requests queued
   kBusError = 5,    // the transport failed (adapter unplugged, simulator gone)
   kBadRequest = 6,  // malformed message, frame not matching node, bad request CRC
+  kWithheld = 7,    // a held request's end never went out (withdrawn, or not released in time)
 };
 const char* bridge_status_name(BridgeStatus s);
 

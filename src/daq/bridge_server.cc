@@ -3,6 +3,7 @@
 #include <asio.hpp>
 #include <chrono>
 #include <deque>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <thread>
 
@@ -142,6 +143,18 @@ class Session : public std::enable_shared_from_this<Session> {
     if (q.kind == RequestKind::kStatistics) {
       return send(text_answer(BridgeStatus::kOk, q.id, server_.stats()));
     }
+    if (q.kind == RequestKind::kRelease || q.kind == RequestKind::kWithdraw) {
+      // Never answered; an id that is not held (any more) is ignored.
+      auto it = held_.find(q.id);
+      if (it == held_.end()) return;
+      if (q.kind == RequestKind::kRelease) {
+        it->second->release();
+      } else {
+        it->second->withdraw();
+      }
+      held_.erase(it);
+      return;
+    }
     const std::vector<uint8_t>& f = q.frame;
     std::string problem;
     if (f.size() < protocol::kFrameOverhead || f.size() != protocol::frame_size(f[1])) {
@@ -172,16 +185,30 @@ class Session : public std::enable_shared_from_this<Session> {
     job.id = q.id;
     job.frame = std::move(q.frame);
     job.timeout = std::chrono::milliseconds(q.timeout_ms);
+    const bool held = q.kind == RequestKind::kHeldTransaction;
+    if (held) {
+      if (held_.count(q.id)) {
+        return send(text_answer(BridgeStatus::kBadRequest, q.id,
+                                "request id " + std::to_string(q.id) + " is already held"));
+      }
+      job.gate = std::make_shared<TailGate>();
+    }
     std::weak_ptr<Session> weak = shared_from_this();
     asio::io_context& io = server_.io;
-    job.done = [weak, &io](BridgeAnswer a) {
-      asio::post(io, [weak, a = std::move(a)]() mutable {
+    job.done = [weak, &io, held](BridgeAnswer a) {
+      asio::post(io, [weak, held, a = std::move(a)]() mutable {
         bus::timing::mark(bus::timing::kBridgePosted);
-        if (auto s = weak.lock()) s->send(std::move(a));
+        if (auto s = weak.lock()) {
+          if (held) s->held_.erase(a.id);
+          s->send(std::move(a));
+        }
       });
     };
     uint32_t id = job.id;
-    if (!server_.scheduler.submit(client_, job)) {
+    std::shared_ptr<TailGate> gate = job.gate;
+    if (server_.scheduler.submit(client_, job)) {
+      if (gate) held_[id] = std::move(gate);
+    } else {
       send(text_answer(BridgeStatus::kBusy, id,
                        "this client already has " + std::to_string(o.max_queue_per_client) +
                            " requests queued; wait for their answers"));
@@ -202,6 +229,8 @@ class Session : public std::enable_shared_from_this<Session> {
     if (closed_) return;
     closed_ = true;
     server_.scheduler.remove_client(client_);
+    for (auto& [id, gate] : held_) gate->withdraw();  // its bins may not be safe: never send it
+    held_.clear();
     --server_.sessions;
     asio::error_code ec;
     socket_.shutdown(tcp::socket::shutdown_both, ec);
@@ -213,6 +242,7 @@ class Session : public std::enable_shared_from_this<Session> {
   tcp::socket socket_;
   std::string peer_;
   uint64_t client_ = 0;
+  std::map<uint32_t, std::shared_ptr<TailGate>> held_;  // held requests not yet released
   std::array<uint8_t, 4> header_{};
   std::vector<uint8_t> body_;
   std::deque<std::vector<uint8_t>> outbox_;
@@ -256,7 +286,9 @@ std::string BridgeServer::Impl::stats() const {
                                    {"multicasts", c.multicasts},
                                    {"reply_bytes", c.reply_bytes},
                                    {"bus_s", c.bus_seconds},
-                                   {"stale_replies", c.stale_replies}};
+                                   {"stale_replies", c.stale_replies},
+                                   {"held", c.held},
+                                   {"withheld", c.withheld}};
     total.transactions += c.transactions;
     total.ok += c.ok;
     total.timeouts += c.timeouts;

@@ -5,6 +5,7 @@
 #include <atomic>
 #include <cstdio>
 #include <map>
+#include <nlohmann/json.hpp>
 #include <numeric>
 #include <random>
 #include <string>
@@ -50,7 +51,7 @@ struct DaqRun {
 
 // `daqs` DAQ threads share the nodes round-robin; counts bins stored in [warmup, warmup+window].
 DaqRun run_daqs(SimRig& rig, const std::vector<uint8_t>& nodes, int daqs, double window_s,
-                bool sync_full, bool measure_latency, bool stagger = false) {
+                bool sync_full, bool measure_latency, bool stagger = false, bool overlap = true) {
   const double warmup_s = 1.0;
   std::atomic<bool> stop{false};
   std::atomic<uint64_t> counted{0};
@@ -70,6 +71,7 @@ DaqRun run_daqs(SimRig& rig, const std::vector<uint8_t>& nodes, int daqs, double
       AcquisitionOptions o;
       o.nodes = mine;
       o.stagger = stagger;
+      o.overlap_commit = overlap;
       o.on_bin = [&](const StoredBin& b) {
         double now = wall_unix();
         if (now - t0 < warmup_s || now - t0 > warmup_s + window_s) return;
@@ -131,22 +133,38 @@ void print_breakdown() {
   std::printf("\n    request sent -> bins stored %.3f ms\n", b.send_to_stored_ms);
 }
 
-void capacity(int node_count, uint16_t bin_samples, int daqs, bool sync_full,
+// With `overlap` off each request waits for the previous commit (AcquisitionOptions::
+// overlap_commit); only then is one transaction at a time, as the breakdown needs.
+void capacity(int node_count, uint16_t bin_samples, int daqs, bool sync_full, bool overlap = true,
               bool breakdown = false) {
   std::vector<uint8_t> nodes;
   for (int i = 1; i <= node_count; ++i) nodes.push_back(static_cast<uint8_t>(i));
   SimRig rig(nodes, real_time_bus(), {}, bin_samples);
   bus::timing::reset();
-  bus::timing::enable(breakdown);
-  DaqRun r = run_daqs(rig, nodes, daqs, 4.0, sync_full, false);
+  bus::timing::enable(breakdown && !overlap);
+  DaqRun r = run_daqs(rig, nodes, daqs, 4.0, sync_full, false, false, overlap);
   bus::timing::enable(false);
   const double offered = node_count * 800.0 / bin_samples;
   std::printf(
-      "  %2d nodes x %5.1f bins/s (offered %5.0f/s), %d DAQ%s, sync=%s: %6.1f bins/s = "
+      "  %2d nodes x %5.1f bins/s (offered %5.0f/s), %d DAQ%s, sync=%s%s: %6.1f bins/s = "
       "%5.1f%% of capacity\n",
       node_count, 800.0 / bin_samples, offered, daqs, daqs > 1 ? "s" : " ",
-      sync_full ? "full  " : "normal", r.bins_per_s,
+      sync_full ? "full  " : "normal", overlap ? "" : ", no overlap", r.bins_per_s,
       100.0 * r.bins_per_s / theoretical_bins_per_s());
+  if (overlap && node_count == 1) {
+    // How many requests travelled held during a commit, and whether any release came late.
+    auto c = BridgeClient::connect(rig.address());
+    Result<std::string> st = c.ok() ? c.value()->statistics() : Result<std::string>(c.status());
+    if (st.ok()) {
+      const nlohmann::json j = nlohmann::json::parse(st.value(), nullptr, false);
+      if (j.contains("nodes") && j["nodes"].contains("1")) {
+        const auto& n = j["nodes"]["1"];
+        std::printf("    %llu of %llu requests sent held during the commit, %llu withheld\n",
+                    n.value("held", 0ull), n.value("transactions", 0ull),
+                    n.value("withheld", 0ull));
+      }
+    }
+  }
   if (r.failures > 0) {
     std::printf("    %llu failed requests, e.g. %s\n", static_cast<unsigned long long>(r.failures),
                 r.last_error.c_str());
@@ -243,8 +261,10 @@ int main(int argc, char** argv) {
       kBaud / 11.0 / plumb::protocol::kBinSize);
   if (want("capacity")) {
     // Offered load twice the capacity, so that every queue is full when it is polled.
-    capacity(1, 1, 1, true, true);
-    capacity(1, 1, 1, false, true);
+    capacity(1, 1, 1, true);
+    capacity(1, 1, 1, true, false, true);
+    capacity(1, 1, 1, false);
+    capacity(1, 1, 1, false, false, true);
     capacity(8, 8, 1, true);
     capacity(8, 8, 8, true);
     capacity(32, 32, 1, true);

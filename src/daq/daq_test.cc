@@ -79,6 +79,41 @@ TEST(BridgeProtocol, AnswerRoundTripAndMalformedBodies) {
   EXPECT_FALSE(decode_length(huge).ok());
 }
 
+TEST(BridgeProtocol, HeldReleaseAndWithdrawKinds) {
+  for (RequestKind k :
+       {RequestKind::kHeldTransaction, RequestKind::kRelease, RequestKind::kWithdraw}) {
+    ClientRequest r;
+    r.kind = k;
+    r.id = 42;
+    if (k == RequestKind::kHeldTransaction) r.frame = protocol::make_identify(3, 1).bytes();
+    std::vector<uint8_t> wire = encode_request(r);
+    EXPECT_EQ(wire[5], static_cast<uint8_t>(k));
+    auto back = decode_request(std::span<const uint8_t>(wire).subspan(4));
+    ASSERT_TRUE(back.ok()) << back.status().message();
+    EXPECT_EQ(back->kind, k);
+    EXPECT_EQ(back->id, 42u);
+    EXPECT_EQ(back->frame, r.frame);
+  }
+  ClientRequest release;
+  release.kind = RequestKind::kRelease;
+  release.id = 2;
+  // docs/bus.md's example.
+  const std::vector<uint8_t> golden = {0x0c, 0, 0, 0, 1, 4, 2, 0, 0, 0, 0, 0, 0, 0, 0, 0};
+  EXPECT_EQ(encode_request(release), golden);
+  ClientRequest r;
+  std::vector<uint8_t> wire = encode_request(r);
+  wire[5] = 6;  // no such kind
+  auto bad = decode_request(std::span<const uint8_t>(wire).subspan(4));
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.status().message().find("unknown kind"), std::string::npos);
+  BridgeAnswer a;
+  a.status = BridgeStatus::kWithheld;
+  std::vector<uint8_t> aw = encode_answer(a);
+  auto ab = decode_answer(std::span<const uint8_t>(aw).subspan(4));
+  ASSERT_TRUE(ab.ok());
+  EXPECT_EQ(ab->status, BridgeStatus::kWithheld);
+}
+
 TEST(BridgeClient, SplitsHostPort) {
   auto a = split_host_port("127.0.0.1:7430");
   ASSERT_TRUE(a.ok());
@@ -376,6 +411,98 @@ TEST(BridgeClient, SeveralRequestsInFlightAreAnsweredToTheirIds) {
   EXPECT_TRUE(c.value()->call(protocol::make_identify(1, 8)).ok());
 }
 
+// A held download's cursor acknowledges bins; the node must act on it only once released.
+TEST(Bridge, HeldRequestTakesEffectOnlyWhenReleased) {
+  SimRig rig({1}, fast_bus(1.0));
+  auto c = BridgeClient::connect(rig.address());
+  ASSERT_TRUE(c.ok());
+  BridgeClient& b = *c.value();
+  uint8_t seq = 1;
+  auto queue = [&]() {
+    auto r = b.call(protocol::make_queue_status(1, seq++));
+    EXPECT_TRUE(r.ok()) << r.status().message();
+    return protocol::parse_queue_status(r.value()).value();
+  };
+  auto counters = [&]() {
+    auto r = b.call(protocol::make_get_counters(1, seq++));
+    EXPECT_TRUE(r.ok()) << r.status().message();
+    return protocol::parse_counters(r.value()).value();
+  };
+  while (queue().fill < 4) std::this_thread::sleep_for(20ms);
+  const uint16_t oldest = queue().oldest_seq;
+  const auto ack_two = [&] {
+    return protocol::make_download(1, seq++, static_cast<uint16_t>(oldest + 2), 1);
+  };
+
+  // Withdrawn: the node never sees the CRC, so the two bins stay queued.
+  const uint16_t short_before = counters().short_frames;
+  const protocol::Request w = ack_two();
+  auto id = b.submit(w, 0, BridgeClient::Submit::kHeld);
+  ASSERT_TRUE(id.ok());
+  ASSERT_TRUE(b.withdraw(id.value()).ok());
+  auto got = b.await(id.value(), w);
+  ASSERT_FALSE(got.ok());
+  EXPECT_EQ(b.last_status(), BridgeStatus::kWithheld);
+  EXPECT_NE(got.status().message().find("did not act on it"), std::string::npos);
+  EXPECT_EQ(queue().oldest_seq, oldest) << "a withdrawn request acknowledged bins";
+  EXPECT_EQ(counters().short_frames, short_before + 1) << "the partial frame was cut off";
+
+  // Never released: the same, after the hold limit.
+  const protocol::Request n = ack_two();
+  id = b.submit(n, 0, BridgeClient::Submit::kHeld);
+  ASSERT_TRUE(id.ok());
+  EXPECT_FALSE(b.await(id.value(), n).ok());
+  EXPECT_EQ(b.last_status(), BridgeStatus::kWithheld);
+  EXPECT_EQ(queue().oldest_seq, oldest);
+
+  // Released: it takes effect, and answers as a plain request would.
+  const protocol::Request r = ack_two();
+  id = b.submit(r, 0, BridgeClient::Submit::kHeld);
+  ASSERT_TRUE(id.ok());
+  std::this_thread::sleep_for(2ms);  // the head is on the wire, the CRC waits
+  ASSERT_TRUE(b.release(id.value()).ok());
+  got = b.await(id.value(), r);
+  ASSERT_TRUE(got.ok()) << got.status().message();
+  auto bins = protocol::parse_download(got.value());
+  ASSERT_TRUE(bins.ok());
+  ASSERT_EQ(bins->size(), 1u);
+  EXPECT_EQ(bins->front().seq, static_cast<uint16_t>(oldest + 2));
+  EXPECT_EQ(queue().oldest_seq, static_cast<uint16_t>(oldest + 2));
+  // A release for an id that is not held is ignored; the connection stays good.
+  ASSERT_TRUE(b.release(12345).ok());
+  EXPECT_TRUE(b.call(protocol::make_identify(1, seq++)).ok());
+
+  auto stats = nlohmann::json::parse(b.statistics().value());
+  EXPECT_EQ(stats["nodes"]["1"]["held"], 3);
+  EXPECT_EQ(stats["nodes"]["1"]["withheld"], 2);
+}
+
+// A client that goes away while its request is held: the request never takes effect.
+TEST(Bridge, HeldRequestOfAVanishedClientNeverTakesEffect) {
+  SimRig rig({1}, fast_bus(1.0));
+  auto steady = BridgeClient::connect(rig.address());
+  ASSERT_TRUE(steady.ok());
+  while (true) {
+    auto q = steady.value()->call(protocol::make_queue_status(1, 1));
+    ASSERT_TRUE(q.ok());
+    if (protocol::parse_queue_status(q.value())->fill >= 3) break;
+    std::this_thread::sleep_for(20ms);
+  }
+  auto q = steady.value()->call(protocol::make_queue_status(1, 2));
+  const uint16_t oldest = protocol::parse_queue_status(q.value())->oldest_seq;
+  {
+    auto gone = BridgeClient::connect(rig.address());
+    ASSERT_TRUE(gone.ok());
+    const protocol::Request r = protocol::make_download(1, 3, static_cast<uint16_t>(oldest + 2), 1);
+    ASSERT_TRUE(gone.value()->submit(r, 0, BridgeClient::Submit::kHeld).ok());
+    std::this_thread::sleep_for(1ms);
+  }  // disconnects without releasing
+  std::this_thread::sleep_for(30ms);
+  q = steady.value()->call(protocol::make_queue_status(1, 4));
+  ASSERT_TRUE(q.ok()) << q.status().message();
+  EXPECT_EQ(protocol::parse_queue_status(q.value())->oldest_seq, oldest);
+}
+
 TEST(Bridge, TokenIsRequiredWhenConfiguredAndOffLoopback) {
   BridgeOptions off;
   off.listen_host = "0.0.0.0";
@@ -447,7 +574,10 @@ AcquisitionRun run_acquisition(SimRig& rig, std::vector<uint8_t> nodes, double s
   PLUMB_CHECK(db.ok());
   o.nodes = nodes;
   o.time_scale = rig.speed();
-  o.log = [](const std::string& line) { std::fprintf(stderr, "daq: %s\n", line.c_str()); };
+  o.log = [also = o.log](const std::string& line) {
+    std::fprintf(stderr, "daq: %s\n", line.c_str());
+    if (also) also(line);
+  };
   Acquisition daq(*c.value(), *db.value(), o);
   Status st = daq.run([&] { return rig.bus().now_s() >= sim_s; });
   EXPECT_TRUE(st.ok()) << st.message();
@@ -515,6 +645,42 @@ TEST(Acquisition, StoresEveryBinOfTwoNodesExactly) {
   // Bin end times from the bracketing model, once converged: within a fraction of a bin of the
   // truth (a bin is 50 ms of real time at speed 2; the bound allows for a loaded machine).
   EXPECT_LT(r.max_time_error_s, 0.025);
+}
+
+// One node offering 800 bins/s, more than the bus carries: every reply is full, so each
+// request is sent held during the previous commit. Every bin is stored once or is a gap.
+TEST(Acquisition, SaturatedNodeWithHeldRequestsStoresEveryBinOnce) {
+  SimRig rig({1}, fast_bus(1.0), {}, 1);
+  AcquisitionRun r = run_acquisition(rig, {1}, 1.7, testing::temp_path("acq-held") + ".db");
+  EXPECT_GT(r.stored, 250u);  // about 285 bins/s after the first 0.2 s
+  EXPECT_EQ(r.mismatched, 0u);
+  EXPECT_EQ(r.missing_without_gap, 0u);
+  EXPECT_GT(r.gap_bins, 0u) << "the queue overflows at 800 bins/s offered";
+  auto c = BridgeClient::connect(rig.address());
+  auto stats = nlohmann::json::parse(c.value()->statistics().value());
+  EXPECT_GT(stats["nodes"]["1"]["held"].get<int>(), 100);
+}
+
+// A commit that outlasts the bridge's hold: the held request is withheld, the DAQ says so
+// once and goes on with requests after their commits, and nothing is lost or doubled.
+TEST(Acquisition, HoldsTooShortForTheCommitTurnTheOverlapOff) {
+  BridgeOptions bridge;
+  bridge.timing.hold_limit_s = 1e-6;
+  SimRig rig({1}, fast_bus(1.0), bridge, 1);
+  AcquisitionOptions o;
+  std::vector<std::string> lines;
+  o.log = [&](const std::string& line) { lines.push_back(line); };
+  AcquisitionRun r = run_acquisition(rig, {1}, 1.2, testing::temp_path("acq-hold") + ".db", o);
+  EXPECT_GT(r.stored, 150u);
+  EXPECT_EQ(r.mismatched, 0u);
+  EXPECT_EQ(r.missing_without_gap, 0u);
+  size_t said = 0;
+  for (const std::string& l : lines) said += l.find("hold limit") != std::string::npos;
+  EXPECT_EQ(said, 1u);
+  auto c = BridgeClient::connect(rig.address());
+  auto stats = nlohmann::json::parse(c.value()->statistics().value());
+  EXPECT_EQ(stats["nodes"]["1"]["withheld"], 1);
+  EXPECT_EQ(stats["nodes"]["1"]["held"], 1);
 }
 
 TEST(Acquisition, CorruptedAndDroppedRepliesNeverReachStorage) {
