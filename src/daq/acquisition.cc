@@ -257,7 +257,7 @@ Result<size_t> Acquisition::finish_download(NodeState& s, const InFlight& f, boo
   // The next request, acknowledging these bins, travels while they are committed; its CRC
   // (which makes the node act on it) goes out only once they are on disk.
   std::optional<InFlight> ahead;
-  if (may_send_ahead && overlap_ && s.backlog && flight_.empty()) {
+  if (may_send_ahead && overlap_ && s.backlog && flight_.empty() && now() >= overlap_resume_unix_) {
     Result<InFlight> g = begin_download(s, node, true, cursor, BridgeClient::Submit::kHeld);
     if (g.ok()) ahead = std::move(g.value());
   }
@@ -355,12 +355,18 @@ Result<size_t> Acquisition::pass(bool keep_last) {
       if (!storage_error_.ok()) return false;
       if (f.ahead && client_.last_status() == BridgeStatus::kWithheld) {
         // The commit outlasted the bridge's hold: not the node's fault. Its cursor is right
-        // (the bins were stored); the next request goes after the commit from now on.
-        overlap_ = false;
+        // (the bins were stored). A disk's rare slow write pauses the overlap for a while;
+        // the third time it is off for the run (a slow disk, or a simulator too fast for it).
+        constexpr int kWithheldForGood = 3;
+        constexpr double kPause_s = 5.0;
+        const bool for_good = ++withheld_ >= kWithheldForGood;
+        if (for_good) overlap_ = false;
+        overlap_resume_unix_ = now() + kPause_s;
         log("node " + std::to_string(f.node) +
-            ": a commit took longer than the bridge's hold limit; requests now follow their "
-            "commits (" +
-            n.status().message() + ")");
+            ": a commit took longer than the bridge's hold limit (" + n.status().message() +
+            "); requests follow their commits " +
+            (for_good ? std::string("for the rest of the run")
+                      : "for " + std::to_string(static_cast<int>(kPause_s)) + " s"));
         return true;
       }
       failed(s, f.node, n.status());

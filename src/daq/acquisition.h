@@ -71,10 +71,12 @@ struct AcquisitionOptions {
   // leave the bus idle while its bins are committed: its next request (whose cursor
   // acknowledges them) is sent held instead, travels while the commit runs, and gets its CRC,
   // which makes it take effect, only when the commit is done (BridgeClient::Submit::kHeld).
-  // So one node with fsync-per-commit storage keeps the bus busy. Turned off for the run, with
-  // a log line, the first time the commit outlasts the bridge's hold limit (10 ms of bus
-  // time, e.g. a slow SD card, or the simulator at high speed): then each request follows its
-  // commit, as without it. Used by run() only; poll_once() finishes every request it sends.
+  // So one node with fsync-per-commit storage keeps the bus busy. When a commit outlasts the
+  // bridge's hold limit (10 ms of bus time: a disk's slow write; a slow SD card, or the
+  // simulator at high speed, every time) the request is withheld and retried, and the DAQ logs
+  // it and pauses the overlap for 5 s; the third time it is off for the run, and each request
+  // follows its commit, as without it. Used by run() only; poll_once() finishes every request
+  // it sends.
   bool overlap_commit = true;
   // Before the first poll, spread the nodes' bin ends over the bin period with a staggered
   // multicast sync-start (docs/protocol.md): slots = the span of the node addresses, each
@@ -173,7 +175,9 @@ class Acquisition {
   std::vector<InFlight> flight_;  // oldest first; the bridge answers in this order
   bool staggered_ = false;
   Status storage_error_;  // set when the database failed: the DAQ must stop
-  bool overlap_ = true;   // options.overlap_commit, until a hold is not released in time
+  bool overlap_ = true;   // options.overlap_commit, until holds keep outlasting the commit
+  int withheld_ = 0;      // held requests whose commit outlasted the bridge's hold
+  double overlap_resume_unix_ = 0;
 };
 
 // Parses "1,2,5-7" into node addresses (1..239); kInvalidInput naming the bad item.
