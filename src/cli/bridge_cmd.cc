@@ -49,7 +49,9 @@ void log_counters(const std::string& json_text) {
   for (auto& [node, c] : j["nodes"].items()) {
     log_line("node " + node + ": transactions " + c["transactions"].dump() + ", ok " +
              c["ok"].dump() + ", timeouts " + c["timeouts"].dump() + ", crc errors " +
-             c["crc_errors"].dump() + ", refused " + c["refused"].dump());
+             c["crc_errors"].dump() + ", refused " + c["refused"].dump() + ", stale replies " +
+             c["stale_replies"].dump() + ", held " + c["held"].dump() + " (withheld " +
+             c["withheld"].dump() + ")");
   }
 }
 
