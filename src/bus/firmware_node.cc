@@ -29,29 +29,19 @@ class FirmwareSimNode final : public SimNode {
     h.accel = [this](double t) { return sensor_.sample(force_g_, temp_c(t)).counts; };
     h.temp_lo = [this, half_gradient](double t) { return temp_c(t) - half_gradient; };
     h.temp_hi = [this, half_gradient](double t) { return temp_c(t) + half_gradient; };
+    h.on_bin_closed = [this](const uint8_t* encoded, double t_s) {
+      protocol::Bin b;
+      if (options_.on_bin && protocol::decode_bin(encoded, protocol::kBinSize, &b)) {
+        options_.on_bin(options_.address, b, t_s + options_.power_on_s);
+      }
+    };
     node_ = std::make_unique<firmware::HostNode>(h);
-    last_next_seq_ = node_->node().next_seq;
   }
 
   uint8_t address() const override { return options_.address; }
 
   void advance_to(double t_s) override {
-    if (t_s < options_.power_on_s) return;
-    // In steps of at most half a millisecond, so that every bin the firmware closes is seen
-    // (its `latest` holds only the newest) and stamped within a step of its close, even when
-    // the bus thread was held up (a loaded host) and catches up in one call.
-    const double target = t_s - options_.power_on_s;
-    while (node_->now() < target) {
-      node_->advance_to(std::min(target, node_->now() + kTruthStep_s));
-      const firmware::Node& n = node_->node();
-      if (n.next_seq != last_next_seq_ && n.have_latest) {
-        last_next_seq_ = n.next_seq;
-        protocol::Bin b;
-        if (options_.on_bin && protocol::decode_bin(n.latest, protocol::kBinSize, &b)) {
-          options_.on_bin(options_.address, b, node_->now() + options_.power_on_s);
-        }
-      }
-    }
+    if (t_s >= options_.power_on_s) node_->advance_to(t_s - options_.power_on_s);
   }
 
   bool takes_words_early() const override { return true; }
@@ -69,14 +59,12 @@ class FirmwareSimNode final : public SimNode {
   }
 
  private:
-  static constexpr double kTruthStep_s = 0.5e-3;  // shorter than a 1-sample bin (1.25 ms)
   static double temp_c(double t) { return 20.0 + 0.5 * std::sin(2 * std::numbers::pi * t / 600.0); }
 
   FirmwareNodeOptions options_;
   sim::SensorSimulator sensor_;
   Eigen::RowVector3d force_g_;
   std::unique_ptr<firmware::HostNode> node_;
-  uint16_t last_next_seq_ = 0;
 };
 
 }  // namespace

@@ -693,8 +693,10 @@ TEST(Acquisition, HoldsTooShortForTheCommitTurnTheOverlapOff) {
   EXPECT_EQ(said, 1u);
   auto c = BridgeClient::connect(rig.address());
   auto stats = nlohmann::json::parse(c.value()->statistics().value());
+  // One withheld, then the overlap pauses for 5 s, longer than the run. Before it, a release
+  // may have beaten the bridge to the request on a loaded machine (held, then sent whole).
   EXPECT_EQ(stats["nodes"]["1"]["withheld"], 1);
-  EXPECT_EQ(stats["nodes"]["1"]["held"], 1);
+  EXPECT_GE(stats["nodes"]["1"]["held"].get<int>(), 1);
 }
 
 TEST(Acquisition, CorruptedAndDroppedRepliesNeverReachStorage) {

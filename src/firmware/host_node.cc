@@ -65,8 +65,12 @@ void HostNode::advance_to(double t_s) {
     deliver_due();
     pump_tx();
     const double before = hal_.now_s;
+    const uint16_t seq = node_->next_seq;
     node_poll(node_.get());
     ++passes_;
+    if (node_->next_seq != seq && options_.on_bin_closed) {
+      options_.on_bin_closed(node_->latest, hal_.now_s);
+    }
     hal_.now_s = std::max(hal_.now_s, before) + hal_.loop_overhead_s;
     pump_tx();
   }

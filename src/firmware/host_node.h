@@ -23,6 +23,7 @@
 #include <array>
 #include <cstdint>
 #include <deque>
+#include <functional>
 #include <memory>
 #include <vector>
 
@@ -45,6 +46,9 @@ struct HostNodeOptions {
   bool with_accel = true;  // false: no device answers at the accelerometer's address
   bool with_temp_lo = true;
   bool with_temp_hi = true;
+  // Called after each main-loop pass that closed a bin (a pass closes at most one), with the
+  // bin as the firmware encoded it and the node's clock: every bin, queued or dropped.
+  std::function<void(const uint8_t* encoded_bin, double t_s)> on_bin_closed;
 };
 
 class HostNode {
