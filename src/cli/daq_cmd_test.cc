@@ -133,20 +133,45 @@ struct Dir {
   std::string operator/(const std::string& name) const { return (path / name).string(); }
 };
 
+std::vector<std::string> concat(std::vector<std::string> a, const std::vector<std::string>& b) {
+  a.insert(a.end(), b.begin(), b.end());
+  return a;
+}
+
+// `plumb sim --socket DIR/bus.sock SIM_ARGS` and a `plumb bridge` on it, on a port the kernel
+// picks; logs in DIR/sim.log and DIR/bridge.log. Check `up` (ASSERT_TRUE(rig.up) << rig.why())
+// before using `at`.
+struct SimAndBridge {
+  SimAndBridge(const Dir& dir, const std::vector<std::string>& sim_args)
+      : dir_(dir),
+        sim(concat({PLUMB_EXE, "sim", "--socket", dir / "bus.sock"}, sim_args), dir / "sim.log"),
+        sim_up(wait_for_file(dir / "bus.sock", 5s)),
+        bridge({PLUMB_EXE, "bridge", "--bus", "sim:" + (dir / "bus.sock"), "--listen",
+                "127.0.0.1:0", "--port-file", dir / "port", "--margin-ms", "20"},
+               dir / "bridge.log"),
+        up(sim_up && wait_for_file(dir / "port", 5s)) {
+    if (!up) return;
+    std::string port = slurp(dir / "port");
+    port.erase(port.find_last_not_of("\n") + 1);
+    at = "127.0.0.1:" + port;
+  }
+  std::string why() const { return slurp(dir_ / "sim.log") + slurp(dir_ / "bridge.log"); }
+
+  const Dir& dir_;
+  Child sim;
+  bool sim_up;
+  Child bridge;
+  bool up;
+  std::string at;  // HOST:PORT of the bridge
+};
+
 TEST(DaqEndToEnd, TwoDaqsThroughOneBridgeWithFaults) {
   Dir dir;
   const std::string exe = PLUMB_EXE;
-  Child sim({exe, "sim", "--socket", dir / "bus.sock", "--nodes", "1,2", "--speed", "2",
-             "--corrupt", "0.01", "--drop", "0.01", "--truth", dir / "truth.csv"},
-            dir / "sim.log");
-  ASSERT_TRUE(wait_for_file(dir / "bus.sock", 5s)) << slurp(dir / "sim.log");
-  Child bridge({exe, "bridge", "--bus", "sim:" + (dir / "bus.sock"), "--listen", "127.0.0.1:0",
-                "--port-file", dir / "port", "--margin-ms", "20"},
-               dir / "bridge.log");
-  ASSERT_TRUE(wait_for_file(dir / "port", 5s)) << slurp(dir / "bridge.log");
-  std::string port = slurp(dir / "port");
-  port.erase(port.find_last_not_of("\n") + 1);
-  const std::string at = "127.0.0.1:" + port;
+  SimAndBridge rig(dir, {"--nodes", "1,2", "--speed", "2", "--corrupt", "0.01", "--drop", "0.01",
+                         "--truth", dir / "truth.csv"});
+  ASSERT_TRUE(rig.up) << rig.why();
+  const std::string& at = rig.at;
   // One DAQ per node, side by side, into one database; a third client shares the bridge.
   Child daq1({exe, "daq", "--connect", at, "--nodes", "1", "--out", dir / "log.db", "--csv",
               dir / "n1.csv", "--duration", "4"},
@@ -156,10 +181,10 @@ TEST(DaqEndToEnd, TwoDaqsThroughOneBridgeWithFaults) {
       dir / "daq2.log");
   EXPECT_EQ(daq1.wait(20s), 0) << slurp(dir / "daq1.log");
   EXPECT_EQ(daq2.wait(20s), 0) << slurp(dir / "daq2.log");
-  bridge.signal(SIGTERM);
-  EXPECT_EQ(bridge.wait(5s), 0);
-  sim.signal(SIGTERM);
-  ASSERT_EQ(sim.wait(5s), 0) << slurp(dir / "sim.log");
+  rig.bridge.signal(SIGTERM);
+  EXPECT_EQ(rig.bridge.wait(5s), 0);
+  rig.sim.signal(SIGTERM);
+  ASSERT_EQ(rig.sim.wait(5s), 0) << slurp(dir / "sim.log");
 
   Check c = check({dir / "log.db"}, dir / "truth.csv");
   // 2 nodes x 10 bins/s x 8 simulated seconds, less the first moments.
@@ -178,17 +203,10 @@ TEST(DaqEndToEnd, KillNineLosesNothingAcknowledged) {
   Dir dir;
   const std::string exe = PLUMB_EXE;
   // 5 bins per second: a node's queue (8 bins) holds 1.6 s, far more than a restart takes.
-  Child sim({exe, "sim", "--socket", dir / "bus.sock", "--nodes", "1", "--speed", "1",
-             "--bin-samples", "160", "--truth", dir / "truth.csv"},
-            dir / "sim.log");
-  ASSERT_TRUE(wait_for_file(dir / "bus.sock", 5s));
-  Child bridge({exe, "bridge", "--bus", "sim:" + (dir / "bus.sock"), "--listen", "127.0.0.1:0",
-                "--port-file", dir / "port", "--margin-ms", "20"},
-               dir / "bridge.log");
-  ASSERT_TRUE(wait_for_file(dir / "port", 5s));
-  std::string port = slurp(dir / "port");
-  port.erase(port.find_last_not_of("\n") + 1);
-  const std::vector<std::string> daq = {exe,       "daq", "--connect", "127.0.0.1:" + port,
+  SimAndBridge rig(
+      dir, {"--nodes", "1", "--speed", "1", "--bin-samples", "160", "--truth", dir / "truth.csv"});
+  ASSERT_TRUE(rig.up) << rig.why();
+  const std::vector<std::string> daq = {exe,       "daq", "--connect", rig.at,
                                         "--nodes", "1",   "--out",     dir / "log.db"};
   for (int round = 0; round < 3; ++round) {
     Child d(daq, dir / "daq.log");
@@ -202,8 +220,8 @@ TEST(DaqEndToEnd, KillNineLosesNothingAcknowledged) {
     d.signal(SIGTERM);
     EXPECT_EQ(d.wait(5s), 0) << slurp(dir / "daq.log");
   }
-  sim.signal(SIGTERM);
-  ASSERT_EQ(sim.wait(5s), 0);
+  rig.sim.signal(SIGTERM);
+  ASSERT_EQ(rig.sim.wait(5s), 0);
   Check c = check({dir / "log.db"}, dir / "truth.csv");
   EXPECT_GT(c.stored, 15u);
   EXPECT_EQ(c.mismatched, 0u);
@@ -226,18 +244,10 @@ TEST(DaqEndToEnd, CalibratedAndPointingColumns) {
       "terms": {}, "tube_attitude": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "hour_attitude": null,
       "noise_g": 0.00025})";
   }
-  Child sim({exe, "sim", "--socket", dir / "bus.sock", "--nodes", "3", "--speed", "2"},
-            dir / "sim.log");
-  ASSERT_TRUE(wait_for_file(dir / "bus.sock", 5s));
-  Child bridge({exe, "bridge", "--bus", "sim:" + (dir / "bus.sock"), "--listen", "127.0.0.1:0",
-                "--port-file", dir / "port", "--margin-ms", "20"},
-               dir / "bridge.log");
-  ASSERT_TRUE(wait_for_file(dir / "port", 5s));
-  std::string port = slurp(dir / "port");
-  port.erase(port.find_last_not_of("\n") + 1);
-  Child daq({exe, "daq", "--connect", "127.0.0.1:" + port, "--nodes", "3", "--cal",
-             "3=" + (dir / "cal.json"), "--model", dir / "model.json", "--csv", dir / "out.csv",
-             "--duration", "1.5"},
+  SimAndBridge rig(dir, {"--nodes", "3", "--speed", "2"});
+  ASSERT_TRUE(rig.up) << rig.why();
+  Child daq({exe, "daq", "--connect", rig.at, "--nodes", "3", "--cal", "3=" + (dir / "cal.json"),
+             "--model", dir / "model.json", "--csv", dir / "out.csv", "--duration", "1.5"},
             dir / "daq.log");
   ASSERT_EQ(daq.wait(20s), 0) << slurp(dir / "daq.log");
   plumb::io::CsvTable t = plumb::io::read_csv(dir / "out.csv");
@@ -264,23 +274,15 @@ TEST(DaqEndToEnd, StaggerSpreadsTheBinEndsOverThePeriod) {
   Dir dir;
   const std::string exe = PLUMB_EXE;
   // Three nodes powered together: their 80-sample bins (0.1 s) end at the same instant.
-  Child sim({exe, "sim", "--socket", dir / "bus.sock", "--nodes", "1-3", "--speed", "2", "--truth",
-             dir / "truth.csv"},
-            dir / "sim.log");
-  ASSERT_TRUE(wait_for_file(dir / "bus.sock", 5s)) << slurp(dir / "sim.log");
-  Child bridge({exe, "bridge", "--bus", "sim:" + (dir / "bus.sock"), "--listen", "127.0.0.1:0",
-                "--port-file", dir / "port", "--margin-ms", "20"},
-               dir / "bridge.log");
-  ASSERT_TRUE(wait_for_file(dir / "port", 5s)) << slurp(dir / "bridge.log");
-  std::string port = slurp(dir / "port");
-  port.erase(port.find_last_not_of("\n") + 1);
+  SimAndBridge rig(dir, {"--nodes", "1-3", "--speed", "2", "--truth", dir / "truth.csv"});
+  ASSERT_TRUE(rig.up) << rig.why();
   // --stagger auto: three nodes without --model are staggered.
-  Child daq({exe, "daq", "--connect", "127.0.0.1:" + port, "--nodes", "1-3", "--out",
-             dir / "log.db", "--duration", "2"},
+  Child daq({exe, "daq", "--connect", rig.at, "--nodes", "1-3", "--out", dir / "log.db",
+             "--duration", "2"},
             dir / "daq.log");
   EXPECT_EQ(daq.wait(20s), 0) << slurp(dir / "daq.log");
-  sim.signal(SIGTERM);
-  ASSERT_EQ(sim.wait(5s), 0) << slurp(dir / "sim.log");
+  rig.sim.signal(SIGTERM);
+  ASSERT_EQ(rig.sim.wait(5s), 0) << slurp(dir / "sim.log");
   EXPECT_NE(slurp(dir / "daq.log").find("staggered by 26 samples"), std::string::npos)
       << slurp(dir / "daq.log");
   auto events = query(dir / "log.db", "SELECT kind FROM events WHERE kind = 'stagger'");
