@@ -132,10 +132,10 @@ BridgeAnswer TransactionEngine::execute(std::span<const uint8_t> frame,
   if (!released) {
     // The frame stays without its CRC: no node acts on it, and the next address word on the
     // line cuts it off.
-    return finish(answer(BridgeStatus::kWithheld,
-                         "node " + std::to_string(node) +
-                             ": held request withdrawn or not released within " +
-                             ms_text(timing_.hold_limit_s) + "; the node did not act on it"));
+    return finish(
+        answer(BridgeStatus::kWithheld,
+               "node " + std::to_string(node) + ": held request withdrawn or not released within " +
+                   ms_text(timing_.hold_limit_s) + " of bus time; the node did not act on it"));
   }
 
   if (node == protocol::kAddressMulticast) {
