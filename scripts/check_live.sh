@@ -5,7 +5,9 @@
 # Usage: scripts/check_live.sh PLUMB OUT TUBE HOUR LIMIT_DEG [K [M [BIN]]]
 #
 #  1. The solver's own 1σ of every reading comes from `plumb pointing solve` on the same
-#     calibrated readings (daq prints the solution, not its σ); its (τ, δ) must equal daq's.
+#     calibrated readings, a second method beside daq's `sigma_arcsec` (which uses each
+#     reading's own bins; this check one median noise for all); its (τ, δ) must equal daq's.
+#     daq's own σ is used only for the switch's trip margin in the false-alarm band.
 #     The noise it is given (--noise-g) is what a live reading carries: the bin's white noise
 #     (median standard error of a bin mean, sample spread / sqrt(BIN samples), both sensors) and
 #     the pointing fit's residual noise (model.json noise_g) in quadrature, as the demo report

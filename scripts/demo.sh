@@ -158,16 +158,17 @@ step() {
   echo "== $* ($((now - start)) s)"
 }
 
+# A sphere campaign on its own two-axis rig: OBSERVATORY SEED POINTS BIN OUT.csv.
+sphere_campaign() {
+  observatory "$1" rig2 "$2" 21,22 11,12
+  resume "$P" campaign sphere "${CONNECT[@]}" --motors 21,22 --sensors 11,12 --points "$3" \
+    --bin "$4" --out "$5"
+  close_observatory
+}
 step "1/8 sphere campaign: two-axis rig, $POINTS Fibonacci points (the paper used 10,000), sensors 11 and 12"
-observatory rig2 rig2 1 21,22 11,12
-resume "$P" campaign sphere "${CONNECT[@]}" --motors 21,22 --sensors 11,12 --points "$POINTS" \
-  --bin "$SPHERE_BIN" --out "$OUT/sphere.csv"
-close_observatory
+sphere_campaign rig2 1 "$POINTS" "$SPHERE_BIN" "$OUT/sphere.csv"
 step "2/8 held-out sphere points for the accuracy check (another rig run, $HELDOUT points)"
-observatory heldout rig2 2 21,22 11,12
-resume "$P" campaign sphere "${CONNECT[@]}" --motors 21,22 --sensors 11,12 --points "$HELDOUT" \
-  --bin "$HELDOUT_BIN" --out "$OUT/heldout.csv"
-close_observatory
+sphere_campaign heldout 2 "$HELDOUT" "$HELDOUT_BIN" "$OUT/heldout.csv"
 step "3/8 circle campaign: single-axis rig, 4 holder attitudes x $STEPS shaft positions"
 observatory rig1 rig1 3 23,24 11,12
 resume "$P" campaign circles "${CONNECT[@]}" --motors 23,24 --sensors 11,12 --steps "$STEPS" \
@@ -202,7 +203,7 @@ if [ "$PROCESSES" = separate ]; then
   kill -0 "$DAQ_PID" 2>/dev/null || { echo "demo: plumb daq exited early (see $OUT/daq-live.log)" >&2; exit 1; }
   for leg in -20,30 -20,-75 30,10; do
     resume "$P" motor "${CONNECT[@]:0:2}" --motors 25,26 --to "$leg" --speed 3 > /dev/null
-    sleep 1  # 20 s simulated at rest
+    sleep 1  # $SPEED s simulated at rest
   done
   stop_pid "$DAQ_PID"
   forget "$DAQ_PID"
@@ -212,7 +213,7 @@ step "7/8 report"
 run "$P" demo report --dir "$OUT" --limit 10 --slew-speed 3 --bin-s 0.1 "${@:4}"
 step "8/8 live solutions of plumb daq --model against the simulator's truth"
 if [ "$PROCESSES" = separate ]; then
-  bash "$(dirname "$0")/check_live.sh" "$P" "$OUT" 11 12 10 | tee "$OUT/live-check.txt"
+  bash "$(dirname "$0")/check_live.sh" "$P" "$OUT" 11 12 10 2 5 80 | tee "$OUT/live-check.txt"
 else
   echo "(separate processes only)"
 fi

@@ -20,12 +20,6 @@
 namespace plumb::bus {
 namespace {
 
-int64_t steady_ns() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(
-             std::chrono::steady_clock::now().time_since_epoch())
-      .count();
-}
-
 // Waits on up to three fds (negative ones ignored) until one is readable or `timeout_ns`.
 // Returns a bit per fd that is readable (or has an error or hang-up): 1 a, 2 b, 4 c.
 unsigned wait_any(int a, int b, int c, int64_t timeout_ns) {
@@ -78,7 +72,7 @@ void SimBus::stop() {
 double SimBus::now_s() const {
   int64_t start = start_ns_.load();
   if (start == 0) return 0;
-  return static_cast<double>(steady_ns() - start) * 1e-9 * config_.speed;
+  return static_cast<double>(timing::steady_ns() - start) * 1e-9 * config_.speed;
 }
 
 SimBusCounters SimBus::counters() const {
@@ -127,7 +121,7 @@ Status SimBus::serve(const std::string& socket_path) {
   // The loop sleeps until the next word's stop bit (95 us at 115200 baud); Linux's default
   // timer slack (50 us) would make every such wake-up late by up to half a character.
   ::prctl(PR_SET_TIMERSLACK, 1UL, 0UL, 0UL, 0UL);
-  start_ns_ = steady_ns();
+  start_ns_ = timing::steady_ns();
   const auto step_ns = static_cast<int64_t>(config_.node_step_s / config_.speed * 1e9);
   while (!stop_) {
     step_nodes(now_s());
@@ -160,7 +154,9 @@ void SimBus::run_connection(int fd, int listen_fd) {
   std::vector<NodeState> state(nodes_.size());
   double last_activity_s = -1;  // end of the last word on the wire
   int odd = -1;
-  bool first_out = true;
+  // Timing marks (when enabled): the first reply word since the last request word, on the
+  // wire and on the socket.
+  bool first_on_wire = true, first_out = true;
   std::vector<uint8_t> out;
   uint8_t buf[2048];
   // What the last wait saw readable: the master's socket (1), the listening socket (2). Each
@@ -185,15 +181,15 @@ void SimBus::run_connection(int fd, int listen_fd) {
         odd = -1;
         double start = std::max(t, wire_free_s_);
         wire_free_s_ = start + word_s;
-        to_nodes.push_back({w, wire_free_s_, maybe_corrupt(w)});
+        to_nodes.push_back({maybe_corrupt(w), wire_free_s_});
         for (size_t k = 0; k < nodes_.size(); ++k) {
           if (nodes_[k]->takes_words_early() && !vanished(nodes_[k]->address(), wire_free_s_)) {
-            nodes_[k]->on_word(to_nodes.back().heard, wire_free_s_);
+            nodes_[k]->on_word(to_nodes.back().word, wire_free_s_);
           }
         }
         if (timing::enabled()) {
           timing::mark_at(timing::kRequestWireEnd, to_steady_ns(wire_free_s_));
-          timing::request_started();
+          first_on_wire = true;
           first_out = true;
         }
         std::lock_guard<std::mutex> lock(counters_mutex_);
@@ -213,7 +209,7 @@ void SimBus::run_connection(int fd, int listen_fd) {
           ++counters_.words_missed_while_vanished;
           continue;
         }
-        if (!nodes_[k]->takes_words_early()) nodes_[k]->on_word(pw.heard, pw.end_s);
+        if (!nodes_[k]->takes_words_early()) nodes_[k]->on_word(pw.word, pw.end_s);
         state[k].replying = false;
       }
     }
@@ -234,8 +230,9 @@ void SimBus::run_connection(int fd, int listen_fd) {
         if (state[k].dropping || vanished(nodes_[k]->address(), tw.end_s)) continue;
         wire_free_s_ = std::max(tw.end_s, wire_free_s_ + word_s);
         last_activity_s = wire_free_s_;
-        to_master.push_back({maybe_corrupt(tw.word), wire_free_s_, 0});
-        if (timing::take_first_reply_word()) {
+        to_master.push_back({maybe_corrupt(tw.word), wire_free_s_});
+        if (timing::enabled() && first_on_wire) {
+          first_on_wire = false;
           timing::mark_at(timing::kReplyWireStart, to_steady_ns(wire_free_s_ - word_s));
         }
         if (timing::enabled()) timing::mark_at(timing::kReplyWireEnd, to_steady_ns(wire_free_s_));

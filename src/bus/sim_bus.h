@@ -101,15 +101,17 @@ class SimBus {
   void stop();
   // Simulated time now, seconds since serve() started (0 before).
   double now_s() const;
+  // True once serve() listens: a master's connect succeeds from then on (the socket file
+  // appears at bind(), a moment earlier, when a connect is still refused). Thread-safe.
+  bool listening() const { return start_ns_.load() != 0; }
   SimBusCounters counters() const;
   // Whether `address` is off the bus at simulated time `t_s`.
   bool vanished(uint8_t address, double t_s) const;
 
  private:
   struct PendingWord {
-    Word word;
+    Word word;     // as the receiving end hears it (a fault may have corrupted it)
     double end_s;  // simulated time its last bit leaves the wire
-    Word heard;    // the word as the nodes hear it (corrupted by a fault, or the same)
   };
   void step_nodes(double t_s);
   // Steady-clock nanoseconds of simulated time t_s (for timing marks).

@@ -9,7 +9,6 @@ namespace {
 
 std::atomic<bool> g_enabled{false};
 std::array<std::atomic<int64_t>, kMarkCount> g_marks{};
-std::atomic<bool> g_first_reply{true};
 std::mutex g_mutex;
 Breakdown g_sum;  // sums until breakdown() divides
 
@@ -52,12 +51,6 @@ void mark_at(Mark m, int64_t t_ns) {
 void mark(Mark m) {
   if (enabled()) mark_at(m, steady_ns());
 }
-
-void request_started() {
-  if (enabled()) g_first_reply.store(true);
-}
-
-bool take_first_reply_word() { return enabled() && g_first_reply.exchange(false); }
 
 Breakdown breakdown() {
   std::lock_guard<std::mutex> lock(g_mutex);

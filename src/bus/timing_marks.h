@@ -42,9 +42,6 @@ int64_t steady_ns();
 // transaction.
 void mark(Mark m);
 void mark_at(Mark m, int64_t t_ns);
-// The simulator calls these: a new request began (the next reply word is the first one).
-void request_started();
-bool take_first_reply_word();  // true once per request
 
 struct Breakdown {
   int64_t transactions = 0;
@@ -55,7 +52,7 @@ struct Breakdown {
 };
 Breakdown breakdown();
 void reset();
-// "  from -> to" label of interval i.
+// "from -> to" label of interval i.
 std::string interval_name(int i);
 
 }  // namespace plumb::bus::timing

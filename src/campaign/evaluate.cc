@@ -161,10 +161,9 @@ HorizonScore score_horizon(const mount::MountModel& model,
     } else if (truly_below && true_alt_rad[k] < limit_rad - band_rad) {
       ++s.missed;
     } else if (!truly_below &&
-               true_alt_rad[k] > limit_rad + margin_rad + hysteresis_rad + 3.0 * sigma + band_rad) {
-      // A tripped switch clears only once the measured altitude exceeds the trip altitude
-      // (limit + margin + its own 3σ) plus the hysteresis; beyond that and `band` (smear + 3σ
-      // of error) a tripped switch is wrong.
+               true_alt_rad[k] > guard.trip_altitude_rad(sigma) + hysteresis_rad + band_rad) {
+      // A tripped switch clears only once the measured altitude exceeds its trip altitude plus
+      // the hysteresis; beyond that and `band` (smear + 3σ of error) a tripped switch is wrong.
       ++s.false_alarm;
     } else {
       ++s.in_band;

@@ -28,9 +28,7 @@ Result<std::unique_ptr<LocalObservatory>> LocalObservatory::start(const SceneOpt
   o->bus_ = std::make_unique<bus::SimBus>(cfg, o->scene_->take_nodes());
   LocalObservatory* raw = o.get();
   o->bus_thread_ = std::thread([raw] { static_cast<void>(raw->bus_->serve(raw->socket_)); });
-  // Listening once the bus clock runs (SimBus::serve starts it after listen(); the socket
-  // file appears at bind(), a moment earlier, when a connect would still be refused).
-  for (int i = 0; i < 5000 && raw->bus_->now_s() <= 0; ++i) {
+  for (int i = 0; i < 5000 && !raw->bus_->listening(); ++i) {
     std::this_thread::sleep_for(std::chrono::milliseconds(1));
   }
   auto transport = bus::SimTransport::connect(o->socket_);

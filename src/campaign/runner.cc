@@ -16,6 +16,7 @@
 #include "io/csv.h"
 #include "mount/model.h"
 #include "mount/rotation.h"
+#include "sensor/fit.h"
 #include "sim/rigs.h"
 
 namespace plumb::campaign {
@@ -28,11 +29,6 @@ double seconds_since(Clock::time_point t0) {
 }
 
 void pause_ms(int ms) { std::this_thread::sleep_for(std::chrono::milliseconds(ms)); }
-
-int32_t steps_for(double angle_rad, const protocol::MotorConfig& c) {
-  return static_cast<int32_t>(
-      std::lround(angle_rad / (2 * std::numbers::pi) * protocol::motor_steps_per_output_rev(c)));
-}
 
 std::string num(double v) { return io::format_number(v); }
 
@@ -349,42 +345,6 @@ Status Link::wait_settled(const std::vector<uint8_t>& motors, double timeout_s) 
   }
 }
 
-Result<std::vector<protocol::Bin>> Link::read_static(const std::vector<uint8_t>& sensors,
-                                                     double timeout_s) {
-  std::vector<uint16_t> first(sensors.size());
-  for (size_t i = 0; i < sensors.size(); ++i) {
-    auto q = queue_status(sensors[i]);
-    if (!q.ok()) return q.status();
-    first[i] = q->next_seq;
-  }
-  if (Status s = sync_start(); !s.ok()) return s;
-  std::vector<std::optional<protocol::Bin>> got(sensors.size());
-  const Clock::time_point t0 = Clock::now();
-  while (true) {
-    bool all = true;
-    for (size_t i = 0; i < sensors.size(); ++i) {
-      if (got[i]) continue;
-      auto bins = download(sensors[i], first[i]);
-      if (!bins.ok()) return bins.status();
-      for (const protocol::Bin& b : bins.value()) {
-        if (!protocol::seq_before(b.seq, first[i]) && (b.status & protocol::kBinSync)) {
-          got[i] = b;
-          break;
-        }
-      }
-      if (!got[i]) all = false;
-    }
-    if (all) break;
-    if (seconds_since(t0) > timeout_s) {
-      if (Status s = no_bin_yet(sensors, got, timeout_s); !s.ok()) return s;
-    }
-    pause_ms(10);
-  }
-  std::vector<protocol::Bin> out;
-  for (auto& g : got) out.push_back(*g);
-  return out;
-}
-
 Result<std::vector<protocol::Bin>> Link::read_sync_bins(const std::vector<uint8_t>& sensors,
                                                         std::vector<uint16_t>* cursors, int poll_us,
                                                         double timeout_s) {
@@ -519,7 +479,8 @@ Plan sphere_plan(const std::vector<Eigen::RowVector3d>& mesh_in, const std::vect
   for (const Eigen::RowVector3d& d : mesh) {
     const sim::RigAngles a = sim::TwoAxisRig::angles_for(d);
     PlanStep s;
-    s.targets = {steps_for(a.gear1_rad, configs[0]), steps_for(a.gear2_rad, configs[1])};
+    s.targets = {protocol::motor_steps_for(a.gear1_rad, configs[0]),
+                 protocol::motor_steps_for(a.gear2_rad, configs[1])};
     s.extra = {num(d.x()), num(d.y()), num(d.z()), num(a.gear1_rad * 180 / std::numbers::pi),
                num(a.gear2_rad * 180 / std::numbers::pi)};
     p.steps.push_back(std::move(s));
@@ -543,7 +504,7 @@ Plan circles_plan(int steps_per_circle, const std::vector<uint8_t>& motors,
     for (int k = 0; k < steps_per_circle; ++k) {
       const double shaft = 2 * std::numbers::pi * k / steps_per_circle;
       PlanStep s;
-      s.targets = {steps_for(shaft, configs[0])};
+      s.targets = {protocol::motor_steps_for(shaft, configs[0])};
       if (!manual) s.targets.push_back(run - 1);
       s.extra = {std::to_string(run), std::to_string(k), num(shaft * 180 / std::numbers::pi)};
       if (manual) {
@@ -570,7 +531,8 @@ Plan pointing_plan(const std::vector<std::pair<double, double>>& positions,
   p.astrometry = astrometry;
   for (const auto& [tau, delta] : positions) {
     PlanStep s;
-    s.targets = {steps_for(tau, configs[0]), steps_for(delta, configs[1])};
+    s.targets = {protocol::motor_steps_for(tau, configs[0]),
+                 protocol::motor_steps_for(delta, configs[1])};
     s.extra = {num(tau * 180 / std::numbers::pi), num(delta * 180 / std::numbers::pi)};
     p.steps.push_back(std::move(s));
   }
@@ -912,7 +874,8 @@ Result<SlewReport> run_slew(Link& link, const std::vector<SlewLeg>& legs, const 
   }
   if (Status s = link.home_all(o.motors); !s.ok()) return s;
   auto targets = [&](double ha, double dec) {
-    return std::vector<int32_t>{steps_for(ha, configs[0]), steps_for(dec, configs[1])};
+    return std::vector<int32_t>{protocol::motor_steps_for(ha, configs[0]),
+                                protocol::motor_steps_for(dec, configs[1])};
   };
   if (Status s = link.move_and_settle(o.motors, targets(legs[0].ha_rad, legs[0].dec_rad));
       !s.ok()) {
@@ -1043,9 +1006,7 @@ Result<SlewReport> run_slew(Link& link, const std::vector<SlewLeg>& legs, const 
     // The standard error of each bin mean, RMS over the axes (its white noise; while the
     // mount moves the spread also holds the motion within the bin).
     auto sem = [](const protocol::BinStats& st, int n) {
-      const double v = st.stddev_g[0] * st.stddev_g[0] + st.stddev_g[1] * st.stddev_g[1] +
-                       st.stddev_g[2] * st.stddev_g[2];
-      return std::sqrt(v / (3.0 * std::max(1, n)));
+      return sensor::bin_mean_sem({st.stddev_g[0], st.stddev_g[1], st.stddev_g[2]}, n);
     };
     f.push_back(num(sem(a, bins[0][j].n)));
     f.push_back(num(sem(h, bins[1][j].n)));

@@ -66,16 +66,13 @@ class Link {
                          double timeout_s = 600);
   // Polls motor-status until none of `motors` is moving or settling.
   Status wait_settled(const std::vector<uint8_t>& motors, double timeout_s);
-  // Sync-start, then the first complete bin after it from each sensor (in that order).
-  Result<std::vector<protocol::Bin>> read_static(const std::vector<uint8_t>& sensors,
-                                                 double timeout_s = 60);
-  // The same with the download cursors kept by the caller (one per sensor; empty: asked with
-  // queue-status first). It sync-starts, then polls the first sensor every `poll_us` (real
-  // microseconds) until its sync bin has closed, releasing the bins of the move on the way
-  // (download of cursor = their seq + 1), then downloads the others' (the multicast starts
-  // every node's bin together). On return `cursors` point past the bins returned, so the next
-  // call needs no queue-status. A node that missed the sync-start (its bins keep coming
-  // without the flag) gets it again.
+  // Sync-start, then the first complete bin after it from each sensor (in that order), with
+  // the download cursors kept by the caller (one per sensor; empty: asked with queue-status
+  // first). It polls every sensor in turn, every `poll_us` (real microseconds), until each
+  // sync bin has closed, releasing the bins of the move on the way (download of cursor =
+  // their seq + 1). On return `cursors` point past the bins returned, so the next call needs
+  // no queue-status. A node that missed the sync-start (its bins keep coming without the
+  // flag) gets it again.
   Result<std::vector<protocol::Bin>> read_sync_bins(const std::vector<uint8_t>& sensors,
                                                     std::vector<uint16_t>* cursors, int poll_us,
                                                     double timeout_s = 60);
@@ -169,9 +166,8 @@ struct CampaignOptions {
   // Pause between two polls of motor-status (waiting for the motors) and of download
   // (waiting for the bin), real microseconds. Every poll is a request on the bus.
   int poll_us = 1000;
-  // Start the next step's move as soon as this step's bins have closed, and download and
-  // write them while the motors run (the bins are already in the nodes' queues). Off: move,
-  // settle, read, write, one step after the other.
+  // Start the next step's move as soon as this step's bins have been read, and write them
+  // while the motors run. Off: move, settle, read, write, one step after the other.
   bool overlap = true;
   // In simulation: the simulated clock (seconds), for the timing profile of the report.
   std::function<double()> sim_clock;

@@ -12,7 +12,7 @@
 namespace plumb::cli {
 namespace {
 
-constexpr double kArcsec = 206264.806;
+constexpr double kArcsecPerRad = 206264.806;
 
 struct Options {
   std::string cal;
@@ -79,7 +79,7 @@ int run(const Options& o) {
     }
     if (with_sigma) {
       const double cal_rad = cal.direction_sigma_rad(raw, temp);
-      fields.push_back(io::format_number(cal_rad * kArcsec, 4));
+      fields.push_back(io::format_number(cal_rad * kArcsecPerRad, 4));
       if (with_noise) {
         const double n = cn ? t.number(r, *cn) : 1.0;
         if (!(n >= 1)) throw io::InputError(t.where(r) + ": column 'n' must be at least 1");
@@ -87,7 +87,7 @@ int run(const Options& o) {
         if (s.minCoeff() < 0)
           throw io::InputError(t.where(r) + ": a spread (sx, sy, sz) is negative");
         const double noise_rad = cal.reading_noise_rad(raw, temp, s / std::sqrt(n));
-        fields.push_back(io::format_number(std::hypot(cal_rad, noise_rad) * kArcsec, 4));
+        fields.push_back(io::format_number(std::hypot(cal_rad, noise_rad) * kArcsecPerRad, 4));
       }
     }
     rows.push_back(std::move(fields));

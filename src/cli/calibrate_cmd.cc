@@ -14,7 +14,7 @@
 namespace plumb::cli {
 namespace {
 
-constexpr double kArcsec = 206264.806;
+constexpr double kArcsecPerRad = 206264.806;
 
 struct Options {
   std::vector<std::string> sphere;
@@ -151,15 +151,17 @@ int run(const Options& o) {
     std::printf("  held-out check N_inter=%d: RMS %.3e g\n", n, rms);
   std::printf("residual RMS of |a| - 1 by stage:\n");
   for (const auto& g : st.stages)
-    std::printf("  %-44s %.3e g  %8.1f arcsec\n", g.name.c_str(), g.rms_g, g.rms_g * kArcsec);
+    std::printf("  %-44s %.3e g  %8.1f arcsec\n", g.name.c_str(), g.rms_g, g.rms_g * kArcsecPerRad);
   if (st.planar_rms_g > 0) std::printf("planar residual RMS: %.3e g\n", st.planar_rms_g);
   if (st.noise_floor_g > 0)
     std::printf("noise floor: %.3e g (%.1f arcsec); residual / noise floor = %.3f\n",
-                st.noise_floor_g, st.noise_floor_g * kArcsec, st.residual_rms_g / st.noise_floor_g);
+                st.noise_floor_g, st.noise_floor_g * kArcsecPerRad,
+                st.residual_rms_g / st.noise_floor_g);
   else
     std::printf("noise floor: unknown (no sx, sy, sz columns)\n");
   std::printf("predicted calibration error of a direction: %.1f arcsec RMS, %.1f max (1 sigma)\n",
-              st.predicted_angle_rms_rad * kArcsec, st.predicted_angle_max_rad * kArcsec);
+              st.predicted_angle_rms_rad * kArcsecPerRad,
+              st.predicted_angle_max_rad * kArcsecPerRad);
   io::write_file_atomic(o.out, sensor::calibration_to_json(cal));
   std::printf("wrote %s\n", o.out.c_str());
   return 0;

@@ -29,6 +29,7 @@ namespace fs = std::filesystem;
 
 using plumb::cli::test::Child;
 using plumb::cli::test::slurp;
+using plumb::cli::test::wait_for_text;
 
 bool wait_for_file(const std::string& path, std::chrono::milliseconds limit) {
   auto end = std::chrono::steady_clock::now() + limit;
@@ -145,7 +146,7 @@ struct SimAndBridge {
   SimAndBridge(const Dir& dir, const std::vector<std::string>& sim_args)
       : dir_(dir),
         sim(concat({PLUMB_EXE, "sim", "--socket", dir / "bus.sock"}, sim_args), dir / "sim.log"),
-        sim_up(wait_for_file(dir / "bus.sock", 5s)),
+        sim_up(wait_for_text(dir / "sim.log", "plumb sim: serving", 10s)),
         bridge({PLUMB_EXE, "bridge", "--bus", "sim:" + (dir / "bus.sock"), "--listen",
                 "127.0.0.1:0", "--port-file", dir / "port", "--margin-ms", "20"},
                dir / "bridge.log"),

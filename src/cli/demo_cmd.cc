@@ -69,7 +69,7 @@ SphereData read_sphere(const std::string& path, bool with_truth) {
     d.temp.push_back(t.number(r, t.require("temp")));
     if (with_truth) d.truth.push_back(vec(t, r, "gx", "gy", "gz"));
     const Eigen::RowVector3d sd = vec(t, r, "sx", "sy", "sz");
-    d.sem.push_back(sd.norm() / std::sqrt(3 * std::max(1.0, t.number(r, t.require("n")))));
+    d.sem.push_back(sensor::bin_mean_sem(sd, static_cast<int>(t.number(r, t.require("n")))));
   }
   return d;
 }
@@ -446,7 +446,6 @@ const bool registered = register_command(
       auto o = std::make_shared<Options>();
       app.require_subcommand(1);
       CLI::App* report = app.add_subcommand("report", "measure and plot what DIR holds");
-      (void)report;
       report->add_option("--dir", o->dir, "the demo's output folder")->capture_default_str();
       report->add_option("--tube", o->tube, "tube sensor node")->capture_default_str();
       report->add_option("--hour", o->hour, "hour-axis sensor node")->capture_default_str();

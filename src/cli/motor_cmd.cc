@@ -42,8 +42,7 @@ int run(const Options& o) {
     auto c = link.motor_config(motors.value()[k]);
     if (!c.ok()) throw CommandError(c.status().message());
     configs.push_back(c.value());
-    const double rev = protocol::motor_steps_per_output_rev(c.value());
-    targets.push_back(static_cast<int32_t>(std::lround(o.to_deg[k] / 360.0 * rev)));
+    targets.push_back(protocol::motor_steps_for(o.to_deg[k] * std::numbers::pi / 180, c.value()));
   }
   if (Status s = link.home_all(motors.value()); !s.ok()) throw CommandError(s.message());
   auto configure = [&](bool slow) {

@@ -73,4 +73,15 @@ inline std::string slurp(const std::string& path) {
   return s.str();
 }
 
+// Waits until the file at `path` contains `text` (a log line); false after `limit`.
+inline bool wait_for_text(const std::string& path, const std::string& text,
+                          std::chrono::milliseconds limit) {
+  const auto end = std::chrono::steady_clock::now() + limit;
+  while (std::chrono::steady_clock::now() < end) {
+    if (slurp(path).find(text) != std::string::npos) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  return false;
+}
+
 }  // namespace plumb::cli::test

@@ -237,8 +237,7 @@ int run(const Options& o) {
     served = bus.serve(o.socket);
     serve_ended = true;
   });
-  // Listening once the bus clock has started (SimBus::serve starts it after listen()).
-  while (!serve_ended && bus.now_s() <= 0)
+  while (!serve_ended && !bus.listening())
     std::this_thread::sleep_for(std::chrono::milliseconds(1));
   if (!serve_ended) {
     std::fprintf(stderr, "plumb sim: serving %s on %s, %d baud, speed %g\n", what.c_str(),

@@ -31,15 +31,7 @@ namespace fs = std::filesystem;
 using plumb::cli::test::Child;
 using plumb::cli::test::slurp;
 
-bool wait_for_text(const std::string& path, const std::string& text,
-                   std::chrono::milliseconds limit) {
-  auto end = std::chrono::steady_clock::now() + limit;
-  while (std::chrono::steady_clock::now() < end) {
-    if (slurp(path).find(text) != std::string::npos) return true;
-    std::this_thread::sleep_for(10ms);
-  }
-  return false;
-}
+using plumb::cli::test::wait_for_text;
 
 class SimScene : public ::testing::Test {
  protected:

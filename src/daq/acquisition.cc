@@ -377,15 +377,11 @@ Result<size_t> Acquisition::pass(bool keep_last) {
     if (s.backlog) any_full = true;
     return true;
   };
-  // Finishes the requests in flight now (not the ones sent ahead meanwhile, when `ahead`).
+  // Finishes the requests in flight; with `ahead`, only those in flight now (one sent ahead
+  // meanwhile stays in flight).
   auto drain = [&](bool ahead) -> bool {
-    for (size_t n = flight.size(); n > 0 && !flight.empty(); --n) {
+    for (size_t n = ahead ? flight.size() : SIZE_MAX; n > 0 && !flight.empty(); --n) {
       if (!finish_oldest(ahead)) return false;
-    }
-    if (!ahead) {
-      while (!flight.empty()) {
-        if (!finish_oldest(false)) return false;
-      }
     }
     return true;
   };

@@ -135,7 +135,10 @@ Result<ClientRequest> decode_request(std::span<const uint8_t> body) {
                       " is not supported (this bridge speaks version 1)");
   }
   if (!r.u8(kind)) return malformed("request", r.pos(), "kind");
-  if (kind < 1 || kind > 5) return malformed("request", r.pos() - 1, "unknown kind");
+  if (kind < static_cast<uint8_t>(RequestKind::kTransaction) ||
+      kind > static_cast<uint8_t>(RequestKind::kWithdraw)) {
+    return malformed("request", r.pos() - 1, "unknown kind");
+  }
   q.kind = static_cast<RequestKind>(kind);
   if (!r.u32(q.id)) return malformed("request", r.pos(), "id");
   if (!r.u8(token_len) || !r.bytes(token_len, token)) return malformed("request", r.pos(), "token");

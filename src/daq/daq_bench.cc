@@ -183,7 +183,7 @@ void latency(Phases phases, bool sync_full) {
     std::uniform_real_distribution<double> u(0.0, 0.1);
     for (size_t i = 0; i < nodes.size(); ++i) power_on.push_back(u(rng));
   }
-  SimRig rig(nodes, real_time_bus(), {}, 80, false, power_on);
+  SimRig rig(nodes, real_time_bus(), {}, 80, power_on);
   DaqRun r = run_daqs(rig, nodes, 1, 8.0, sync_full, true, phases == Phases::kDaqStaggers);
   std::vector<double>& v = r.latency_s;
   std::sort(v.begin(), v.end());

@@ -40,11 +40,10 @@ inline std::string temp_path(const std::string& tag) {
 
 class SimRig {
  public:
-  // `stagger`: node k is powered on k/8 of a bin period after node 0 (k mod 8), so their bins
-  // end at different phases; otherwise all start together. `power_on_s`, if given, is each
-  // node's power-on time instead (simulated seconds).
+  // All nodes are powered on together, so their bins end at the same instants, unless
+  // `power_on_s` gives each node's power-on time (simulated seconds).
   SimRig(std::vector<uint8_t> addresses, bus::SimBusConfig config, BridgeOptions bridge = {},
-         uint16_t bin_samples = 80, bool stagger = false, std::vector<double> power_on_s = {})
+         uint16_t bin_samples = 80, std::vector<double> power_on_s = {})
       : socket_(temp_path("sim") + ".sock"), speed_(config.speed) {
     std::vector<std::unique_ptr<bus::SimNode>> nodes;
     for (size_t i = 0; i < addresses.size(); ++i) {
@@ -54,7 +53,6 @@ class SimRig {
       o.seed = 1000 + a;
       o.baud = config.baud;
       o.bin_samples = bin_samples;
-      if (stagger) o.power_on_s = ((a - 1) % 8) * (bin_samples / 800.0) / 8.0;
       if (i < power_on_s.size()) o.power_on_s = power_on_s[i];
       o.on_bin = [this](uint8_t node, const protocol::Bin& b, double t) {
         std::lock_guard<std::mutex> lock(mutex_);
@@ -63,12 +61,8 @@ class SimRig {
       nodes.push_back(bus::make_firmware_node(o));
     }
     bus_ = std::make_unique<bus::SimBus>(config, std::move(nodes));
-    std::filesystem::remove(socket_);  // a stale file would pass the wait below too early
     sim_thread_ = std::thread([this] { static_cast<void>(bus_->serve(socket_)); });
-    for (int i = 0; i < 500 && !std::filesystem::exists(socket_); ++i) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(1));
-    }
-    // Let the nodes boot (their first thermometer conversions take ~20 ms).
+    // Listening, and the nodes booted (their first thermometer conversions take ~20 ms).
     while (bus_->now_s() < 0.2) std::this_thread::sleep_for(std::chrono::milliseconds(1));
     // A loaded test machine (2 cores shared by parallel builds) delays threads by
     // milliseconds; the bridge's latency margin must cover that.

@@ -104,12 +104,14 @@ int main() {
     master.set_reply_timeout_us(0);
     double worst_identify = 0, worst_download = 0, worst_gap = 0;
     double sum_identify = 0, sum_download = 0;
+    int n_identify = 0, n_download = 0;  // answered
     uint16_t cursor = 0;
     for (int i = 0; i < 40; ++i) {
       fil::ReplyTiming t;
       if (must(master.transact(pr::make_identify(kNode, master.seq()), &t), "identify").ok()) {
         worst_identify = std::max(worst_identify, t.reply_delay_us);
         sum_identify += t.reply_delay_us;
+        ++n_identify;
         worst_gap = std::max(worst_gap, t.max_word_gap_us);
       }
       master.wait_us(37000);  // 3 bins of 80 samples arrive meanwhile
@@ -118,6 +120,7 @@ int main() {
       if (r.ok()) {
         worst_download = std::max(worst_download, t.reply_delay_us);
         sum_download += t.reply_delay_us;
+        ++n_download;
         worst_gap = std::max(worst_gap, t.max_word_gap_us);
         auto bins = pr::parse_download(r.value());
         if (bins.ok() && !bins->empty()) cursor = static_cast<uint16_t>(bins->back().seq + 1);
@@ -128,8 +131,8 @@ int main() {
         "identify %.0f us, download %.0f us (protocol limit %u us; mean %.0f / %.0f us, the "
         "commit gap alone is 191 us); longest gap between reply bytes %.0f us (one character "
         "95.5 us)\n",
-        worst_identify, worst_download, pr::kMaxReplyDelayUs, sum_identify / 40, sum_download / 40,
-        worst_gap);
+        worst_identify, worst_download, pr::kMaxReplyDelayUs,
+        sum_identify / std::max(1, n_identify), sum_download / std::max(1, n_download), worst_gap);
     std::printf("CPU asleep %.1f %% of the time at 800 Hz (0 %%: the main loop polls)\n",
                 100.0 * mcu.sleep_cycles() / std::max<uint64_t>(1, mcu.cycle()));
   }

@@ -77,16 +77,9 @@ void HostNode::advance_to(double t_s) {
 }
 
 void HostNode::receive(uint16_t word, double t_s) {
-  if (t_s > hal_.now_s || !rx_pending_.empty()) {
-    PLUMB_CHECK(rx_pending_.empty() || rx_pending_.back().t_s <= t_s);
-    rx_pending_.push_back({t_s, word});
-    deliver_due();
-    return;
-  }
-  hal_.in_isr = true;
-  hal_.isr_time_s = t_s;
-  node_rx_word(node_.get(), word);
-  hal_.in_isr = false;
+  PLUMB_CHECK(rx_pending_.empty() || rx_pending_.back().t_s <= t_s);
+  rx_pending_.push_back({t_s, word});
+  deliver_due();  // at once if it has arrived by now()
 }
 
 void HostNode::deliver_due() {

@@ -1,6 +1,7 @@
 #include "protocol/motor.h"
 
-#include <cstdio>
+#include <cmath>
+#include <numbers>
 #include <string>
 #include <utility>
 #include <vector>
@@ -39,6 +40,11 @@ bool motor_config_valid(const MotorConfig& c) {
 
 double motor_steps_per_output_rev(const MotorConfig& c) {
   return c.microsteps_per_rev * (c.reduction_x100 / 100.0);
+}
+
+int32_t motor_steps_for(double angle_rad, const MotorConfig& c) {
+  return static_cast<int32_t>(
+      std::lround(angle_rad / (2 * std::numbers::pi) * motor_steps_per_output_rev(c)));
 }
 
 void encode_motor_status(const MotorStatus& v, uint8_t* out) {

@@ -77,6 +77,8 @@ bool motor_config_valid(const MotorConfig& c);
 
 // Microsteps per output revolution (microsteps_per_rev · reduction_x100 / 100).
 double motor_steps_per_output_rev(const MotorConfig& c);
+// The microstep position nearest to an output angle, radians.
+int32_t motor_steps_for(double angle_rad, const MotorConfig& c);
 
 void encode_motor_status(const MotorStatus& v, uint8_t* out);
 bool decode_motor_status(const uint8_t* in, size_t len, MotorStatus* out);

@@ -35,6 +35,8 @@ namespace {
 using plumb::sensor::Calibration;
 using plumb::sensor::FitInput;
 using plumb::sensor::FitOptions;
+using plumb::sensor::heldout_errors;
+using plumb::sensor::HeldOutPoint;
 using plumb::sensor::Reading;
 namespace sim = plumb::sim;
 
@@ -63,38 +65,25 @@ struct Accuracy {
   int near_zero = 0;
 };
 
-// Held-out, noise-free: true directions f on a fresh lattice (rotated away from the fit's),
-// raw = the sensor's exact expectation, angle between cal.apply(raw) and f after the best
-// global rotation (Kabsch), in arcsec.
+// Held-out accuracy in arcsec (sensor::heldout_errors: a fresh lattice, noise-free, after the
+// best global rotation).
 Accuracy heldout_accuracy(const Calibration& cal, const sim::SensorParams& unit,
                           const std::vector<double>& temps, int n) {
-  sim::SensorSimulator node(unit, 1);
-  std::vector<Eigen::RowVector3d> truth, got;
-  Eigen::Matrix3d twist = sim::rotation(Eigen::Vector3d(1, 2, 3).normalized(), 0.37);
-  for (double temp : temps)
-    for (const auto& d : sim::fibonacci_sphere(n)) {
-      Eigen::RowVector3d f = d * twist.transpose();
-      truth.push_back(f);
-      got.push_back(cal.apply(node.expected_g(f, temp), temp).normalized());
-    }
-  Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
-  for (size_t i = 0; i < truth.size(); ++i) H += got[i].transpose() * truth[i];
-  const Eigen::Matrix3d R = plumb::mount::nearest_rotation(H);  // got·R ≈ truth
+  const std::vector<HeldOutPoint> points = heldout_errors(cal, unit, temps, n);
   Accuracy a;
   double s = 0, s0 = 0;
   std::vector<double> angles;
-  for (size_t i = 0; i < truth.size(); ++i) {
-    Eigen::RowVector3d g = got[i] * R;
-    double ang = std::atan2(g.cross(truth[i]).norm(), g.dot(truth[i]));
+  for (const HeldOutPoint& p : points) {
+    const double ang = p.error_rad;
     s += ang * ang;
     angles.push_back(ang);
-    if (truth[i].cwiseAbs().minCoeff() < 0.05) {
+    if (p.truth.cwiseAbs().minCoeff() < 0.05) {
       s0 += ang * ang;
       ++a.near_zero;
     }
   }
   std::sort(angles.begin(), angles.end());
-  a.rms_arcsec = std::sqrt(s / truth.size()) * kArcsec;
+  a.rms_arcsec = std::sqrt(s / points.size()) * kArcsec;
   a.near_zero_rms_arcsec = a.near_zero ? std::sqrt(s0 / a.near_zero) * kArcsec : 0;
   a.p99_arcsec = angles[angles.size() * 99 / 100] * kArcsec;
   return a;
@@ -257,16 +246,17 @@ int run_moving_bench(bool quick, uint64_t seed) {
       {"no spread cut (sphere-residual outliers only)", 0, false, false},
       {"reference: exactly the spoiled bins removed (truth)", 0, false, true},
   };
+  // The former rule's median spread, over every reading.
+  std::vector<double> spreads;
+  for (size_t i = 0; i < total; ++i)
+    spreads.push_back(
+        (i < in.sphere.size() ? in.sphere[i] : in.circles[i - in.sphere.size()]).spread);
+  std::vector<double> sorted = spreads;
+  std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+  const double med = sorted[sorted.size() / 2];
   for (const Case& c : cases) {
     FitInput use;
     std::vector<size_t> index;  // input position of each reading used
-    std::vector<double> spreads;
-    for (size_t i = 0; i < total; ++i)
-      spreads.push_back(
-          (i < in.sphere.size() ? in.sphere[i] : in.circles[i - in.sphere.size()]).spread);
-    std::vector<double> sorted = spreads;
-    std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
-    const double med = sorted[sorted.size() / 2];
     for (size_t i = 0; i < total; ++i) {
       if (c.old_rule && spreads[i] > 5 * med) continue;
       if (c.truth_only && spoiled(i)) continue;

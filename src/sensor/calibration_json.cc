@@ -93,17 +93,15 @@ std::string correlation_text(const Eigen::MatrixXd& cov, int indent) {
       const double si = std::sqrt(cov(i, i)), sj = std::sqrt(cov(j, j));
       const double rho = si > 0 && sj > 0 ? cov(i, j) / (si * sj) : 0.0;
       const long q = std::lround(std::clamp(rho, -1.0, 1.0) * kCorrelationScale);
-      if (q == 0) {
-        std::snprintf(buf, sizeof buf, "0");
-      } else {
+      std::string t = "0";
+      if (q != 0) {
         std::snprintf(buf, sizeof buf, "%.5f", q / kCorrelationScale);
-        std::string t = buf;
+        t = buf;
         while (t.back() == '0') t.pop_back();
         if (t.back() == '.') t.pop_back();
-        std::snprintf(buf, sizeof buf, "%s", t.c_str());
       }
       if (j > i + 1) out += ",";
-      out += buf;
+      out += t;
     }
     out += "]";
   }

@@ -520,6 +520,10 @@ Reading bin_reading(const Eigen::RowVector3d& mean, const Eigen::RowVector3d& sp
   return r;
 }
 
+double bin_mean_sem(const Eigen::RowVector3d& spread, int samples) {
+  return std::sqrt(spread.squaredNorm() / (3.0 * std::max(1, samples)));
+}
+
 double sphere_rms(const Calibration& cal, const std::vector<Reading>& readings) {
   double s = 0;
   for (const Reading& r : readings) {

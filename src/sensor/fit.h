@@ -51,6 +51,9 @@ struct Reading {
 // (≥ 1). Fills sigma = spread/√n, spread and samples.
 Reading bin_reading(const Eigen::RowVector3d& mean, const Eigen::RowVector3d& spread, int samples,
                     double temp_c = std::numeric_limits<double>::quiet_NaN());
+// The standard error of a bin mean, RMS over the three axes: |spread| / √(3 · samples), with
+// `spread` the per-axis sample standard deviations (its white noise per axis).
+double bin_mean_sem(const Eigen::RowVector3d& spread, int samples);
 
 struct FitInput {
   std::vector<Reading> sphere;

@@ -103,29 +103,14 @@ struct Check {
 };
 
 Check check(const Calibration& cal, const sim::SensorParams& unit, int n) {
-  sim::SensorSimulator node(unit, 1);
-  const Eigen::Matrix3d twist = sim::rotation(Eigen::Vector3d(1, 2, 3).normalized(), 0.37);
-  std::vector<Eigen::RowVector3d> truth, got;
-  std::vector<double> sigma;
-  for (const auto& d : sim::fibonacci_sphere(n)) {
-    const Eigen::RowVector3d f = d * twist.transpose();
-    const Eigen::RowVector3d raw = node.expected_g(f, 20.0);
-    truth.push_back(f);
-    got.push_back(cal.apply(raw, 20.0).normalized());
-    sigma.push_back(cal.direction_sigma_rad(raw, 20.0));
-  }
-  Eigen::Matrix3d h = Eigen::Matrix3d::Zero();
-  for (size_t i = 0; i < truth.size(); ++i) h += got[i].transpose() * truth[i];
-  const Eigen::Matrix3d rot = mount::nearest_rotation(h);  // got·rot ≈ truth
-  std::vector<std::pair<double, double>> pairs;            // (predicted, measured)
+  std::vector<std::pair<double, double>> pairs;  // (predicted, measured)
   Check c;
-  for (size_t i = 0; i < truth.size(); ++i) {
-    const Eigen::RowVector3d g = got[i] * rot;
-    const double e = std::atan2(g.cross(truth[i]).norm(), g.dot(truth[i]));
+  for (const HeldOutPoint& p : heldout_errors(cal, unit, {20.0}, n)) {
+    const double e = p.error_rad, sigma = cal.direction_sigma_rad(p.raw, p.temp_c);
     c.rms_measured += e * e;
-    c.rms_predicted += sigma[i] * sigma[i];
-    c.rms_z += std::pow(e / sigma[i], 2);
-    pairs.push_back({sigma[i], e});
+    c.rms_predicted += sigma * sigma;
+    c.rms_z += std::pow(e / sigma, 2);
+    pairs.push_back({sigma, e});
   }
   c.rms_measured = std::sqrt(c.rms_measured / n);
   c.rms_predicted = std::sqrt(c.rms_predicted / n);
@@ -143,7 +128,7 @@ Check check(const Calibration& cal, const sim::SensorParams& unit, int n) {
 
 // The paper-profile unit, fitted as in the benchmark (10,000 sphere points, 4 circles of 720,
 // N_inter = 100), predicts 18″ where 17.5″ is measured (docs/calibration.md). Per reading, the
-// error normalised by its prediction has an RMS of 1.00 (seeds 3 and 4); the test allows a
+// error normalised by its prediction has an RMS of 1.00 and 0.99 (seeds 3, 4); the test allows a
 // factor 4/3 either way. The prediction is per reading, not a global figure: the tenth of the
 // readings it ranks worst measure almost twice the error of the tenth it ranks best.
 TEST(PredictedError, MatchesTheErrorAgainstTruthOnHeldOutReadings) {
