@@ -313,35 +313,48 @@ Status Link::home_all(const std::vector<uint8_t>& motors) {
   return wait_settled(motors, 600);
 }
 
-Status Link::move_and_settle(const std::vector<uint8_t>& motors,
-                             const std::vector<int32_t>& targets, double timeout_s) {
+Status Link::start_moves(const std::vector<uint8_t>& motors, const std::vector<int32_t>& targets) {
   PLUMB_CHECK(motors.size() == targets.size());
   for (size_t i = 0; i < motors.size(); ++i) {
     auto s = motor_move(motors[i], targets[i]);
     if (!s.ok()) return s.status();
   }
+  return Status::Ok();
+}
+
+Status Link::move_and_settle(const std::vector<uint8_t>& motors,
+                             const std::vector<int32_t>& targets, double timeout_s) {
+  if (Status s = start_moves(motors, targets); !s.ok()) return s;
   return wait_settled(motors, timeout_s);
 }
 
 Status Link::wait_settled(const std::vector<uint8_t>& motors, double timeout_s) {
+  return wait_clear(motors, protocol::kMotorMoving | protocol::kMotorSettling, 5000, timeout_s);
+}
+
+Status Link::wait_clear(const std::vector<uint8_t>& motors, uint8_t flags, int poll_us,
+                        double timeout_s, std::vector<int32_t>* positions) {
   const Clock::time_point t0 = Clock::now();
-  std::vector<uint8_t> pending = motors;
+  if (positions) positions->assign(motors.size(), 0);
+  std::vector<size_t> pending(motors.size());
+  for (size_t i = 0; i < pending.size(); ++i) pending[i] = i;
   while (true) {
-    std::vector<uint8_t> still;
-    for (uint8_t m : pending) {
-      auto s = motor_status(m);
+    std::vector<size_t> still;
+    for (size_t i : pending) {
+      auto s = motor_status(motors[i]);
       if (!s.ok()) return s.status();
-      if (s->flags & (protocol::kMotorMoving | protocol::kMotorSettling)) still.push_back(m);
+      if (positions) (*positions)[i] = s->position;
+      if (s->flags & flags) still.push_back(i);
     }
     if (still.empty()) return Status::Ok();
     if (seconds_since(t0) > timeout_s) {
       return Status(StatusCode::kUnavailable,
-                    "node " + std::to_string(still.front()) + ": still moving after " +
+                    "node " + std::to_string(motors[still.front()]) + ": still moving after " +
                         std::to_string(static_cast<int>(timeout_s)) +
                         " s; check the mechanics and the motor configuration");
     }
     pending = still;
-    pause_ms(5);
+    std::this_thread::sleep_for(std::chrono::microseconds(poll_us));
   }
 }
 
@@ -659,13 +672,7 @@ Result<CampaignReport> run_campaign(Link& link, const Plan& plan, const Campaign
     *sim = s;
   };
   const double sim0 = sim_now();
-  auto start_move = [&](size_t k) -> Status {
-    for (size_t i = 0; i < plan.motors.size(); ++i) {
-      auto s = link.motor_move(plan.motors[i], plan.steps[k].targets[i]);
-      if (!s.ok()) return s.status();
-    }
-    return Status::Ok();
-  };
+  auto start_move = [&](size_t k) { return link.start_moves(plan.motors, plan.steps[k].targets); };
   // The next step still to measure after k (plan.steps.size() if none, or if the run stops
   // after k: then no move is started that nobody reads).
   auto next_step = [&](size_t k) {
@@ -705,32 +712,14 @@ Result<CampaignReport> run_campaign(Link& link, const Plan& plan, const Campaign
     moving = false;
     // Wait for the motors: first until none moves, then until none settles. The positions
     // at rest are the last status of each motor.
-    std::vector<int32_t> position(plan.motors.size(), 0);
+    std::vector<int32_t> position;
     for (int phase = 0; phase < 2; ++phase) {
       const uint8_t flags =
           phase == 0 ? protocol::kMotorMoving : (protocol::kMotorMoving | protocol::kMotorSettling);
-      const Clock::time_point w0 = Clock::now();
-      std::vector<size_t> pending(plan.motors.size());
-      for (size_t i = 0; i < pending.size(); ++i) pending[i] = i;
-      while (!pending.empty()) {
-        std::vector<size_t> still;
-        for (size_t i : pending) {
-          auto st = link.motor_status(plan.motors[i]);
-          ++timing.polls;
-          if (!st.ok()) return st.status();
-          position[i] = st->position;
-          if (st->flags & flags) still.push_back(i);
-        }
-        pending = still;
-        if (pending.empty()) break;
-        if (seconds_since(w0) > 600) {
-          return Status(StatusCode::kUnavailable,
-                        "node " + std::to_string(plan.motors[pending.front()]) +
-                            ": still moving after 600 s; check the mechanics and the motor "
-                            "configuration");
-        }
-        std::this_thread::sleep_for(std::chrono::microseconds(options.poll_us));
-      }
+      const uint64_t calls_before = link.calls();
+      Status s = link.wait_clear(plan.motors, flags, options.poll_us, 600, &position);
+      timing.polls += link.calls() - calls_before;
+      if (!s.ok()) return s;
       lap(phase == 0 ? &timing.move : &timing.settle, &lap_real, &lap_sim);
     }
     const uint64_t calls_before = link.calls();

@@ -61,11 +61,18 @@ class Link {
 
   // Homes every motor that is not homed yet and waits until all are at rest.
   Status home_all(const std::vector<uint8_t>& motors);
+  // Sends every motor its target (motor-move), without waiting.
+  Status start_moves(const std::vector<uint8_t>& motors, const std::vector<int32_t>& targets);
   // Starts every motor towards its target, then waits until none is moving or settling.
   Status move_and_settle(const std::vector<uint8_t>& motors, const std::vector<int32_t>& targets,
                          double timeout_s = 600);
   // Polls motor-status until none of `motors` is moving or settling.
   Status wait_settled(const std::vector<uint8_t>& motors, double timeout_s);
+  // Polls motor-status every `poll_us` (real microseconds) until no motor shows any of
+  // `flags`; kUnavailable naming a motor still showing them after `timeout_s`. `positions`,
+  // if given, gets each motor's last reported position.
+  Status wait_clear(const std::vector<uint8_t>& motors, uint8_t flags, int poll_us,
+                    double timeout_s, std::vector<int32_t>* positions = nullptr);
   // Sync-start, then the first complete bin after it from each sensor (in that order), with
   // the download cursors kept by the caller (one per sensor; empty: asked with queue-status
   // first). It polls every sensor in turn, every `poll_us` (real microseconds), until each
