@@ -30,7 +30,6 @@ namespace fs = std::filesystem;
 
 using plumb::cli::test::Child;
 using plumb::cli::test::slurp;
-
 using plumb::cli::test::wait_for_text;
 
 class SimScene : public ::testing::Test {
