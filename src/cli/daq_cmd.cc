@@ -44,7 +44,7 @@ struct Options {
   std::string token_file;
   double duration_s = 0;
   int max_bins = protocol::kMaxBinsPerReply;
-  std::string sync = "full";
+  std::string sync = "normal";
   std::string stagger = "auto";
   std::string overlap = "on";
 };
@@ -250,7 +250,8 @@ const bool registered = register_command(
                      "bins per download request (1..7; never more than half the node's queue)")
           ->capture_default_str();
       app.add_option("--sync", o->sync,
-                     "full: a stored bin survives power loss; normal: survives kill -9 only")
+                     "normal: a stored bin survives kill -9 (power loss may roll back the last "
+                     "commits, recorded as a gap); full: an fsync per commit, survives power loss")
           ->capture_default_str();
       app.add_option("--stagger", o->stagger,
                      "spread the nodes' bin ends over the bin period (a staggered sync-start at "

@@ -3,6 +3,7 @@
 // on a Unix socket, the bridge on a loopback port, DAQ threads with their own SQLite files).
 #include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <cstdio>
 #include <map>
 #include <nlohmann/json.hpp>
@@ -241,10 +242,50 @@ void bridge_throughput() {
       static_cast<unsigned long long>(*mx), window_s);
 }
 
+// Time of one store() of a 4-bin download (what a saturated node's commit costs the DAQ),
+// over enough commits to take in several WAL checkpoints (every 1000 pages), 1 ms apart (a
+// saturated node's DAQ commits every 14 ms) so that they run on the storage's thread.
+void storage_commit(bool sync_full) {
+  auto db =
+      Storage::open(testing::temp_path("bench-storage") + ".db", {.synchronous_full = sync_full});
+  PLUMB_CHECK(db.ok());
+  constexpr int kCommits = 3000;
+  std::vector<double> ms;
+  std::vector<StoredBin> bins(4);
+  for (int k = 0; k < kCommits; ++k) {
+    for (size_t i = 0; i < bins.size(); ++i) {
+      bins[i].node = 1;
+      bins[i].seq = 4 * k + static_cast<int64_t>(i);
+      bins[i].t_unix = wall_unix();
+      bins[i].bin.n = 80;
+    }
+    const double t = wall_unix();
+    PLUMB_CHECK(db.value()->store(bins, {}).ok());
+    ms.push_back((wall_unix() - t) * 1e3);
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  const Storage::CheckpointStats cs = db.value()->checkpoint_stats();
+  const std::string path = db.value()->path();
+  db.value().reset();
+  std::remove(path.c_str());
+  std::remove((path + "-wal").c_str());
+  std::remove((path + "-shm").c_str());
+  const double mean = std::accumulate(ms.begin(), ms.end(), 0.0) / static_cast<double>(ms.size());
+  std::sort(ms.begin(), ms.end());
+  auto q = [&](double p) {
+    return ms[static_cast<size_t>(p * static_cast<double>(ms.size() - 1))];
+  };
+  std::printf(
+      "  sync=%-6s: %d commits of 4 bins, ms: mean %.3f, median %.3f, p90 %.3f, p99 %.3f, "
+      "max %.3f; checkpoints %llu on the storage's thread, %llu in a commit\n",
+      sync_full ? "full" : "normal", kCommits, mean, q(0.5), q(0.9), q(0.99), ms.back(),
+      static_cast<unsigned long long>(cs.runs), static_cast<unsigned long long>(cs.inline_runs));
+}
+
 }  // namespace
 }  // namespace plumb::daq
 
-// `daq_bench [capacity|latency|bridge]` runs one section; no argument runs all.
+// `daq_bench [storage|capacity|latency|bridge]` runs one section; no argument runs all.
 int main(int argc, char** argv) {
   using namespace plumb::daq;
   const std::string only = argc > 1 ? argv[1] : "";
@@ -259,16 +300,24 @@ int main(int argc, char** argv) {
       static_cast<double>(plumb::protocol::frame_size(plumb::protocol::download_reply_size(7))),
       chars, chars * 11.0 / kBaud * 1e3, theoretical_bins_per_s(),
       kBaud / 11.0 / plumb::protocol::kBinSize);
+  if (want("storage")) {
+    std::printf("storage: one DAQ commit (Storage::store) on this disk\n");
+    storage_commit(true);
+    storage_commit(false);
+  }
   if (want("capacity")) {
     // Offered load twice the capacity, so that every queue is full when it is polled.
-    capacity(1, 1, 1, true);
-    capacity(1, 1, 1, true, false, true);
+    // plumb daq's default storage (sync=normal) first, then an fsync per commit (--sync full).
     capacity(1, 1, 1, false);
     capacity(1, 1, 1, false, false, true);
+    capacity(8, 8, 1, false);
+    capacity(8, 8, 8, false);
+    capacity(32, 32, 1, false);
+    capacity(32, 32, 8, false);
+    capacity(1, 1, 1, true);
+    capacity(1, 1, 1, true, false, true);
     capacity(8, 8, 1, true);
-    capacity(8, 8, 8, true);
     capacity(32, 32, 1, true);
-    capacity(32, 32, 8, true);
   }
   if (want("latency")) {
     std::printf("latency (end of a bin to its row committed in storage):\n");
@@ -283,10 +332,10 @@ int main(int argc, char** argv) {
         static_cast<double>(plumb::protocol::frame_size(plumb::protocol::kDownloadRequestSize)),
         static_cast<double>(plumb::protocol::frame_size(plumb::protocol::download_reply_size(1))),
         one_bin_s * 1e3, 8 * one_bin_s * 1e3, 4.5 * one_bin_s * 1e3, 8 * one_bin_s * 1e3);
-    latency(Phases::kAligned, true);
-    latency(Phases::kRandom, true);
-    latency(Phases::kDaqStaggers, true);
+    latency(Phases::kAligned, false);
+    latency(Phases::kRandom, false);
     latency(Phases::kDaqStaggers, false);
+    latency(Phases::kDaqStaggers, true);
   }
   if (want("bridge")) {
     std::printf("bridge throughput:\n");

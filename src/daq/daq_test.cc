@@ -301,6 +301,67 @@ TEST(Storage, EveryBinExactlyOnceAcrossReopen) {
   std::filesystem::remove(path);
 }
 
+// Stores `commits` downloads of 4 bins, `pause` apart; returns the largest WAL file seen.
+uintmax_t store_downloads(Storage& db, int commits, std::chrono::microseconds pause) {
+  uintmax_t wal_max = 0;
+  for (int k = 0; k < commits; ++k) {
+    std::vector<StoredBin> bins;
+    for (int i = 0; i < 4; ++i) bins.push_back(make_bin(1, 4 * k + i));
+    EXPECT_TRUE(db.store(bins, {}).ok());
+    std::error_code ec;
+    wal_max = std::max(wal_max, std::filesystem::file_size(db.path() + "-wal", ec));
+    if (pause.count() > 0) std::this_thread::sleep_for(pause);
+  }
+  return wal_max;
+}
+
+// The writer does not checkpoint (its WAL hook hands that to the Storage's thread): with pauses
+// between commits, as a DAQ makes them (14 ms for a saturated node, 100 ms at 10 Hz), the thread
+// must do every checkpoint and keep the WAL near the threshold (here 100 pages, to keep the test
+// short); left alone, it would grow by 1-2 pages per commit.
+TEST(Storage, CheckpointsOnItsOwnThread) {
+  std::string path = testing::temp_path("checkpoint") + ".db";
+  constexpr int kCommits = 500;  // about 800 pages
+  {
+    auto db = Storage::open(path, {.checkpoint_pages = 100});
+    ASSERT_TRUE(db.ok()) << db.status().message();
+    const uintmax_t wal_max = store_downloads(*db.value(), kCommits, std::chrono::milliseconds(2));
+    Storage::CheckpointStats cs = db.value()->checkpoint_stats();
+    EXPECT_GE(cs.runs, 3u);
+    EXPECT_EQ(cs.inline_runs, 0u) << "the writer checkpointed itself";
+    EXPECT_EQ(cs.error, "");
+    EXPECT_LT(wal_max, 300u * 4096) << "the WAL was not checkpointed";
+    EXPECT_GT(wal_max, 0u);
+  }
+  auto db = Storage::open(path);
+  ASSERT_TRUE(db.ok());
+  auto bins = db.value()->bins(1);
+  ASSERT_TRUE(bins.ok());
+  EXPECT_EQ(bins->size(), static_cast<size_t>(4 * kCommits));
+  EXPECT_EQ(db.value()->last_seq(1).value().value(), 4 * kCommits - 1);
+  EXPECT_EQ(Storage::open(":memory:").value()->checkpoint_stats().runs, 0u);
+  std::filesystem::remove(path);
+}
+
+// A writer that never pauses gives the thread no moment to finish a checkpoint: at 4000 pages
+// the writer checkpoints itself, so the WAL stays bounded (else 1-2 pages × 6000 commits =
+// 24-47 MiB).
+TEST(Storage, AWriterThatNeverPausesStillBoundsTheWal) {
+  std::string path = testing::temp_path("checkpoint-busy") + ".db";
+  constexpr int kCommits = 6000;
+  {
+    auto db = Storage::open(path);
+    ASSERT_TRUE(db.ok()) << db.status().message();
+    const uintmax_t wal_max = store_downloads(*db.value(), kCommits, {});
+    EXPECT_LT(wal_max, 24u << 20) << "the WAL was not checkpointed";
+    EXPECT_EQ(db.value()->checkpoint_stats().error, "");
+  }
+  auto db = Storage::open(path);
+  ASSERT_TRUE(db.ok());
+  EXPECT_EQ(db.value()->bins(1)->size(), static_cast<size_t>(4 * kCommits));
+  std::filesystem::remove(path);
+}
+
 TEST(Storage, RefusesAnotherSchemaVersion) {
   std::string path = testing::temp_path("schema") + ".db";
   {

@@ -2,7 +2,12 @@
 
 #include <sqlite3.h>
 
+#include <algorithm>
+#include <chrono>
 #include <cmath>
+#include <condition_variable>
+#include <mutex>
+#include <thread>
 
 #include "protocol/master.h"
 
@@ -63,9 +68,95 @@ void bind_real_or_null(sqlite3_stmt* s, int i, double v) {
 
 }  // namespace
 
+// The writer's WAL hook wakes the thread; it runs a PASSIVE checkpoint on its own connection,
+// which copies what no reader still needs while the writer goes on appending to the WAL. The
+// next commit after a complete checkpoint starts the WAL from its beginning again.
+class Storage::Checkpointer {
+ public:
+  // A writer that never pauses leaves the thread no moment to finish a checkpoint, and the WAL
+  // starts again from its beginning only after one has finished: at 4 × `pages` the writer
+  // checkpoints itself, as SQLite would.
+  Checkpointer(sqlite3* db, int pages)
+      : db_(db), pages_(pages), inline_pages_(4 * pages), thread_([this] { run(); }) {}
+  ~Checkpointer() {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      stop_ = true;
+    }
+    wake_.notify_one();
+    thread_.join();
+    sqlite3_close(db_);
+  }
+
+  static int on_commit(void* self, sqlite3* writer, const char* name, int wal_pages) {
+    auto* c = static_cast<Checkpointer*>(self);
+    if (wal_pages >= c->inline_pages_) {
+      const int rc =
+          sqlite3_wal_checkpoint_v2(writer, name, SQLITE_CHECKPOINT_PASSIVE, nullptr, nullptr);
+      std::lock_guard<std::mutex> lock(c->mutex_);
+      ++c->stats_.inline_runs;
+      // Busy: the thread's checkpoint is running; it or the next commit carries on.
+      if (rc != SQLITE_OK && rc != SQLITE_BUSY) c->stats_.error = sqlite3_errmsg(writer);
+    } else if (wal_pages >= c->pages_) {
+      {
+        std::lock_guard<std::mutex> lock(c->mutex_);
+        c->due_ = true;
+      }
+      c->wake_.notify_one();
+    }
+    return SQLITE_OK;
+  }
+
+  CheckpointStats stats() const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return stats_;
+  }
+
+ private:
+  void run() {
+    std::unique_lock<std::mutex> lock(mutex_);
+    while (true) {
+      wake_.wait(lock, [&] { return due_ || stop_; });
+      if (stop_) return;
+      due_ = false;
+      lock.unlock();
+      // Frames committed while a checkpoint runs are left for the next one: a few passes catch
+      // up with a writer that pauses between commits.
+      int rc = SQLITE_OK, passes = 0, log = 0, done = 0;
+      do {
+        rc = sqlite3_wal_checkpoint_v2(db_, nullptr, SQLITE_CHECKPOINT_PASSIVE, &log, &done);
+      } while (rc == SQLITE_OK && done < log && ++passes < 8);
+      const std::string why = rc == SQLITE_OK || rc == SQLITE_BUSY ? "" : sqlite3_errmsg(db_);
+      lock.lock();
+      ++stats_.runs;
+      if (!why.empty()) stats_.error = why;
+      // At most 50 a second while a reader keeps the checkpoints from finishing.
+      wake_.wait_for(lock, std::chrono::milliseconds(20), [&] { return stop_; });
+    }
+  }
+
+  sqlite3* db_;
+  const int pages_;
+  const int inline_pages_;
+  mutable std::mutex mutex_;
+  std::condition_variable wake_;
+  bool due_ = false;
+  bool stop_ = false;
+  CheckpointStats stats_;
+  std::thread thread_;  // last: starts once the rest is initialised
+};
+
 Storage::Storage(sqlite3* db, std::string path) : db_(db), path_(std::move(path)) {}
 
+Storage::CheckpointStats Storage::checkpoint_stats() const {
+  return checkpointer_ ? checkpointer_->stats() : CheckpointStats{};
+}
+
 Storage::~Storage() {
+  if (checkpointer_) {
+    sqlite3_wal_hook(db_, nullptr, nullptr);
+    checkpointer_.reset();  // before db_ closes, so that db_'s close checkpoints the rest
+  }
   sqlite3_finalize(insert_bin_);
   sqlite3_finalize(insert_gap_);
   sqlite3_close(db_);
@@ -119,6 +210,23 @@ Result<std::unique_ptr<Storage>> Storage::open(const std::string& path, StorageO
     std::string sql = "INSERT OR IGNORE INTO meta VALUES ('schema_version', '" +
                       std::to_string(kStorageSchemaVersion) + "');";
     if (Status st = s->exec(sql.c_str()); !st.ok()) return st;
+  }
+  if (path != ":memory:" && !path.empty()) {
+    sqlite3* cp = nullptr;
+    if (sqlite3_open_v2(path.c_str(), &cp, SQLITE_OPEN_READWRITE | SQLITE_OPEN_FULLMUTEX,
+                        nullptr) != SQLITE_OK) {
+      std::string why = cp ? sqlite3_errmsg(cp) : "out of memory";
+      sqlite3_close(cp);
+      return Status(StatusCode::kUnavailable,
+                    "cannot open database " + path + " for its checkpoints: " + why);
+    }
+    sqlite3_busy_timeout(cp, 1000);
+    // The checkpoint's fsyncs follow the connection's synchronous setting.
+    sqlite3_exec(
+        cp, options.synchronous_full ? "PRAGMA synchronous=FULL;" : "PRAGMA synchronous=NORMAL;",
+        nullptr, nullptr, nullptr);
+    s->checkpointer_ = std::make_unique<Checkpointer>(cp, std::max(1, options.checkpoint_pages));
+    sqlite3_wal_hook(s->db_, &Checkpointer::on_commit, s->checkpointer_.get());
   }
   return s;
 }

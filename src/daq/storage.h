@@ -5,12 +5,21 @@
 // inserting a bin that is already there is a no-op (a retried download returns the same bins).
 // Bins lost on the node (queue overflow while nobody read it, a node restart) are recorded as
 // gaps: ranges of seq that will never arrive. store() writes bins and gaps in one transaction:
-// when it returns OK they are on disk (synchronous=FULL: they survive kill -9 and power loss),
+// when it returns OK they are in the database file (the default synchronous=NORMAL: they
+// survive kill -9; power loss may roll back the last commits, which the DAQ then records as a
+// "seq jump" gap on restart; synchronous=FULL: they are on the disk and survive power loss),
 // and only then may the DAQ acknowledge them to the node (by advancing its download cursor).
 //
 //   auto db = Storage::open("log.db");
 //   db.value()->store(bins, gaps);
 //   std::optional<int64_t> last = db.value()->last_seq(3).value();   // resume after a restart
+//
+// Checkpoints (copying the WAL into the database file) run on a thread of the Storage's own with
+// a second connection, whenever the WAL has grown past 1000 pages, so no store() waits for one
+// (unless the writer never pauses and the WAL reaches 4000 pages: then store() checkpoints).
+// StorageOptions::checkpoint_pages sets the 1000.
+// SQLite's automatic checkpoint would run inside the commit that crosses the threshold, with an
+// fsync of the database: 10-16 ms on a virtual disk, longer than the bridge holds a request.
 //
 // Not thread-safe: one Storage per thread (SQLite itself serialises writers across processes;
 // two DAQs may share one file, each writing its own nodes).
@@ -50,7 +59,12 @@ struct Gap {
 };
 
 struct StorageOptions {
-  bool synchronous_full = true;  // false: synchronous=NORMAL (survives kill -9, not power loss)
+  // false (default): synchronous=NORMAL, survives kill -9, not power loss (SQLite's advice for
+  // WAL mode; an fsync per commit costs 0.2-0.3 ms on an SSD and 5-50 ms on an SD card).
+  // true: synchronous=FULL, an fsync per commit.
+  bool synchronous_full = false;
+  // WAL pages (4 KiB) at which the Storage's thread checkpoints; SQLite's own default.
+  int checkpoint_pages = 1000;
 };
 
 class Storage {
@@ -77,7 +91,18 @@ class Storage {
 
   const std::string& path() const { return path_; }
 
+  // The background checkpoints so far (none for ":memory:"); inline_runs: those the writer
+  // ran itself because the WAL had reached 4 × checkpoint_pages (a writer that never pauses);
+  // error: the last failure's message, empty if none (retried as the WAL grows).
+  struct CheckpointStats {
+    uint64_t runs = 0;
+    uint64_t inline_runs = 0;
+    std::string error;
+  };
+  CheckpointStats checkpoint_stats() const;
+
  private:
+  class Checkpointer;
   Storage(sqlite3* db, std::string path);
   Status exec(const char* sql);
   Status error(const std::string& what) const;
@@ -87,6 +112,7 @@ class Storage {
   // store()'s two INSERTs, prepared once (a download is stored every few milliseconds).
   sqlite3_stmt* insert_bin_ = nullptr;
   sqlite3_stmt* insert_gap_ = nullptr;
+  std::unique_ptr<Checkpointer> checkpointer_;
 };
 
 }  // namespace plumb::daq
