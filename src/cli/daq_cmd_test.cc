@@ -231,6 +231,56 @@ TEST(DaqEndToEnd, KillNineLosesNothingAcknowledged) {
   EXPECT_EQ(c.unaccounted, 0u);
 }
 
+// With the default --sync normal a power cut may roll back the last commits after the node
+// has freed their bins. Simulated by deleting the newest stored bins while the DAQ is down:
+// the restarted DAQ must download again those the node still holds (the last reply's, never
+// acknowledged), record the others as one gap ("seq jump") and carry on.
+TEST(DaqEndToEnd, CommitsLostToAPowerCutBecomeAGap) {
+  Dir dir;
+  const std::string exe = PLUMB_EXE;
+  SimAndBridge rig(
+      dir, {"--nodes", "1", "--speed", "1", "--bin-samples", "160", "--truth", dir / "truth.csv"});
+  ASSERT_TRUE(rig.up) << rig.why();
+  const std::string db = dir / "log.db";
+  const std::vector<std::string> daq = {exe,       "daq", "--connect", rig.at,
+                                        "--nodes", "1",   "--out",     db};
+  {
+    Child d(daq, dir / "daq.log");
+    std::this_thread::sleep_for(2000ms);
+    d.signal(SIGTERM);
+    ASSERT_EQ(d.wait(5s), 0) << slurp(dir / "daq.log");
+  }
+  auto last = query(db, "SELECT max(seq) FROM bins WHERE node=1");
+  ASSERT_EQ(last.size(), 1u);
+  const long lost_from = std::stol(last[0][0]) - 2;  // the last three bins "never reached disk"
+  query(db, "DELETE FROM bins WHERE node=1 AND seq>=" + std::to_string(lost_from));
+  {
+    Child d(daq, dir / "daq.log");
+    std::this_thread::sleep_for(1500ms);
+    d.signal(SIGTERM);
+    ASSERT_EQ(d.wait(5s), 0) << slurp(dir / "daq.log");
+  }
+  rig.sim.signal(SIGTERM);
+  ASSERT_EQ(rig.sim.wait(5s), 0);
+  auto gaps = query(db, "SELECT first_seq, count, reason FROM gaps WHERE node=1");
+  ASSERT_EQ(gaps.size(), 1u) << slurp(dir / "daq.log");
+  EXPECT_EQ(std::stol(gaps[0][0]), lost_from);
+  const long gap = std::stol(gaps[0][1]);
+  EXPECT_GE(gap, 1);
+  EXPECT_LE(gap, 3);
+  EXPECT_EQ(gaps[0][2], "\"seq jump\"");  // sqlite3 -csv quotes a text with a space
+  auto again =
+      query(db, "SELECT count(*) FROM bins WHERE node=1 AND seq>=" + std::to_string(lost_from) +
+                    " AND seq<" + std::to_string(lost_from + 3));
+  EXPECT_EQ(std::stol(again[0][0]) + gap, 3) << "each lost bin is stored again or in the gap";
+  Check c = check({db}, dir / "truth.csv");
+  EXPECT_GT(c.stored, 10u);
+  EXPECT_EQ(c.mismatched, 0u);
+  EXPECT_EQ(c.duplicates, 0u);
+  EXPECT_EQ(c.unaccounted, 0u);
+  EXPECT_EQ(c.gap_bins, static_cast<size_t>(gap));
+}
+
 TEST(DaqEndToEnd, CalibratedAndPointingColumns) {
   Dir dir;
   const std::string exe = PLUMB_EXE;
