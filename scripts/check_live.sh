@@ -40,11 +40,14 @@ awk -F, -v tube="$TUBE" -v hour="$HOUR" '
   !hdr { for (i = 1; i <= NF; i++) c[$i] = i; hdr = 1
          for (k = split("node seq cal_x_g cal_y_g cal_z_g ha_deg dec_deg horizon flag sigma_arcsec", need, " "); k > 0; k--)
            if (!(need[k] in c)) { printf "check-live: %s has no column %s (written by plumb daq --model of this version?)\n", FILENAME, need[k] > "/dev/stderr"; bad = 1; exit 1 }
-         print "seq,ax,ay,az,hx,hy,hz,daq_ha,daq_dec,daq_horizon,daq_flag,daq_sigma"; next }
+         avg = ("avg_bins" in c)
+         print "seq,ax,ay,az,hx,hy,hz,daq_ha,daq_dec,daq_horizon,daq_flag,daq_sigma" \
+               (avg ? ",avg_bins,avg_ha,avg_dec,avg_flag,avg_sigma" : ""); next }
   $c["node"] == hour && $c["cal_x_g"] != "" { h = $c["cal_x_g"] "," $c["cal_y_g"] "," $c["cal_z_g"] }
   $c["node"] == tube && $c["ha_deg"] != "" && h != "" {
     print $c["seq"] "," $c["cal_x_g"] "," $c["cal_y_g"] "," $c["cal_z_g"] "," h "," \
-          $c["ha_deg"] "," $c["dec_deg"] "," $c["horizon"] "," $c["flag"] "," $c["sigma_arcsec"] }
+          $c["ha_deg"] "," $c["dec_deg"] "," $c["horizon"] "," $c["flag"] "," $c["sigma_arcsec"] \
+          (avg ? "," $c["avg_bins"] "," $c["avg_ha_deg"] "," $c["avg_dec_deg"] "," $c["avg_flag"] "," $c["avg_sigma_arcsec"] : "") }
 ' "$LIVE" > "$OUT/live-solve-in.csv"
 WHITE=$(awk -F, -v n="$BIN" '/^#/ { next } !hdr { for (i = 1; i <= NF; i++) c[$i] = i; hdr = 1; next }
   $c["sx_g"] != "" { print sqrt(($c["sx_g"] ^ 2 + $c["sy_g"] ^ 2 + $c["sz_g"] ^ 2) / 3 / n) }' "$LIVE" |
@@ -80,6 +83,25 @@ awk -F, -v tube="$TUBE" -v limit="$LIMIT" -v K="$K" -v M="$M" '
     s = $c["seq"]
     if (!(s in ha)) { notruth++; next }
     n++
+    seqs[n] = s
+    # The average over the last avg_bins tube readings (plumb daq --average), at rest over the
+    # whole window, against the mean of the truth over the same bins.
+    if (("avg_bins" in c) && $c["avg_bins"] != "" && $c["avg_flag"] == "ok") {
+      k = $c["avg_bins"] + 0; ok = (k >= 1 && k <= n); tha = 0; tdec = 0
+      for (j = n - k + 1; ok && j <= n; j++) {
+        q = seqs[j]
+        if (!rest[q]) ok = 0
+        tha += wrap(ha[q] - ha[s]); tdec += dec[q]
+      }
+      if (ok) {
+        tha = ha[s] + tha / k; tdec /= k
+        ea = sqrt((wrap($c["avg_ha"] - tha) * cos(tdec * deg)) ^ 2 + ($c["avg_dec"] - tdec) ^ 2) * as
+        asig = $c["avg_sigma"] + 0
+        am++; ase += ea * ea; ass += asig * asig; abins += k
+        if (ea > M * asig) aout++
+        if (ea / asig > aworst) aworst = ea / asig
+      }
+    }
     dd = abs(wrap($c["ha_deg"] - $c["daq_ha"])) + abs($c["dec_deg"] - $c["daq_dec"])
     if (dd * as > maxdiff) maxdiff = dd * as
     sig = $c["sigma_arcsec"] + 0
@@ -102,12 +124,15 @@ awk -F, -v tube="$TUBE" -v limit="$LIMIT" -v K="$K" -v M="$M" '
     rms_e = m ? sqrt(se / m) : 0; rms_s = m ? sqrt(ss / m) : 0
     printf "live readings: %d solved (%d without truth); daq vs pointing solve: max %.3f\"\n", n, notruth + 0, maxdiff
     printf "at rest: %d readings, error RMS %.1f\" against the solver 1-sigma RMS %.1f\" (ratio %.2f, limit %g); worst e/sigma %.2f (limit %g), %d beyond\n", m, rms_e, rms_s, rms_s ? rms_e / rms_s : 0, K, worst, M, outliers + 0
+    if (am) printf "averaged (daq --average), at rest: %d readings of %.1f bins on average, error RMS %.1f\" against the 1-sigma RMS %.1f\" (ratio %.2f, limit %g); worst e/sigma %.2f (limit %g), %d beyond\n", am, abins / am, sqrt(ase / am), sqrt(ass / am), sqrt(ase / ass), K, aworst, M, aout + 0
     printf "horizon at %g deg: %d readings, %d truly below the band, %d tripped, %d missed, %d false alarms\n", limit, n, truly_below + 0, tripped + 0, missed + 0, false_alarm + 0
     bad = 0
     if (maxdiff > 1) { print "FAIL: daq and pointing solve disagree"; bad = 1 }
     if (m < 10) { print "FAIL: fewer than 10 readings at rest"; bad = 1 }
     if (rms_e > K * rms_s) { print "FAIL: pointing error RMS above K sigma"; bad = 1 }
     if (outliers > 0) { print "FAIL: readings beyond M sigma"; bad = 1 }
+    if (am > 0 && sqrt(ase / am) > K * sqrt(ass / am)) { print "FAIL: averaged pointing error RMS above K sigma"; bad = 1 }
+    if (aout > 0) { print "FAIL: averaged readings beyond M sigma"; bad = 1 }
     if (truly_below == 0) { print "FAIL: the slew never went below the limit"; bad = 1 }
     if (missed + false_alarm > 0) { print "FAIL: horizon decisions wrong outside the band"; bad = 1 }
     if (!bad) print "check-live: ok"

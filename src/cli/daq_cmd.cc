@@ -17,6 +17,7 @@
 #include "daq/bridge_client.h"
 #include "daq/storage.h"
 #include "io/csv.h"
+#include "mount/average.h"
 #include "mount/horizon.h"
 #include "mount/model.h"
 #include "mount/solve.h"
@@ -41,6 +42,7 @@ struct Options {
   int tube = -1;
   int hour = -1;
   double horizon_deg = 0;
+  double average_s = 1.0;
   std::string token_file;
   double duration_s = 0;
   int max_bins = protocol::kMaxBinsPerReply;
@@ -86,6 +88,9 @@ int run(const Options& o) {
   if (o.overlap != "on" && o.overlap != "off") {
     throw CommandError("--overlap is 'on' or 'off'");
   }
+  if (!(o.average_s >= 0 && o.average_s <= 600)) {
+    throw CommandError("--average must be 0 (off) .. 600 seconds");
+  }
 
   std::map<uint8_t, sensor::Calibration> cals;
   for (const std::string& spec : o.cal) {
@@ -124,6 +129,8 @@ int run(const Options& o) {
     solver.emplace(model.value());
     horizon.emplace(o.horizon_deg / kDeg, 0.5 / kDeg);
   }
+  std::optional<mount::ReadingAverager> averager;
+  if (solver && o.average_s > 0) averager.emplace(mount::AverageOptions{.window_s = o.average_s});
 
   std::vector<std::string> columns = {"time_utc", "node", "seq",  "x_g",       "y_g",      "z_g",
                                       "sx_g",     "sy_g", "sz_g", "temp_lo_c", "temp_hi_c"};
@@ -131,6 +138,10 @@ int run(const Options& o) {
   if (solver) {
     columns.insert(columns.end(),
                    {"ha_deg", "dec_deg", "alt_deg", "horizon", "flag", "sigma_arcsec"});
+  }
+  if (averager) {
+    columns.insert(columns.end(), {"avg_bins", "avg_time_utc", "avg_ha_deg", "avg_dec_deg",
+                                   "avg_flag", "avg_sigma_arcsec"});
   }
   std::string csv_path = o.csv.empty() && o.out.empty() ? "-" : o.csv;
   std::unique_ptr<io::CsvWriter> csv;
@@ -183,18 +194,36 @@ int run(const Options& o) {
       if (b.node == tube && latest_cal.count(tube)) {
         const Eigen::RowVector3d* hour_g =
             hour != 0 && latest_cal.count(hour) ? &latest_cal[hour] : nullptr;
+        if (!solver->model().has_hour_sensor) hour_g = nullptr;
         // The noise this reading carries: its bins' own and the model's residual in quadrature.
-        const double noise_g = hour_g != nullptr && solver->model().has_hour_sensor
-                                   ? mount::reading_noise_g(solver->model(), {latest_spread[tube],
-                                                                              latest_spread[hour]})
-                                   : mount::reading_noise_g(solver->model(), {latest_spread[tube]});
-        mount::Solution sol = solver->solve(latest_cal[tube], hour_g, nullptr, noise_g);
+        const double white_g = hour_g != nullptr
+                                   ? mount::bins_white_g({latest_spread[tube], latest_spread[hour]})
+                                   : mount::bins_white_g({latest_spread[tube]});
+        const double floor_g = solver->model().noise_g;
+        mount::Solution sol =
+            solver->solve(latest_cal[tube], hour_g, nullptr, std::hypot(white_g, floor_g));
+        // The horizon switch takes every bin as it comes: no averaging delays a stop.
         bool below = horizon->update(solver->altitude_from_tube(latest_cal[tube]), sol.sigma_rad);
         row.insert(row.end(), {num(sol.ha_rad * kDeg, 7), num(sol.dec_rad * kDeg, 7),
                                num(sol.alt_rad * kDeg, 7), below ? "below" : "ok",
                                mount::flag_name(sol.flag), num(sol.sigma_rad * kDeg * 3600, 4)});
+        if (averager) {
+          // The mean of the last --average seconds of the node's time (the simulator's, at its
+          // speed), restarted when the mount moves; it describes the mount at the mean time of
+          // its bins (avg_time_utc).
+          const mount::ReadingAverage m = averager->add({.t_s = b.t_unix * ao.time_scale,
+                                                         .tube_g = latest_cal[tube],
+                                                         .hour_g = hour_g,
+                                                         .white_g = white_g});
+          const mount::Solution avg = solver->solve(m.tube_g, m.has_hour ? &m.hour_g : nullptr,
+                                                    nullptr, std::hypot(m.white_g, floor_g));
+          row.insert(row.end(), {std::to_string(m.count), iso_time(m.t_mid_s / ao.time_scale),
+                                 num(avg.ha_rad * kDeg, 7), num(avg.dec_rad * kDeg, 7),
+                                 mount::flag_name(avg.flag), num(avg.sigma_rad * kDeg * 3600, 4)});
+        }
       } else {
         row.insert(row.end(), {"", "", "", "", "", ""});
+        if (averager) row.insert(row.end(), {"", "", "", "", "", ""});
       }
     }
     csv->row(row);
@@ -237,6 +266,10 @@ const bool registered = register_command(
                      "(repeatable)");
       app.add_option("--model", o->model,
                      "model.json: live hour angle, declination, altitude, horizon flag");
+      app.add_option("--average", o->average_s,
+                     "with --model: also solve the mean of the last S seconds of readings "
+                     "(restarted when the mount moves; avg_* columns); 0 = off")
+          ->capture_default_str();
       app.add_option("--tube", o->tube, "node of the tube sensor (default: the first of --nodes)");
       app.add_option("--hour", o->hour, "node of the hour-axis sensor (default: the second)");
       app.add_option("--horizon-deg", o->horizon_deg, "horizon limit for the flag, degrees")

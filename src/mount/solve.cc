@@ -227,15 +227,18 @@ Solution Solver::solve(const Eigen::RowVector3d& tube_g, const Eigen::RowVector3
   return s;
 }
 
-double reading_noise_g(const MountModel& model, std::initializer_list<BinSpread> bins) {
+double bins_white_g(std::initializer_list<BinSpread> bins) {
   PLUMB_CHECK(bins.size() > 0);
   double white2 = 0;
   for (const BinSpread& b : bins) {
     PLUMB_CHECK(b.samples > 0);
     white2 += b.spread_g.squaredNorm() / (3.0 * b.samples);
   }
-  white2 /= static_cast<double>(bins.size());
-  return std::sqrt(white2 + model.noise_g * model.noise_g);
+  return std::sqrt(white2 / static_cast<double>(bins.size()));
+}
+
+double reading_noise_g(const MountModel& model, std::initializer_list<BinSpread> bins) {
+  return std::hypot(bins_white_g(bins), model.noise_g);
 }
 
 Solution solve(const MountModel& model, const Eigen::RowVector3d& tube_g,

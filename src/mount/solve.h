@@ -111,6 +111,8 @@ struct BinSpread {
   int samples = 0;
 };
 double reading_noise_g(const MountModel& model, std::initializer_list<BinSpread> bins);
+// Its white part alone: sqrt(mean over the sensors of |spread|² / (3 n)), g per axis.
+double bins_white_g(std::initializer_list<BinSpread> bins);
 
 // A Solver built for one call.
 Solution solve(const MountModel& model, const Eigen::RowVector3d& tube_g,
