@@ -18,6 +18,10 @@
 #     (2026-12-12, with this noise): RMS(e)/RMS(σ) 0.96-1.08 over four quick runs, 0.87 in a
 #     full run; worst e/σ 1.68-1.94 (quick, ~800-1800 readings at rest each) and 3.02 (full);
 #     K and M are the worst × 1.5 rounded up.
+#  2b. With plumb daq --average (avg_* columns): each averaged solution whose avg_bins tube
+#     readings were all at rest, against the mean of the truth over those bins, by the same
+#     K and M against its avg_sigma_arcsec (measured 2026-12-17: ratio 1.11, worst 1.62σ in a
+#     quick run; 0.95, 2.71σ in a full run, 44.1″ RMS against 129.5″ per bin).
 #  3. Horizon flag, every reading: "below" must agree with true altitude < LIMIT outside a
 #     band around the limit; no missed or false decisions, and the slew must go truly below
 #     the band. The switch (mount/horizon.h) trips when the measured altitude − 3σ < LIMIT and
