@@ -298,7 +298,7 @@ TEST(DaqEndToEnd, CalibratedAndPointingColumns) {
   SimAndBridge rig(dir, {"--nodes", "3", "--speed", "2"});
   ASSERT_TRUE(rig.up) << rig.why();
   Child daq({exe, "daq", "--connect", rig.at, "--nodes", "3", "--cal", "3=" + (dir / "cal.json"),
-             "--model", dir / "model.json", "--csv", dir / "out.csv", "--duration", "1.5"},
+             "--model", dir / "model.json", "--csv", dir / "out.csv", "--duration", "2.5"},
             dir / "daq.log");
   ASSERT_EQ(daq.wait(20s), 0) << slurp(dir / "daq.log");
   plumb::io::CsvTable t = plumb::io::read_csv(dir / "out.csv");
@@ -319,6 +319,21 @@ TEST(DaqEndToEnd, CalibratedAndPointingColumns) {
                              t.number(r, t.require("cal_z_g")));
     EXPECT_NEAR(norm, 1.0, 0.1);
   }
+  // --average 1 (the default): at rest the window fills to the 10 bins of one second of node
+  // time (at --speed 2) and its mean time lies within it. (This unit's rest reading is off the
+  // identity model's stripe, so the solutions are flagged: their accuracy against the truth
+  // is checked by scripts/check_live.sh in the end-to-end demo, criterion 2b.)
+  size_t full = 0;
+  for (size_t r = 0; r < t.rows(); ++r) {
+    const int bins = std::stoi(t.text(r, t.require("avg_bins")));
+    EXPECT_GE(bins, 1);
+    EXPECT_LE(bins, 11);  // estimated bin times jitter: an 11th may fit in the second
+    EXPECT_LE(t.text(r, t.require("avg_time_utc")), t.text(r, t.require("time_utc")));
+    EXPECT_TRUE(flags.count(t.text(r, t.require("avg_flag"))));
+    t.number(r, t.require("avg_dec_deg"));
+    full += bins >= 10;
+  }
+  EXPECT_GT(full, 3u);
 }
 
 TEST(DaqEndToEnd, StaggerSpreadsTheBinEndsOverThePeriod) {
@@ -377,6 +392,13 @@ TEST(DaqEndToEnd, ClearErrors) {
   rc = ::pclose(p);
   EXPECT_NE(rc, 0);
   EXPECT_NE(std::string(buf, n).find("needs a shared token"), std::string::npos) << buf;
+  cmd = exe + " daq --connect 127.0.0.1:1 --nodes 1 --average -1 2>&1";
+  p = ::popen(cmd.c_str(), "r");
+  n = std::fread(buf, 1, sizeof buf - 1, p);
+  rc = ::pclose(p);
+  EXPECT_NE(rc, 0);
+  EXPECT_NE(std::string(buf, n).find("--average must be 0 (off) .. 600 seconds"), std::string::npos)
+      << buf;
 }
 
 }  // namespace
