@@ -72,6 +72,15 @@ std::vector<std::vector<std::string>> query(const std::string& db, const std::st
   return rows;
 }
 
+// Runs plumb daq for `t`, then stops it with SIGTERM: it must exit cleanly.
+void run_daq_for(const std::vector<std::string>& daq, const std::string& log,
+                 std::chrono::milliseconds t) {
+  Child d(daq, log);
+  std::this_thread::sleep_for(t);
+  d.signal(SIGTERM);
+  EXPECT_EQ(d.wait(std::chrono::seconds(5)), 0) << slurp(log);
+}
+
 struct Check {
   size_t stored = 0, truth = 0, mismatched = 0, unaccounted = 0, gap_bins = 0, duplicates = 0;
 };
@@ -215,12 +224,7 @@ TEST(DaqEndToEnd, KillNineLosesNothingAcknowledged) {
     d.signal(SIGKILL);
     EXPECT_EQ(d.wait(5s), 128 + SIGKILL);
   }
-  {
-    Child d(daq, dir / "daq.log");
-    std::this_thread::sleep_for(900ms);
-    d.signal(SIGTERM);
-    EXPECT_EQ(d.wait(5s), 0) << slurp(dir / "daq.log");
-  }
+  run_daq_for(daq, dir / "daq.log", 900ms);
   rig.sim.signal(SIGTERM);
   ASSERT_EQ(rig.sim.wait(5s), 0);
   Check c = check({dir / "log.db"}, dir / "truth.csv");
@@ -244,22 +248,12 @@ TEST(DaqEndToEnd, CommitsLostToAPowerCutBecomeAGap) {
   const std::string db = dir / "log.db";
   const std::vector<std::string> daq = {exe,       "daq", "--connect", rig.at,
                                         "--nodes", "1",   "--out",     db};
-  {
-    Child d(daq, dir / "daq.log");
-    std::this_thread::sleep_for(2000ms);
-    d.signal(SIGTERM);
-    ASSERT_EQ(d.wait(5s), 0) << slurp(dir / "daq.log");
-  }
+  run_daq_for(daq, dir / "daq.log", 2000ms);
   auto last = query(db, "SELECT max(seq) FROM bins WHERE node=1");
   ASSERT_EQ(last.size(), 1u);
   const long lost_from = std::stol(last[0][0]) - 2;  // the last three bins "never reached disk"
   query(db, "DELETE FROM bins WHERE node=1 AND seq>=" + std::to_string(lost_from));
-  {
-    Child d(daq, dir / "daq.log");
-    std::this_thread::sleep_for(1500ms);
-    d.signal(SIGTERM);
-    ASSERT_EQ(d.wait(5s), 0) << slurp(dir / "daq.log");
-  }
+  run_daq_for(daq, dir / "daq.log", 1500ms);
   rig.sim.signal(SIGTERM);
   ASSERT_EQ(rig.sim.wait(5s), 0);
   auto gaps = query(db, "SELECT first_seq, count, reason FROM gaps WHERE node=1");
