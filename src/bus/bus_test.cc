@@ -141,6 +141,58 @@ TEST(SerialTransport, PtyCarriesBytesInOrderBothWays) {
   EXPECT_EQ(got, (std::vector<Word>{0x10, 0xFF, 0x20, 0x00}));
 }
 
+// Receives until `count` words arrived or 1 s passed; the first error is returned.
+Result<std::vector<Word>> receive_words(Transport& t, size_t count) {
+  std::vector<Word> got;
+  auto deadline = Clock::now() + 1s;
+  while (got.size() < count && Clock::now() < deadline) {
+    Result<size_t> n = t.receive(got, deadline);
+    if (!n.ok()) return n.status();
+  }
+  return got;
+}
+
+// An adapter that hears itself: the pty's far end plays it, writing back what was sent (in two
+// pieces, the second with the reply) and once a corrupted echo.
+TEST(SerialTransport, EchoIsCheckedAndDropped) {
+  Pty pty;
+  auto t = SerialTransport::open(pty.slave, {.baud = 115200, .rs485 = false, .echo = true});
+  ASSERT_TRUE(t.ok()) << t.status().message();
+  EXPECT_NE(t.value()->describe().find(":echo"), std::string::npos);
+  std::vector<Word> request{address_word(7), 0x01, 0xFF, 0x00, 0x42};
+  ASSERT_TRUE(t.value()->send(request).ok());
+  std::vector<uint8_t> sent = pty.read_master(5);
+  ASSERT_EQ(sent.size(), 5u);
+  ASSERT_EQ(write(pty.master, sent.data(), 2), 2);
+  uint8_t rest[] = {0xFF, 0x00, 0x42, 0x10, 0xFF, 0x20};  // echo bytes 2..4, then the reply
+  ASSERT_EQ(write(pty.master, rest, sizeof rest), 6);
+  auto got = receive_words(*t.value(), 3);
+  ASSERT_TRUE(got.ok()) << got.status().message();
+  EXPECT_EQ(got.value(), (std::vector<Word>{0x10, 0xFF, 0x20}));
+
+  // A collision: the third byte of the echo comes back different.
+  ASSERT_TRUE(t.value()->send(request).ok());
+  ASSERT_EQ(pty.read_master(5).size(), 5u);
+  uint8_t bad[] = {0x07, 0x01, 0xFE, 0x00, 0x42, 0x10};
+  ASSERT_EQ(write(pty.master, bad, sizeof bad), 6);
+  got = receive_words(*t.value(), 1);
+  ASSERT_FALSE(got.ok());
+  EXPECT_NE(got.status().message().find("echo byte 2 of the request differs (sent 0xFF, heard "
+                                        "0xFE)"),
+            std::string::npos)
+      << got.status().message();
+
+  // After discard_input the next transaction starts clean.
+  t.value()->discard_input();
+  ASSERT_TRUE(t.value()->send(request).ok());
+  ASSERT_EQ(pty.read_master(5).size(), 5u);
+  uint8_t good[] = {0x07, 0x01, 0xFF, 0x00, 0x42, 0x33};
+  ASSERT_EQ(write(pty.master, good, sizeof good), 6);
+  got = receive_words(*t.value(), 1);
+  ASSERT_TRUE(got.ok()) << got.status().message();
+  EXPECT_EQ(got.value(), (std::vector<Word>{0x33}));
+}
+
 TEST(SerialTransport, ReceiveReturnsZeroAtDeadline) {
   Pty pty;
   auto t = SerialTransport::open(pty.slave, {});
@@ -152,6 +204,14 @@ TEST(SerialTransport, ReceiveReturnsZeroAtDeadline) {
   EXPECT_EQ(n.value(), 0u);
   EXPECT_GE(Clock::now() - start, 19ms);
   EXPECT_LT(Clock::now() - start, 500ms);
+}
+
+TEST(OpenTransport, EchoSuffixIsAnOptionNotABaudRate) {
+  auto t = open_transport("serial:/dev/plumb-no-such-tty:115200:echo");
+  ASSERT_FALSE(t.ok());
+  EXPECT_NE(t.status().message().find("/dev/plumb-no-such-tty"), std::string::npos)
+      << t.status().message();
+  EXPECT_EQ(t.status().message().find("baud"), std::string::npos) << t.status().message();
 }
 
 TEST(OpenTransport, SpecErrorsShowTheAcceptedForms) {

@@ -10,6 +10,7 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <cstdio>
 #include <cstring>
 
 namespace plumb::bus {
@@ -146,7 +147,7 @@ SerialTransport::SerialTransport(int fd, std::string device, SerialOptions optio
 SerialTransport::~SerialTransport() { ::close(fd_); }
 
 std::string SerialTransport::describe() const {
-  return "serial:" + device_ + ":" + std::to_string(options_.baud);
+  return "serial:" + device_ + ":" + std::to_string(options_.baud) + (options_.echo ? ":echo" : "");
 }
 
 Status SerialTransport::set_parity(bool mark) {
@@ -169,6 +170,7 @@ Status SerialTransport::set_parity(bool mark) {
 }
 
 Status SerialTransport::send(std::span<const Word> words) {
+  if (echo_.empty()) echo_index_ = 0;
   size_t i = 0;
   std::vector<uint8_t> run;
   while (i < words.size()) {
@@ -188,11 +190,37 @@ Status SerialTransport::send(std::span<const Word> words) {
         return Status(StatusCode::kUnavailable, device_ + ": write: " + errno_text() +
                                                     "; the adapter may have been unplugged");
       }
+      if (options_.echo) echo_.insert(echo_.end(), run.begin() + done, run.begin() + done + n);
       done += static_cast<size_t>(n);
     }
   }
   // Back to space parity for the reply, so that input is read as data bytes.
   return set_parity(false);
+}
+
+Status SerialTransport::strip_echo(std::vector<Word>& words, size_t from) {
+  size_t keep = from;
+  for (size_t i = from; i < words.size(); ++i) {
+    if (echo_.empty()) {
+      words[keep++] = words[i];
+      continue;
+    }
+    const uint8_t sent = echo_.front(), heard = word_byte(words[i]);
+    if (sent != heard) {
+      char what[160];
+      std::snprintf(what, sizeof what,
+                    ": echo byte %zu of the request differs (sent 0x%02X, heard 0x%02X): a "
+                    "collision on the bus, or an adapter that does not echo (drop ':echo')",
+                    echo_index_, sent, heard);
+      echo_.clear();
+      words.resize(from);
+      return Status(StatusCode::kUnavailable, describe() + what);
+    }
+    echo_.pop_front();
+    ++echo_index_;
+  }
+  words.resize(keep);
+  return Status::Ok();
 }
 
 Result<size_t> SerialTransport::receive(std::vector<Word>& out, Clock::time_point deadline) {
@@ -202,6 +230,7 @@ Result<size_t> SerialTransport::receive(std::vector<Word>& out, Clock::time_poin
     ssize_t n = ::read(fd_, buf, sizeof buf);
     if (n > 0) {
       decoder_.feed(std::span<const uint8_t>(buf, static_cast<size_t>(n)), out);
+      if (Status s = strip_echo(out, before); !s.ok()) return s;
       if (out.size() > before) return out.size() - before;
       continue;
     }
@@ -215,6 +244,8 @@ Result<size_t> SerialTransport::receive(std::vector<Word>& out, Clock::time_poin
 void SerialTransport::discard_input() {
   tcflush(fd_, TCIFLUSH);
   decoder_.reset();
+  echo_.clear();
+  echo_index_ = 0;
 }
 
 }  // namespace plumb::bus

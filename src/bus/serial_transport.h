@@ -19,6 +19,7 @@
 #pragma once
 
 #include <cstdint>
+#include <deque>
 #include <memory>
 #include <span>
 #include <string>
@@ -45,6 +46,12 @@ class ParmrkDecoder {
 struct SerialOptions {
   int baud = 115200;  // one of the standard termios rates, 1200 ... 4000000
   bool rs485 = true;  // ask the driver for RS485 direction control (TIOCSRS485)
+  // The adapter hears its own transmission (half-duplex boards whose receiver stays on): every
+  // byte sent comes back before the reply. receive() then checks the echo against what was
+  // sent and drops it; a difference is a collision on the bus (another master, a node talking
+  // out of turn, noise) and fails the transaction with the byte that differs. Only the 8 data
+  // bits are compared (ptys, where this is tested, drop the 9th).
+  bool echo = false;
 };
 
 class SerialTransport final : public Transport {
@@ -70,6 +77,8 @@ class SerialTransport final : public Transport {
  private:
   SerialTransport(int fd, std::string device, SerialOptions options);
   Status set_parity(bool mark);
+  // Checks words[from..] against the pending echo and removes the echoed ones.
+  Status strip_echo(std::vector<Word>& words, size_t from);
 
   int fd_;
   std::string device_;
@@ -78,6 +87,8 @@ class SerialTransport final : public Transport {
   bool rs485_enabled_ = false;
   std::string notes_;
   ParmrkDecoder decoder_;
+  std::deque<uint8_t> echo_;  // bytes sent whose echo has not come back yet (options_.echo)
+  size_t echo_index_ = 0;     // bytes of the current echo already checked, for the message
 };
 
 }  // namespace plumb::bus

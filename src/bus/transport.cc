@@ -9,7 +9,8 @@ namespace plumb::bus {
 
 Result<std::unique_ptr<Transport>> open_transport(std::string_view spec) {
   const std::string forms =
-      "use serial:DEVICE[:BAUD] (e.g. serial:/dev/ttyUSB0:115200) or sim:SOCKET";
+      "use serial:DEVICE[:BAUD][:echo] (e.g. serial:/dev/ttyUSB0:115200; ':echo' for an "
+      "adapter that hears its own transmission) or sim:SOCKET";
   if (spec.starts_with("sim:")) {
     std::string path(spec.substr(4));
     if (path.empty())
@@ -21,6 +22,10 @@ Result<std::unique_ptr<Transport>> open_transport(std::string_view spec) {
   if (spec.starts_with("serial:")) {
     std::string_view rest = spec.substr(7);
     SerialOptions options;
+    if (rest.ends_with(":echo")) {
+      options.echo = true;
+      rest.remove_suffix(5);
+    }
     size_t colon = rest.rfind(':');
     std::string device(rest);
     if (colon != std::string_view::npos) {

@@ -104,7 +104,8 @@ const bool registered = register_command(
     [](CLI::App& app) {
       auto o = std::make_shared<Options>();
       app.add_option("--bus", o->bus,
-                     "serial:DEVICE[:BAUD] (e.g. serial:/dev/ttyUSB0:115200) or sim:SOCKET")
+                     "serial:DEVICE[:BAUD][:echo] (e.g. serial:/dev/ttyUSB0:115200; :echo for an "
+                     "adapter that hears its own transmission) or sim:SOCKET")
           ->required();
       app.add_option("--listen", o->listen,
                      "HOST:PORT to listen on; port 0 picks a free one (see --port-file). Any "
