@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <thread>
 
+#include "bus/pty_test_support.h"
 #include "bus/serial_transport.h"
 #include "bus/sim_bus.h"
 #include "bus/sim_transport.h"
@@ -60,31 +61,7 @@ TEST(ParmrkDecoder, UnknownEscapeKeepsBothBytes) {
 
 // ---- SerialTransport on a pseudo-terminal (framing only: ptys carry no parity) ----
 
-struct Pty {
-  int master = -1;
-  std::string slave;
-  Pty() {
-    master = posix_openpt(O_RDWR | O_NOCTTY);
-    if (master >= 0 && grantpt(master) == 0 && unlockpt(master) == 0) slave = ptsname(master);
-  }
-  ~Pty() {
-    if (master >= 0) close(master);
-  }
-  std::vector<uint8_t> read_master(size_t want) {
-    std::vector<uint8_t> got;
-    auto deadline = Clock::now() + 2s;
-    while (got.size() < want && Clock::now() < deadline) {
-      uint8_t b[64];
-      fcntl(master, F_SETFL, O_NONBLOCK);
-      ssize_t n = read(master, b, sizeof b);
-      if (n > 0)
-        got.insert(got.end(), b, b + n);
-      else
-        std::this_thread::sleep_for(1ms);
-    }
-    return got;
-  }
-};
+using testing::Pty;
 
 TEST(SerialTransport, RejectsNonStandardBaud) {
   auto t = SerialTransport::open("/dev/null", {.baud = 12345, .rs485 = false});

@@ -6,6 +6,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "bus/pty_test_support.h"
+#include "bus/serial_transport.h"
 #include "daq/acquisition.h"
 #include "daq/bridge_client.h"
 #include "daq/bridge_engine.h"
@@ -197,6 +199,36 @@ TEST(TransactionEngine, SkipsALateReplyToAnEarlierRequest) {
   EXPECT_EQ(a.status, BridgeStatus::kTimeout);
   EXPECT_NE(a.text().find("only late replies"), std::string::npos) << a.text();
   EXPECT_EQ(engine.counters()[3].stale_replies, 2u);
+}
+
+// The bridge's engine on a serial port whose adapter hears itself: the pty's far end echoes
+// each request and answers it as a node would. With ':echo' the echo is checked and dropped;
+// without it the engine takes the echo (a well-formed frame) for a late reply to an earlier
+// request, skips it and counts it as stale: the reply still gets through.
+TEST(TransactionEngine, SerialPortWithAnEchoingAdapter) {
+  for (const bool echo : {true, false}) {
+    SCOPED_TRACE(echo);
+    bus::testing::Pty pty;
+    ASSERT_FALSE(pty.slave.empty());
+    auto port = bus::SerialTransport::open(pty.slave, {.rs485 = false, .echo = echo});
+    ASSERT_TRUE(port.ok()) << port.status().message();
+    TransactionEngine engine(*port.value(), {.margin_s = 20e-3});
+    const std::vector<uint8_t> req = protocol::make_identify(3, 9).bytes();
+    std::vector<uint8_t> reply(16);
+    const uint8_t payload[2] = {0x12, 0xFF};
+    reply.resize(protocol::encode_frame(req[0], static_cast<uint8_t>(req[2] | protocol::kReplyFlag),
+                                        req[3], payload, 2, reply.data()));
+    std::thread node([&] {
+      std::vector<uint8_t> heard = pty.read_master(req.size());
+      heard.insert(heard.end(), reply.begin(), reply.end());  // the echo, then the reply
+      EXPECT_EQ(write(pty.master, heard.data(), heard.size()), static_cast<ssize_t>(heard.size()));
+    });
+    BridgeAnswer a = engine.execute(req, std::chrono::milliseconds(200));
+    node.join();
+    ASSERT_EQ(a.status, BridgeStatus::kOk) << a.text();
+    EXPECT_EQ(a.data, reply);
+    EXPECT_EQ(engine.counters()[3].stale_replies, echo ? 0u : 1u);
+  }
 }
 
 TEST(BusScheduler, ServesClientsRoundRobin) {
