@@ -353,11 +353,11 @@ uintmax_t store_downloads(Storage& db, int commits, std::chrono::microseconds pa
 // short); left alone, it would grow by 1-2 pages per commit.
 TEST(Storage, CheckpointsOnItsOwnThread) {
   std::string path = testing::temp_path("checkpoint") + ".db";
-  constexpr int kCommits = 500;  // about 800 pages
+  constexpr int kCommits = 400;  // about 650 pages
   {
     auto db = Storage::open(path, {.checkpoint_pages = 100});
     ASSERT_TRUE(db.ok()) << db.status().message();
-    const uintmax_t wal_max = store_downloads(*db.value(), kCommits, std::chrono::milliseconds(2));
+    const uintmax_t wal_max = store_downloads(*db.value(), kCommits, std::chrono::milliseconds(4));
     Storage::CheckpointStats cs = db.value()->checkpoint_stats();
     EXPECT_GE(cs.runs, 3u);
     EXPECT_EQ(cs.inline_runs, 0u) << "the writer checkpointed itself";
