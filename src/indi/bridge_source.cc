@@ -49,6 +49,7 @@ SensorSample sample_from_bin(const protocol::Bin& bin, const char* role, int nod
   }
   s.spread_g = std::sqrt(spread2 / 3);
   s.samples = bin.n;
+  s.seq = bin.seq;
   s.temp_lo_c = st.temp_lo_c;
   s.temp_hi_c = st.temp_hi_c;
   s.time_unix_s = time_unix_s;

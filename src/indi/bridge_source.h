@@ -54,7 +54,7 @@ class BridgeNodeReader : public NodeReader {
 };
 
 // One bin as a SensorSample (raw mean and spread in g at the node's nominal scale, the two
-// thermometers); calibrated_g is left for the LiveSolver.
+// thermometers, its seq); calibrated_g is left for the LiveSolver.
 SensorSample sample_from_bin(const protocol::Bin& bin, const char* role, int node,
                              double time_unix_s);
 
@@ -65,6 +65,7 @@ class BridgeSource : public PositionSource {
 
   Result<LiveSample> read(double now_unix_s) override;
   std::string describe() const override;
+  const LiveSolver* live_solver() const override { return &solver_; }
 
  private:
   std::unique_ptr<NodeReader> reader_;

@@ -4,6 +4,8 @@
 #include <numbers>
 #include <utility>
 
+#include "indi/live_solver.h"
+
 namespace plumb::indi {
 namespace {
 
@@ -47,6 +49,7 @@ DriverCore::DriverCore(std::unique_ptr<PositionSource> source)
     : source_(std::move(source)),
       horizon_limit_(config_.horizon_limit_rad, config_.horizon_hysteresis_rad) {
   PLUMB_CHECK(source_ != nullptr);
+  reset_average();
 }
 
 Status DriverCore::set_config(const DriverConfig& c) {
@@ -68,6 +71,9 @@ Status DriverCore::set_config(const DriverConfig& c) {
       c.lever_arm_m < 0)
     return {StatusCode::kInvalidInput,
             "slew rate, acceleration and lever arm (≥ 0) must be finite"};
+  if (!(c.average_window_s >= 0 && c.average_window_s <= 600))
+    return {StatusCode::kInvalidInput, "averaging window must be 0 (off) to 600 seconds"};
+  const bool window_changed = c.average_window_s != config_.average_window_s || !averager_;
   const bool limit_moved = c.horizon_limit_rad != config_.horizon_limit_rad ||
                            c.horizon_hysteresis_rad != config_.horizon_hysteresis_rad ||
                            c.slew_rate_rad_s != config_.slew_rate_rad_s ||
@@ -80,7 +86,34 @@ Status DriverCore::set_config(const DriverConfig& c) {
     horizon_limit_ = mount::HorizonLimit(c.horizon_limit_rad, c.horizon_hysteresis_rad, margin);
     horizon_ = HorizonState::kUnknown;  // re-decided on the next reading
   }
+  if (window_changed) reset_average();
   return Status::Ok();
+}
+
+void DriverCore::reset_average() {
+  averager_.reset();
+  if (config_.average_window_s > 0 && source_->live_solver() != nullptr)
+    averager_.emplace(mount::AverageOptions{.window_s = config_.average_window_s});
+  mean_.reset();
+  last_tube_seq_ = -1;
+}
+
+void DriverCore::add_to_average(const LiveSample& sample) {
+  if (!averager_ || sample.flag == SolutionFlag::kNoData || sample.sensors.empty()) return;
+  // ReadLatest answers with the same bin until the node closes the next one. The tube's bin
+  // decides (the sample's time is its): an hour-axis bin that is newer waits for the next one.
+  const int tube_seq = sample.sensors[0].seq;
+  if (tube_seq >= 0 && mean_ && tube_seq == last_tube_seq_) return;
+  last_tube_seq_ = tube_seq;
+  Eigen::RowVector3d hour_g;
+  mean_ = averager_->add(source_->live_solver()->reading(sample, &hour_g));
+}
+
+void DriverCore::sample(double system_now_unix_s) {
+  if (!averager_ || !sampling_ok_) return;
+  Result<LiveSample> r = source_->read(system_now_unix_s);
+  sampling_ok_ = r.ok() && r->flag != SolutionFlag::kNoData;
+  if (sampling_ok_) add_to_average(r.value());
 }
 
 void DriverCore::set_mount_position(double ra_rad, double dec_rad) {
@@ -94,6 +127,8 @@ Snapshot DriverCore::update(double system_now_unix_s) {
   s.utc_unix_s = system_now_unix_s + config_.clock_offset_s;
   Result<LiveSample> r = source_->read(system_now_unix_s);
   const HorizonState before = horizon_;
+  sampling_ok_ = r.ok() && r->flag != SolutionFlag::kNoData;
+  if (!sampling_ok_) reset_average();  // the bins after an outage start a new window
   if (!r.ok()) {
     s.error = r.status().message();
     horizon_ = HorizonState::kUnknown;
@@ -110,8 +145,10 @@ Snapshot DriverCore::update(double system_now_unix_s) {
     return s;
   }
   s.ok = true;
-  s.sky = to_sky(s.sample.pointing, pier_side(s.sample.mech, config_.pier_unknown_band_rad),
-                 config_.site, s.utc_unix_s, config_.atmosphere);
+  // The bin was read now: its position is the mount's at the poll instant (as the horizon's).
+  s.bin_sky = to_sky(s.sample.pointing, pier_side(s.sample.mech, config_.pier_unknown_band_rad),
+                     config_.site, s.utc_unix_s, config_.atmosphere);
+  s.sky = s.bin_sky;
 
   const double alt = s.sample.alt_rad;
   const bool tripped = horizon_limit_.update(alt, s.sample.sigma_rad);
@@ -120,6 +157,21 @@ Snapshot DriverCore::update(double system_now_unix_s) {
   s.horizon_margin_rad = alt - s.horizon_trip_rad;
   s.horizon = horizon_;
   s.horizon_changed = before != horizon_;
+
+  add_to_average(s.sample);
+  if (mean_) {
+    AveragedPosition a;
+    a.solution = source_->live_solver()->solve_mean(*mean_);
+    a.bins = mean_->count;
+    // The mean of the bins' read times (system clock) is the instant the mean reading
+    // describes; the client's offset makes it UTC, as for the poll instant.
+    a.utc_unix_s = mean_->t_mid_s + config_.clock_offset_s;
+    a.sky = to_sky(a.solution.pointing, pier_side(a.solution.mech, config_.pier_unknown_band_rad),
+                   config_.site, a.utc_unix_s, config_.atmosphere);
+    a.used = a.solution.flag == SolutionFlag::kOk || s.sample.flag != SolutionFlag::kOk;
+    if (a.used) s.sky = a.sky;
+    s.average = std::move(a);
+  }
 
   if (mount_radec_) {
     MountDifference d;

@@ -5,7 +5,8 @@
 // SimulatedSource → LiveSolver → DriverCore → JNow RA/Dec and Az/Alt. The truth is where the
 // true mount points, through the same JNow conversion, so the figures are those of the
 // sensors and the solver as the driver uses them. Also: the horizon alarm against the true
-// altitude, and the cost of one driver update.
+// altitude, the cost of one driver update, and the averaged coordinates (PLUMB_AVERAGING,
+// 1 s): ten 0.1 s bins at rest per position, against the truth at the window's mean time.
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -38,6 +39,7 @@ int main() {
   c.site = {o.latitude_rad, 19.0 * kDeg, 300};
   c.horizon_limit_rad = 15 * kDeg;
   c.horizon_hysteresis_rad = 0;
+  c.average_window_s = 0;  // one reading per position: the per-bin figures
   if (!core.set_config(c).ok()) return 1;
 
   sim::Telescope layout(sim::paper_telescope(), 99);  // only for drawing positions
@@ -107,5 +109,57 @@ int main() {
       reps;
   std::printf("  one driver update (simulated reading, solve, JNow): %.1f us (%.0f per second)%s\n",
               us, 1e6 / us, sink == 12345.678 ? " " : "");
+
+  // Averaged: ten bins 0.1 s apart at each of 500 further positions, the mount at rest.
+  c.average_window_s = 1.0;
+  if (!core.set_config(c).ok()) return 1;
+  const int positions = 500, bins = 10;
+  std::vector<double> avg_sep, bin_sep, avg_z;
+  int full = 0, avg_flagged = 0;
+  t += 10;
+  for (int i = 0; i < positions; ++i) {
+    double tau = 0, delta = 0;
+    sim::random_position(layout, rng, 5 * kDeg, &tau, &delta);
+    const HaDec target = mount::pointing_of(sim->true_model(), {tau, delta});
+    if (!sim->set_target(target, std::abs(delta) > std::numbers::pi / 2, t).ok()) continue;
+    t += 2;
+    Snapshot s;
+    for (int k = 0; k < bins; ++k) s = core.update(t + 0.1 * k);
+    t += 0.1 * bins;
+    if (!s.ok || !s.average || s.average->solution.flag != SolutionFlag::kOk ||
+        s.sample.flag != SolutionFlag::kOk) {
+      ++avg_flagged;
+      continue;
+    }
+    if (s.average->bins == size_t(bins)) ++full;
+    const HaDec truth = sim->true_pointing(t);
+    const SkyPosition at_mean =
+        to_sky(truth, PierSide::kUnknown, c.site, s.average->utc_unix_s, c.atmosphere);
+    const SkyPosition at_poll =
+        to_sky(truth, PierSide::kUnknown, c.site, s.utc_unix_s, c.atmosphere);
+    const double e = separation_rad(s.sky.ra_rad, s.sky.dec_rad, at_mean.ra_rad, at_mean.dec_rad);
+    avg_sep.push_back(e);
+    avg_z.push_back(e / s.average->solution.sigma_rad);
+    bin_sep.push_back(
+        separation_rad(s.bin_sky.ra_rad, s.bin_sky.dec_rad, at_poll.ra_rad, at_poll.dec_rad));
+  }
+  std::printf(
+      "averaged coordinates (PLUMB_AVERAGING 1 s), %zu positions at rest (%d flagged), ten 0.1 s "
+      "bins each (%d windows of all 10)\n",
+      avg_sep.size(), avg_flagged, full);
+  std::printf(
+      "  separation RMS: one bin %.1f arcsec, mean of the window %.1f arcsec (ratio %.3f, "
+      "1/sqrt(10) = 0.316)\n",
+      rms(bin_sep) / kArcsec, rms(avg_sep) / kArcsec, rms(avg_sep) / rms(bin_sep));
+  std::printf("  separation / reported 1 sigma of the average: RMS %.2f\n", rms(avg_z));
+  const int avg_reps = 5000;
+  const auto avg_start = std::chrono::steady_clock::now();
+  for (int i = 0; i < avg_reps; ++i) sink += core.update(t + 0.1 * i).sky.ra_rad;
+  const double avg_us =
+      std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - avg_start)
+          .count() /
+      avg_reps;
+  std::printf("  one driver update with a 10-bin average: %.1f us%s\n", avg_us,
+              sink == 12345.678 ? " " : "");
   return 0;
 }

@@ -40,6 +40,10 @@ using plumb::indi::SolutionFlag;
 constexpr double kDeg = std::numbers::pi / 180.0;
 constexpr double kHour = std::numbers::pi / 12.0;
 constexpr double kUnixEpochJd = 2440587.5;
+constexpr double kArcsecPerRad = 206264.80624709636;
+// Between polls the averaging reads the source at the nodes' bin rate (0.1 s bins), so that
+// the average holds every bin whatever POLLING_PERIOD is.
+constexpr int kSamplePeriodMs = 100;
 
 const char* const kPlumbTab = "Plumb";
 const char* const kSensorsTab = "Sensors";
@@ -106,6 +110,12 @@ class PlumbTelescope : public INDI::Telescope {
     SolutionNP.fill(getDeviceName(), "PLUMB_SOLUTION", "Sensor solution", MAIN_CONTROL_TAB, IP_RO,
                     60, IPS_IDLE);
 
+    AverageNP[0].fill("BINS", "Bins averaged", "%.0f", 0, 1e6, 0, 0);
+    AverageNP[1].fill("SIGMA_ARCSEC", "1σ of the average (″)", "%.1f", 0, 1e7, 0, 0);
+    AverageNP[2].fill("AGE_S", "Poll − mean time of the bins (s)", "%.2f", -1e6, 1e6, 0, 0);
+    AverageNP.fill(getDeviceName(), "PLUMB_AVERAGE", "Averaged solution", MAIN_CONTROL_TAB, IP_RO,
+                   60, IPS_IDLE);
+
     FlagTP[0].fill("FLAG", "Flag", "no-data");
     FlagTP[1].fill("SOURCE", "Source", "");
     FlagTP.fill(getDeviceName(), "PLUMB_STATUS", "Status", MAIN_CONTROL_TAB, IP_RO, 60, IPS_IDLE);
@@ -145,6 +155,10 @@ class PlumbTelescope : public INDI::Telescope {
     AtmosphereNP.fill(getDeviceName(), "PLUMB_ATMOSPHERE", "Refraction", kPlumbTab, IP_RW, 60,
                       IPS_IDLE);
 
+    AveragingNP[0].fill("WINDOW", "Average the last (s, 0: off)", "%.2f", 0, 600, 0.5, 1.0);
+    AveragingNP.fill(getDeviceName(), "PLUMB_AVERAGING", "Coordinates averaging", kPlumbTab, IP_RW,
+                     60, IPS_IDLE);
+
     SnoopTP[0].fill("MOUNT_DEVICE", "Mount driver to compare", "");
     SnoopTP.fill(getDeviceName(), "PLUMB_SNOOP", "Compare with", kSnoopTab, IP_RW, 60, IPS_IDLE);
 
@@ -180,6 +194,7 @@ class PlumbTelescope : public INDI::Telescope {
     load_saved(FilesTP);
     load_saved(LimitNP);
     load_saved(AtmosphereNP);
+    load_saved(AveragingNP);
     load_saved(SnoopTP);
     start_snoop();
     return true;
@@ -192,6 +207,7 @@ class PlumbTelescope : public INDI::Telescope {
     defineProperty(&FilesTP);
     defineProperty(&LimitNP);
     defineProperty(&AtmosphereNP);
+    defineProperty(&AveragingNP);
     defineProperty(&SnoopTP);
   }
 
@@ -201,6 +217,7 @@ class PlumbTelescope : public INDI::Telescope {
       defineProperty(&HorizontalNP);
       defineProperty(&HorizonNP);
       defineProperty(&SolutionNP);
+      defineProperty(&AverageNP);
       defineProperty(&FlagTP);
       defineProperty(&TubeSensorNP);
       defineProperty(&HourSensorNP);
@@ -212,8 +229,9 @@ class PlumbTelescope : public INDI::Telescope {
     } else {
       for (INDI::Property p :
            {INDI::Property(HorizontalNP), INDI::Property(HorizonNP), INDI::Property(SolutionNP),
-            INDI::Property(FlagTP), INDI::Property(TubeSensorNP), INDI::Property(HourSensorNP),
-            INDI::Property(MountDiffNP), INDI::Property(SimTargetNP), INDI::Property(SimTruthNP)})
+            INDI::Property(AverageNP), INDI::Property(FlagTP), INDI::Property(TubeSensorNP),
+            INDI::Property(HourSensorNP), INDI::Property(MountDiffNP), INDI::Property(SimTargetNP),
+            INDI::Property(SimTruthNP)})
         deleteProperty(p.getName());
     }
     return true;
@@ -223,7 +241,8 @@ class PlumbTelescope : public INDI::Telescope {
     INDI::Telescope::saveConfigItems(fp);
     for (INDI::Property p :
          {INDI::Property(BridgeTP), INDI::Property(NodesNP), INDI::Property(FilesTP),
-          INDI::Property(LimitNP), INDI::Property(AtmosphereNP), INDI::Property(SnoopTP)})
+          INDI::Property(LimitNP), INDI::Property(AtmosphereNP), INDI::Property(AveragingNP),
+          INDI::Property(SnoopTP)})
       p.save(fp);
     return true;
   }
@@ -231,8 +250,8 @@ class PlumbTelescope : public INDI::Telescope {
   bool ISNewNumber(const char* dev, const char* name, double values[], char* names[],
                    int n) override {
     if (dev != nullptr && std::strcmp(dev, getDeviceName()) == 0) {
-      for (INDI::PropertyNumber* p :
-           {std::addressof(NodesNP), std::addressof(LimitNP), std::addressof(AtmosphereNP)}) {
+      for (INDI::PropertyNumber* p : {std::addressof(NodesNP), std::addressof(LimitNP),
+                                      std::addressof(AtmosphereNP), std::addressof(AveragingNP)}) {
         if (!p->isNameMatch(name)) continue;
         p->update(values, names, n);
         p->setState(IPS_OK);
@@ -293,10 +312,13 @@ class PlumbTelescope : public INDI::Telescope {
     core_ = std::make_unique<DriverCore>(std::move(source).value());
     apply_config();
     SetTimer(getCurrentPollingPeriod());
+    sample_timer_ = IEAddPeriodicTimer(kSamplePeriodMs, &PlumbTelescope::sample_tick, this);
     return true;
   }
 
   bool Disconnect() override {
+    if (sample_timer_ >= 0) IERmTimer(sample_timer_);
+    sample_timer_ = -1;
     core_.reset();
     sim_ = nullptr;
     return true;
@@ -339,20 +361,22 @@ class PlumbTelescope : public INDI::Telescope {
     }
     last_error_.clear();
 
+    // Motion, Az/Alt and pier side follow every bin; RA/Dec is the averaged position.
     update_motion_state(s);
     NewRaDec(s.sky.ra_rad / kHour, s.sky.dec_rad / kDeg);
 
-    HorizontalNP[0].setValue(s.sky.az_rad / kDeg);
-    HorizontalNP[1].setValue(s.sky.alt_rad / kDeg);
+    HorizontalNP[0].setValue(s.bin_sky.az_rad / kDeg);
+    HorizontalNP[1].setValue(s.bin_sky.alt_rad / kDeg);
     HorizontalNP.setState(IPS_OK);
     HorizontalNP.apply();
 
-    setPierSide(s.sky.pier == PierSide::kEast   ? PIER_EAST
-                : s.sky.pier == PierSide::kWest ? PIER_WEST
-                                                : PIER_UNKNOWN);
+    setPierSide(s.bin_sky.pier == PierSide::kEast   ? PIER_EAST
+                : s.bin_sky.pier == PierSide::kWest ? PIER_WEST
+                                                    : PIER_UNKNOWN);
 
     publish_horizon(s);
     publish_solution(s);
+    publish_average(s);
     for (const SensorSample& sensor : s.sample.sensors)
       publish_sensor(sensor.role == "hour" ? HourSensorNP : TubeSensorNP, sensor);
     publish_mount_difference(s);
@@ -418,6 +442,7 @@ class PlumbTelescope : public INDI::Telescope {
 
   plumb::Result<std::unique_ptr<plumb::indi::PositionSource>> make_simulated_source() {
     SimulatedSource::Options options;
+    options.bin_period_s = 0.1;  // a node's bins: the driver reads each once or more
     if (m_Location.latitude != 0) options.latitude_rad = m_Location.latitude * kDeg;
     options.tube_node = int(NodesNP[0].getValue());
     options.hour_node = int(NodesNP[1].getValue());
@@ -473,6 +498,7 @@ class PlumbTelescope : public INDI::Telescope {
     c.atmosphere.pressure_hpa = AtmosphereNP[0].getValue();
     c.atmosphere.temperature_c = AtmosphereNP[1].getValue();
     c.clock_offset_s = clock_offset_s_;
+    c.average_window_s = AveragingNP[0].getValue();
     if (plumb::Status st = core_->set_config(c); !st.ok())
       LOGF_ERROR("Configuration not applied: %s", st.message().c_str());
   }
@@ -541,15 +567,15 @@ class PlumbTelescope : public INDI::Telescope {
   void update_motion_state(const Snapshot& s) {
     constexpr double kSlewingRadPerS = 0.05 * kDeg;
     if (have_last_ && s.utc_unix_s > last_time_s_) {
-      const double sep =
-          plumb::indi::separation_rad(last_ha_rad_, last_dec_rad_, s.sky.ha_rad, s.sky.dec_rad);
+      const double sep = plumb::indi::separation_rad(last_ha_rad_, last_dec_rad_, s.bin_sky.ha_rad,
+                                                     s.bin_sky.dec_rad);
       TrackState =
           sep / (s.utc_unix_s - last_time_s_) > kSlewingRadPerS ? SCOPE_SLEWING : SCOPE_IDLE;
     }
     have_last_ = true;
     last_time_s_ = s.utc_unix_s;
-    last_ha_rad_ = s.sky.ha_rad;
-    last_dec_rad_ = s.sky.dec_rad;
+    last_ha_rad_ = s.bin_sky.ha_rad;
+    last_dec_rad_ = s.bin_sky.dec_rad;
   }
 
   void publish_horizon(const Snapshot& s) {
@@ -568,11 +594,11 @@ class PlumbTelescope : public INDI::Telescope {
   }
 
   void publish_solution(const Snapshot& s) {
-    SolutionNP[0].setValue(s.sky.ha_rad / kHour);
-    SolutionNP[1].setValue(s.sky.lst_rad / kHour);
+    SolutionNP[0].setValue(s.bin_sky.ha_rad / kHour);
+    SolutionNP[1].setValue(s.bin_sky.lst_rad / kHour);
     SolutionNP[2].setValue(s.sample.mech.ha_rad / kDeg);
     SolutionNP[3].setValue(s.sample.mech.dec_rad / kDeg);
-    SolutionNP[4].setValue(s.sample.sigma_rad * 206264.80624709636);
+    SolutionNP[4].setValue(s.sample.sigma_rad * kArcsecPerRad);
     SolutionNP[5].setValue(s.sample.residual_g);
     SolutionNP[6].setValue(s.sample.model_fit_rms_g);
     const bool good = s.sample.flag == SolutionFlag::kOk;
@@ -582,6 +608,28 @@ class PlumbTelescope : public INDI::Telescope {
     FlagTP[1].setText(core_->source().describe());
     FlagTP.setState(good ? IPS_OK : IPS_ALERT);
     FlagTP.apply();
+  }
+
+  // Idle while averaging is off; Alert when the average is flagged (the coordinates then show
+  // the poll's bin, if that is not flagged).
+  void publish_average(const Snapshot& s) {
+    if (!s.average) {
+      AverageNP[0].setValue(0);
+      AverageNP[1].setValue(0);
+      AverageNP[2].setValue(0);
+      AverageNP.setState(IPS_IDLE);
+    } else {
+      AverageNP[0].setValue(double(s.average->bins));
+      AverageNP[1].setValue(s.average->solution.sigma_rad * kArcsecPerRad);
+      AverageNP[2].setValue(s.utc_unix_s - s.average->utc_unix_s);
+      AverageNP.setState(s.average->solution.flag == SolutionFlag::kOk ? IPS_OK : IPS_ALERT);
+    }
+    AverageNP.apply();
+  }
+
+  static void sample_tick(void* self) {
+    auto* t = static_cast<PlumbTelescope*>(self);
+    if (t->core_) t->core_->sample(system_now_unix_s());
   }
 
   void publish_sensor(INDI::PropertyNumber& p, const SensorSample& sensor) {
@@ -612,10 +660,12 @@ class PlumbTelescope : public INDI::Telescope {
   std::string last_error_;
   bool have_last_ = false;
   double last_time_s_ = 0, last_ha_rad_ = 0, last_dec_rad_ = 0;
+  int sample_timer_ = -1;
 
   INDI::PropertyNumber HorizontalNP{2};
   INDI::PropertyNumber HorizonNP{3};
   INDI::PropertyNumber SolutionNP{7};
+  INDI::PropertyNumber AverageNP{3};
   INDI::PropertyText FlagTP{2};
   INDI::PropertyNumber TubeSensorNP{kSensorMemberCount};
   INDI::PropertyNumber HourSensorNP{kSensorMemberCount};
@@ -624,6 +674,7 @@ class PlumbTelescope : public INDI::Telescope {
   INDI::PropertyText FilesTP{3};
   INDI::PropertyNumber LimitNP{5};
   INDI::PropertyNumber AtmosphereNP{2};
+  INDI::PropertyNumber AveragingNP{1};
   INDI::PropertyText SnoopTP{1};
   INDI::PropertyNumber MountDiffNP{5};
   INDI::PropertyNumber SimTargetNP{4};

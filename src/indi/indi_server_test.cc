@@ -348,6 +348,7 @@ TEST(IndiServer, ConfigurationIsSavedAndLoadedWithIndisConfigMechanism) {
         server.set("Plumb.PLUMB_FILES.MODEL;TUBE_CAL;HOUR_CAL=/obs/model.json;/obs/"
                    "tube.json;/obs/hour.json"));
     ASSERT_TRUE(server.set("Plumb.PLUMB_HORIZON_LIMIT.LIMIT=12.5"));
+    ASSERT_TRUE(server.set("Plumb.PLUMB_AVERAGING.WINDOW=2.5"));
     ASSERT_TRUE(server.set("Plumb.PLUMB_SNOOP.MOUNT_DEVICE=EQMod Mount"));
     // indi_setprop does not wait for the driver: save again until the file holds the last
     // setting made (a save may have overtaken it).
@@ -371,13 +372,44 @@ TEST(IndiServer, ConfigurationIsSavedAndLoadedWithIndisConfigMechanism) {
   ASSERT_TRUE(again.up());
   auto v = again.get({"Plumb.PLUMB_BRIDGE.ADDRESS", "Plumb.PLUMB_NODES.TUBE_NODE",
                       "Plumb.PLUMB_NODES.HOUR_NODE", "Plumb.PLUMB_FILES.TUBE_CAL",
-                      "Plumb.PLUMB_HORIZON_LIMIT.LIMIT", "Plumb.PLUMB_SNOOP.MOUNT_DEVICE"});
+                      "Plumb.PLUMB_HORIZON_LIMIT.LIMIT", "Plumb.PLUMB_SNOOP.MOUNT_DEVICE",
+                      "Plumb.PLUMB_AVERAGING.WINDOW"});
   EXPECT_EQ(v["Plumb.PLUMB_BRIDGE.ADDRESS"], "127.0.0.1:9123");
   EXPECT_EQ(std::stod(v["Plumb.PLUMB_NODES.TUBE_NODE"]), 5);
   EXPECT_EQ(std::stod(v["Plumb.PLUMB_NODES.HOUR_NODE"]), 6);
   EXPECT_EQ(v["Plumb.PLUMB_FILES.TUBE_CAL"], "/obs/tube.json");
   EXPECT_EQ(std::stod(v["Plumb.PLUMB_HORIZON_LIMIT.LIMIT"]), 12.5);
   EXPECT_EQ(v["Plumb.PLUMB_SNOOP.MOUNT_DEVICE"], "EQMod Mount");
+  EXPECT_EQ(std::stod(v["Plumb.PLUMB_AVERAGING.WINDOW"]), 2.5);
+}
+
+// The coordinates are the mean of the last second of 0.1 s bins by default: the driver reads
+// the (simulated) nodes every 100 ms between its 200 ms polls, so about 10 bins are averaged
+// and their σ is about a third of one bin's; window 0 turns it off.
+TEST(IndiServer, CoordinatesAreAveragedOverTheWindow) {
+  TestHome home("average");
+  IndiServer server(home);
+  connect_simulated(server);
+  EXPECT_EQ(server.number("Plumb.PLUMB_AVERAGING.WINDOW"), 1.0);
+  move_to(server, 1.0, 20.0);
+  std::this_thread::sleep_for(std::chrono::milliseconds(1200));  // a full window at rest
+  auto v = server.get({"Plumb.PLUMB_AVERAGE.BINS", "Plumb.PLUMB_AVERAGE.SIGMA_ARCSEC",
+                       "Plumb.PLUMB_AVERAGE.AGE_S", "Plumb.PLUMB_AVERAGE._STATE",
+                       "Plumb.PLUMB_SOLUTION.SIGMA_ARCSEC"});
+  ASSERT_EQ(v.size(), 5u) << server.log();
+  EXPECT_EQ(v["Plumb.PLUMB_AVERAGE._STATE"], "Ok");
+  // 10 bins a second; the sampling timer may miss one or see one more at the window's edge.
+  EXPECT_GE(std::stod(v["Plumb.PLUMB_AVERAGE.BINS"]), 7);
+  EXPECT_LE(std::stod(v["Plumb.PLUMB_AVERAGE.BINS"]), 11);
+  EXPECT_LT(std::stod(v["Plumb.PLUMB_AVERAGE.SIGMA_ARCSEC"]),
+            std::stod(v["Plumb.PLUMB_SOLUTION.SIGMA_ARCSEC"]) / 2.4);
+  EXPECT_GT(std::stod(v["Plumb.PLUMB_AVERAGE.AGE_S"]), 0.3);  // half a window, and more
+  EXPECT_LT(std::stod(v["Plumb.PLUMB_AVERAGE.AGE_S"]), 0.8);
+
+  ASSERT_TRUE(server.set("Plumb.PLUMB_AVERAGING.WINDOW=0"));
+  ASSERT_TRUE(
+      IndiServer::wait_for([&] { return server.get1("Plumb.PLUMB_AVERAGE._STATE") == "Idle"; }, 5));
+  EXPECT_EQ(server.number("Plumb.PLUMB_AVERAGE.BINS"), 0);
 }
 
 TEST(IndiServer, ClaimsNoMotionItCannotPerform) {

@@ -83,4 +83,44 @@ LiveSample LiveSolver::solve(SensorSample tube, const SensorSample* hour) const 
   return out;
 }
 
+mount::LiveReading LiveSolver::reading(const LiveSample& sample,
+                                       Eigen::RowVector3d* hour_storage) const {
+  PLUMB_CHECK(!sample.sensors.empty() && hour_storage != nullptr);
+  const SensorSample& tube = sample.sensors.front();
+  mount::LiveReading r;
+  r.t_s = sample.time_unix_s;
+  r.tube_g = Eigen::RowVector3d(tube.calibrated_g[0], tube.calibrated_g[1], tube.calibrated_g[2]);
+  // As in solve(): the hour sensor counts only when the model has one.
+  const SensorSample* hour =
+      sample.sensors.size() > 1 && solver_.model().has_hour_sensor ? &sample.sensors[1] : nullptr;
+  if (hour != nullptr) {
+    *hour_storage =
+        Eigen::RowVector3d(hour->calibrated_g[0], hour->calibrated_g[1], hour->calibrated_g[2]);
+    r.hour_g = hour_storage;
+  }
+  if (tube.samples > 0 && (hour == nullptr || hour->samples > 0)) {
+    const mount::BinSpread ts{Eigen::RowVector3d::Constant(tube.spread_g), tube.samples};
+    r.white_g = hour == nullptr
+                    ? mount::bins_white_g({ts})
+                    : mount::bins_white_g(
+                          {ts, {Eigen::RowVector3d::Constant(hour->spread_g), hour->samples}});
+  }
+  return r;
+}
+
+LiveSample LiveSolver::solve_mean(const mount::ReadingAverage& mean) const {
+  LiveSample out;
+  const double noise_g = std::hypot(mean.white_g, solver_.model().noise_g);
+  const mount::Solution s =
+      solver_.solve(mean.tube_g, mean.has_hour ? &mean.hour_g : nullptr, nullptr, noise_g);
+  out.mech = {s.ha_rad, s.dec_rad};
+  out.pointing = mount::pointing_of(solver_.model(), out.mech);
+  out.sigma_rad = s.sigma_rad;
+  out.residual_g = s.residual_g;
+  out.model_fit_rms_g = solver_.model().fit.rms_g;
+  out.flag = to_solution_flag(s.flag);
+  out.time_unix_s = mean.t_mid_s;
+  return out;
+}
+
 }  // namespace plumb::indi

@@ -11,11 +11,17 @@
 // of the two thermometers, Eq. 17) and norm_error = |calibrated| − 1, then solves with
 // mount::Solver (Sec. 4.4). The altitude is the horizon switch's, from the tube sensor alone
 // (Eq. 50 generalised), so it is valid off the stripe too.
+//
+// Averaging (DriverCore): reading() gives a solved sample's calibrated readings as
+// mount::ReadingAverager takes them, and solve_mean() solves the averager's mean reading with
+// the noise of the mean (its white part and the model's, which does not average down, in
+// quadrature), exactly as `plumb daq --average` does.
 #pragma once
 
 #include <optional>
 
 #include "indi/source.h"
+#include "mount/average.h"
 #include "mount/model.h"
 #include "mount/solve.h"
 #include "sensor/calibration.h"
@@ -30,6 +36,16 @@ class LiveSolver {
   // `hour` is used only when the model has an hour-axis sensor; otherwise it is reported but
   // not solved with. The time of the sample is the tube bin's.
   LiveSample solve(SensorSample tube, const SensorSample* hour) const;
+
+  // The calibrated readings of a sample returned by solve(), for mount::ReadingAverager: the
+  // tube's, the hour sensor's when it was solved with (copied into `hour_storage`, which must
+  // outlive the reading), the bins' white noise (mount::bins_white_g; 0 when a bin's size is
+  // unknown), and t_s = sample.time_unix_s.
+  mount::LiveReading reading(const LiveSample& sample, Eigen::RowVector3d* hour_storage) const;
+  // Solves the mean reading `mean`, with noise sqrt(mean.white_g² + model noise_g²): mech,
+  // pointing, sigma, residual, flag and time_unix_s = mean.t_mid_s; sensors and alt_rad are
+  // left empty (they stay per-bin).
+  LiveSample solve_mean(const mount::ReadingAverage& mean) const;
 
   const mount::MountModel& model() const { return solver_.model(); }
 

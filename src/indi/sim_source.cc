@@ -32,12 +32,23 @@ sim::TelescopeConfig telescope_config(const SimulatedSource::Options& o) {
   return c;
 }
 
+// The model the solver is given: the true one, whose only noise is the sensors' white noise,
+// reported with each reading (as one sample of spread noise_g), so that next to nothing is left
+// for the model's own residual, which does not average down: a floor of 1e-3 of the white noise
+// (0.04″ at 2e-4 g), since mount::Solver wants one > 0.
+mount::MountModel solver_model(const mount::MountModel& truth) {
+  mount::MountModel m = truth;
+  m.noise_g = 1e-3 * truth.noise_g;
+  return m;
+}
+
 }  // namespace
 
 SimulatedSource::SimulatedSource(const Options& options)
     : options_(options),
       telescope_(telescope_config(options), options.seed),
-      solver_(telescope_.config().truth, sensor::Calibration(), sensor::Calibration()),
+      solver_(solver_model(telescope_.config().truth), sensor::Calibration(),
+              sensor::Calibration()),
       position_(options.start),
       target_(options.start) {
   PLUMB_CHECK(options.slew_rate_rad_s > 0);
@@ -88,6 +99,13 @@ bool SimulatedSource::moving(double now_unix_s) {
 
 Result<LiveSample> SimulatedSource::read(double now_unix_s) {
   advance(now_unix_s);
+  int seq = -1;
+  if (options_.bin_period_s > 0) {
+    const auto number = static_cast<int64_t>(std::floor(now_unix_s / options_.bin_period_s));
+    if (bin_ && number == bin_number_) return *bin_;
+    bin_number_ = number;
+    seq = static_cast<int>(number % 65536);
+  }
   const sim::TelescopeReading r = telescope_.read(position_.ha_rad, position_.dec_rad);
   auto sample = [&](const char* role, int node, const Eigen::RowVector3d& g) {
     SensorSample s;
@@ -96,13 +114,20 @@ Result<LiveSample> SimulatedSource::read(double now_unix_s) {
     for (int k = 0; k < 3; ++k) s.raw_g[k] = g[k];  // calibrated already: identity calibration
     s.temp_lo_c = options_.ambient_c;
     s.temp_hi_c = options_.ambient_c;
+    // Each reading is one sample of the white noise: its σ is the bin's, and independent of
+    // every other reading's (the averager relies on both).
+    s.spread_g = options_.noise_g;
+    s.samples = 1;
     s.time_unix_s = now_unix_s;
+    s.seq = seq;
     return s;
   };
   const SensorSample tube = sample("tube", options_.tube_node, r.tube_g);
-  if (!telescope_.config().truth.has_hour_sensor) return solver_.solve(tube, nullptr);
   const SensorSample hour = sample("hour", options_.hour_node, r.hour_g);
-  return solver_.solve(tube, &hour);
+  LiveSample out = telescope_.config().truth.has_hour_sensor ? solver_.solve(tube, &hour)
+                                                             : solver_.solve(tube, nullptr);
+  if (options_.bin_period_s > 0) bin_ = out;
+  return out;
 }
 
 std::string SimulatedSource::describe() const {

@@ -5,7 +5,10 @@
 // model, two sensors with white noise on their calibrated readings. The readings go through
 // the same LiveSolver as the bridge mode's, given the true model (a perfectly fitted one), so
 // what comes out differs from the truth by the sensor noise only. The thermometers read a set
-// ambient temperature; the bin spread is not modelled (0).
+// ambient temperature. Every read() is a new, independent reading (a new bin, seq −1; or one per
+// Options::bin_period_s, as indi_plumb's simulation mode has it), whose
+// white noise is reported as one sample of spread noise_g: the solver's model has noise_g 0, so
+// that σ is the reading's own and a mean of n readings has σ/√n.
 //
 // The mount stands still unless told to move (it does not track): set_target() starts a
 // "slew" in which each mechanical axis turns towards its target at a fixed rate, as a real
@@ -42,6 +45,10 @@ class SimulatedSource : public PositionSource {
     uint64_t seed = 1;
     int tube_node = 1;  // node ids shown with the readings
     int hour_node = 2;
+    // 0: every read() is a new reading. > 0: one reading per bin of this length (s of the
+    // clock read() is given), as a node's ReadLatest answers: reads within one bin return
+    // that bin again, with seq = the bin's number (floor(now / bin_period_s)) mod 65536.
+    double bin_period_s = 0;
   };
 
   explicit SimulatedSource(const Options& options);
@@ -65,6 +72,7 @@ class SimulatedSource : public PositionSource {
 
   Result<LiveSample> read(double now_unix_s) override;
   std::string describe() const override;
+  const LiveSolver* live_solver() const override { return &solver_; }
 
  private:
   void advance(double now_unix_s);
@@ -75,6 +83,9 @@ class SimulatedSource : public PositionSource {
   MechanicalAngles position_;
   MechanicalAngles target_;
   double last_time_s_ = -1;  // no time seen yet
+  // With bin_period_s > 0: the bin read last and its number.
+  std::optional<LiveSample> bin_;
+  int64_t bin_number_ = 0;
 };
 
 }  // namespace plumb::indi

@@ -20,6 +20,8 @@
 
 namespace plumb::indi {
 
+class LiveSolver;
+
 // One sensor node's latest bin.
 struct SensorSample {
   std::string role;                    // "tube" or "hour"
@@ -33,7 +35,9 @@ struct SensorSample {
   double temp_hi_c = 0;                // thermometer above the chip, °C
   double norm_error = 0;               // |calibrated| − 1: a calibration health figure
   double cal_fit_rms_g = 0;  // the calibration's own fit residual (its file's stats; 0: unknown)
-  double time_unix_s = 0;    // end of the bin, UTC seconds since the Unix epoch
+  double time_unix_s = 0;    // when the bin was read, system clock, s since the Unix epoch
+  int seq = -1;              // the node's bin sequence number (0..65535); -1: every read is
+                             // a new bin (the in-process simulator)
 };
 
 // The solver's verdict on a reading (mirrors the `flag` column of `plumb pointing solve`).
@@ -50,7 +54,9 @@ struct LiveSample {
   double model_fit_rms_g = 0;  // the mount model's fit residual (its file's; 0: unknown)
   SolutionFlag flag = SolutionFlag::kNoData;
   std::vector<SensorSample> sensors;
-  double time_unix_s = 0;  // UTC of the readings used
+  // When the tube bin was read: the system clock (the driver's `now`, without the client's
+  // clock offset), seconds since the Unix epoch.
+  double time_unix_s = 0;
 };
 
 class PositionSource {
@@ -61,6 +67,9 @@ class PositionSource {
   virtual Result<LiveSample> read(double now_unix_s) = 0;
   // One line for the log: what this source is ("simulator, seed 7", "bridge 127.0.0.1:7420").
   virtual std::string describe() const = 0;
+  // The solver behind read(), for solving the mean of several bins (DriverCore's averaged
+  // position); nullptr: this source's bins are not averaged.
+  virtual const LiveSolver* live_solver() const { return nullptr; }
 };
 
 }  // namespace plumb::indi
