@@ -4,8 +4,11 @@
 
 #include <cmath>
 #include <map>
+#include <memory>
 #include <numbers>
 
+#include "indi/driver_core.h"
+#include "mount/model.h"
 #include "mount/optical_axis.h"
 #include "sim/telescope.h"
 
@@ -65,6 +68,7 @@ TEST(SampleFromBin, RebuildsMeanSpreadAndTemperatures) {
   EXPECT_TRUE(std::isnan(s.temp_hi_c));
   EXPECT_EQ(s.node, 3);
   EXPECT_EQ(s.role, "tube");
+  EXPECT_EQ(s.seq, 7);
 }
 
 struct Rig {
@@ -122,6 +126,40 @@ TEST(BridgeSource, RejectsAnEmptyBin) {
   const Result<LiveSample> s = rig.source.read(1000);
   ASSERT_FALSE(s.ok());
   EXPECT_NE(s.status().message().find("node 1"), std::string::npos);
+}
+
+// The driver's average over the bridge: ReadLatest returns the node's latest bin until it
+// closes the next, so polls and samples that see the same seq add it once, stamped with the
+// time it was first read.
+TEST(BridgeSource, TheAverageTakesEachBinOnce) {
+  auto* reader = new FakeReader;
+  const mount::MountModel truth = sim::paper_telescope().truth;
+  DriverCore core(std::make_unique<BridgeSource>(
+      std::unique_ptr<NodeReader>(reader), 1, 2,
+      LiveSolver(truth, sensor::Calibration(), sensor::Calibration())));
+  DriverConfig c;
+  c.site = {47.9 * kPi / 180, 19 * kPi / 180, 0};
+  ASSERT_TRUE(core.set_config(c).ok());
+  // The mount at rest, noise-free: every bin the same (no motion for the averager to see).
+  auto close_bin = [&](uint16_t seq) {
+    reader->bins.insert_or_assign(1, make_bin(mount::tube_reading(truth, 0.6, 0.3), 15, 15, seq));
+    reader->bins.insert_or_assign(2, make_bin(mount::hour_reading(truth, 0.6), 15, 15, seq));
+  };
+  close_bin(100);
+  Snapshot s = core.update(1000.0);
+  ASSERT_TRUE(s.ok) << s.error;
+  ASSERT_TRUE(s.average.has_value());
+  EXPECT_EQ(s.average->bins, 1u);
+  core.sample(1000.05);  // still bin 100
+  close_bin(101);
+  core.sample(1000.1);
+  core.sample(1000.15);  // still 101
+  s = core.update(1000.2);
+  EXPECT_EQ(s.average->bins, 2u);
+  close_bin(102);
+  s = core.update(1000.3);
+  ASSERT_EQ(s.average->bins, 3u);
+  EXPECT_NEAR(s.average->utc_unix_s, (1000.0 + 1000.1 + 1000.3) / 3, 1e-9);
 }
 
 }  // namespace
