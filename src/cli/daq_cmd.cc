@@ -88,8 +88,10 @@ int run(const Options& o) {
   if (o.overlap != "on" && o.overlap != "off") {
     throw CommandError("--overlap is 'on' or 'off'");
   }
-  if (!(o.average_s >= 0 && o.average_s <= 600)) {
-    throw CommandError("--average must be 0 (off) .. 600 seconds");
+  // Longer windows mistake tracking for motion: the window's mean lags the newest reading by
+  // half the window at 15"/s, and beyond ~20 s that lag passes the motion test's noise.
+  if (!(o.average_s >= 0 && o.average_s <= 10)) {
+    throw CommandError("--average must be 0 (off) .. 10 seconds");
   }
 
   std::map<uint8_t, sensor::Calibration> cals;
@@ -161,6 +163,8 @@ int run(const Options& o) {
   }
   std::map<uint8_t, Eigen::RowVector3d> latest_cal;
   std::map<uint8_t, mount::BinSpread> latest_spread;  // each node's latest bin: spreads and n
+  std::map<uint8_t, int64_t> latest_seq;
+  int64_t averaged_hour_seq = -1;  // the hour-axis bin of the newest averaged reading
   daq::AcquisitionOptions ao;
   ao.nodes = nodes.value();
   ao.max_bins = static_cast<uint8_t>(o.max_bins);
@@ -185,6 +189,7 @@ int run(const Options& o) {
         Eigen::RowVector3d raw(s.mean_g[0], s.mean_g[1], s.mean_g[2]);
         Eigen::RowVector3d a = it->second.apply(raw, chip_temp_c(s));
         latest_cal[b.node] = a;
+        latest_seq[b.node] = b.seq;
         latest_spread[b.node] = {Eigen::RowVector3d(s.stddev_g[0], s.stddev_g[1], s.stddev_g[2]),
                                  std::max<int>(1, b.bin.n)};
         row.insert(row.end(), {num(a[0], 7), num(a[1], 7), num(a[2], 7)});
@@ -207,14 +212,21 @@ int run(const Options& o) {
         row.insert(row.end(), {num(sol.ha_rad * kDeg, 7), num(sol.dec_rad * kDeg, 7),
                                num(sol.alt_rad * kDeg, 7), below ? "below" : "ok",
                                mount::flag_name(sol.flag), num(sol.sigma_rad * kDeg * 3600, 4)});
-        if (averager) {
+        // An hour-axis bin goes into the average once: when several tube bins arrive before
+        // the next hour bin (a backlog, or a silent hour node), the others get no average.
+        if (averager && hour_g != nullptr && latest_seq[hour] == averaged_hour_seq) {
+          row.insert(row.end(), {"", "", "", "", "", ""});
+        } else if (averager) {
+          if (hour_g != nullptr) averaged_hour_seq = latest_seq[hour];
           // The mean of the last --average seconds of the node's time (the simulator's, at its
           // speed), restarted when the mount moves; it describes the mount at the mean time of
-          // its bins (avg_time_utc).
-          const mount::ReadingAverage m = averager->add({.t_s = b.t_unix * ao.time_scale,
-                                                         .tube_g = latest_cal[tube],
-                                                         .hour_g = hour_g,
-                                                         .white_g = white_g});
+          // its bins (avg_time_utc). Each sensor's channels are weighed by its own bin noise.
+          const mount::ReadingAverage m = averager->add(
+              {.t_s = b.t_unix * ao.time_scale,
+               .tube_g = latest_cal[tube],
+               .hour_g = hour_g,
+               .white_g = mount::bins_white_g({latest_spread[tube]}),
+               .hour_white_g = hour_g ? mount::bins_white_g({latest_spread[hour]}) : -1.0});
           const mount::Solution avg = solver->solve(m.tube_g, m.has_hour ? &m.hour_g : nullptr,
                                                     nullptr, std::hypot(m.white_g, floor_g));
           row.insert(row.end(), {std::to_string(m.count), iso_time(m.t_mid_s / ao.time_scale),

@@ -242,18 +242,21 @@ TEST(DaqEndToEnd, KillNineLosesNothingAcknowledged) {
 TEST(DaqEndToEnd, CommitsLostToAPowerCutBecomeAGap) {
   Dir dir;
   const std::string exe = PLUMB_EXE;
+  // 2 bins per second: the node's queue (8 bins) holds 4 s, far more than the DAQ's exit, the
+  // "power cut" and its restart take.
   SimAndBridge rig(
-      dir, {"--nodes", "1", "--speed", "1", "--bin-samples", "160", "--truth", dir / "truth.csv"});
+      dir, {"--nodes", "1", "--speed", "1", "--bin-samples", "400", "--truth", dir / "truth.csv"});
   ASSERT_TRUE(rig.up) << rig.why();
   const std::string db = dir / "log.db";
   const std::vector<std::string> daq = {exe,       "daq", "--connect", rig.at,
                                         "--nodes", "1",   "--out",     db};
-  run_daq_for(daq, dir / "daq.log", 2000ms);
-  auto last = query(db, "SELECT max(seq) FROM bins WHERE node=1");
+  run_daq_for(daq, dir / "daq.log", 3000ms);
+  auto last = query(db, "SELECT max(seq), count(*) FROM bins WHERE node=1");
   ASSERT_EQ(last.size(), 1u);
+  ASSERT_GE(std::stol(last[0][1]), 4) << slurp(dir / "daq.log");
   const long lost_from = std::stol(last[0][0]) - 2;  // the last three bins "never reached disk"
   query(db, "DELETE FROM bins WHERE node=1 AND seq>=" + std::to_string(lost_from));
-  run_daq_for(daq, dir / "daq.log", 1500ms);
+  run_daq_for(daq, dir / "daq.log", 2000ms);
   rig.sim.signal(SIGTERM);
   ASSERT_EQ(rig.sim.wait(5s), 0);
   auto gaps = query(db, "SELECT first_seq, count, reason FROM gaps WHERE node=1");
@@ -268,7 +271,7 @@ TEST(DaqEndToEnd, CommitsLostToAPowerCutBecomeAGap) {
                     " AND seq<" + std::to_string(lost_from + 3));
   EXPECT_EQ(std::stol(again[0][0]) + gap, 3) << "each lost bin is stored again or in the gap";
   Check c = check({db}, dir / "truth.csv");
-  EXPECT_GT(c.stored, 10u);
+  EXPECT_GE(c.stored, 5u);
   EXPECT_EQ(c.mismatched, 0u);
   EXPECT_EQ(c.duplicates, 0u);
   EXPECT_EQ(c.unaccounted, 0u);
@@ -391,7 +394,7 @@ TEST(DaqEndToEnd, ClearErrors) {
   n = std::fread(buf, 1, sizeof buf - 1, p);
   rc = ::pclose(p);
   EXPECT_NE(rc, 0);
-  EXPECT_NE(std::string(buf, n).find("--average must be 0 (off) .. 600 seconds"), std::string::npos)
+  EXPECT_NE(std::string(buf, n).find("--average must be 0 (off) .. 10 seconds"), std::string::npos)
       << buf;
 }
 

@@ -243,13 +243,13 @@ void bridge_throughput() {
 }
 
 // Time of one store() of a 4-bin download (what a saturated node's commit costs the DAQ),
-// over enough commits to take in several WAL checkpoints (every 1000 pages), 1 ms apart (a
+// over enough commits to take in several WAL checkpoints (every 1000 pages), 5 ms apart (a
 // saturated node's DAQ commits every 14 ms) so that they run on the storage's thread.
 void storage_commit(bool sync_full) {
   auto db =
       Storage::open(testing::temp_path("bench-storage") + ".db", {.synchronous_full = sync_full});
   PLUMB_CHECK(db.ok());
-  constexpr int kCommits = 3000;
+  constexpr int kCommits = 2000;
   std::vector<double> ms;
   std::vector<StoredBin> bins(4);
   for (int k = 0; k < kCommits; ++k) {
@@ -262,7 +262,7 @@ void storage_commit(bool sync_full) {
     const double t = wall_unix();
     PLUMB_CHECK(db.value()->store(bins, {}).ok());
     ms.push_back((wall_unix() - t) * 1e3);
-    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
   }
   const Storage::CheckpointStats cs = db.value()->checkpoint_stats();
   const std::string path = db.value()->path();
@@ -277,9 +277,10 @@ void storage_commit(bool sync_full) {
   };
   std::printf(
       "  sync=%-6s: %d commits of 4 bins, ms: mean %.3f, median %.3f, p90 %.3f, p99 %.3f, "
-      "max %.3f; checkpoints %llu on the storage's thread, %llu in a commit\n",
+      "max %.3f; checkpoints on the storage's thread %llu (%llu finished), in a commit %llu\n",
       sync_full ? "full" : "normal", kCommits, mean, q(0.5), q(0.9), q(0.99), ms.back(),
-      static_cast<unsigned long long>(cs.runs), static_cast<unsigned long long>(cs.inline_runs));
+      static_cast<unsigned long long>(cs.runs), static_cast<unsigned long long>(cs.completed),
+      static_cast<unsigned long long>(cs.inline_runs));
 }
 
 }  // namespace

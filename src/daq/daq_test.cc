@@ -348,21 +348,22 @@ uintmax_t store_downloads(Storage& db, int commits, std::chrono::microseconds pa
 }
 
 // The writer does not checkpoint (its WAL hook hands that to the Storage's thread): with pauses
-// between commits, as a DAQ makes them (14 ms for a saturated node, 100 ms at 10 Hz), the thread
-// must do every checkpoint and keep the WAL near the threshold (here 100 pages, to keep the test
-// short); left alone, it would grow by 1-2 pages per commit.
+// between commits longer than a checkpoint pass (about two fsyncs: 0.5 ms here, 4 ms on a busy
+// virtual disk; a DAQ commits every 14 ms for a saturated node, 100 ms at 10 Hz), the thread
+// must finish every checkpoint and keep the WAL near the threshold (here 20 pages, to keep the
+// test short); left alone, it would grow by 1-2 pages per commit to the writer's 4x (80).
 TEST(Storage, CheckpointsOnItsOwnThread) {
   std::string path = testing::temp_path("checkpoint") + ".db";
-  constexpr int kCommits = 400;  // about 650 pages
+  constexpr int kCommits = 60;  // about 100 pages
   {
-    auto db = Storage::open(path, {.checkpoint_pages = 100});
+    auto db = Storage::open(path, {.checkpoint_pages = 20});
     ASSERT_TRUE(db.ok()) << db.status().message();
-    const uintmax_t wal_max = store_downloads(*db.value(), kCommits, std::chrono::milliseconds(4));
+    const uintmax_t wal_max = store_downloads(*db.value(), kCommits, std::chrono::milliseconds(25));
     Storage::CheckpointStats cs = db.value()->checkpoint_stats();
-    EXPECT_GE(cs.runs, 3u);
+    EXPECT_GE(cs.completed, 2u);
     EXPECT_EQ(cs.inline_runs, 0u) << "the writer checkpointed itself";
     EXPECT_EQ(cs.error, "");
-    EXPECT_LT(wal_max, 300u * 4096) << "the WAL was not checkpointed";
+    EXPECT_LT(wal_max, 60u * 4096) << "the WAL was not checkpointed";
     EXPECT_GT(wal_max, 0u);
   }
   auto db = Storage::open(path);

@@ -126,9 +126,12 @@ class Storage::Checkpointer {
       do {
         rc = sqlite3_wal_checkpoint_v2(db_, nullptr, SQLITE_CHECKPOINT_PASSIVE, &log, &done);
       } while (rc == SQLITE_OK && done < log && ++passes < 8);
-      const std::string why = rc == SQLITE_OK || rc == SQLITE_BUSY ? "" : sqlite3_errmsg(db_);
+      std::string why = rc == SQLITE_OK || rc == SQLITE_BUSY ? "" : sqlite3_errmsg(db_);
+      // log < 0: this connection does not see the WAL (it never read the database).
+      if (rc == SQLITE_OK && log < 0) why = "the checkpoint connection does not see the WAL";
       lock.lock();
       ++stats_.runs;
+      if (rc == SQLITE_OK && log > 0 && done == log) ++stats_.completed;
       if (!why.empty()) stats_.error = why;
       // At most 50 a second while a reader keeps the checkpoints from finishing.
       wake_.wait_for(lock, std::chrono::milliseconds(20), [&] { return stop_; });
@@ -196,6 +199,12 @@ Result<std::unique_ptr<Storage>> Storage::open(const std::string& path, StorageO
       !st.ok()) {
     return st;
   }
+  // After a WAL has grown (a writer that never paused), keep no more of it than the
+  // checkpoint threshold once it starts again.
+  const std::string limit =
+      "PRAGMA journal_size_limit=" + std::to_string(std::max(1, options.checkpoint_pages) * 4096) +
+      ";";
+  if (Status st = s->exec(limit.c_str()); !st.ok()) return st;
   if (Status st = s->exec(kSchema); !st.ok()) return st;
   Stmt q;
   sqlite3_prepare_v2(db, "SELECT value FROM meta WHERE key='schema_version'", -1, &q.s, nullptr);
@@ -221,10 +230,20 @@ Result<std::unique_ptr<Storage>> Storage::open(const std::string& path, StorageO
                     "cannot open database " + path + " for its checkpoints: " + why);
     }
     sqlite3_busy_timeout(cp, 1000);
-    // The checkpoint's fsyncs follow the connection's synchronous setting.
-    sqlite3_exec(
-        cp, options.synchronous_full ? "PRAGMA synchronous=FULL;" : "PRAGMA synchronous=NORMAL;",
-        nullptr, nullptr, nullptr);
+    // The checkpoint's fsyncs follow the connection's synchronous setting. The read opens the
+    // WAL for this connection: a connection that has never read the database checkpoints
+    // nothing (and says OK).
+    const std::string setup = std::string(options.synchronous_full ? "PRAGMA synchronous=FULL;"
+                                                                   : "PRAGMA synchronous=NORMAL;") +
+                              "SELECT count(*) FROM sqlite_schema;";
+    char* msg = nullptr;
+    if (sqlite3_exec(cp, setup.c_str(), nullptr, nullptr, &msg) != SQLITE_OK) {
+      std::string why = msg ? msg : sqlite3_errmsg(cp);
+      sqlite3_free(msg);
+      sqlite3_close(cp);
+      return Status(StatusCode::kUnavailable,
+                    "cannot open database " + path + " for its checkpoints: " + why);
+    }
     s->checkpointer_ = std::make_unique<Checkpointer>(cp, std::max(1, options.checkpoint_pages));
     sqlite3_wal_hook(s->db_, &Checkpointer::on_commit, s->checkpointer_.get());
   }

@@ -5,21 +5,23 @@
 // inserting a bin that is already there is a no-op (a retried download returns the same bins).
 // Bins lost on the node (queue overflow while nobody read it, a node restart) are recorded as
 // gaps: ranges of seq that will never arrive. store() writes bins and gaps in one transaction:
-// when it returns OK they are in the database file (the default synchronous=NORMAL: they
-// survive kill -9; power loss may roll back the last commits, which the DAQ then records as a
-// "seq jump" gap on restart; synchronous=FULL: they are on the disk and survive power loss),
-// and only then may the DAQ acknowledge them to the node (by advancing its download cursor).
+// when it returns OK they are in the WAL (the default synchronous=NORMAL: in the operating
+// system's cache, so they survive kill -9; power loss may roll back the last commits, which the DAQ
+// then records as a "seq jump" gap on restart; synchronous=FULL: they are on the disk and survive
+// power loss), and only then may the DAQ acknowledge them to the node (by advancing its download
+// cursor).
 //
 //   auto db = Storage::open("log.db");
 //   db.value()->store(bins, gaps);
 //   std::optional<int64_t> last = db.value()->last_seq(3).value();   // resume after a restart
 //
 // Checkpoints (copying the WAL into the database file) run on a thread of the Storage's own with
-// a second connection, whenever the WAL has grown past 1000 pages, so no store() waits for one
-// (unless the writer never pauses and the WAL reaches 4000 pages: then store() checkpoints).
-// StorageOptions::checkpoint_pages sets the 1000.
-// SQLite's automatic checkpoint would run inside the commit that crosses the threshold, with an
-// fsync of the database: 10-16 ms on a virtual disk, longer than the bridge holds a request.
+// a second connection, whenever the WAL has grown past 1000 pages (StorageOptions::
+// checkpoint_pages). The WAL starts again from its beginning only after a checkpoint pass that
+// no commit interrupted; a pass takes about two fsyncs (0.5 ms on an SSD, 10-100 ms on an SD
+// card). While commits come further apart than that, no store() waits for a checkpoint; when
+// they come closer, the WAL grows to 4000 pages and store() runs the checkpoint itself, as
+// SQLite would at 1000.
 //
 // Not thread-safe: one Storage per thread (SQLite itself serialises writers across processes;
 // two DAQs may share one file, each writing its own nodes).
@@ -95,7 +97,8 @@ class Storage {
   // ran itself because the WAL had reached 4 × checkpoint_pages (a writer that never pauses);
   // error: the last failure's message, empty if none (retried as the WAL grows).
   struct CheckpointStats {
-    uint64_t runs = 0;
+    uint64_t runs = 0;       // wake-ups of the thread (each up to 8 passes)
+    uint64_t completed = 0;  // ... that copied the whole WAL (it then starts again)
     uint64_t inline_runs = 0;
     std::string error;
   };

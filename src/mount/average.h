@@ -43,16 +43,23 @@ struct LiveReading {
   double t_s = 0;                                          // time of the reading, s (any origin)
   Eigen::RowVector3d tube_g = Eigen::RowVector3d::Zero();  // calibrated, units of local g
   const Eigen::RowVector3d* hour_g = nullptr;              // the hour-axis sensor's, or nullptr
-  double white_g = 0;  // per-axis 1σ of this reading's own white noise, g (≥ 0)
+  double white_g = 0;  // per-axis 1σ of the tube reading's own white noise, g (≥ 0)
+  // The same for the hour-axis reading; < 0: as white_g. Each sensor's channels are weighed
+  // by its own noise in the motion test.
+  double hour_white_g = -1;
 };
 
 struct ReadingAverage {
   Eigen::RowVector3d tube_g = Eigen::RowVector3d::Zero();  // mean of the window's readings
   Eigen::RowVector3d hour_g = Eigen::RowVector3d::Zero();
   bool has_hour = false;
-  size_t count = 0;        // readings averaged
-  double t_mid_s = 0;      // their mean time
-  double white_g = 0;      // per-axis 1σ of the mean's white noise, g: sqrt(Σ white²) / count
+  size_t count = 0;    // readings averaged
+  double t_mid_s = 0;  // their mean time
+  // Per-axis 1σ of the mean's white noise, g: sqrt(Σ white²) / count for each sensor; white_g
+  // is the mean square over the sensors (as mount::bins_white_g), for the solver.
+  double white_g = 0;
+  double tube_white_g = 0;
+  double hour_white_g = 0;
   bool restarted = false;  // this reading started a new window (motion, or a change of sensors)
 };
 
@@ -70,7 +77,8 @@ class ReadingAverager {
     double t_s;
     Eigen::RowVector3d tube_g;
     Eigen::RowVector3d hour_g;
-    double white2;
+    double tube_white2;
+    double hour_white2;
   };
   ReadingAverage mean() const;
 

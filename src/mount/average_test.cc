@@ -73,6 +73,32 @@ TEST(ReadingAverage, ScatterOfTheMeanIsItsStandardErrorAndRestartsAreRare) {
   EXPECT_NEAR(std::sqrt(err2 / full), std::sqrt(pred2 / full), 0.05 * std::sqrt(pred2 / full));
 }
 
+// Sensors of different noise: each one's channels are weighed by its own σ, so the motion test
+// keeps its 1e-4 false-alarm rate. (One RMS σ for all six channels would put the quiet sensor's
+// χ² contribution near 0 and the noisy one's near 2 × χ²₃: about 3e-3 restarts per reading.)
+TEST(ReadingAverage, EachSensorIsWeighedByItsOwnNoise) {
+  std::mt19937_64 rng(8);
+  const MountModel model = scope_model();
+  const Eigen::RowVector3d a = tube_reading(model, 0.3, 0.2);
+  const Eigen::RowVector3d h = hour_reading(model, 0.3);
+  ReadingAverager avg({.window_s = 1.0});
+  int restarts = 0;
+  ReadingAverage m;
+  for (int k = 0; k < 20000; ++k) {
+    const Eigen::RowVector3d hk = noisy(h, 4.5e-5, rng);
+    m = avg.add({.t_s = 0.1 * k,
+                 .tube_g = noisy(a, 4.5e-4, rng),
+                 .hour_g = &hk,
+                 .white_g = 4.5e-4,
+                 .hour_white_g = 4.5e-5});
+    restarts += m.restarted && k > 0;
+  }
+  EXPECT_LE(restarts, 12);
+  EXPECT_NEAR(m.tube_white_g, 4.5e-4 / std::sqrt(10.0), 1e-12);
+  EXPECT_NEAR(m.hour_white_g, 4.5e-5 / std::sqrt(10.0), 1e-12);
+  EXPECT_NEAR(m.white_g, std::sqrt((4.5e-4 * 4.5e-4 + 4.5e-5 * 4.5e-5) / 2 / 10), 1e-12);
+}
+
 TEST(ReadingAverage, ASlewStartsANewWindowAtOnce) {
   std::mt19937_64 rng(6);
   const MountModel model = scope_model();
