@@ -407,9 +407,11 @@ TEST(DriverAverage, RejectsAWindowOutOfRange) {
   EXPECT_EQ(core.set_config(c).code(), StatusCode::kInvalidInput);
   c.average_window_s = NAN;
   EXPECT_FALSE(core.set_config(c).ok());
-  c.average_window_s = 601;
+  c.average_window_s = 10.5;
   EXPECT_FALSE(core.set_config(c).ok());
   EXPECT_EQ(core.config().average_window_s, 1.0);
+  c.average_window_s = 10;
+  EXPECT_TRUE(core.set_config(c).ok());
 }
 
 }  // namespace

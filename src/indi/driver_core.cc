@@ -71,8 +71,9 @@ Status DriverCore::set_config(const DriverConfig& c) {
       c.lever_arm_m < 0)
     return {StatusCode::kInvalidInput,
             "slew rate, acceleration and lever arm (≥ 0) must be finite"};
-  if (!(c.average_window_s >= 0 && c.average_window_s <= 600))
-    return {StatusCode::kInvalidInput, "averaging window must be 0 (off) to 600 seconds"};
+  // Longer windows mistake tracking for motion (mount/average.h; plumb daq --average).
+  if (!(c.average_window_s >= 0 && c.average_window_s <= 10))
+    return {StatusCode::kInvalidInput, "averaging window must be 0 (off) to 10 seconds"};
   const bool window_changed = c.average_window_s != config_.average_window_s || !averager_;
   const bool limit_moved = c.horizon_limit_rad != config_.horizon_limit_rad ||
                            c.horizon_hysteresis_rad != config_.horizon_hysteresis_rad ||

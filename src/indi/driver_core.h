@@ -53,7 +53,7 @@ struct DriverConfig {
   double clock_offset_s = 0;  // UTC set by the client minus the system clock, seconds
   double pier_unknown_band_rad = 0.0174532925199432958;  // see to_sky_axes
   // Seconds of bins averaged for the published coordinates, 0 (off: every poll's bin alone)
-  // to 600 (the driver's clock: the same seconds its sidereal time runs on).
+  // to 10 (the driver's clock: the same seconds its sidereal time runs on).
   double average_window_s = 1.0;
 };
 

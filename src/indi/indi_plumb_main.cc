@@ -155,7 +155,7 @@ class PlumbTelescope : public INDI::Telescope {
     AtmosphereNP.fill(getDeviceName(), "PLUMB_ATMOSPHERE", "Refraction", kPlumbTab, IP_RW, 60,
                       IPS_IDLE);
 
-    AveragingNP[0].fill("WINDOW", "Average the last (s, 0: off)", "%.2f", 0, 600, 0.5, 1.0);
+    AveragingNP[0].fill("WINDOW", "Average the last (s, 0: off)", "%.2f", 0, 10, 0.5, 1.0);
     AveragingNP.fill(getDeviceName(), "PLUMB_AVERAGING", "Coordinates averaging", kPlumbTab, IP_RW,
                      60, IPS_IDLE);
 

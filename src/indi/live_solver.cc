@@ -100,10 +100,12 @@ mount::LiveReading LiveSolver::reading(const LiveSample& sample,
   }
   if (tube.samples > 0 && (hour == nullptr || hour->samples > 0)) {
     const mount::BinSpread ts{Eigen::RowVector3d::Constant(tube.spread_g), tube.samples};
-    r.white_g = hour == nullptr
-                    ? mount::bins_white_g({ts})
-                    : mount::bins_white_g(
-                          {ts, {Eigen::RowVector3d::Constant(hour->spread_g), hour->samples}});
+    // Each sensor's own noise: the averager weighs each one's channels by it.
+    r.white_g = mount::bins_white_g({ts});
+    if (hour != nullptr) {
+      r.hour_white_g =
+          mount::bins_white_g({{Eigen::RowVector3d::Constant(hour->spread_g), hour->samples}});
+    }
   }
   return r;
 }
