@@ -212,11 +212,10 @@ int run(const Options& o) {
         row.insert(row.end(), {num(sol.ha_rad * kDeg, 7), num(sol.dec_rad * kDeg, 7),
                                num(sol.alt_rad * kDeg, 7), below ? "below" : "ok",
                                mount::flag_name(sol.flag), num(sol.sigma_rad * kDeg * 3600, 4)});
-        // An hour-axis bin goes into the average once: when several tube bins arrive before
-        // the next hour bin (a backlog, or a silent hour node), the others get no average.
-        if (averager && hour_g != nullptr && latest_seq[hour] == averaged_hour_seq) {
-          row.insert(row.end(), {"", "", "", "", "", ""});
-        } else if (averager) {
+        if (averager) {
+          // An hour-axis bin goes into the average once: several tube bins may arrive before
+          // the next hour bin (a backlog read in one download, or a silent hour node).
+          const bool hour_new = hour_g != nullptr && latest_seq[hour] != averaged_hour_seq;
           if (hour_g != nullptr) averaged_hour_seq = latest_seq[hour];
           // The mean of the last --average seconds of the node's time (the simulator's, at its
           // speed), restarted when the mount moves; it describes the mount at the mean time of
@@ -226,7 +225,8 @@ int run(const Options& o) {
                .tube_g = latest_cal[tube],
                .hour_g = hour_g,
                .white_g = mount::bins_white_g({latest_spread[tube]}),
-               .hour_white_g = hour_g ? mount::bins_white_g({latest_spread[hour]}) : -1.0});
+               .hour_white_g = hour_g ? mount::bins_white_g({latest_spread[hour]}) : -1.0,
+               .hour_new = hour_new});
           const mount::Solution avg = solver->solve(m.tube_g, m.has_hour ? &m.hour_g : nullptr,
                                                     nullptr, std::hypot(m.white_g, floor_g));
           row.insert(row.end(), {std::to_string(m.count), iso_time(m.t_mid_s / ao.time_scale),

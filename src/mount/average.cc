@@ -10,25 +10,42 @@ ReadingAverager::ReadingAverager(const AverageOptions& options) : options_(optio
   PLUMB_CHECK(options.window_s >= 0);
 }
 
+Eigen::RowVector3d ReadingAverager::Window::mean() const {
+  Eigen::RowVector3d m = Eigen::RowVector3d::Zero();
+  for (const Entry& e : entries) m += e.g;
+  return entries.empty() ? m : Eigen::RowVector3d(m / static_cast<double>(entries.size()));
+}
+
+double ReadingAverager::Window::white() const {
+  double w2 = 0;
+  for (const Entry& e : entries) w2 += e.white2;
+  return entries.empty() ? 0 : std::sqrt(w2) / static_cast<double>(entries.size());
+}
+
+void ReadingAverager::Window::trim(double t_now_s, double window_s) {
+  // The readings of the last window_s seconds (the newest always; 1e-6 s for rounding, so
+  // that ten 0.1 s bins make a 1 s window).
+  while (entries.size() > 1 && t_now_s - entries.front().t_s >= window_s - 1e-6) {
+    entries.pop_front();
+  }
+}
+
 ReadingAverage ReadingAverager::mean() const {
   ReadingAverage m;
-  double tube2 = 0, hour2 = 0;
-  for (const Entry& e : window_) {
-    m.tube_g += e.tube_g;
-    m.hour_g += e.hour_g;
-    m.t_mid_s += e.t_s;
-    tube2 += e.tube_white2;
-    hour2 += e.hour_white2;
-  }
-  const double n = static_cast<double>(window_.size());
-  m.count = window_.size();
-  m.tube_g /= n;
-  m.hour_g /= n;
-  m.t_mid_s /= n;
-  m.tube_white_g = std::sqrt(tube2) / n;
-  m.hour_white_g = has_hour_ ? std::sqrt(hour2) / n : 0;
-  m.white_g = has_hour_ ? std::sqrt((tube2 + hour2) / 2) / n : m.tube_white_g;
+  m.tube_g = tube_.mean();
+  m.count = tube_.entries.size();
+  for (const Entry& e : tube_.entries) m.t_mid_s += e.t_s;
+  if (m.count > 0) m.t_mid_s /= static_cast<double>(m.count);
+  m.tube_white_g = tube_.white();
   m.has_hour = has_hour_;
+  if (has_hour_) {
+    m.hour_g = hour_.mean();
+    m.hour_count = hour_.entries.size();
+    m.hour_white_g = hour_.white();
+  }
+  m.white_g =
+      has_hour_ ? std::sqrt((m.tube_white_g * m.tube_white_g + m.hour_white_g * m.hour_white_g) / 2)
+                : m.tube_white_g;
   return m;
 }
 
@@ -36,35 +53,37 @@ ReadingAverage ReadingAverager::add(const LiveReading& r) {
   const double hour_white = r.hour_white_g < 0 ? r.white_g : r.hour_white_g;
   PLUMB_CHECK(r.white_g >= 0 && std::isfinite(r.white_g) && std::isfinite(hour_white));
   const bool has_hour = r.hour_g != nullptr;
-  Entry e{r.t_s, r.tube_g, has_hour ? *r.hour_g : Eigen::RowVector3d::Zero(), r.white_g * r.white_g,
-          has_hour ? hour_white * hour_white : 0};
-  bool restart = window_.empty() || has_hour != has_hour_ || r.t_s < window_.back().t_s;
+  const bool hour_new = has_hour && (r.hour_new || hour_.entries.empty());
+  const Entry tube{r.t_s, r.tube_g, r.white_g * r.white_g};
+  const Entry hour{r.t_s, has_hour ? *r.hour_g : Eigen::RowVector3d::Zero(),
+                   hour_white * hour_white};
+  bool restart = tube_.entries.empty() || has_hour != has_hour_ || r.t_s < tube_.entries.back().t_s;
   if (!restart) {
-    // The difference to the mean has the new reading's variance and the mean's, per sensor.
-    const ReadingAverage m = mean();
+    // The difference to the mean has the new reading's variance and the mean's, per sensor;
+    // an hour reading already averaged is not tested again.
     double chi2 = 0;
+    int channels = 0;
     bool moved = false;  // noise-free readings (a spread of 0): any difference is motion
-    auto add_sensor = [&](const Eigen::RowVector3d& d, double var) {
+    auto test = [&](const Entry& e, const Window& w) {
+      const double var = e.white2 + w.white() * w.white();
+      const double d2 = (e.g - w.mean()).squaredNorm();
       if (var > 0) {
-        chi2 += d.squaredNorm() / var;
+        chi2 += d2 / var;
       } else {
-        moved = moved || d.squaredNorm() > 0;
+        moved = moved || d2 > 0;
       }
+      channels += 3;
     };
-    add_sensor(e.tube_g - m.tube_g, e.tube_white2 + m.tube_white_g * m.tube_white_g);
-    if (has_hour) {
-      add_sensor(e.hour_g - m.hour_g, e.hour_white2 + m.hour_white_g * m.hour_white_g);
-    }
-    restart = moved || chi2 > (has_hour ? options_.restart_chi2_6 : options_.restart_chi2_3);
+    test(tube, tube_);
+    if (hour_new) test(hour, hour_);
+    restart = moved || chi2 > (channels == 6 ? options_.restart_chi2_6 : options_.restart_chi2_3);
   }
-  if (restart) window_.clear();
+  if (restart) reset();
   has_hour_ = has_hour;
-  window_.push_back(e);
-  // The readings of the last window_s seconds (the newest always; 1e-6 s for rounding, so
-  // that ten 0.1 s bins make a 1 s window).
-  while (window_.size() > 1 && r.t_s - window_.front().t_s >= options_.window_s - 1e-6) {
-    window_.pop_front();
-  }
+  tube_.entries.push_back(tube);
+  if (has_hour && (hour_new || restart)) hour_.entries.push_back(hour);
+  tube_.trim(r.t_s, options_.window_s);
+  hour_.trim(r.t_s, options_.window_s);
   ReadingAverage m = mean();
   m.restarted = restart;
   return m;

@@ -47,14 +47,19 @@ struct LiveReading {
   // The same for the hour-axis reading; < 0: as white_g. Each sensor's channels are weighed
   // by its own noise in the motion test.
   double hour_white_g = -1;
+  // False when hour_g is the same bin as in an earlier reading (the tube sensor's bins came
+  // faster than the hour sensor's, e.g. a backlog read in one download): it is then not
+  // averaged again, so that its noise is not counted twice.
+  bool hour_new = true;
 };
 
 struct ReadingAverage {
   Eigen::RowVector3d tube_g = Eigen::RowVector3d::Zero();  // mean of the window's readings
   Eigen::RowVector3d hour_g = Eigen::RowVector3d::Zero();
   bool has_hour = false;
-  size_t count = 0;    // readings averaged
-  double t_mid_s = 0;  // their mean time
+  size_t count = 0;       // tube readings averaged
+  size_t hour_count = 0;  // distinct hour-axis readings averaged
+  double t_mid_s = 0;     // the tube readings' mean time
   // Per-axis 1σ of the mean's white noise, g: sqrt(Σ white²) / count for each sensor; white_g
   // is the mean square over the sensors (as mount::bins_white_g), for the solver.
   double white_g = 0;
@@ -69,22 +74,32 @@ class ReadingAverager {
 
   // Adds one reading and returns the average of the window that now ends with it.
   ReadingAverage add(const LiveReading& reading);
-  void reset() { window_.clear(); }
-  size_t size() const { return window_.size(); }
+  void reset() {
+    tube_.entries.clear();
+    hour_.entries.clear();
+  }
+  size_t size() const { return tube_.entries.size(); }
 
  private:
   struct Entry {
     double t_s;
-    Eigen::RowVector3d tube_g;
-    Eigen::RowVector3d hour_g;
-    double tube_white2;
-    double hour_white2;
+    Eigen::RowVector3d g;
+    double white2;
+  };
+  // Each sensor's readings of the window: the tube's one per reading, the hour sensor's one
+  // per distinct bin.
+  struct Window {
+    std::deque<Entry> entries;
+    Eigen::RowVector3d mean() const;
+    double white() const;  // sqrt(Σ white²) / n
+    void trim(double t_now_s, double window_s);
   };
   ReadingAverage mean() const;
 
   AverageOptions options_;
   bool has_hour_ = false;
-  std::deque<Entry> window_;
+  Window tube_;
+  Window hour_;
 };
 
 }  // namespace plumb::mount

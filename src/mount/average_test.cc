@@ -99,6 +99,38 @@ TEST(ReadingAverage, EachSensorIsWeighedByItsOwnNoise) {
   EXPECT_NEAR(m.white_g, std::sqrt((4.5e-4 * 4.5e-4 + 4.5e-5 * 4.5e-5) / 2 / 10), 1e-12);
 }
 
+// Two tube bins per hour-axis bin (a backlog read in one download): the hour bin is averaged
+// once, so the hour mean's stated noise is that of the 5 distinct bins, and it is what the
+// mean actually scatters by.
+TEST(ReadingAverage, AnHourBinSeenTwiceIsAveragedOnce) {
+  std::mt19937_64 rng(9);
+  const MountModel model = scope_model();
+  const Eigen::RowVector3d a = tube_reading(model, 0.3, 0.2);
+  const Eigen::RowVector3d h = hour_reading(model, 0.3);
+  const double sigma = 4.5e-4;
+  ReadingAverager avg({.window_s = 1.0});
+  Eigen::RowVector3d hk = h;
+  double err2 = 0, pred2 = 0;
+  int full = 0;
+  for (int k = 0; k < 20000; ++k) {
+    const bool fresh = k % 2 == 0;
+    if (fresh) hk = noisy(h, sigma, rng);
+    const ReadingAverage m = avg.add({.t_s = 0.1 * k,
+                                      .tube_g = noisy(a, sigma, rng),
+                                      .hour_g = &hk,
+                                      .white_g = sigma,
+                                      .hour_new = fresh});
+    if (m.count < 10) continue;
+    EXPECT_EQ(m.hour_count, 5u);
+    ++full;
+    err2 += (m.hour_g - h).squaredNorm() / 3;
+    pred2 += m.hour_white_g * m.hour_white_g;
+  }
+  ASSERT_GT(full, 10000);
+  EXPECT_NEAR(std::sqrt(pred2 / full), sigma / std::sqrt(5.0), 1e-9);
+  EXPECT_NEAR(std::sqrt(err2 / full), std::sqrt(pred2 / full), 0.05 * std::sqrt(pred2 / full));
+}
+
 TEST(ReadingAverage, ASlewStartsANewWindowAtOnce) {
   std::mt19937_64 rng(6);
   const MountModel model = scope_model();
