@@ -97,6 +97,7 @@ void DriverCore::reset_average() {
     averager_.emplace(mount::AverageOptions{.window_s = config_.average_window_s});
   mean_.reset();
   last_tube_seq_ = -1;
+  last_hour_seq_ = -1;
 }
 
 void DriverCore::add_to_average(const LiveSample& sample) {
@@ -107,7 +108,12 @@ void DriverCore::add_to_average(const LiveSample& sample) {
   if (tube_seq >= 0 && mean_ && tube_seq == last_tube_seq_) return;
   last_tube_seq_ = tube_seq;
   Eigen::RowVector3d hour_g;
-  mean_ = averager_->add(source_->live_solver()->reading(sample, &hour_g));
+  mount::LiveReading reading = source_->live_solver()->reading(sample, &hour_g);
+  // An hour-axis bin that an earlier tube bin already brought in is averaged once.
+  const int hour_seq = sample.sensors.size() > 1 ? sample.sensors[1].seq : -1;
+  reading.hour_new = hour_seq < 0 || hour_seq != last_hour_seq_;
+  last_hour_seq_ = hour_seq;
+  mean_ = averager_->add(reading);
 }
 
 void DriverCore::sample(double system_now_unix_s) {

@@ -133,6 +133,7 @@ class DriverCore {
   std::optional<mount::ReadingAverager> averager_;  // when average_window_s > 0
   std::optional<mount::ReadingAverage> mean_;       // after the latest bin added
   int last_tube_seq_ = -1;                          // of the bin added last
+  int last_hour_seq_ = -1;                          // its hour-axis bin
   bool sampling_ok_ = false;                        // the last read succeeded
 };
 
