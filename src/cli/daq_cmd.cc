@@ -280,7 +280,7 @@ const bool registered = register_command(
                      "model.json: live hour angle, declination, altitude, horizon flag");
       app.add_option("--average", o->average_s,
                      "with --model: also solve the mean of the last S seconds of readings "
-                     "(restarted when the mount moves; avg_* columns); 0 = off")
+                     "(restarted when the mount moves; avg_* columns); 0 = off, at most 10")
           ->capture_default_str();
       app.add_option("--tube", o->tube, "node of the tube sensor (default: the first of --nodes)");
       app.add_option("--hour", o->hour, "node of the hour-axis sensor (default: the second)");
