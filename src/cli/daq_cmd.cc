@@ -89,7 +89,8 @@ int run(const Options& o) {
     throw CommandError("--overlap is 'on' or 'off'");
   }
   // Longer windows mistake tracking for motion: the window's mean lags the newest reading by
-  // half the window at 15"/s, and beyond ~20 s that lag passes the motion test's noise.
+  // half the window at 15"/s, and beyond ~20 s (computed, for 4.5e-4 g bins) that lag passes the
+  // motion test's noise.
   if (!(o.average_s >= 0 && o.average_s <= 10)) {
     throw CommandError("--average must be 0 (off) .. 10 seconds");
   }

@@ -18,10 +18,10 @@
 // Checkpoints (copying the WAL into the database file) run on a thread of the Storage's own with
 // a second connection, whenever the WAL has grown past 1000 pages (StorageOptions::
 // checkpoint_pages). The WAL starts again from its beginning only after a checkpoint pass that
-// no commit interrupted; a pass takes about two fsyncs (0.5 ms on an SSD, 10-100 ms on an SD
-// card). While commits come further apart than that, no store() waits for a checkpoint; when
-// they come closer, the WAL grows to 4000 pages and store() runs the checkpoint itself, as
-// SQLite would at 1000.
+// no commit interrupted; a pass takes about two fsyncs (0.5 ms on this project's virtual disks,
+// measured; much longer on an SD card, not measured here). While commits come further apart than
+// that, no store() waits for a checkpoint; when they come closer, the WAL grows to 4000 pages and
+// store() runs the checkpoint itself, as SQLite would at 1000.
 //
 // Not thread-safe: one Storage per thread (SQLite itself serialises writers across processes;
 // two DAQs may share one file, each writing its own nodes).
@@ -62,8 +62,8 @@ struct Gap {
 
 struct StorageOptions {
   // false (default): synchronous=NORMAL, survives kill -9, not power loss (SQLite's advice for
-  // WAL mode; an fsync per commit costs 0.2-0.3 ms on an SSD and 5-50 ms on an SD card).
-  // true: synchronous=FULL, an fsync per commit.
+  // WAL mode; an fsync costs 0.2-0.3 ms on this project's virtual disks, measured; an SD card's is
+  // much slower, not measured here). true: synchronous=FULL, an fsync per commit.
   bool synchronous_full = false;
   // WAL pages (4 KiB) at which the Storage's thread checkpoints; SQLite's own default.
   int checkpoint_pages = 1000;

@@ -6,6 +6,13 @@
 #include "mount/optical_axis.h"
 
 namespace plumb::indi {
+namespace {
+
+mount::BinSpread bin_spread(const SensorSample& s) {
+  return {Eigen::RowVector3d::Constant(s.spread_g), s.samples};
+}
+
+}  // namespace
 
 SolutionFlag to_solution_flag(mount::Flag flag) {
   switch (flag) {
@@ -66,21 +73,22 @@ LiveSample LiveSolver::solve(SensorSample tube, const SensorSample* hour) const 
   double noise_g = 0;
   const SensorSample* h = hour_used != nullptr ? &out.sensors.back() : nullptr;
   if (tube.samples > 0 && (h == nullptr || h->samples > 0)) {
-    const mount::BinSpread ts{Eigen::RowVector3d::Constant(tube.spread_g), tube.samples};
-    noise_g = h == nullptr ? mount::reading_noise_g(solver_.model(), {ts})
-                           : mount::reading_noise_g(
-                                 solver_.model(),
-                                 {ts, {Eigen::RowVector3d::Constant(h->spread_g), h->samples}});
+    noise_g = h == nullptr
+                  ? mount::reading_noise_g(solver_.model(), {bin_spread(tube)})
+                  : mount::reading_noise_g(solver_.model(), {bin_spread(tube), bin_spread(*h)});
   }
-  const mount::Solution s = solver_.solve(tube_g, hour_used, nullptr, noise_g);
+  fill(solver_.solve(tube_g, hour_used, nullptr, noise_g), out);
+  out.alt_rad = solver_.altitude_from_tube(tube_g);
+  return out;
+}
+
+void LiveSolver::fill(const mount::Solution& s, LiveSample& out) const {
   out.mech = {s.ha_rad, s.dec_rad};
   out.pointing = mount::pointing_of(solver_.model(), out.mech);
-  out.alt_rad = solver_.altitude_from_tube(tube_g);
   out.sigma_rad = s.sigma_rad;
   out.residual_g = s.residual_g;
   out.model_fit_rms_g = solver_.model().fit.rms_g;
   out.flag = to_solution_flag(s.flag);
-  return out;
 }
 
 mount::LiveReading LiveSolver::reading(const LiveSample& sample,
@@ -99,13 +107,9 @@ mount::LiveReading LiveSolver::reading(const LiveSample& sample,
     r.hour_g = hour_storage;
   }
   if (tube.samples > 0 && (hour == nullptr || hour->samples > 0)) {
-    const mount::BinSpread ts{Eigen::RowVector3d::Constant(tube.spread_g), tube.samples};
     // Each sensor's own noise: the averager weighs each one's channels by it.
-    r.white_g = mount::bins_white_g({ts});
-    if (hour != nullptr) {
-      r.hour_white_g =
-          mount::bins_white_g({{Eigen::RowVector3d::Constant(hour->spread_g), hour->samples}});
-    }
+    r.white_g = mount::bins_white_g({bin_spread(tube)});
+    if (hour != nullptr) r.hour_white_g = mount::bins_white_g({bin_spread(*hour)});
   }
   return r;
 }
@@ -113,14 +117,7 @@ mount::LiveReading LiveSolver::reading(const LiveSample& sample,
 LiveSample LiveSolver::solve_mean(const mount::ReadingAverage& mean) const {
   LiveSample out;
   const double noise_g = std::hypot(mean.white_g, solver_.model().noise_g);
-  const mount::Solution s =
-      solver_.solve(mean.tube_g, mean.has_hour ? &mean.hour_g : nullptr, nullptr, noise_g);
-  out.mech = {s.ha_rad, s.dec_rad};
-  out.pointing = mount::pointing_of(solver_.model(), out.mech);
-  out.sigma_rad = s.sigma_rad;
-  out.residual_g = s.residual_g;
-  out.model_fit_rms_g = solver_.model().fit.rms_g;
-  out.flag = to_solution_flag(s.flag);
+  fill(solver_.solve(mean.tube_g, mean.has_hour ? &mean.hour_g : nullptr, nullptr, noise_g), out);
   out.time_unix_s = mean.t_mid_s;
   return out;
 }

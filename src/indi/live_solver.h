@@ -51,6 +51,8 @@ class LiveSolver {
 
  private:
   void calibrate(SensorSample& s, const sensor::Calibration& cal) const;
+  // The LiveSample fields that come from a solution (mech, pointing, σ, residual, flag).
+  void fill(const mount::Solution& s, LiveSample& out) const;
 
   mount::Solver solver_;
   sensor::Calibration tube_cal_;

@@ -65,7 +65,8 @@ ReadingAverage ReadingAverager::add(const LiveReading& r) {
     int channels = 0;
     bool moved = false;  // noise-free readings (a spread of 0): any difference is motion
     auto test = [&](const Entry& e, const Window& w) {
-      const double var = e.white2 + w.white() * w.white();
+      const double w_mean = w.white();
+      const double var = e.white2 + w_mean * w_mean;
       const double d2 = (e.g - w.mean()).squaredNorm();
       if (var > 0) {
         chi2 += d2 / var;
