@@ -22,6 +22,7 @@ struct Options {
   std::string stream;
   std::string out = "cal.json";
   int n_inter = -1;
+  double smoothness = -1;
   std::string order = "before";
   bool sequential = false;
   double moving_sigma = sensor::FitOptions{}.moving_sigma;
@@ -123,6 +124,9 @@ int run(const Options& o) {
   }
   sensor::FitOptions fo;
   fo.n_inter = o.n_inter;
+  if (!(o.smoothness == -1 || o.smoothness > 0))
+    throw CommandError("--smoothness must be positive, or -1 to choose it by held-out validation");
+  fo.smoothness = o.smoothness;
   fo.sequential = o.sequential;
   if (!(o.moving_sigma >= 0)) throw CommandError("--moving-sigma must be 0 (no cut) or positive");
   fo.moving_sigma = o.moving_sigma;
@@ -147,8 +151,10 @@ int run(const Options& o) {
   std::printf("model: N_inter %d (%s), thermal %s, %d parameters\n", cal.n_inter(),
               cal.n_inter() ? sensor::table_order_name(cal.order()) : "no tables",
               cal.thermal() ? "linear in T" : "no", cal.parameter_count());
-  for (const auto& [n, rms] : st.validation)
-    std::printf("  held-out check N_inter=%d: RMS %.3e g\n", n, rms);
+  std::printf("model selection: %s\n", st.selection.c_str());
+  for (const auto& c : st.validation)
+    std::printf("  held-out check N_inter=%d smoothness %g: chi2/row %.4g, RMS |a|-1 %.3e g\n",
+                c.n_inter, c.smoothness, c.heldout_chi2, c.heldout_rms_g);
   std::printf("residual RMS of |a| - 1 by stage:\n");
   for (const auto& g : st.stages)
     std::printf("  %-44s %.3e g  %8.1f arcsec\n", g.name.c_str(), g.rms_g, g.rms_g * kArcsecPerRad);
@@ -159,6 +165,9 @@ int run(const Options& o) {
                 st.residual_rms_g / st.noise_floor_g);
   else
     std::printf("noise floor: unknown (no sx, sy, sz columns)\n");
+  std::printf("noise model: declared noise x %.3g, model error %.3e g per axis\n", st.noise_scale,
+              st.model_sigma_g);
+  std::printf("diagnosis: %s\n", st.diagnosis.c_str());
   std::printf("predicted calibration error of a direction: %.1f arcsec RMS, %.1f max (1 sigma)\n",
               st.predicted_angle_rms_rad * kArcsecPerRad,
               st.predicted_angle_max_rad * kArcsecPerRad);
@@ -182,6 +191,10 @@ const bool registered = register_command(
       app.add_option("--n-inter", o->n_inter,
                      "table resolution N_inter (2·N_inter intervals); -1 chooses by held-out "
                      "validation, 0 is affine only")
+          ->capture_default_str();
+      app.add_option("--smoothness", o->smoothness,
+                     "roughness of the tables, scale-free (docs/calibration.md, \"Model "
+                     "selection\"); -1 chooses it by held-out validation")
           ->capture_default_str();
       app.add_option("--order", o->order,
                      "tables before the affine step (on each raw channel), after it (the "

@@ -126,7 +126,7 @@ std::string fig7(const Options& o, const std::string& sphere_csv, const std::str
   sensor::FitOptions naive;
   naive.n_inter = n_inter;
   naive.d0 = 0;
-  naive.smoothness = 1e3;  // effectively no prior: the sphere alone decides every entry
+  naive.smoothness = 1e9;  // effectively no prior: the sphere alone decides every entry
   sensor::FitInput with_circles = sphere_only;
   with_circles.circles = readings(circles_csv, true);
   std::vector<plot::Curve> curves;

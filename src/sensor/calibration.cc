@@ -235,7 +235,7 @@ double Calibration::direction_sigma_rad(const Eigen::RowVector3d& raw, double te
       s += jac.value[x].transpose() * covariance(jac.index[x], jac.index[y]) * jac.value[y];
   const Eigen::Matrix3d p = Eigen::Matrix3d::Identity() - dir.transpose() * dir;
   // Rounded correlations (the file keeps 5 decimals) may leave a tiny negative variance.
-  return std::sqrt(std::max(0.0, (p * s * p).trace()));
+  return std::sqrt(std::max(0.0, (p * s * p).trace()) + 2 * model_sigma_g * model_sigma_g);
 }
 
 double Calibration::reading_noise_rad(const Eigen::RowVector3d& raw, double temp_c,

@@ -56,6 +56,7 @@ struct FitStats {
   int points_used = 0;
   int points_rejected_outlier = 0;
   int points_rejected_moving = 0;
+  int points_restored_moving = 0;  // flagged as moving, kept (docs/calibration.md, "Moving bins")
   // The moving-bin cut: variance ratio (bin spread² over the static spread², mean over axes)
   // above which a bin of the typical size counted as moving; 0 = no cut was made.
   double moving_variance_ratio_limit = 0;
@@ -69,15 +70,31 @@ struct FitStats {
   double reduced_chi2 = 0;
   double predicted_angle_rms_rad = 0;  // 1σ error of a calibrated direction from the fit
   double predicted_angle_max_rad = 0;  // covariance, RMS and max over the points used
-  // Held-out validation used to choose N_inter: (n_inter, held-out RMS in g); -1 = not run.
-  std::vector<std::pair<int, double>> validation;
-  std::string order_choice;  // how the table order was chosen
+  // The noise model (docs/calibration.md, "The noise model"): the variance of a reading's error
+  // per axis is noise_scale² · (declared σ)² + model_sigma_g², both estimated from the fit.
+  double declared_ratio = 0;  // RMS residual ÷ declared noise (dof-corrected); 0: none declared
+  double noise_scale = 1;     // κ: the factor on the declared noise
+  double model_sigma_g = 0;   // σ_model, g per axis: what the declared noise does not explain
+  std::string diagnosis;      // one sentence on residual ÷ noise
+  // Model selection (docs/calibration.md, "Model selection"): each candidate tried.
+  struct Candidate {
+    int n_inter = 0;
+    double smoothness = 0;     // FitOptions::smoothness of the candidate
+    double heldout_rms_g = 0;  // held-out RMS of |a| − 1
+    double heldout_chi2 = 0;   // held-out χ²/row under the noise model (sphere and planar rows)
+  };
+  std::vector<Candidate> validation;
+  double smoothness = 0;          // the chosen FitOptions::smoothness (0: no tables)
+  double smoothness_sigma_g = 0;  // σ of a second difference of the tables at the chosen grid
+  std::string selection;          // why this N_inter and smoothness, one sentence
+  std::string order_choice;       // how the table order was chosen
 };
 
 class Calibration {
  public:
-  // Version 2 adds the parameter correlations (docs/formats.md); version-1 files still load.
-  static constexpr int kFormatVersion = 2;
+  // Version 2 adds the parameter correlations, version 3 the model error model_sigma_g
+  // (docs/formats.md); older files still load.
+  static constexpr int kFormatVersion = 3;
   static constexpr int kOldestFormatVersion = 1;
 
   // Identity calibration (raw readings already in g and perfect).
@@ -148,11 +165,15 @@ class Calibration {
   // squared; empty if unknown (a version-1 file). The fit's (JᵀWJ + priors)⁻¹·χ²/dof.
   Eigen::MatrixXd covariance;
   FitStats stats;
+  // The calibration's model error, g per axis (FitStats::model_sigma_g): the error that the
+  // fitted model leaves at every reading beyond its parameters' uncertainty. 0 if none.
+  double model_sigma_g = 0;
 
   // 1σ angular error of the calibrated direction of one reading that the calibration's own
   // uncertainty causes (the reading's noise is not included), radians:
-  // √tr(P·J·Cov·Jᵀ·P), J = ∂a/∂p at this reading, P = I − âᵀâ (the part perpendicular to the
-  // direction â = a/|a|). docs/calibration.md, "Uncertainties". NaN without a covariance.
+  // √(tr(P·J·Cov·Jᵀ·P) + 2·model_sigma_g²), J = ∂a/∂p at this reading, P = I − âᵀâ (the part
+  // perpendicular to the direction â = a/|a|; the model error has two such components).
+  // docs/calibration.md, "Uncertainties". NaN without a covariance.
   double direction_sigma_rad(const Eigen::RowVector3d& raw, double temp_c) const;
   // 1σ angular error of the calibrated direction that the reading's own noise causes, radians:
   // raw_sigma, the standard error of each raw axis (raw units, e.g. sx/√n of a bin), carried

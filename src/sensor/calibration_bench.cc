@@ -104,8 +104,12 @@ void print_stats(const Calibration& cal) {
       "    noise floor %.3e g; fit residual / noise floor = %.3f; predicted angle %.1f\" "
       "RMS\n",
       st.noise_floor_g, st.residual_rms_g / st.noise_floor_g, st.predicted_angle_rms_rad * kArcsec);
-  for (const auto& [n, rms] : st.validation)
-    std::printf("    held-out N_inter=%d: %.4e g\n", n, rms);
+  std::printf("    selection: %s\n", st.selection.c_str());
+  for (const auto& c : st.validation)
+    std::printf("    held-out N_inter=%d s=%g: chi2 %.4f, rms %.4e g\n", c.n_inter, c.smoothness,
+                c.heldout_chi2, c.heldout_rms_g);
+  std::printf("    noise model: x%.3g declared, model %.3e g; %s\n", st.noise_scale,
+              st.model_sigma_g, st.diagnosis.c_str());
   if (!st.order_choice.empty()) std::printf("    order: %s\n", st.order_choice.c_str());
 }
 

@@ -57,11 +57,16 @@ json stats_json(const FitStats& s) {
   for (const auto& g : s.stages)
     st.push_back({{"name", g.name}, {"rms_g", g.rms_g}, {"parameters", g.parameters}});
   json val = json::array();
-  for (const auto& [n, rms] : s.validation) val.push_back({{"n_inter", n}, {"heldout_rms_g", rms}});
+  for (const auto& c : s.validation)
+    val.push_back({{"n_inter", c.n_inter},
+                   {"smoothness", c.smoothness},
+                   {"heldout_rms_g", c.heldout_rms_g},
+                   {"heldout_chi2", c.heldout_chi2}});
   return {{"points_total", s.points_total},
           {"points_used", s.points_used},
           {"points_rejected_outlier", s.points_rejected_outlier},
           {"points_rejected_moving", s.points_rejected_moving},
+          {"points_restored_moving", s.points_restored_moving},
           {"moving_variance_ratio_limit", s.moving_variance_ratio_limit},
           {"circle_points_used", s.circle_points_used},
           {"circle_runs_rejected", s.circle_runs_rejected},
@@ -73,7 +78,14 @@ json stats_json(const FitStats& s) {
           {"reduced_chi2", s.reduced_chi2},
           {"predicted_angle_rms_arcsec", s.predicted_angle_rms_rad * 206264.806},
           {"predicted_angle_max_arcsec", s.predicted_angle_max_rad * 206264.806},
+          {"declared_noise_ratio", s.declared_ratio},
+          {"noise_scale", s.noise_scale},
+          {"model_sigma_g", s.model_sigma_g},
+          {"diagnosis", s.diagnosis},
           {"validation", val},
+          {"smoothness", s.smoothness},
+          {"smoothness_sigma_g", s.smoothness_sigma_g},
+          {"selection", s.selection},
           {"order_choice", s.order_choice}};
 }
 
@@ -189,6 +201,7 @@ std::string calibration_to_json(const Calibration& cal) {
     j["uncertainty_1sigma"] = param_blocks(cal, cal.sigma);
   else
     j["uncertainty_1sigma"] = nullptr;
+  j["model_sigma_g"] = cal.model_sigma_g;
   j["fit"] = stats_json(cal.stats);
   const int np = cal.parameter_count();
   const bool with_correlation = cal.sigma.size() == np && cal.covariance.rows() == np &&
@@ -283,6 +296,10 @@ Result<Calibration> parse_calibration_json(std::string_view text) {
       }
       cal.covariance = cov;
     }
+    if (j.contains("model_sigma_g")) {
+      cal.model_sigma_g = num(j["model_sigma_g"], "model_sigma_g");
+      if (!(cal.model_sigma_g >= 0)) throw Bad{"'model_sigma_g' must be 0 or positive"};
+    }
     if (j.contains("fit") && j["fit"].is_object()) {
       const json& f = j["fit"];
       auto get = [&](const char* k, auto& v) {
@@ -292,10 +309,20 @@ Result<Calibration> parse_calibration_json(std::string_view text) {
       get("points_used", cal.stats.points_used);
       get("points_rejected_outlier", cal.stats.points_rejected_outlier);
       get("points_rejected_moving", cal.stats.points_rejected_moving);
+      get("points_restored_moving", cal.stats.points_restored_moving);
       get("moving_variance_ratio_limit", cal.stats.moving_variance_ratio_limit);
       get("noise_floor_g", cal.stats.noise_floor_g);
       get("residual_rms_g", cal.stats.residual_rms_g);
       get("planar_rms_g", cal.stats.planar_rms_g);
+      get("declared_noise_ratio", cal.stats.declared_ratio);
+      get("noise_scale", cal.stats.noise_scale);
+      get("model_sigma_g", cal.stats.model_sigma_g);
+      get("smoothness", cal.stats.smoothness);
+      get("smoothness_sigma_g", cal.stats.smoothness_sigma_g);
+      if (f.contains("diagnosis") && f["diagnosis"].is_string())
+        cal.stats.diagnosis = f["diagnosis"].get<std::string>();
+      if (f.contains("selection") && f["selection"].is_string())
+        cal.stats.selection = f["selection"].get<std::string>();
       double a = 0;
       get("predicted_angle_rms_arcsec", a);
       cal.stats.predicted_angle_rms_rad = a / 206264.806;

@@ -129,7 +129,7 @@ TEST(CalibrationJson, CovarianceRoundTripAndVersionOneFiles) {
   c.covariance = b * b.transpose();
   c.sigma = c.covariance.diagonal().cwiseSqrt();
   const std::string text = calibration_to_json(c);
-  EXPECT_NE(text.find("\"version\": 2"), std::string::npos);
+  EXPECT_NE(text.find("\"version\": 3"), std::string::npos);
   Result<Calibration> back = parse_calibration_json(text);
   ASSERT_TRUE(back.ok()) << back.status().message();
   ASSERT_EQ(back->covariance.rows(), np);
@@ -147,7 +147,7 @@ TEST(CalibrationJson, CovarianceRoundTripAndVersionOneFiles) {
 
   // The same file as version 1 without the correlations: loads, no per-reading error.
   std::string v1 = text;
-  v1.replace(v1.find("\"version\": 2"), 12, "\"version\": 1");
+  v1.replace(v1.find("\"version\": 3"), 12, "\"version\": 1");
   v1.erase(v1.find("  \"correlation\""), v1.find("\"fit\"") - v1.find("  \"correlation\""));
   Result<Calibration> old = parse_calibration_json(v1);
   ASSERT_TRUE(old.ok()) << old.status().message();
@@ -176,7 +176,7 @@ TEST(CalibrationJson, BadInputSaysWhatAndWhere) {
   EXPECT_NE(bad.status().message().find("byte "), std::string::npos);
 
   std::string v2 = good;
-  v2.replace(v2.find("\"version\": 2"), 12, "\"version\": 9");
+  v2.replace(v2.find("\"version\": 3"), 12, "\"version\": 9");
   bad = parse_calibration_json(v2);
   ASSERT_FALSE(bad.ok());
   EXPECT_NE(bad.status().message().find("unsupported 'version' 9"), std::string::npos);

@@ -1,3 +1,13 @@
+// The calibration fit (docs/calibration.md). The pipeline of fit_calibration, each step a
+// function of its own:
+//   1. validate the readings and cut the moving bins (find_moving);
+//   2. prepare: the ellipsoid start, the points in output units, coverage (prepare);
+//   3. the affine (+ thermal) stage and the first noise model (fit_affine_stage);
+//   4. model selection: N_inter, the smoothness and the table order by held-out validation
+//      (select_model);
+//   5. the final fit with the noise model re-estimated, moving bins restored when their
+//      residuals allow it, circle runs and outliers rejected (fit_final);
+//   6. covariance, predicted errors and the summary (finish).
 #include "sensor/fit.h"
 
 #include <Eigen/Cholesky>
@@ -32,17 +42,34 @@ std::string fmt(double v, int digits = 3) {
 // One static reading prepared for the fit.
 struct Point {
   Eigen::RowVector3d raw;
-  Eigen::RowVector3d sig;  // standard error in output units (≈ raw σ / raw scale)
+  Eigen::RowVector3d sig;  // declared standard error in output units (≈ raw σ / raw scale)
   double temp_c;
   int plane = -1;  // index of its circle run's plane, -1 for sphere points
   bool sphere_res = true;
   bool planar_res = false;
   bool active = true;
+  bool moving = false;  // flagged by the spread cut (inactive unless restored)
+  // For a flagged bin: the variance per axis its motion adds to its mean, were the motion
+  // white (declared units): (q − 1)·σ_static², q its variance ratio (find_moving).
+  double excess_var = 0;
+  double static_var = 0;  // σ_static², the declared variance per axis of the bin if static
+};
+
+// The noise model of one reading (docs/calibration.md, "The noise model"): per axis, the
+// variance of its error is scale2·σ_declared² + model_var. A residual row |a|² − 1 has
+// declared variance Σ(2·a_k·σ_k)² and model variance 4·model_var (it is ≈ 2·(|a| − 1)); a
+// planar row n·a − C has Σ(n_k·σ_k)² and model_var.
+struct NoiseModel {
+  double scale2 = 1;
+  double model_var = 0;
+  double sphere(double declared) const { return scale2 * declared + 4 * model_var; }
+  double planar(double declared) const { return scale2 * declared + model_var; }
 };
 
 // The least-squares problem of Eqs. 7 and 16 for one model structure: the calibration's
 // parameters followed by (n, C) of each plane. Gauss–Newton with step halving, iterated until
-// χ² stops decreasing.
+// χ² stops decreasing. Priors: the table gauge, the second-difference smoothness prior
+// (weight smooth_weight per row), |n| = 1.
 class Problem {
  public:
   Problem(Calibration cal, std::vector<Point>* points, int planes, const FitOptions& opt)
@@ -56,13 +83,16 @@ class Problem {
   bool has_plane(const Point& p) const {
     return p.plane >= 0 && p.plane < static_cast<int>(plane_n_.size());
   }
-  int total() const { return np_ + 4 * static_cast<int>(plane_n_.size()); }
+  int planes() const { return static_cast<int>(plane_n_.size()); }
+  int total() const { return np_ + 4 * planes(); }
   int plane_index(int j) const { return np_ + 4 * j; }
   Calibration& cal() { return cal_; }
   const Calibration& cal() const { return cal_; }
   std::vector<bool>& free_mask() { return free_; }
   bool gauge = true;
-  bool smooth = true;
+  double smooth_weight = 0;  // 1/σ² of a second difference; 0: no smoothness prior
+  int iteration_limit = 0;   // > 0: stop after this many steps without an error (a trial fit)
+  NoiseModel noise;
   int iterations = 0;
   double data_chi2 = 0;
   int data_rows = 0;
@@ -70,10 +100,18 @@ class Problem {
 
   Eigen::RowVector3d& plane_n(int j) { return plane_n_[j]; }
   double& plane_c(int j) { return plane_c_[j]; }
+  const Eigen::RowVector3d& plane_n(int j) const { return plane_n_[j]; }
+  double plane_c(int j) const { return plane_c_[j]; }
+  void copy_planes(const Problem& other) {
+    for (int j = 0; j < std::min(planes(), other.planes()); ++j) {
+      plane_n_[j] = other.plane_n_[j];
+      plane_c_[j] = other.plane_c_[j];
+    }
+  }
 
   // Fits each plane of (n, C) to its run's currently calibrated points (Eqs. 13–14).
   void init_planes(bool only_outside_d0) {
-    int m = static_cast<int>(plane_n_.size());
+    int m = planes();
     std::vector<std::vector<Eigen::RowVector3d>> per(m);
     for (const Point& p : *pts_) {
       if (!p.active || p.plane < 0) continue;
@@ -100,19 +138,22 @@ class Problem {
     }
   }
 
-  // Fixes the residual weights from the current model: var(|a|² − 1) = Σ (2 a_k σ_k)²,
-  // var(n·a − C) = Σ (n_k σ_k)².
+  // Fixes the residual weights from the current model and the noise model: the declared
+  // variances var(|a|² − 1) = Σ (2 a_k σ_k)², var(n·a − C) = Σ (n_k σ_k)², through `noise`.
   void set_weights() {
-    w_sphere_.assign(pts_->size(), 0);
-    w_planar_.assign(pts_->size(), 0);
-    for (size_t i = 0; i < pts_->size(); ++i) {
+    const size_t n = pts_->size();
+    decl_sphere_.assign(n, 0);
+    decl_planar_.assign(n, 0);
+    w_sphere_.assign(n, 0);
+    w_planar_.assign(n, 0);
+    for (size_t i = 0; i < n; ++i) {
       const Point& p = (*pts_)[i];
       Eigen::RowVector3d a = cal_.apply(p.raw, p.temp_c);
-      double vs = (2 * a.cwiseProduct(p.sig)).squaredNorm();
-      w_sphere_[i] = 1 / std::max(vs, 1e-30);
+      decl_sphere_[i] = (2 * a.cwiseProduct(p.sig)).squaredNorm();
+      w_sphere_[i] = 1 / std::max(noise.sphere(decl_sphere_[i]), 1e-30);
       if (has_plane(p)) {
-        double vp = plane_n_[p.plane].cwiseProduct(p.sig).squaredNorm();
-        w_planar_[i] = 1 / std::max(vp, 1e-30);
+        decl_planar_[i] = plane_n_[p.plane].cwiseProduct(p.sig).squaredNorm();
+        w_planar_[i] = 1 / std::max(noise.planar(decl_planar_[i]), 1e-30);
       }
     }
   }
@@ -121,16 +162,14 @@ class Problem {
     set_weights();
     double prev = objective(nullptr, nullptr);
     for (iterations = 0; iterations < opt_.max_iterations; ++iterations) {
+      if (iteration_limit > 0 && iterations >= iteration_limit) {
+        Eigen::VectorXd unused;
+        objective(&normal, &unused);
+        return Status::Ok();
+      }
       Eigen::VectorXd b;
       objective(&normal, &b);
-      int n = total();
-      for (int i = 0; i < n; ++i)
-        if (!free_[i]) {
-          normal.row(i).setZero();
-          normal.col(i).setZero();
-          normal(i, i) = 1;
-          b(i) = 0;
-        }
+      fix_frozen(&normal, &b);
       Eigen::LLT<Eigen::MatrixXd> llt(normal);
       Eigen::VectorXd delta;
       if (llt.info() == Eigen::Success) {
@@ -157,6 +196,7 @@ class Problem {
       prev = now;
       if (gain <= 1e-10 * now + 1e-300 || step * delta.cwiseAbs().maxCoeff() < 1e-13) {
         ++iterations;
+
         objective(&normal, &b);
         return Status::Ok();
       }
@@ -165,6 +205,9 @@ class Problem {
                                                  std::to_string(opt_.max_iterations) +
                                                  " iterations");
   }
+
+  // χ² of data and priors at the current parameters, with the current weights.
+  double chi2_now() { return objective(nullptr, nullptr); }
 
   // The normal matrix at the current parameters, without a step (for the covariance).
   void linearize() {
@@ -182,8 +225,75 @@ class Problem {
   }
   double sphere_weight(size_t i) const { return w_sphere_[i]; }
   double planar_weight(size_t i) const { return w_planar_[i]; }
+  double declared_sphere(size_t i) const { return decl_sphere_[i]; }
+  double declared_planar(size_t i) const { return decl_planar_[i]; }
 
- private:
+  // The sphere and planar rows of point p linearised: residual and gradient (sparse, in the
+  // problem's parameter vector). Returns the number of rows (1 or 2).
+  struct Row {
+    double r = 0;
+    int count = 0;
+    std::array<int, Calibration::kMaxJacobianEntries + 4> idx;
+    std::array<double, Calibration::kMaxJacobianEntries + 4> grad;
+  };
+  int rows_of(const Point& p, Row* sphere, Row* planar) const {
+    Calibration::SparseJacobian jac;
+    Eigen::RowVector3d a = cal_.apply_sparse(p.raw, p.temp_c, &jac);
+    sphere->r = a.squaredNorm() - 1;
+    sphere->count = jac.count;
+    for (int i = 0; i < jac.count; ++i) {
+      sphere->idx[i] = jac.index[i];
+      sphere->grad[i] = 2 * a.dot(jac.value[i]);
+    }
+    if (!has_plane(p)) return 1;
+    const Eigen::RowVector3d& nv = plane_n_[p.plane];
+    int c = 0;
+    for (int i = 0; i < jac.count; ++i) {
+      planar->idx[c] = jac.index[i];
+      planar->grad[c++] = nv.dot(jac.value[i]);
+    }
+    int o = plane_index(p.plane);
+    for (int q = 0; q < 3; ++q) {
+      planar->idx[c] = o + q;
+      planar->grad[c++] = a(q);
+    }
+    planar->idx[c] = o + 3;
+    planar->grad[c++] = -1;
+    planar->count = c;
+    planar->r = nv.dot(a) - plane_c_[p.plane];
+    return 2;
+  }
+
+  // The smoothness prior's normal matrix at unit weight, added to *h with weight w, and its
+  // gradient at unit weight (P·x): for changing the smoothness without refitting.
+  void add_smoothness(Eigen::MatrixXd* h, double w) const {
+    const int ts = cal_.table_size();
+    if (ts < 3) return;
+    static const double g[3] = {1, -2, 1};
+    for (int k = 0; k < 3; ++k) {
+      const int base = cal_.table_offset() + k * ts;
+      for (int m = 1; m + 1 < ts; ++m)
+        for (int i = 0; i < 3; ++i)
+          for (int j = 0; j < 3; ++j) (*h)(base + m - 1 + i, base + m - 1 + j) += w * g[i] * g[j];
+    }
+  }
+  Eigen::VectorXd smoothness_gradient() const {
+    Eigen::VectorXd out = Eigen::VectorXd::Zero(total());
+    const int ts = cal_.table_size();
+    if (ts < 3) return out;
+    const auto& tab = cal_.tables();
+    for (int k = 0; k < 3; ++k) {
+      const int base = cal_.table_offset() + k * ts;
+      for (int m = 1; m + 1 < ts; ++m) {
+        const double r = tab[k][m - 1] - 2 * tab[k][m] + tab[k][m + 1];
+        out(base + m - 1) += r;
+        out(base + m) -= 2 * r;
+        out(base + m + 1) += r;
+      }
+    }
+    return out;
+  }
+
   Eigen::VectorXd get() const {
     Eigen::VectorXd x(total());
     x.head(np_) = cal_.parameters();
@@ -201,6 +311,17 @@ class Problem {
     }
   }
 
+ private:
+  void fix_frozen(Eigen::MatrixXd* h, Eigen::VectorXd* b) const {
+    for (int i = 0; i < total(); ++i)
+      if (!free_[i]) {
+        h->row(i).setZero();
+        h->col(i).setZero();
+        (*h)(i, i) = 1;
+        (*b)(i) = 0;
+      }
+  }
+
   // χ² of data and priors; with H and b, also the Gauss–Newton normal equations H·δ = −b.
   double objective(Eigen::MatrixXd* H, Eigen::VectorXd* b) {
     const int n = total();
@@ -210,53 +331,32 @@ class Problem {
     }
     double chi2 = 0;
     int rows = 0;
-    Calibration::SparseJacobian jac;
-    int idx[Calibration::kMaxJacobianEntries + 4];
-    double grad[Calibration::kMaxJacobianEntries + 4];
-    // One residual row r of weight w, gradient grad[0..count) at parameters idx[0..count): into
-    // χ² and, with H, into the normal equations. Data rows are counted (the reduced χ²), prior
-    // rows are not.
-    auto add_row = [&](int count, double r, double w, bool data) {
-      chi2 += w * r * r;
+    Row rs, rp;
+    // One residual row of weight w into χ² and, with H, into the normal equations (the upper
+    // triangle; mirrored below). Data rows are counted (the reduced χ²), prior rows are not.
+    auto add_row = [&](const Row& row, double w, bool data) {
+      chi2 += w * row.r * row.r;
       rows += data;
       if (!H) return;
-      for (int i = 0; i < count; ++i) {
-        double wi = w * grad[i];
-        (*b)(idx[i]) += wi * r;
-        for (int j = 0; j < count; ++j) (*H)(idx[i], idx[j]) += wi * grad[j];
+      for (int i = 0; i < row.count; ++i) {
+        const double wi = w * row.grad[i];
+        (*b)(row.idx[i]) += wi * row.r;
+        for (int j = 0; j < row.count; ++j) (*H)(row.idx[i], row.idx[j]) += wi * row.grad[j];
       }
     };
     for (size_t k = 0; k < pts_->size(); ++k) {
       const Point& p = (*pts_)[k];
       if (!p.active) continue;
-      Eigen::RowVector3d a = cal_.apply_sparse(p.raw, p.temp_c, H ? &jac : nullptr);
-      if (p.sphere_res) {
-        int c = 0;
-        if (H)
-          for (int i = 0; i < jac.count; ++i) {
-            idx[c] = jac.index[i];
-            grad[c++] = 2 * a.dot(jac.value[i]);
-          }
-        add_row(c, a.squaredNorm() - 1, w_sphere_[k], true);
+      if (!H) {
+        double r_s, r_p;
+        residuals(p, &r_s, &r_p, nullptr);
+        if (p.sphere_res) chi2 += w_sphere_[k] * r_s * r_s, ++rows;
+        if (p.planar_res && has_plane(p)) chi2 += w_planar_[k] * r_p * r_p, ++rows;
+        continue;
       }
-      if (p.planar_res && has_plane(p)) {
-        const Eigen::RowVector3d& nv = plane_n_[p.plane];
-        int c = 0;
-        if (H) {
-          for (int i = 0; i < jac.count; ++i) {
-            idx[c] = jac.index[i];
-            grad[c++] = nv.dot(jac.value[i]);
-          }
-          int o = plane_index(p.plane);
-          for (int q = 0; q < 3; ++q) {
-            idx[c] = o + q;
-            grad[c++] = a(q);
-          }
-          idx[c] = o + 3;
-          grad[c++] = -1;
-        }
-        add_row(c, nv.dot(a) - plane_c_[p.plane], w_planar_[k], true);
-      }
+      const int nr = rows_of(p, &rs, &rp);
+      if (p.sphere_res) add_row(rs, w_sphere_[k], true);
+      if (p.planar_res && nr == 2) add_row(rp, w_planar_[k], true);
     }
     data_chi2 = chi2;
     data_rows = rows;
@@ -299,21 +399,26 @@ class Problem {
             }
           }
         }
-        if (smooth) {
-          double sigma = opt_.smoothness;
-          double w = 1 / (sigma * sigma);
+        if (smooth_weight > 0) {
+          Row row;
+          row.count = 3;
+          row.grad = {};
+          row.grad[0] = 1, row.grad[1] = -2, row.grad[2] = 1;
           for (int m = 1; m + 1 < ts; ++m) {
-            idx[0] = base + m - 1, idx[1] = base + m, idx[2] = base + m + 1;
-            grad[0] = 1, grad[1] = -2, grad[2] = 1;
-            add_row(3, tab[k][m - 1] - 2 * tab[k][m] + tab[k][m + 1], w, false);
+            row.idx[0] = base + m - 1, row.idx[1] = base + m, row.idx[2] = base + m + 1;
+            row.r = tab[k][m - 1] - 2 * tab[k][m] + tab[k][m + 1];
+            add_row(row, smooth_weight, false);
           }
         }
       }
     }
     for (size_t j = 0; j < plane_n_.size(); ++j) {
       int o = plane_index(j);
-      for (int q = 0; q < 3; ++q) idx[q] = o + q, grad[q] = 2 * plane_n_[j](q);
-      add_row(3, plane_n_[j].squaredNorm() - 1, wg, false);
+      Row row;
+      row.count = 3;
+      for (int q = 0; q < 3; ++q) row.idx[q] = o + q, row.grad[q] = 2 * plane_n_[j](q);
+      row.r = plane_n_[j].squaredNorm() - 1;
+      add_row(row, wg, false);
     }
     return chi2;
   }
@@ -325,7 +430,7 @@ class Problem {
   std::vector<Eigen::RowVector3d> plane_n_;
   std::vector<double> plane_c_;
   std::vector<bool> free_;
-  std::vector<double> w_sphere_, w_planar_;
+  std::vector<double> w_sphere_, w_planar_, decl_sphere_, decl_planar_;
   double wg_ = 1;
 };
 
@@ -347,14 +452,6 @@ Eigen::Matrix3d sqrtm_spd(const Eigen::Matrix3d& m) {
          es.eigenvectors().transpose();
 }
 
-struct Setup {
-  std::vector<Point> pts;
-  std::vector<int> run_ids;  // plane index -> run id
-  Calibration start;         // prescale + affine start
-  bool thermal = false;
-  double t0_c = 20;
-};
-
 // Robust rejection: points whose normalised sphere residual lies beyond opt.outlier_sigma
 // robust standard deviations (1.4826 × MAD) of all points are deactivated; returns how many
 // changed state.
@@ -363,7 +460,7 @@ int reject_outliers(Problem& prob, std::vector<Point>& pts, const FitOptions& op
   std::vector<double> z(pts.size(), 0);
   std::vector<double> zs;
   for (size_t i = 0; i < pts.size(); ++i) {
-    if (outlier.size() > i && !pts[i].active && !outlier[i]) continue;  // rejected otherwise
+    if (!pts[i].active && !outlier[i]) continue;  // rejected otherwise
     double rs, rp;
     prob.residuals(pts[i], &rs, &rp, nullptr);
     z[i] = rs * std::sqrt(prob.sphere_weight(i));
@@ -396,7 +493,7 @@ int reject_outliers(Problem& prob, std::vector<Point>& pts, const FitOptions& op
 // sensors whose spread varies more than white noise would. Bins without per-axis spreads
 // (samples unknown) use (spread/median spread)² and the robust term alone.
 std::vector<bool> find_moving(const FitInput& input, const FitOptions& opt, FitStats* stats,
-                              std::vector<std::string>* messages) {
+                              std::vector<std::string>* messages, std::vector<double>* q_out) {
   const size_t ns = input.sphere.size(), nc = input.circles.size();
   auto reading = [&](size_t i) -> const Reading& {
     return i < ns ? input.sphere[i] : input.circles[i - ns];
@@ -428,6 +525,7 @@ std::vector<bool> find_moving(const FitInput& input, const FitOptions& opt, FitS
     }
     if (!std::isnan(q[i])) known.push_back(q[i]);
   }
+  *q_out = q;
   std::vector<bool> moving(ns + nc, false);
   if (!(opt.moving_sigma > 0) || known.size() < 3) return moving;
   const double q_med = median(known);
@@ -465,6 +563,768 @@ std::vector<bool> find_moving(const FitInput& input, const FitOptions& opt, FitS
         " sigma of a static bin's scatter; the worst " + fmt(worst, 3) +
         "); the rig was still swinging or was knocked; --moving-sigma sets the cut");
   return moving;
+}
+
+// --- 2. Preparation: the ellipsoid start, the points in output units, coverage.
+
+struct Setup {
+  std::vector<Point> pts;
+  std::vector<int> run_ids;  // plane index -> run id
+  Calibration start;         // prescale + affine start
+  bool thermal = false;
+  double t0_c = 20;
+  bool have_sigma = false;  // some readings declare their noise
+  int planes() const { return static_cast<int>(run_ids.size()); }
+};
+
+const Reading& reading_at(const FitInput& input, size_t i) {
+  return i < input.sphere.size() ? input.sphere[i] : input.circles[i - input.sphere.size()];
+}
+
+Status prepare(const FitInput& input, const std::vector<bool>& moving, Setup* su, FitStats* stats,
+               const FitOptions& opt) {
+  const size_t ns = input.sphere.size(), nc = input.circles.size();
+  std::vector<Eigen::RowVector3d> raws;
+  for (size_t i = 0; i < ns + nc; ++i)
+    if (!moving[i]) raws.push_back(reading_at(input, i).raw);
+
+  // Start: the closed-form ellipsoid, split into a pre-scale and a symmetric affine step (the
+  // rotation of the polar decomposition is the gauge that no sphere can see).
+  Result<Ellipsoid> ell = fit_ellipsoid(raws);
+  if (!ell.ok()) return ell.status();
+  // One common scale for all axes: with it the symmetric A of Eq. 3 is the same gauge as the
+  // paper's (a per-axis scale would tilt the frame by a second-order rotation).
+  double common = 0;
+  for (int k = 0; k < 3; ++k) common += 1 / ell->shape.col(k).norm() / 3;
+  Eigen::RowVector3d scale = Eigen::RowVector3d::Constant(common);
+  Eigen::Matrix3d K = scale.asDiagonal() * ell->shape;  // u·K = (r − c)·S
+  Eigen::Matrix3d IA = sqrtm_spd(K * K.transpose());
+  Calibration& start = su->start;
+  start.set_prescale(ell->center, scale);
+  {
+    Eigen::VectorXd p(9);
+    p << IA(0, 0) - 1, IA(1, 1) - 1, IA(2, 2) - 1, IA(0, 1), IA(0, 2), IA(1, 2), 0, 0, 0;
+    start.set_parameters(p);
+  }
+
+  // Declared standard errors in output units; unknown ones take the median of the known ones,
+  // or an arbitrary common value (the noise model scales them to the residual anyway).
+  std::vector<double> known;
+  for (size_t i = 0; i < ns + nc; ++i) {
+    const Reading& r = reading_at(input, i);
+    if (r.sigma.minCoeff() > 0) known.push_back(r.sigma.cwiseQuotient(scale).norm() / std::sqrt(3));
+  }
+  su->have_sigma = !known.empty();
+  const double sig_default = su->have_sigma ? median(known) : 1e-3;
+
+  // Temperatures.
+  double tmin = 1e300, tmax = -1e300, tsum = 0;
+  int tn = 0;
+  for (size_t i = 0; i < ns + nc; ++i) {
+    const Reading& r = reading_at(input, i);
+    if (std::isnan(r.temp_c) || moving[i]) continue;
+    tmin = std::min(tmin, r.temp_c), tmax = std::max(tmax, r.temp_c), tsum += r.temp_c, ++tn;
+  }
+  su->t0_c = tn ? tsum / tn : 20;
+  su->thermal = tn > 0 && tmax - tmin >= opt.min_temperature_span_k;
+
+  std::map<int, int> plane_of_run;
+  for (size_t i = 0; i < ns + nc; ++i) {
+    const Reading& r = reading_at(input, i);
+    Point p;
+    p.raw = r.raw;
+    p.sig = r.sigma.minCoeff() > 0 ? Eigen::RowVector3d(r.sigma.cwiseQuotient(scale))
+                                   : Eigen::RowVector3d::Constant(sig_default);
+    p.temp_c = std::isnan(r.temp_c) ? su->t0_c : r.temp_c;
+    if (i >= ns) {
+      auto it = plane_of_run.find(r.run);
+      if (it == plane_of_run.end()) {
+        it = plane_of_run.emplace(r.run, static_cast<int>(su->run_ids.size())).first;
+        su->run_ids.push_back(r.run);
+      }
+      p.plane = it->second;
+    }
+    p.moving = moving[i];
+    p.active = !moving[i];
+    su->pts.push_back(p);
+  }
+
+  // Coverage: every one of the six axis directions needs readings within 60° of it.
+  const char* names[6] = {"+x", "-x", "+y", "-y", "+z", "-z"};
+  for (int dir = 0; dir < 6; ++dir) {
+    int count = 0;
+    for (const Point& p : su->pts) {
+      if (!p.active) continue;
+      Eigen::RowVector3d a = start.apply(p.raw, p.temp_c);
+      double cosang = a(dir / 2) / a.norm() * (dir % 2 ? -1 : 1);
+      if (cosang > 0.5) ++count;
+    }
+    if (count == 0)
+      return Status(StatusCode::kInsufficientData,
+                    std::string("coverage too poor: no reading within 60° of the sensor's ") +
+                        names[dir] + " axis; record poses over the whole sphere");
+  }
+
+  std::vector<double> norms;
+  for (auto& r : raws) norms.push_back(r.norm());
+  const double med_norm = median(norms);
+  if (med_norm > 0.5 && med_norm < 2) {
+    double s = 0;
+    for (auto& r : raws) s += (r.norm() - 1) * (r.norm() - 1);
+    stats->stages.push_back({"raw", std::sqrt(s / raws.size()), 0});
+  }
+  stats->stages.push_back({"ellipsoid", rms_sphere_points(start, su->pts, false), 9});
+  return Status::Ok();
+}
+
+// --- The noise model.
+
+// The noise model that the residuals of `prob` support (docs/calibration.md, "The noise
+// model"). With r the residual rows, v their declared variances and f = rows/(rows − params)
+// the correction for the fitted parameters, ratio² = f·mean(r²/v):
+// - ratio ≤ 1 (the readings scatter less than they declare: over-declared noise, e.g.
+//   per-sample spreads without n), or no noise declared: scale2 = ratio², model_var = 0;
+// - ratio > 1: scale2 = 1 and model_var such that f·Σ r²/(v + c·model_var) = rows: what the
+//   declared noise does not explain is model error (conservative: it is not averaged down).
+NoiseModel estimate_noise(const Problem& prob, const std::vector<Point>& pts, int params,
+                          bool have_sigma, double* ratio) {
+  std::vector<double> r2, v, c;
+  for (size_t i = 0; i < pts.size(); ++i) {
+    const Point& p = pts[i];
+    if (!p.active) continue;
+    double rs, rp;
+    prob.residuals(p, &rs, &rp, nullptr);
+    if (p.sphere_res) r2.push_back(rs * rs), v.push_back(prob.declared_sphere(i)), c.push_back(4);
+    if (p.planar_res && prob.has_plane(p))
+      r2.push_back(rp * rp), v.push_back(prob.declared_planar(i)), c.push_back(1);
+  }
+  const double n = static_cast<double>(r2.size());
+  NoiseModel out;
+  if (n < 1) return out;
+  const double f = n / std::max(1.0, n - params);
+  double sum = 0;
+  for (size_t i = 0; i < r2.size(); ++i) sum += f * r2[i] / std::max(v[i], 1e-300);
+  const double ratio2 = sum / n;
+  *ratio = std::sqrt(ratio2);
+  if (!have_sigma || ratio2 <= 1) {
+    out.scale2 = ratio2;
+    return out;
+  }
+  auto excess = [&](double s) {  // Σ f r²/(v + c s) − n, decreasing in s
+    double t = 0;
+    for (size_t i = 0; i < r2.size(); ++i) t += f * r2[i] / (v[i] + c[i] * s);
+    return t - n;
+  };
+  double hi = 0;
+  for (size_t i = 0; i < r2.size(); ++i) hi = std::max(hi, f * r2[i] / c[i]);
+  double lo = 0;
+  for (int it = 0; it < 100 && hi > 0; ++it) {
+    const double mid = 0.5 * (lo + hi);
+    (excess(mid) > 0 ? lo : hi) = mid;
+  }
+  out.scale2 = 1;
+  out.model_var = 0.5 * (lo + hi);
+  return out;
+}
+
+bool noise_close(const NoiseModel& a, const NoiseModel& b) {
+  return std::abs(a.scale2 - b.scale2) <= 0.05 * std::max(a.scale2, b.scale2) &&
+         std::abs(a.model_var - b.model_var) <= 0.05 * std::max(a.model_var, b.model_var) + 1e-30;
+}
+
+// σ̄: the typical total noise of one reading per axis, g (median over the sphere rows).
+double typical_sigma(const Problem& prob, const std::vector<Point>& pts) {
+  std::vector<double> v;
+  for (size_t i = 0; i < pts.size(); ++i)
+    if (pts[i].active && pts[i].sphere_res) v.push_back(1 / prob.sphere_weight(i) / 4);
+  return std::sqrt(std::max(median(v), 1e-30));
+}
+
+// The second-difference prior's 1/σ² for a smoothness s on a grid of N (FitOptions::smoothness).
+double smooth_sigma(double s, double sigma_bar, int n_inter) {
+  return s * sigma_bar * std::pow(static_cast<double>(n_inter), -1.5);
+}
+
+// --- Building and solving one model structure.
+
+// `from` with tables on a grid of n_inter in `order`: affine and thermal parameters kept, the
+// tables resampled from from's (piecewise-linear; exact when n_inter is a multiple of from's)
+// or zero.
+Calibration resampled(const Calibration& from, int n_inter, TableOrder order) {
+  Calibration c = from;
+  c.set_tables(n_inter, order);
+  Eigen::VectorXd q = c.parameters();
+  const int n0 = from.n_inter();
+  if (n0 > 0 && n_inter > 0 && from.order() == order) {
+    const int ts = c.table_size();
+    for (int k = 0; k < 3; ++k) {
+      const std::vector<double>& t0 = from.tables()[k];
+      for (int m = 0; m < ts; ++m) {
+        const double x = double(m - n_inter) / n_inter * n0;
+        const int left = std::clamp(static_cast<int>(std::floor(x)), -n0, n0 - 1);
+        const double f = x - left;
+        q(c.table_offset() + k * ts + m) = t0[left + n0] * (1 - f) + t0[left + n0 + 1] * f;
+      }
+    }
+  }
+  c.set_parameters(q);
+  return c;
+}
+
+// Solves prob jointly, or by the paper's sequence (Sec. 3.2.2) when `sequential`.
+Status solve_structure(Problem* prob, std::vector<Point>& pts, bool sequential,
+                       const FitOptions& opt) {
+  for (Point& p : pts) {
+    p.sphere_res = true;
+    p.planar_res = p.plane >= 0;
+  }
+  auto& freem = prob->free_mask();
+  std::fill(freem.begin(), freem.end(), true);
+  prob->gauge = true;
+  const int N = prob->cal().n_inter();
+  if (!sequential || N == 0 || prob->planes() == 0) return prob->solve();
+  // 1: sphere only, |m| ≤ D0/Δ fixed at zero.
+  const int nd0 = static_cast<int>(std::floor(opt.d0 * N));
+  for (Point& p : pts) p.planar_res = false;
+  const int np = prob->cal().parameter_count();
+  for (int j = np; j < prob->total(); ++j) freem[j] = false;
+  auto d0_node = [&](int i) {
+    int rel = i - prob->cal().table_offset();
+    if (rel < 0 || rel >= 3 * prob->cal().table_size()) return false;
+    int m = rel % prob->cal().table_size() - N;
+    return std::abs(m) <= nd0;
+  };
+  for (int i = 0; i < np; ++i) freem[i] = !d0_node(i);
+  Status s = prob->solve();
+  if (!s.ok()) return s;
+  // 2: each run's plane from its points outside the D0 region.
+  prob->init_planes(true);
+  // 3: the D0 entries from the planar constraints of Eq. 16 alone.
+  for (Point& p : pts) {
+    p.sphere_res = false;
+    p.planar_res = p.plane >= 0;
+  }
+  for (int i = 0; i < prob->total(); ++i) freem[i] = d0_node(i);
+  prob->gauge = false;
+  s = prob->solve();
+  for (Point& p : pts) {
+    p.sphere_res = true;
+    p.planar_res = p.plane >= 0;
+  }
+  return s;
+}
+
+// --- 4. Model selection.
+
+// Held-out score of a fit: per test point its χ² under a fixed noise model (the affine stage's,
+// the same for every candidate; sphere row and, on a circle, planar row), their mean per row,
+// and the RMS of |a| − 1.
+struct Score {
+  std::vector<double> z2;
+  double chi2 = 0;
+  double rms_g = 0;
+};
+
+Score score_heldout(const Problem& prob, const std::vector<Point>& pts,
+                    const std::vector<size_t>& test, const NoiseModel& metric) {
+  Score s;
+  double sum = 0, sq = 0;
+  int rows = 0;
+  for (size_t i : test) {
+    double rs, rp;
+    Eigen::RowVector3d a;
+    prob.residuals(pts[i], &rs, &rp, &a);
+    double z = rs * rs / std::max(metric.sphere(prob.declared_sphere(i)), 1e-30);
+    ++rows;
+    if (prob.has_plane(pts[i]))
+      z += rp * rp / std::max(metric.planar(prob.declared_planar(i)), 1e-30), ++rows;
+    s.z2.push_back(z);
+    sum += z;
+    sq += (a.norm() - 1) * (a.norm() - 1);
+  }
+  s.chi2 = rows ? sum / rows : 0;
+  s.rms_g = test.empty() ? 0 : std::sqrt(sq / test.size());
+  return s;
+}
+
+// Paired comparison on the same held-out points: is `a` better than `b` by at least 1 % and by
+// more than two standard errors of the difference?
+bool significantly_better(const Score& a, const Score& b) {
+  const size_t n = std::min(a.z2.size(), b.z2.size());
+  if (n < 2) return a.chi2 < b.chi2;
+  double m = 0, m2 = 0;
+  for (size_t i = 0; i < n; ++i) m += a.z2[i] - b.z2[i];
+  m /= n;
+  for (size_t i = 0; i < n; ++i) m2 += (a.z2[i] - b.z2[i] - m) * (a.z2[i] - b.z2[i] - m);
+  const double se = std::sqrt(m2 / (n - 1) / n);
+  return a.chi2 < 0.99 * b.chi2 && m < -2 * se;
+}
+
+// A chosen structure and the state to start the final fit from.
+struct Choice {
+  int n_inter = 0;
+  TableOrder order = TableOrder::kBeforeAffine;
+  double smooth_sigma_g = 0;  // σ of a second difference (0: no tables)
+  Calibration cal;
+  std::vector<Eigen::RowVector3d> plane_n;
+  std::vector<double> plane_c;
+  NoiseModel noise;      // estimated from the training fit
+  double sigma_bar = 0;  // σ̄ of the affine stage, the unit of FitOptions::smoothness
+  Score score;
+};
+
+Choice choice_of(const Problem& prob, double sigma_g, NoiseModel noise, Score score) {
+  Choice c;
+  c.n_inter = prob.cal().n_inter();
+  c.order = prob.cal().order();
+  c.smooth_sigma_g = sigma_g;
+  c.cal = prob.cal();
+  for (int j = 0; j < prob.planes(); ++j) {
+    c.plane_n.push_back(prob.plane_n(j));
+    c.plane_c.push_back(prob.plane_c(j));
+  }
+  c.noise = noise;
+  c.score = std::move(score);
+  return c;
+}
+
+int parameters_of(int n_inter, bool thermal, int planes) {
+  return 9 + (n_inter > 0 ? 3 * (2 * n_inter + 1) : 0) + (thermal ? 9 : 0) + 4 * planes;
+}
+
+// Where the smoothness starts (FitOptions::smoothness relative to the affine stage's noise):
+// the maximum-marginal-likelihood value of the paper-profile unit, to within the factor 2 of
+// the final search, so that the search is short; any start gives the same result.
+constexpr double kSmoothStart = 256;
+
+// N_inter and order by held-out validation (docs/calibration.md, "Model selection"): a fixed
+// pseudo-random fraction of the sphere and circle points is held out; on the rest the grid is
+// refined 25, 50, 100, ... (each fit started from the coarser one, exactly representable on
+// the finer grid) while the held-out χ² improves significantly. The smoothness is a
+// continuous penalty, the same on every grid; the final fit chooses its weight (REML).
+Result<Choice> select_model(const Setup& su, const Calibration& affine, const NoiseModel& noise,
+                            const FitOptions& opt, FitStats* stats, std::string* why) {
+  std::vector<Point> pts = su.pts;
+  std::vector<size_t> test;
+  int active = 0;
+  for (size_t i = 0; i < pts.size(); ++i) {
+    if (!pts[i].active) continue;
+    ++active;
+    uint64_t h = (i + 1) * 0x9E3779B97F4A7C15ull;
+    h ^= h >> 29;
+    if ((h % 1000) < opt.heldout_fraction * 1000) {
+      pts[i].active = false;
+      test.push_back(i);
+    }
+  }
+  const int n_planes = su.planes();
+  std::vector<int> ladder;
+  if (opt.n_inter > 0) {
+    ladder = {opt.n_inter};
+  } else if (opt.n_inter < 0) {
+    for (int n = 25; 2 * parameters_of(n, su.thermal, n_planes) <= active; n *= 2)
+      ladder.push_back(n);
+  }
+  std::vector<TableOrder> orders;
+  if (opt.order == FitOptions::Order::kAuto)
+    orders = {TableOrder::kAfterAffine, TableOrder::kBeforeAffine};
+  else
+    orders = {opt.order == FitOptions::Order::kAfterAffine ? TableOrder::kAfterAffine
+                                                           : TableOrder::kBeforeAffine};
+
+  auto base = std::make_unique<Problem>(affine, &pts, n_planes, opt);
+  base->noise = noise;
+  base->init_planes(false);
+  if (Status s = solve_structure(base.get(), pts, false, opt); !s.ok()) return s;
+  const double sigma_bar = typical_sigma(*base, pts);
+  Choice best = choice_of(*base, 0, noise, score_heldout(*base, pts, test, noise));
+  best.sigma_bar = sigma_bar;
+  stats->validation.push_back({0, 0, best.score.rms_g, best.score.chi2});
+  if (ladder.empty()) {
+    *why = opt.n_inter == 0 ? "affine only, as asked"
+                            : "affine only: too few readings for tables (25 intervals need " +
+                                  std::to_string(2 * parameters_of(25, su.thermal, n_planes)) +
+                                  ", got " + std::to_string(active) + ")";
+    return best;
+  }
+  const double s = opt.smoothness > 0 ? opt.smoothness : kSmoothStart;
+  const Choice affine_choice = best;
+  std::string order_note, stop_note;
+  bool first_order = true;
+  for (TableOrder order : orders) {
+    Choice cur = affine_choice;
+    std::unique_ptr<Problem> prev;
+    std::string stop;
+    for (int N : ladder) {
+      const Calibration& from = prev ? prev->cal() : base->cal();
+      auto prob = std::make_unique<Problem>(resampled(from, N, order), &pts, n_planes, opt);
+      prob->copy_planes(prev ? *prev : *base);
+      prob->noise = cur.noise;
+      prob->smooth_weight = std::pow(smooth_sigma(s, sigma_bar, N), -2);
+      // A finer grid starts from the coarser fit, which it represents exactly: two steps
+      // decide whether it is better; only the one kept is fitted to convergence.
+      const bool refine = prev != nullptr && opt.n_inter < 0 && !opt.sequential;
+      prob->iteration_limit = refine ? 2 : 0;
+      if (Status st = solve_structure(prob.get(), pts, opt.sequential, opt); !st.ok()) return st;
+      Score sc = score_heldout(*prob, pts, test, noise);
+      stats->validation.push_back({N, s, sc.rms_g, sc.chi2});
+      if (opt.n_inter > 0 || significantly_better(sc, cur.score)) {
+        if (refine) {
+          prob->iteration_limit = 0;
+          if (Status st = prob->solve(); !st.ok()) return st;
+          sc = score_heldout(*prob, pts, test, noise);
+        }
+        double ratio = 0;
+        const NoiseModel nm =
+            estimate_noise(*prob, pts, prob->total() - 4 * n_planes, su.have_sigma, &ratio);
+        cur = choice_of(*prob, smooth_sigma(s, sigma_bar, N), nm, std::move(sc));
+        cur.sigma_bar = sigma_bar;
+        prev = std::move(prob);
+        continue;
+      }
+      stop = "N_inter " + std::to_string(N) + " did not improve the held-out chi2 significantly (" +
+             fmt(sc.chi2, 4) + " against " + fmt(cur.score.chi2, 4) + ")";
+      break;
+    }
+    if (stop.empty() && opt.n_inter < 0)
+      stop = "a finer grid would need more than the " + std::to_string(active) +
+             " readings (two per parameter)";
+    if (orders.size() > 1)
+      order_note += std::string(table_order_name(order)) + " N=" + std::to_string(cur.n_inter) +
+                    ": chi2 " + fmt(cur.score.chi2, 4) + "; ";
+    if (first_order || cur.score.chi2 < best.score.chi2) {
+      best = std::move(cur);
+      stop_note = stop;
+    }
+    first_order = false;
+  }
+  if (orders.size() > 1) stats->order_choice = "held-out: " + order_note;
+  if (best.n_inter == 0)
+    *why = "affine only: tables did not improve the held-out chi2 significantly";
+  else if (opt.n_inter > 0)
+    *why = "N_inter " + std::to_string(best.n_inter) + " as asked";
+  else
+    *why = "N_inter " + std::to_string(best.n_inter) + " by held-out validation (" +
+           std::to_string(test.size()) + " readings held out): " + stop_note;
+  return best;
+}
+
+// The smoothness by maximum marginal likelihood (REML; docs/calibration.md, "Model
+// selection"): with the data weighted by the noise model and the prior's row weight w,
+// −2·log p(data | w) = min over x of [χ²_data + w·|D·x|²] + log det(H_data + w·P) − rank(P)·log w
+// up to a constant. Each ladder step (factor 4) is evaluated from the converged fit to first
+// order in x and exactly in χ²; the walk goes on while the criterion falls. Returns the best
+// smoothness weight.
+double reml_weight(Problem* prob, std::vector<Point>& pts, double* criterion) {
+  const int ts = prob->cal().table_size();
+  if (ts < 3) return prob->smooth_weight;
+  const double rank_p = 3.0 * (ts - 2);
+  const Eigen::VectorXd x0 = prob->get();
+  const Eigen::VectorXd g1 = prob->smoothness_gradient();
+  const double w0 = prob->smooth_weight;
+  (void)pts;
+  auto evaluate = [&](double w, double* out) {
+    Eigen::MatrixXd h = prob->normal;
+    prob->add_smoothness(&h, w - w0);
+    Eigen::LLT<Eigen::MatrixXd> llt(h);
+    if (llt.info() != Eigen::Success) return false;
+    const Eigen::VectorXd delta = -llt.solve((w - w0) * g1);
+    prob->put(x0 + delta);
+    const double save = prob->smooth_weight;
+    prob->smooth_weight = w;
+    const double penalised = prob->chi2_now();
+    prob->smooth_weight = save;
+    prob->put(x0);
+    double logdet = 0;
+    for (int i = 0; i < h.rows(); ++i) logdet += 2 * std::log(llt.matrixLLT()(i, i));
+    *out = penalised + logdet - rank_p * std::log(w);
+    return true;
+  };
+  double best_w = w0, best = 0;
+  if (!evaluate(w0, &best)) return w0;
+  for (double dir : {0.5, 2.0}) {  // a weight 2x smaller is a smoothness √2 larger
+    bool moved = false;
+    for (double w = w0 * dir; w > 1e-12 && w < 1e40; w *= dir) {
+      double c;
+      if (!evaluate(w, &c) || !(c < best)) break;
+      best = c;
+      best_w = w;
+      moved = true;
+    }
+    if (moved) break;
+  }
+  *criterion = best;
+  return best_w;
+}
+
+// --- 5. The final fit.
+
+// Re-estimates the noise model from prob's residuals and refits until it settles (at most
+// three rounds).
+Status settle_noise(Problem* prob, std::vector<Point>& pts, const Setup& su, const FitOptions& opt,
+                    double* ratio) {
+  for (int round = 0; round < 3; ++round) {
+    const NoiseModel nm =
+        estimate_noise(*prob, pts, prob->total() - 4 * prob->planes(), su.have_sigma, ratio);
+    if (noise_close(nm, prob->noise)) return Status::Ok();
+    prob->noise = nm;
+    if (Status s = solve_structure(prob, pts, opt.sequential, opt); !s.ok()) return s;
+  }
+  return Status::Ok();
+}
+
+struct Final {
+  std::unique_ptr<Problem> prob;
+  std::vector<bool> outlier;
+  int restored = 0;
+  double ratio = 0;           // residual ÷ declared noise
+  double smooth_sigma_g = 0;  // the smoothness prior's σ after the final REML step (0: as chosen)
+};
+
+Status fit_final(Setup& su, const Choice& choice, const FitOptions& opt, FitReport* report,
+                 Final* out) {
+  FitStats& stats = report->calibration.stats;
+  std::vector<Point>& pts = su.pts;
+  const int n_planes = su.planes();
+  out->prob = std::make_unique<Problem>(choice.cal, &pts, n_planes, opt);
+  Problem& prob = *out->prob;
+  for (int j = 0; j < n_planes; ++j) {
+    prob.plane_n(j) = choice.plane_n[j];
+    prob.plane_c(j) = choice.plane_c[j];
+  }
+  prob.noise = choice.noise;
+  prob.smooth_weight = choice.n_inter > 0 ? std::pow(choice.smooth_sigma_g, -2) : 0;
+  if (Status s = solve_structure(&prob, pts, opt.sequential, opt); !s.ok()) return s;
+  if (Status s = settle_noise(&prob, pts, su, opt, &out->ratio); !s.ok()) return s;
+  if (choice.n_inter > 0 && opt.smoothness < 0 && !opt.sequential) {
+    for (int round = 0; round < 3; ++round) {
+      double crit = 0;
+      const double w = reml_weight(&prob, pts, &crit);
+      if (w == prob.smooth_weight) break;
+      prob.smooth_weight = w;
+      if (Status s = solve_structure(&prob, pts, false, opt); !s.ok()) return s;
+      if (Status s = settle_noise(&prob, pts, su, opt, &out->ratio); !s.ok()) return s;
+    }
+    out->smooth_sigma_g = std::pow(prob.smooth_weight, -0.5);
+  }
+
+  // A bin flagged as moving comes back when what its motion can add to its mean is within the
+  // noise model's allowance for a static bin (its excess spread, taken as white, adds no more
+  // variance than the noise model allows) and its residuals are within 2σ: on a sensor whose
+  // error is mostly model error (a real hand-held recording) a slightly larger spread does not
+  // make the bin worse than the others; a swinging rig's bin stays out.
+  for (size_t i = 0; i < pts.size(); ++i) {
+    Point& p = pts[i];
+    if (!p.moving) continue;
+    const NoiseModel& nm = prob.noise;
+    if (nm.scale2 * p.excess_var > nm.scale2 * p.static_var + nm.model_var) continue;
+    double rs, rp;
+    prob.residuals(p, &rs, &rp, nullptr);
+    const bool ok = rs * rs * prob.sphere_weight(i) <= 4 &&
+                    (!prob.has_plane(p) || rp * rp * prob.planar_weight(i) <= 4);
+    if (ok) {
+      p.active = true;
+      p.moving = false;
+      ++out->restored;
+    }
+  }
+  if (out->restored > 0) {
+    if (Status s = solve_structure(&prob, pts, opt.sequential, opt); !s.ok()) return s;
+    report->messages.push_back(
+        std::to_string(out->restored) +
+        " of the bins flagged as moving kept: their excess spread adds less than the noise "
+        "model allows and their residuals are within 2 sigma");
+  }
+
+  // Circle runs whose shaft moved: planar χ²/n far above the sphere's.
+  auto reduced_sphere = [&]() {
+    double chi = 0;
+    int n = 0;
+    for (size_t i = 0; i < pts.size(); ++i) {
+      if (!pts[i].active || pts[i].plane >= 0) continue;
+      double rs, rp;
+      prob.residuals(pts[i], &rs, &rp, nullptr);
+      chi += rs * rs * prob.sphere_weight(i);
+      ++n;
+    }
+    return n ? chi / n : 0.0;
+  };
+  if (n_planes > 0) {
+    const double ref = std::max(reduced_sphere(), 1e-12);
+    std::vector<int> bad;
+    for (int j = 0; j < n_planes; ++j) {
+      double chi = 0, sq = 0;
+      int n = 0;
+      for (size_t i = 0; i < pts.size(); ++i) {
+        if (!pts[i].active || pts[i].plane != j) continue;
+        double rs, rp;
+        prob.residuals(pts[i], &rs, &rp, nullptr);
+        chi += rp * rp * prob.planar_weight(i);
+        sq += rp * rp;
+        ++n;
+      }
+      if (n > 0 && chi / n > opt.circle_reject_ratio * ref) {
+        bad.push_back(j);
+        report->messages.push_back(
+            "circle run " + std::to_string(su.run_ids[j]) + " rejected: its plane residual (" +
+            fmt(std::sqrt(sq / n)) + " g RMS) is " + fmt(std::sqrt(chi / n / ref), 2) +
+            "× what the sphere fit leads to expect; the shaft's tilt changed during the run; "
+            "repeat it");
+      }
+    }
+    if (!bad.empty()) {
+      for (Point& p : pts)
+        if (p.plane >= 0 && std::find(bad.begin(), bad.end(), p.plane) != bad.end())
+          p.active = false;
+      for (int j : bad) stats.circle_runs_rejected.push_back(su.run_ids[j]);
+      if (Status s = solve_structure(&prob, pts, opt.sequential, opt); !s.ok()) return s;
+      if (Status s = settle_noise(&prob, pts, su, opt, &out->ratio); !s.ok()) return s;
+    }
+  }
+
+  // Outliers, against the noise model.
+  out->outlier.assign(pts.size(), false);
+  bool changed = false;
+  for (int round = 0; round < 3; ++round) {
+    if (reject_outliers(prob, pts, opt, out->outlier) == 0) break;
+    changed = true;
+    if (Status s = solve_structure(&prob, pts, opt.sequential, opt); !s.ok()) return s;
+  }
+  if (changed)
+    if (Status s = settle_noise(&prob, pts, su, opt, &out->ratio); !s.ok()) return s;
+  return Status::Ok();
+}
+
+// --- 6. Covariance, predicted errors and the summary.
+
+std::string diagnose(bool have_sigma, double ratio, double model_sigma_g) {
+  if (!have_sigma)
+    return "the readings declare no noise (no sx, sy, sz): the noise is taken from the residual, "
+           "which cannot tell model error from noise";
+  if (ratio < 0.5)
+    return "the residual is " + fmt(ratio, 2) +
+           " of the declared noise: the spreads are probably per-sample standard deviations "
+           "with n missing (or the noise is over-declared); the noise is scaled to the residual";
+  if (ratio > 1.5)
+    return "the residual is " + fmt(ratio, 2) +
+           "x the declared noise: the model is too small for this sensor, the poses were not "
+           "static, or the sensor's errors are not white; the excess (" +
+           fmt(model_sigma_g, 3) +
+           " g per axis) is taken as model error in the weights, the cuts and the predicted "
+           "error";
+  return "the residual matches the declared noise (ratio " + fmt(ratio, 3) + ")";
+}
+
+Status finish(const FitInput& input, Setup& su, Final& fin, FitReport* report) {
+  FitStats& stats = report->calibration.stats;
+  Problem& prob = *fin.prob;
+  const size_t ns = input.sphere.size(), nc = input.circles.size();
+  const int n_planes = su.planes();
+  Calibration cal = prob.cal();
+  cal.set_calibration_site(input.site);
+  stats.iterations = prob.iterations;
+  int used = 0, circle_used = 0, moving = 0;
+  for (const Point& p : su.pts) {
+    if (p.active) (p.plane >= 0 ? circle_used : used)++;
+    moving += p.moving;
+  }
+  stats.points_used = used + circle_used;
+  stats.circle_points_used = circle_used;
+  stats.points_rejected_moving = moving;
+  stats.points_restored_moving = fin.restored;
+  stats.points_rejected_outlier =
+      static_cast<int>(std::count(fin.outlier.begin(), fin.outlier.end(), true));
+  const int n_total = prob.total();
+  // Covariance from the final normal matrix (data + priors) on all parameters jointly.
+  for (Point& p : su.pts) {
+    p.sphere_res = true;
+    p.planar_res = p.plane >= 0;
+  }
+  std::fill(prob.free_mask().begin(), prob.free_mask().end(), true);
+  prob.gauge = true;
+  prob.linearize();
+  const int dof = std::max(1, prob.data_rows - n_total);
+  const double red = prob.data_chi2 / dof;
+  stats.reduced_chi2 = red;
+  Eigen::LLT<Eigen::MatrixXd> llt(prob.normal);
+  Eigen::MatrixXd cov =
+      llt.info() == Eigen::Success
+          ? Eigen::MatrixXd(llt.solve(Eigen::MatrixXd::Identity(n_total, n_total)))
+          : Eigen::MatrixXd(prob.normal.ldlt().solve(Eigen::MatrixXd::Identity(n_total, n_total)));
+  cov *= red;
+  const int np = cal.parameter_count();
+  cal.sigma = cov.diagonal().head(np).cwiseMax(0).cwiseSqrt();
+  for (int i = 0; i < 9; ++i)
+    if (cal.sigma(i) > 0.02)
+      return Status(StatusCode::kInsufficientData,
+                    "coverage too poor for the model: the affine parameter " +
+                        cal.parameter_names()[i] + " is uncertain to ±" + fmt(cal.sigma(i)) +
+                        "; record poses over the whole sphere");
+  cal.covariance = cov.topLeftCorner(np, np);
+  stats.declared_ratio = su.have_sigma ? fin.ratio : 0;
+  stats.noise_scale = std::sqrt(prob.noise.scale2);
+  stats.model_sigma_g = std::sqrt(prob.noise.model_var);
+  cal.model_sigma_g = stats.model_sigma_g;
+  stats.diagnosis = diagnose(su.have_sigma, fin.ratio, stats.model_sigma_g);
+
+  double sq = 0, sqp = 0, noise = 0, ang = 0, ang_max = 0;
+  int nsq = 0, nsp = 0;
+  for (const Point& p : su.pts) {
+    if (!p.active) continue;
+    Eigen::RowVector3d a = cal.apply(p.raw, p.temp_c);
+    if (p.plane >= 0) {
+      double rp = prob.plane_n(p.plane).dot(a) - prob.plane_c(p.plane);
+      sqp += rp * rp;
+      ++nsp;
+      continue;
+    }
+    double e = a.norm() - 1;
+    sq += e * e;
+    Eigen::RowVector3d dir = a / a.norm();
+    noise += dir.cwiseProduct(p.sig).squaredNorm();
+    ++nsq;
+    const double sigma_rad = cal.direction_sigma_rad(p.raw, p.temp_c);
+    ang += sigma_rad * sigma_rad;
+    ang_max = std::max(ang_max, sigma_rad);
+  }
+  stats.residual_rms_g = nsq ? std::sqrt(sq / nsq) : 0;
+  stats.planar_rms_g = nsp ? std::sqrt(sqp / nsp) : 0;
+  stats.noise_floor_g = su.have_sigma && nsq ? std::sqrt(noise / nsq) : 0;
+  stats.predicted_angle_rms_rad = nsq ? std::sqrt(ang / nsq) : 0;
+  stats.predicted_angle_max_rad = ang_max;
+  if (cal.n_inter() > 0)
+    stats.stages.push_back({"tables N_inter=" + std::to_string(cal.n_inter()) + " " +
+                                table_order_name(cal.order()) + (n_planes ? " + planar" : ""),
+                            rms_sphere_points(cal, su.pts, false), np});
+  stats.stages.push_back({"final (sphere points)", stats.residual_rms_g, np});
+
+  for (int j = 0; j < n_planes; ++j) {
+    if (std::find(stats.circle_runs_rejected.begin(), stats.circle_runs_rejected.end(),
+                  su.run_ids[j]) != stats.circle_runs_rejected.end())
+      continue;
+    double s2 = 0;
+    int n = 0;
+    for (const Point& p : su.pts)
+      if (p.active && p.plane == j) {
+        double r = prob.plane_n(j).dot(cal.apply(p.raw, p.temp_c)) - prob.plane_c(j);
+        s2 += r * r;
+        ++n;
+      }
+    report->planes.push_back(
+        {su.run_ids[j], prob.plane_n(j), prob.plane_c(j), n ? std::sqrt(s2 / n) : 0});
+  }
+  report->sphere_used.assign(ns, false);
+  report->circles_used.assign(nc, false);
+  report->sphere_moving.assign(ns, false);
+  report->circles_moving.assign(nc, false);
+  for (size_t i = 0; i < su.pts.size(); ++i) {
+    (i < ns ? report->sphere_used[i] : report->circles_used[i - ns]) = su.pts[i].active;
+    (i < ns ? report->sphere_moving[i] : report->circles_moving[i - ns]) = su.pts[i].moving;
+  }
+  FitStats keep = stats;
+  report->calibration = cal;
+  report->calibration.stats = keep;
+  return Status::Ok();
 }
 
 }  // namespace
@@ -538,428 +1398,106 @@ Result<FitReport> fit_calibration(const FitInput& input, const FitOptions& opt) 
   FitStats& stats = report.calibration.stats;
   const size_t ns = input.sphere.size(), nc = input.circles.size();
   stats.points_total = static_cast<int>(ns + nc);
+  // --- 1. Validation and the moving cut.
   if (ns + nc < 9)
     return Status(StatusCode::kInsufficientData,
                   "too few readings: the affine model (9 parameters) needs at least 9, better "
                   "30 or more; got " +
                       std::to_string(ns + nc));
-  auto finite = [](const Reading& r) {
-    return r.raw.allFinite() && r.sigma.allFinite() && !(r.sigma.minCoeff() < 0) &&
-           !std::isinf(r.temp_c);
-  };
   for (size_t i = 0; i < ns + nc; ++i) {
-    const Reading& r = i < ns ? input.sphere[i] : input.circles[i - ns];
-    if (!finite(r))
+    const Reading& r = reading_at(input, i);
+    if (!(r.raw.allFinite() && r.sigma.allFinite() && !(r.sigma.minCoeff() < 0) &&
+          !std::isinf(r.temp_c)))
       return Status(StatusCode::kInvalidInput, std::string(i < ns ? "sphere" : "circles") +
                                                    " reading " +
                                                    std::to_string(i < ns ? i + 1 : i - ns + 1) +
                                                    " is not finite (or has a negative spread)");
   }
+  if (!(opt.smoothness < 0 || opt.smoothness > 0))
+    return Status(StatusCode::kInvalidInput, "the smoothness must be positive, or -1 for auto");
+  std::vector<double> q;
+  const std::vector<bool> moving = find_moving(input, opt, &stats, &report.messages, &q);
 
-  const std::vector<bool> moving = find_moving(input, opt, &stats, &report.messages);
+  // --- 2. Preparation.
   Setup su;
-  std::vector<Eigen::RowVector3d> raws;
-  for (size_t i = 0; i < ns + nc; ++i) {
-    const Reading& r = i < ns ? input.sphere[i] : input.circles[i - ns];
-    if (!moving[i]) raws.push_back(r.raw);
-  }
-  report.sphere_moving.assign(moving.begin(), moving.begin() + ns);
-  report.circles_moving.assign(moving.begin() + ns, moving.end());
-
-  // Start: the closed-form ellipsoid, split into a pre-scale and a symmetric affine step (the
-  // rotation of the polar decomposition is the gauge that no sphere can see).
-  Result<Ellipsoid> ell = fit_ellipsoid(raws);
-  if (!ell.ok()) return ell.status();
-  // One common scale for all axes: with it the symmetric A of Eq. 3 is the same gauge as the
-  // paper's (a per-axis scale would tilt the frame by a second-order rotation).
-  double common = 0;
-  for (int k = 0; k < 3; ++k) common += 1 / ell->shape.col(k).norm() / 3;
-  Eigen::RowVector3d scale = Eigen::RowVector3d::Constant(common);
-  Eigen::Matrix3d K = scale.asDiagonal() * ell->shape;  // u·K = (r − c)·S
-  Eigen::Matrix3d IA = sqrtm_spd(K * K.transpose());
-  Calibration start;
-  start.set_prescale(ell->center, scale);
+  if (Status s = prepare(input, moving, &su, &stats, opt); !s.ok()) return s;
   {
-    Eigen::VectorXd p(9);
-    p << IA(0, 0) - 1, IA(1, 1) - 1, IA(2, 2) - 1, IA(0, 1), IA(0, 2), IA(1, 2), 0, 0, 0;
-    start.set_parameters(p);
-  }
-
-  // Standard errors in output units; unknown ones take the median of the known ones, or an
-  // arbitrary common value (the covariance is scaled by the reduced χ² anyway).
-  std::vector<double> known;
-  for (size_t i = 0; i < ns + nc; ++i) {
-    const Reading& r = i < ns ? input.sphere[i] : input.circles[i - ns];
-    if (r.sigma.minCoeff() > 0) known.push_back(r.sigma.cwiseQuotient(scale).norm() / std::sqrt(3));
-  }
-  const bool have_sigma = !known.empty();
-  const double sig_default = have_sigma ? median(known) : 1e-3;
-
-  // Temperatures.
-  double tmin = 1e300, tmax = -1e300, tsum = 0;
-  int tn = 0;
-  for (size_t i = 0; i < ns + nc; ++i) {
-    const Reading& r = i < ns ? input.sphere[i] : input.circles[i - ns];
-    if (std::isnan(r.temp_c) || moving[i]) continue;
-    tmin = std::min(tmin, r.temp_c), tmax = std::max(tmax, r.temp_c), tsum += r.temp_c, ++tn;
-  }
-  su.t0_c = tn ? tsum / tn : 20;
-  su.thermal = tn > 0 && tmax - tmin >= opt.min_temperature_span_k;
-
-  std::map<int, int> plane_of_run;
-  for (size_t i = 0; i < ns + nc; ++i) {
-    const Reading& r = i < ns ? input.sphere[i] : input.circles[i - ns];
-    Point p;
-    p.raw = r.raw;
-    p.sig = r.sigma.minCoeff() > 0 ? Eigen::RowVector3d(r.sigma.cwiseQuotient(scale))
-                                   : Eigen::RowVector3d::Constant(sig_default);
-    p.temp_c = std::isnan(r.temp_c) ? su.t0_c : r.temp_c;
-    if (i >= ns) {
-      auto it = plane_of_run.find(r.run);
-      if (it == plane_of_run.end()) {
-        it = plane_of_run.emplace(r.run, static_cast<int>(su.run_ids.size())).first;
-        su.run_ids.push_back(r.run);
-      }
-      p.plane = it->second;
-    }
-    p.active = !moving[i];
-    su.pts.push_back(p);
-  }
-  const int n_planes = static_cast<int>(su.run_ids.size());
-
-  // Coverage: every one of the six axis directions needs readings within 60° of it.
-  {
-    const char* names[6] = {"+x", "-x", "+y", "-y", "+z", "-z"};
-    for (int dir = 0; dir < 6; ++dir) {
-      int count = 0;
-      for (const Point& p : su.pts) {
-        if (!p.active) continue;
-        Eigen::RowVector3d a = start.apply(p.raw, p.temp_c);
-        double cosang = a(dir / 2) / a.norm() * (dir % 2 ? -1 : 1);
-        if (cosang > 0.5) ++count;
-      }
-      if (count == 0)
-        return Status(StatusCode::kInsufficientData,
-                      std::string("coverage too poor: no reading within 60° of the sensor's ") +
-                          names[dir] + " axis; record poses over the whole sphere");
+    std::vector<double> sem2;
+    for (const Point& p : su.pts)
+      if (!p.moving) sem2.push_back(p.sig.squaredNorm() / 3);
+    const double typical = median(sem2);
+    for (size_t i = 0; i < su.pts.size(); ++i) {
+      Point& p = su.pts[i];
+      if (!p.moving || std::isnan(q[i])) continue;
+      const bool per_axis = reading_at(input, i).samples > 1;
+      p.static_var = per_axis ? p.sig.squaredNorm() / 3 / q[i] : typical;
+      p.excess_var = (q[i] - 1) * p.static_var;
     }
   }
+  int active = 0;
+  for (const Point& p : su.pts) active += p.active;
+  if (opt.n_inter > 0 && 2 * parameters_of(opt.n_inter, su.thermal, su.planes()) > active)
+    return Status(StatusCode::kInsufficientData,
+                  "too few readings for N_inter = " + std::to_string(opt.n_inter) + ": " +
+                      std::to_string(parameters_of(opt.n_inter, su.thermal, su.planes())) +
+                      " parameters need at least " +
+                      std::to_string(2 * parameters_of(opt.n_inter, su.thermal, su.planes())) +
+                      " readings; got " + std::to_string(active));
 
-  if (!raws.empty()) {
-    double med_norm = 0;
-    std::vector<double> norms;
-    for (auto& r : raws) norms.push_back(r.norm());
-    med_norm = median(norms);
-    if (med_norm > 0.5 && med_norm < 2) {
-      double s = 0;
-      for (auto& r : raws) s += (r.norm() - 1) * (r.norm() - 1);
-      stats.stages.push_back({"raw", std::sqrt(s / raws.size()), 0});
-    }
-  }
-  stats.stages.push_back({"ellipsoid", rms_sphere_points(start, su.pts, false), 9});
-
-  // --- Stage 1: the affine fit of Eq. 3 on all readings as spherical constraints.
+  // --- 3. The affine fit of Eq. 3 (+ the thermal term) and the first noise model.
   std::vector<bool> outlier(su.pts.size(), false);
-  Calibration affine = start;
+  Calibration affine = su.start;
+  NoiseModel noise;
   {
-    Problem prob(start, &su.pts, 0, opt);
-    Status s = prob.solve();
-    if (!s.ok()) return s;
+    auto prob = std::make_unique<Problem>(su.start, &su.pts, 0, opt);
+    if (Status s = prob->solve(); !s.ok()) return s;
     for (int round = 0; round < 3; ++round) {
-      if (reject_outliers(prob, su.pts, opt, outlier) == 0) break;
-      s = prob.solve();
-      if (!s.ok()) return s;
+      if (reject_outliers(*prob, su.pts, opt, outlier) == 0) break;
+      if (Status s = prob->solve(); !s.ok()) return s;
     }
-    affine = prob.cal();
+    stats.stages.push_back({"affine", rms_sphere_points(prob->cal(), su.pts, false), 9});
+    if (su.thermal) {
+      Calibration c = prob->cal();
+      Eigen::VectorXd p = c.parameters();
+      c.set_thermal(true, su.t0_c);
+      Eigen::VectorXd q = Eigen::VectorXd::Zero(c.parameter_count());
+      q.head(9) = p;
+      c.set_parameters(q);
+      prob = std::make_unique<Problem>(c, &su.pts, 0, opt);
+      if (Status s = prob->solve(); !s.ok()) return s;
+      stats.stages.push_back({"affine+thermal", rms_sphere_points(prob->cal(), su.pts, false), 18});
+    }
+    affine = prob->cal();
+    double ratio = 0;
+    noise = estimate_noise(*prob, su.pts, affine.parameter_count(), su.have_sigma, &ratio);
   }
-  stats.stages.push_back({"affine", rms_sphere_points(affine, su.pts, false), 9});
-  if (su.thermal) {
-    Calibration c = affine;
-    Eigen::VectorXd p = c.parameters();
-    c.set_thermal(true, su.t0_c);
-    Eigen::VectorXd q = Eigen::VectorXd::Zero(c.parameter_count());
-    q.head(9) = p;
-    c.set_parameters(q);
-    Problem prob(c, &su.pts, 0, opt);
-    Status s = prob.solve();
-    if (!s.ok()) return s;
-    affine = prob.cal();
-    stats.stages.push_back({"affine+thermal", rms_sphere_points(affine, su.pts, false), 18});
-  }
+  // The affine stage's outliers get their chance again with the full model.
+  for (size_t i = 0; i < su.pts.size(); ++i)
+    if (outlier[i]) su.pts[i].active = true;
 
-  // Builds and solves the full model on the active points.
-  auto fit_full = [&](int n_inter, TableOrder order, std::vector<Point>& pts,
-                      std::unique_ptr<Problem>* out) -> Status {
-    Calibration c = affine;
-    Eigen::VectorXd base = affine.parameters();
-    c.set_tables(n_inter, order);
-    Eigen::VectorXd q = Eigen::VectorXd::Zero(c.parameter_count());
-    q.head(9) = base.head(9);
-    if (affine.thermal()) q.tail(9) = base.tail(9);
-    c.set_parameters(q);
-    *out = std::make_unique<Problem>(c, &pts, n_planes, opt);
-    Problem* prob = out->get();
-    for (Point& p : pts) {
-      p.sphere_res = true;
-      p.planar_res = p.plane >= 0;
-    }
-    const int N = n_inter;
-    const int nd0 = N > 0 ? static_cast<int>(std::floor(opt.d0 * N)) : -1;
-    if (!opt.sequential || N == 0 || n_planes == 0) {
-      prob->init_planes(false);
-      return prob->solve();
-    }
-    // The paper's sequence (Sec. 3.2.2). 1: sphere only, |m| ≤ D0/Δ fixed at zero.
-    for (Point& p : pts) p.planar_res = false;
-    auto& freem = prob->free_mask();
-    const int np = prob->cal().parameter_count();
-    for (int j = np; j < prob->total(); ++j) freem[j] = false;
-    auto d0_node = [&](int i) {
-      int rel = i - prob->cal().table_offset();
-      if (rel < 0 || rel >= 3 * prob->cal().table_size()) return false;
-      int m = rel % prob->cal().table_size() - N;
-      return std::abs(m) <= nd0;
-    };
-    for (int i = 0; i < np; ++i) freem[i] = !d0_node(i);
-    Status s = prob->solve();
-    if (!s.ok()) return s;
-    // 2: each run's plane from its points outside the D0 region.
-    prob->init_planes(true);
-    // 3: the D0 entries from the planar constraints of Eq. 16 alone.
-    for (Point& p : pts) {
-      p.sphere_res = false;
-      p.planar_res = p.plane >= 0;
-    }
-    for (int i = 0; i < prob->total(); ++i) freem[i] = d0_node(i);
-    prob->gauge = false;
-    return prob->solve();
-  };
-
-  // Held-out RMS of |a| − 1 of one structure: fit on the training split, evaluate the rest.
-  auto heldout = [&](int n_inter, TableOrder order, double* rms) -> Status {
-    std::vector<Point> pts = su.pts;
-    std::vector<size_t> test;
-    for (size_t i = 0; i < pts.size(); ++i) {
-      if (!pts[i].active || pts[i].plane >= 0) continue;
-      uint64_t h = (i + 1) * 0x9E3779B97F4A7C15ull;
-      h ^= h >> 29;
-      if ((h % 1000) < opt.heldout_fraction * 1000) {
-        pts[i].active = false;
-        test.push_back(i);
-      }
-    }
-    std::unique_ptr<Problem> prob;
-    Status s = fit_full(n_inter, order, pts, &prob);
-    if (!s.ok()) return s;
-    double sum = 0;
-    for (size_t i : test) {
-      double e = prob->cal().apply(pts[i].raw, pts[i].temp_c).norm() - 1;
-      sum += e * e;
-    }
-    *rms = test.empty() ? 0 : std::sqrt(sum / test.size());
-    return Status::Ok();
-  };
-
-  int active_points = 0;
-  for (const Point& p : su.pts) active_points += p.active;
-  auto params_of = [&](int n_inter) {
-    return 9 + (n_inter > 0 ? 3 * (2 * n_inter + 1) : 0) + (su.thermal ? 9 : 0) + 4 * n_planes;
-  };
-  std::vector<int> candidates;
-  if (opt.n_inter >= 0) {
-    candidates = {opt.n_inter};
-    if (2 * params_of(opt.n_inter) > active_points)
-      return Status(StatusCode::kInsufficientData,
-                    "too few readings for N_inter = " + std::to_string(opt.n_inter) + ": " +
-                        std::to_string(params_of(opt.n_inter)) + " parameters need at least " +
-                        std::to_string(2 * params_of(opt.n_inter)) + " readings; got " +
-                        std::to_string(active_points));
-  } else {
-    for (int c : opt.n_inter_candidates)
-      if (2 * params_of(c) <= active_points) candidates.push_back(c);
-    if (candidates.empty()) candidates = {0};
-  }
-  std::vector<TableOrder> orders;
-  if (opt.order == FitOptions::Order::kAuto)
-    orders = {TableOrder::kAfterAffine, TableOrder::kBeforeAffine};
-  else
-    orders = {opt.order == FitOptions::Order::kAfterAffine ? TableOrder::kAfterAffine
-                                                           : TableOrder::kBeforeAffine};
-
-  int best_n = candidates.front();
-  TableOrder best_order = orders.front();
-  if (candidates.size() > 1 || (orders.size() > 1 && candidates.front() > 0)) {
-    double best = 1e300;
-    std::vector<std::pair<int, TableOrder>> tried;
-    std::string order_note;
-    for (int c : candidates) {
-      for (TableOrder o : orders) {
-        if (c == 0 && o != orders.front()) continue;
-        double rms;
-        Status s = heldout(c, o, &rms);
-        if (!s.ok()) continue;
-        stats.validation.push_back({c, rms});
-        if (orders.size() > 1 && c > 0)
-          order_note +=
-              std::string(table_order_name(o)) + " N=" + std::to_string(c) + ": " + fmt(rms) + "; ";
-        // A larger model must beat the best so far by 1 % to be preferred (no overfitting).
-        if (rms < best * 0.99) {
-          best = rms;
-          best_n = c;
-          best_order = o;
-        }
-      }
-    }
-    if (orders.size() > 1) stats.order_choice = "held-out: " + order_note;
-  }
+  // --- 4. Model selection.
+  Result<Choice> choice = select_model(su, affine, noise, opt, &stats, &stats.selection);
+  if (!choice.ok()) return choice.status();
+  stats.smoothness_sigma_g = choice->smooth_sigma_g;
   if (stats.order_choice.empty())
     stats.order_choice = opt.order == FitOptions::Order::kAuto ? "auto" : "given";
 
-  // --- Final fit on all readings: circle runs whose shaft moved, then outliers, rejected.
-  std::unique_ptr<Problem> prob;
-  Status s = fit_full(best_n, best_order, su.pts, &prob);
-  if (!s.ok()) return s;
-  auto reduced_sphere = [&](Problem& pr) {
-    double chi = 0;
-    int n = 0;
-    for (size_t i = 0; i < su.pts.size(); ++i) {
-      if (!su.pts[i].active || su.pts[i].plane >= 0) continue;
-      double rs, rp;
-      pr.residuals(su.pts[i], &rs, &rp, nullptr);
-      chi += rs * rs * pr.sphere_weight(i);
-      ++n;
-    }
-    return n ? chi / n : 0.0;
-  };
-  if (n_planes > 0) {
-    double ref = std::max(reduced_sphere(*prob), 1e-12);
-    std::vector<int> bad;
-    for (int j = 0; j < n_planes; ++j) {
-      double chi = 0, sq = 0;
-      int n = 0;
-      for (size_t i = 0; i < su.pts.size(); ++i) {
-        if (!su.pts[i].active || su.pts[i].plane != j) continue;
-        double rs, rp;
-        prob->residuals(su.pts[i], &rs, &rp, nullptr);
-        chi += rp * rp * prob->planar_weight(i);
-        sq += rp * rp;
-        ++n;
-      }
-      if (n > 0 && chi / n > opt.circle_reject_ratio * ref) {
-        bad.push_back(j);
-        report.messages.push_back(
-            "circle run " + std::to_string(su.run_ids[j]) + " rejected: its plane residual (" +
-            fmt(std::sqrt(sq / n)) + " g RMS) is " + fmt(std::sqrt(chi / n / ref), 2) +
-            "× what the sphere fit leads to expect; the shaft's tilt changed during the run; "
-            "repeat it");
-      }
-    }
-    if (!bad.empty()) {
-      for (Point& p : su.pts)
-        if (p.plane >= 0 && std::find(bad.begin(), bad.end(), p.plane) != bad.end())
-          p.active = false;
-      for (int j : bad) stats.circle_runs_rejected.push_back(su.run_ids[j]);
-      s = fit_full(best_n, best_order, su.pts, &prob);
-      if (!s.ok()) return s;
-    }
-  }
-  for (int round = 0; round < 3; ++round) {
-    if (reject_outliers(*prob, su.pts, opt, outlier) == 0) break;
-    s = fit_full(best_n, best_order, su.pts, &prob);
-    if (!s.ok()) return s;
-  }
+  // --- 5. The final fit on all readings.
+  Final fin;
+  if (Status s = fit_final(su, choice.value(), opt, &report, &fin); !s.ok()) return s;
 
-  // --- Results: parameters, covariance, statistics.
-  Calibration cal = prob->cal();
-  cal.set_calibration_site(input.site);
-  stats.iterations = prob->iterations;
-  int used = 0, circle_used = 0;
-  for (size_t i = 0; i < su.pts.size(); ++i) {
-    if (su.pts[i].active) (su.pts[i].plane >= 0 ? circle_used : used)++;
+  if (fin.smooth_sigma_g > 0) stats.smoothness_sigma_g = fin.smooth_sigma_g;
+  if (choice->n_inter > 0) {
+    stats.smoothness =
+        stats.smoothness_sigma_g / smooth_sigma(1, choice->sigma_bar, choice->n_inter);
+    stats.selection += "; smoothness " + fmt(stats.smoothness) +
+                       (fin.smooth_sigma_g > 0
+                            ? " by maximum marginal likelihood (REML) under the final noise model"
+                            : " as given") +
+                       " (sigma of a second difference " + fmt(stats.smoothness_sigma_g, 3) + " g)";
   }
-  stats.points_used = used + circle_used;
-  stats.circle_points_used = circle_used;
-  stats.points_rejected_outlier =
-      static_cast<int>(std::count(outlier.begin(), outlier.end(), true));
-  int n_total = prob->total();
-  int free_count = n_total;
-  // Covariance from the final normal matrix (data + priors) on all parameters jointly.
-  for (Point& p : su.pts) {
-    p.sphere_res = true;
-    p.planar_res = p.plane >= 0;
-  }
-  for (int i = 0; i < n_total; ++i) prob->free_mask()[i] = true;
-  prob->gauge = true;
-  prob->linearize();
-  int dof = std::max(1, prob->data_rows - free_count);
-  double red = prob->data_chi2 / dof;
-  stats.reduced_chi2 = have_sigma ? red : 0;
-  Eigen::MatrixXd cov = prob->normal.ldlt().solve(Eigen::MatrixXd::Identity(n_total, n_total));
-  cov *= red;
-  const int np = cal.parameter_count();
-  cal.sigma = cov.diagonal().head(np).cwiseMax(0).cwiseSqrt();
-  for (int i = 0; i < 9; ++i)
-    if (cal.sigma(i) > 0.02)
-      return Status(StatusCode::kInsufficientData,
-                    "coverage too poor for the model: the affine parameter " +
-                        cal.parameter_names()[i] + " is uncertain to ±" + fmt(cal.sigma(i)) +
-                        "; record poses over the whole sphere");
-
-  cal.covariance = cov.topLeftCorner(np, np);
-  double sq = 0, sqp = 0, noise = 0, ang = 0, ang_max = 0;
-  int nsq = 0, nsp = 0;
-  for (size_t i = 0; i < su.pts.size(); ++i) {
-    const Point& p = su.pts[i];
-    if (!p.active) continue;
-    Eigen::RowVector3d a = cal.apply(p.raw, p.temp_c);
-    if (p.plane >= 0) {
-      double rp = prob->plane_n(p.plane).dot(a) - prob->plane_c(p.plane);
-      sqp += rp * rp;
-      ++nsp;
-      continue;
-    }
-    double e = a.norm() - 1;
-    sq += e * e;
-    Eigen::RowVector3d dir = a / a.norm();
-    noise += dir.cwiseProduct(p.sig).squaredNorm();
-    ++nsq;
-    const double sigma_rad = cal.direction_sigma_rad(p.raw, p.temp_c);
-    ang += sigma_rad * sigma_rad;
-    ang_max = std::max(ang_max, sigma_rad);
-  }
-  stats.residual_rms_g = nsq ? std::sqrt(sq / nsq) : 0;
-  stats.planar_rms_g = nsp ? std::sqrt(sqp / nsp) : 0;
-  stats.noise_floor_g = have_sigma && nsq ? std::sqrt(noise / nsq) : 0;
-  stats.predicted_angle_rms_rad = nsq ? std::sqrt(ang / nsq) : 0;
-  stats.predicted_angle_max_rad = ang_max;
-  if (best_n > 0)
-    stats.stages.push_back({"tables N_inter=" + std::to_string(best_n) + " " +
-                                table_order_name(best_order) + (n_planes ? " + planar" : ""),
-                            rms_sphere_points(cal, su.pts, false), np});
-  stats.stages.push_back({"final (sphere points)", stats.residual_rms_g, np});
-
-  for (int j = 0; j < n_planes; ++j) {
-    if (std::find(stats.circle_runs_rejected.begin(), stats.circle_runs_rejected.end(),
-                  su.run_ids[j]) != stats.circle_runs_rejected.end())
-      continue;
-    double s2 = 0;
-    int n = 0;
-    for (const Point& p : su.pts)
-      if (p.active && p.plane == j) {
-        double r = prob->plane_n(j).dot(cal.apply(p.raw, p.temp_c)) - prob->plane_c(j);
-        s2 += r * r;
-        ++n;
-      }
-    report.planes.push_back(
-        {su.run_ids[j], prob->plane_n(j), prob->plane_c(j), n ? std::sqrt(s2 / n) : 0});
-  }
-  report.sphere_used.assign(ns, false);
-  report.circles_used.assign(nc, false);
-  for (size_t i = 0; i < su.pts.size(); ++i)
-    (i < ns ? report.sphere_used[i] : report.circles_used[i - ns]) = su.pts[i].active;
-  FitStats keep = stats;
-  report.calibration = cal;
-  report.calibration.stats = keep;
+  // --- 6. Covariance and summary.
+  if (Status s = finish(input, su, fin, &report); !s.ok()) return s;
   return report;
 }
 

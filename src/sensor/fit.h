@@ -62,10 +62,17 @@ struct FitInput {
 };
 
 struct FitOptions {
-  // N_inter of the tables: -1 chooses among n_inter_candidates by held-out validation; 0 fits
+  // N_inter of the tables: -1 chooses it by held-out validation (docs/calibration.md, "Model
+  // selection"), refining the grid 25, 50, 100, 200, ... while a finer grid improves the
+  // held-out χ² significantly and the data has at least two readings per parameter; 0 fits
   // the affine model only.
   int n_inter = -1;
-  std::vector<int> n_inter_candidates = {0, 10, 25, 50, 100};
+  // Roughness of the tables (dimensionless, scale-free): the second-difference prior has
+  // σ = smoothness · σ̄ · N_inter^(−3/2), with σ̄ the typical total noise of one reading from
+  // the noise model, so that it is the same continuous penalty ∫T''² on every grid and does
+  // not depend on the units or on how the noise is declared. −1 chooses it by held-out
+  // validation (a factor-4 ladder); larger is rougher.
+  double smoothness = -1;
   enum class Order { kAuto, kAfterAffine, kBeforeAffine };
   Order order = Order::kBeforeAffine;
   // Fit everything at once (default) or the paper's sequence (Sec. 3.2.2): affine + tables with
@@ -75,13 +82,12 @@ struct FitOptions {
   // Thermal term: fitted when the readings' temperatures span at least this many K.
   double min_temperature_span_k = 1.0;
   double outlier_sigma = 5;  // robust z beyond which a point is rejected
-  // "Moving" bins (a rig still swinging, a knock): a bin is rejected before the fit when its
+  // "Moving" bins (a rig still swinging, a knock): a bin is flagged before the fit when its
   // spread exceeds a static bin's by more than this many standard deviations of the scatter
-  // that a static bin's spread shows (docs/calibration.md, "Moving bins"); 0 disables the cut.
+  // that a static bin's spread shows (docs/calibration.md, "Moving bins"), and rejected unless
+  // its residuals after the fit are within 2σ of the noise model; 0 disables the cut.
   double moving_sigma = 5;
   double circle_reject_ratio = 4;  // a run's planar χ²/n over the sphere's: the shaft moved
-  // Second-difference prior of the tables: σ of C[m−1] − 2C[m] + C[m+1], in g.
-  double smoothness = 5e-4;
   double heldout_fraction = 0.25;
   int max_iterations = 50;
 };

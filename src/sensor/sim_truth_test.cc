@@ -78,13 +78,16 @@ TEST(MovingCut, FindsSwingingAndKnockedBinsAndKeepsTheStaticOnes) {
   ASSERT_GT(s.spoiled, 60);
   ASSERT_GT(c.spoiled, 30);
   // Every swing of ≥ 0.02 rad and every knock of ≥ 0.3 g raises the spread far above 5 σ of a
-  // static bin's scatter (≈ 4 % for 400 samples); static bins stay below it.
-  EXPECT_EQ(s.spoiled_moving, s.spoiled);
-  EXPECT_EQ(c.spoiled_moving, c.spoiled);
-  EXPECT_EQ(s.spoiled_used + c.spoiled_used, 0);
+  // static bin's scatter (≈ 4 % for 400 samples); static bins stay below it. A flagged bin is
+  // kept only when its excess spread adds less than the noise model allows a static bin and
+  // its residuals are within 2σ: then it is used, and it is a minority of the spoiled bins.
+  EXPECT_EQ(s.spoiled_moving + s.spoiled_used, s.spoiled);
+  EXPECT_EQ(c.spoiled_moving + c.spoiled_used, c.spoiled);
+  EXPECT_LE(s.spoiled_used + c.spoiled_used, (s.spoiled + c.spoiled) / 4);
   EXPECT_LE(s.clean_moving + c.clean_moving, 1);
   EXPECT_EQ(r->calibration.stats.points_rejected_moving,
             s.spoiled_moving + s.clean_moving + c.spoiled_moving + c.clean_moving);
+  EXPECT_EQ(r->calibration.stats.points_restored_moving, s.spoiled_used + c.spoiled_used);
   ASSERT_FALSE(r->messages.empty());
   EXPECT_NE(r->messages.front().find("rejected as moving"), std::string::npos);
 
