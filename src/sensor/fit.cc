@@ -209,6 +209,21 @@ class Problem {
   // χ² of data and priors at the current parameters, with the current weights.
   double chi2_now() { return objective(nullptr, nullptr); }
 
+  // The number of parameters the data determine: tr((H_data + priors)⁻¹·H_data), which the
+  // smoothness prior, the gauge rows and |n| = 1 make smaller than total() (the residuals'
+  // degrees of freedom are rows − this).
+  double effective_parameters() {
+    Eigen::MatrixXd hd, h;
+    Eigen::VectorXd b;
+    priors_off_ = true;
+    objective(&hd, &b);
+    priors_off_ = false;
+    objective(&h, &b);
+    Eigen::LLT<Eigen::MatrixXd> llt(h);
+    if (llt.info() != Eigen::Success) return total();
+    return llt.solve(hd).trace();
+  }
+
   // The normal matrix at the current parameters, without a step (for the covariance).
   void linearize() {
     set_weights();
@@ -360,6 +375,7 @@ class Problem {
     }
     data_chi2 = chi2;
     data_rows = rows;
+    if (priors_off_) return chi2;
 
     // Priors: the table gauge, the second-difference prior, |n| = 1.
     double wg = 1;
@@ -432,6 +448,7 @@ class Problem {
   std::vector<bool> free_;
   std::vector<double> w_sphere_, w_planar_, decl_sphere_, decl_planar_;
   double wg_ = 1;
+  bool priors_off_ = false;
 };
 
 double rms_sphere_points(const Calibration& cal, const std::vector<Point>& pts, bool sphere_only) {
@@ -682,11 +699,12 @@ Status prepare(const FitInput& input, const std::vector<bool>& moving, Setup* su
 // The noise model that the residuals of `prob` support (docs/calibration.md, "The noise
 // model"). With r the residual rows, v their declared variances and f = rows/(rows − params)
 // the correction for the fitted parameters, ratio² = f·mean(r²/v):
-// - ratio ≤ 1 (the readings scatter less than they declare: over-declared noise, e.g.
-//   per-sample spreads without n), or no noise declared: scale2 = ratio², model_var = 0;
+// - ratio² ≤ 1 + 2·√(2/rows) (the readings scatter no more than they declare, to within the
+//   statistical scatter of ratio² itself; or less: over-declared noise, e.g. per-sample
+//   spreads without n), or no noise declared: scale2 = ratio², model_var = 0;
 // - ratio > 1: scale2 = 1 and model_var such that f·Σ r²/(v + c·model_var) = rows: what the
 //   declared noise does not explain is model error (conservative: it is not averaged down).
-NoiseModel estimate_noise(const Problem& prob, const std::vector<Point>& pts, int params,
+NoiseModel estimate_noise(const Problem& prob, const std::vector<Point>& pts, double params,
                           bool have_sigma, double* ratio) {
   std::vector<double> r2, v, c;
   for (size_t i = 0; i < pts.size(); ++i) {
@@ -706,7 +724,9 @@ NoiseModel estimate_noise(const Problem& prob, const std::vector<Point>& pts, in
   for (size_t i = 0; i < r2.size(); ++i) sum += f * r2[i] / std::max(v[i], 1e-300);
   const double ratio2 = sum / n;
   *ratio = std::sqrt(ratio2);
-  if (!have_sigma || ratio2 <= 1) {
+  // An excess within two standard errors of a χ² mean (√(2/rows)) is not evidence of model
+  // error: the declared noise is then scaled, as when it is over-declared.
+  if (!have_sigma || ratio2 <= 1 + 2 * std::sqrt(2 / n)) {
     out.scale2 = ratio2;
     return out;
   }
@@ -1063,9 +1083,9 @@ double reml_weight(Problem* prob, std::vector<Point>& pts, double* criterion) {
 // three rounds).
 Status settle_noise(Problem* prob, std::vector<Point>& pts, const Setup& su, const FitOptions& opt,
                     double* ratio) {
+  const double params = prob->effective_parameters();
   for (int round = 0; round < 3; ++round) {
-    const NoiseModel nm =
-        estimate_noise(*prob, pts, prob->total() - 4 * prob->planes(), su.have_sigma, ratio);
+    const NoiseModel nm = estimate_noise(*prob, pts, params, su.have_sigma, ratio);
     if (noise_close(nm, prob->noise)) return Status::Ok();
     prob->noise = nm;
     if (Status s = solve_structure(prob, pts, opt.sequential, opt); !s.ok()) return s;
@@ -1204,7 +1224,9 @@ std::string diagnose(bool have_sigma, double ratio, double model_sigma_g) {
   if (ratio < 0.5)
     return "the residual is " + fmt(ratio, 2) +
            " of the declared noise: the spreads are probably per-sample standard deviations "
-           "with n missing (or the noise is over-declared); the noise is scaled to the residual";
+           "with n missing (or the noise is over-declared); the noise is scaled to the residual, "
+           "which then cannot tell model error from noise: the predicted error assumes no model "
+           "error; give n to separate them";
   if (ratio > 1.5)
     return "the residual is " + fmt(ratio, 2) +
            "x the declared noise: the model is too small for this sensor, the poses were not "

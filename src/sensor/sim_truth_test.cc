@@ -155,3 +155,87 @@ TEST(PredictedError, MatchesTheErrorAgainstTruthOnHeldOutReadings) {
 
 }  // namespace
 }  // namespace plumb::sensor
+
+namespace plumb::sensor {
+namespace {
+
+// The same readings declared three ways (docs/formats.md allows each) and in other units.
+enum class Declared { kAsRecorded, kSpreadsTimes20, kWithoutN, kCounts };
+
+std::vector<Reading> declared(const std::vector<Reading>& in, Declared how) {
+  std::vector<Reading> out;
+  for (const Reading& r : in) {
+    const Eigen::RowVector3d spread = r.sigma * std::sqrt(double(r.samples));
+    Reading g = r;
+    switch (how) {
+      case Declared::kAsRecorded:
+        break;
+      case Declared::kSpreadsTimes20:
+        g = bin_reading(r.raw, 20 * spread, r.samples, r.temp_c);
+        break;
+      case Declared::kWithoutN:  // as plumb calibrate reads x,y,z,sx,sy,sz without n
+        g = bin_reading(r.raw, spread, 1, r.temp_c);
+        g.samples = 0;
+        break;
+      case Declared::kCounts:  // 16-bit counts centred at 32768, 4096 per g
+        g = bin_reading(Eigen::RowVector3d::Constant(32768) + 4096 * r.raw, 4096 * spread,
+                        r.samples, r.temp_c);
+        break;
+    }
+    g.run = r.run;
+    out.push_back(g);
+  }
+  return out;
+}
+
+// Multiplying every spread by 20, dropping n, or changing the units changes nothing that the
+// data can tell: the calibrated directions stay within 1″ RMS, the chosen model is the same,
+// and the predicted error follows the data, not the declaration (issue 12).
+TEST(NoiseDeclaration, ScalingOrDroppingTheNoiseDoesNotChangeTheCalibration) {
+  const sim::Simulation sphere = simulate(sim::RigKind::kSphere, 4000, 5, 0);
+  const sim::Simulation circles = simulate(sim::RigKind::kCircles, 360, 5, 0);
+  const std::vector<Reading> s0 = sim_readings(sphere.data, false);
+  const std::vector<Reading> c0 = sim_readings(circles.data, true);
+  std::vector<Calibration> cals;
+  for (Declared how :
+       {Declared::kAsRecorded, Declared::kSpreadsTimes20, Declared::kWithoutN, Declared::kCounts}) {
+    FitInput in;
+    in.sphere = declared(s0, how);
+    in.circles = declared(c0, how);
+    Result<FitReport> r = fit_calibration(in, FitOptions{});
+    ASSERT_TRUE(r.ok()) << r.status().message();
+    cals.push_back(r->calibration);
+  }
+  const double arcsec = 206264.806;
+  const Calibration& ref = cals[0];
+  EXPECT_GT(ref.n_inter(), 0);
+  EXPECT_NEAR(ref.stats.declared_ratio, 1, 0.1) << ref.stats.diagnosis;
+  EXPECT_LT(cals[1].stats.declared_ratio, 0.1);
+  EXPECT_NE(cals[1].stats.diagnosis.find("n missing"), std::string::npos);
+  for (size_t k = 1; k < cals.size(); ++k) {
+    SCOPED_TRACE("declaration " + std::to_string(k));
+    EXPECT_EQ(cals[k].n_inter(), ref.n_inter());
+    double sum = 0;
+    int n = 0;
+    for (const Eigen::RowVector3d& d : sim::fibonacci_sphere(2000)) {
+      const Eigen::RowVector3d raw = sim::SensorSimulator(sphere.unit, 1).expected_g(d, 20);
+      const Eigen::RowVector3d in_units =
+          k == 3 ? Eigen::RowVector3d(Eigen::RowVector3d::Constant(32768) + 4096 * raw) : raw;
+      const Eigen::RowVector3d a = ref.apply(raw, 20).normalized();
+      const Eigen::RowVector3d b = cals[k].apply(in_units, 20).normalized();
+      const double ang = std::atan2(a.cross(b).norm(), a.dot(b));
+      sum += ang * ang;
+      ++n;
+    }
+    const double rms = std::sqrt(sum / n) * arcsec;
+    EXPECT_LT(rms, 1.0) << "calibrated directions moved by " << rms << "\" RMS";
+  }
+  // The predicted error follows the data, not the declaration: the recorded noise explains
+  // the residual (no model error), and the scaled noise gives the same prediction.
+  EXPECT_EQ(ref.stats.model_sigma_g, 0) << ref.stats.diagnosis;
+  for (size_t k = 1; k < cals.size(); ++k)
+    EXPECT_NEAR(cals[k].stats.predicted_angle_rms_rad / ref.stats.predicted_angle_rms_rad, 1, 0.02);
+}
+
+}  // namespace
+}  // namespace plumb::sensor
