@@ -121,7 +121,7 @@ TEST(ApplyCmd, PerReadingErrorsFromTheCalibrationAndTheReadingsNoise) {
   std::stringstream ss;
   ss << f.rdbuf();
   std::string v1 = ss.str();
-  v1.replace(v1.find("\"version\": 2"), 12, "\"version\": 1");
+  v1.replace(v1.find("\"version\": 3"), 12, "\"version\": 1");
   v1.erase(v1.find("  \"correlation\""), v1.find("\"fit\"") - v1.find("  \"correlation\""));
   std::ofstream(d / "v1.json") << v1;
   ASSERT_EQ(run_plumb("apply --cal " + (d / "v1.json").string() + " --in " + h + " --out " +

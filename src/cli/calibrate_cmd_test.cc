@@ -97,11 +97,19 @@ TEST(CalibrateCmd, SpoiledBinsAreRejectedAsMoving) {
   ASSERT_GT(spoiled, 40);
   CmdResult r = run("calibrate --sphere " + s + " --n-inter 25 --out " + (d / "cal.json").string());
   ASSERT_EQ(r.rc, 0) << r.out;
-  const std::string note = "note: " + std::to_string(spoiled) + " bins rejected as moving (" +
+  // Every spoiled bin is flagged; each is then rejected, or kept with its excess spread as
+  // extra noise where its residual allows (docs/calibration.md, "Moving bins").
+  const std::string note = "note: " + std::to_string(spoiled) + " bins flagged as moving (" +
                            std::to_string(spoiled) + " sphere, 0 circle)";
   EXPECT_NE(r.out.find(note), std::string::npos) << spoiled << "\n" << r.out;
-  EXPECT_NE(r.out.find(std::to_string(spoiled) + " rejected as moving"), std::string::npos)
-      << r.out;
+  int rejected = -1, kept = 0;
+  const size_t at = r.out.find(" rejected as moving");
+  ASSERT_NE(at, std::string::npos) << r.out;
+  rejected = std::stoi(r.out.substr(r.out.rfind(' ', at - 1) + 1));
+  const size_t k = r.out.find(" of the bins flagged as moving kept");
+  if (k != std::string::npos) kept = std::stoi(r.out.substr(r.out.rfind(' ', k - 1) + 1));
+  EXPECT_EQ(rejected + kept, spoiled) << r.out;
+  EXPECT_GE(rejected, 1) << r.out;
 
   r = run("calibrate --sphere " + s + " --n-inter 25 --moving-sigma 0 --out " +
           (d / "cal0.json").string());

@@ -4,6 +4,8 @@
 #include <memory>
 #include <numbers>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "cli/command.h"
 #include "io/csv.h"
@@ -31,6 +33,24 @@ struct Options {
   int64_t noise_seed = -1;
 };
 
+// --profile names, as docs/simulator.md lists them.
+const std::vector<std::pair<std::string, sim::Profile>> kProfiles = {
+    {"paper", sim::Profile::kPaper},
+    {"ideal", sim::Profile::kIdeal},
+    {"fine-ripple", sim::Profile::kFineRipple},
+    {"cross-axis", sim::Profile::kCrossAxis},
+    {"sign-scale", sim::Profile::kSignScale},
+    {"colored", sim::Profile::kColored}};
+
+sim::Profile profile_named(const std::string& name) {
+  for (const auto& [n, p] : kProfiles)
+    if (n == name) return p;
+  throw CommandError(
+      "--profile must be 'paper', 'ideal', 'fine-ripple', 'cross-axis', 'sign-scale' or "
+      "'colored', got '" +
+      name + "'");
+}
+
 void write_table(const std::string& path, const sim::Table& table, const std::string& comment) {
   io::CsvWriter w(path, table.columns);
   w.comment(comment);
@@ -47,9 +67,7 @@ int run(const Options& o) {
   req.kind = o.kind == "sphere"    ? sim::RigKind::kSphere
              : o.kind == "circles" ? sim::RigKind::kCircles
                                    : sim::RigKind::kStream;
-  if (o.profile != "paper" && o.profile != "ideal")
-    throw CommandError("--profile must be 'paper' or 'ideal', got '" + o.profile + "'");
-  req.profile = o.profile == "ideal" ? sim::Profile::kIdeal : sim::Profile::kPaper;
+  req.profile = profile_named(o.profile);
   req.points = o.points;
   req.seed = o.seed;
   req.temp_c = o.temp_c;
@@ -97,10 +115,14 @@ const bool registered = register_command(
       app.add_option("--points", o->points,
                      "sphere: mesh points; circles: points per run; stream: static poses")
           ->required();
-      app.add_option("--seed", o->seed, "the unit (paper profile) and, with the rest, the noise")
+      app.add_option("--seed", o->seed, "the unit (of the profile) and, with the rest, the noise")
           ->required();
       app.add_option("--temp", o->temp_c, "ambient temperature, °C")->capture_default_str();
-      app.add_option("--profile", o->profile, "paper (a paper-like unit) or ideal")
+      app.add_option("--profile", o->profile,
+                     "the unit's design: paper (a paper-like MMA8453Q), ideal, fine-ripple "
+                     "(12-bit, non-linearity finer than the paper's table), cross-axis (16-bit, "
+                     "channels mix), sign-scale (14-bit, gain differs for w<0 and w>0) or "
+                     "colored (14-bit, offsets wander with time)")
           ->capture_default_str();
       app.add_option("--out", o->out, "output CSV ('-' for standard output)")->required();
       app.add_option("--truth", o->truth, "truth CSV: the true specific force per row");

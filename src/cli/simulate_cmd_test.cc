@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <string>
@@ -95,6 +96,28 @@ TEST_F(SimulateCmd, CirclesAndStream) {
   EXPECT_EQ(s.rows(), st.rows());
 }
 
+// Each other design by its name; the raw stream shows its converter: counts / counts_per_g,
+// finer than the MMA8453Q's 1/256 g.
+TEST_F(SimulateCmd, OtherDesignsByName) {
+  const std::pair<const char*, double> designs[] = {
+      {"fine-ripple", 1024}, {"cross-axis", 16384}, {"sign-scale", 2048}, {"colored", 4096}};
+  for (const auto& [name, counts_per_g] : designs) {
+    const Outcome r = run_plumb(std::string("simulate stream --points 1 --seed 2 --profile ") +
+                                name + " --out " + path("d.csv"));
+    ASSERT_EQ(r.status, 0) << name << ": " << r.err;
+    const plumb::io::CsvTable d = plumb::io::read_csv(path("d.csv"));
+    ASSERT_GT(d.rows(), 100u) << name;
+    int off_the_10_bit_grid = 0;
+    for (size_t row = 0; row < 100; ++row) {
+      const double counts = d.number(row, d.require("x")) * counts_per_g;
+      EXPECT_EQ(counts, std::round(counts)) << name << " row " << row;
+      const double lsb_10_bit = counts * 256 / counts_per_g;
+      off_the_10_bit_grid += lsb_10_bit != std::round(lsb_10_bit);
+    }
+    EXPECT_GT(off_the_10_bit_grid, 50) << name;
+  }
+}
+
 TEST_F(SimulateCmd, BadArgumentsGiveClearErrorsAndTouchNothing) {
   plumb::io::write_file_atomic(path("keep.csv"), "x,y,z\n1,2,3\n");
   Outcome r = run_plumb("simulate sphere --points 0 --seed 1 --out " + path("keep.csv"));
@@ -111,7 +134,9 @@ TEST_F(SimulateCmd, BadArgumentsGiveClearErrorsAndTouchNothing) {
 
   r = run_plumb("simulate sphere --points 5 --seed 1 --profile bogus --out " + path("o.csv"));
   EXPECT_EQ(r.status, 1);
-  EXPECT_EQ(r.err, "plumb simulate: --profile must be 'paper' or 'ideal', got 'bogus'\n");
+  EXPECT_EQ(r.err,
+            "plumb simulate: --profile must be 'paper', 'ideal', 'fine-ripple', 'cross-axis', "
+            "'sign-scale' or 'colored', got 'bogus'\n");
   EXPECT_FALSE(fs::exists(path("o.csv")));
 
   r = run_plumb("simulate sphere --points 5 --seed 1 --shaft-shift-deg 1 --out " + path("o.csv"));

@@ -75,6 +75,7 @@ struct FitStats {
   double declared_ratio = 0;  // RMS residual ÷ declared noise (dof-corrected); 0: none declared
   double noise_scale = 1;     // κ: the factor on the declared noise
   double model_sigma_g = 0;   // σ_model, g per axis: what the declared noise does not explain
+  double wander_sigma_g = 0;  // the part of it correlated in time, not direction (not in cal)
   std::string diagnosis;      // one sentence on residual ÷ noise
   // Model selection (docs/calibration.md, "Model selection"): each candidate tried.
   struct Candidate {

@@ -8,8 +8,12 @@
 // - the same across 6–26 °C with a second temperature set;
 // - the wall time of a full calibration;
 // - variants: affine only, paper order vs tables first, sequential vs joint;
-// - the real Xsens recording (/work/shared/data/xsens-static): held-out |r| − 1 on half of the
-//   static intervals, fitted on the other half, against a plain 9-parameter ellipsoid fit.
+// - the real Xsens recording (../shared/data/xsens-static): held-out |r| − 1 on half of the
+//   static intervals, fitted on the other half, against a plain 9-parameter ellipsoid fit
+//   (realdata_bench compares more recordings, k-fold);
+// - sensors of other designs: error against truth, predicted ÷ measured, and the best the
+//   model class reaches on the same data;
+// It exits non-zero when a goal is missed (the speed, seed 7's 17.8", thermal 17.0", a design).
 // - rigs with 5 % spoiled bins: the moving-bin cut against the truth, and its effect;
 // `--quick` runs a smaller version (for make demo); `--seed N` simulates another unit (7).
 #include <algorithm>
@@ -43,9 +47,10 @@ namespace sim = plumb::sim;
 constexpr double kArcsec = 206264.806;
 
 sim::Simulation run_sim(sim::RigKind kind, int points, double temp_c, uint64_t seed,
-                        double outliers = 0) {
+                        double outliers = 0, sim::Profile profile = sim::Profile::kPaper) {
   sim::SimulationRequest req;
   req.kind = kind;
+  req.profile = profile;
   req.points = points;
   req.seed = seed;
   req.temp_c = temp_c;
@@ -147,6 +152,7 @@ int run_sim_bench(bool quick, uint64_t seed) {
     variants.push_back({"affine only (Eq. 3)", o});
   }
   Calibration best;
+  int rc = 0;
   for (size_t v = 0; v < variants.size(); ++v) {
     auto t0 = std::chrono::steady_clock::now();
     std::clock_t c0 = std::clock();
@@ -155,6 +161,7 @@ int run_sim_bench(bool quick, uint64_t seed) {
     double wall = seconds_since(t0);
     if (!r.ok()) {
       std::printf("  %s: FAILED: %s\n", variants[v].name, r.status().message().c_str());
+      rc = 1;
       continue;
     }
     const Calibration& cal = r->calibration;
@@ -167,7 +174,19 @@ int run_sim_bench(bool quick, uint64_t seed) {
         "%.1f\" RMS (%d points)\n",
         acc.rms_arcsec, acc.p99_arcsec, acc.near_zero_rms_arcsec, acc.near_zero);
     std::printf("    full calibration: %.3f s CPU (one thread), %.3f s wall\n", cpu, wall);
-    if (v == 0) best = cal;
+    if (v == 0) {
+      best = cal;
+      // Goals (issue 12) for the full run: model selection included in 0.5 s of one core,
+      // and no regression from 17.8" on seed 7.
+      if (!quick && wall > 0.5) {
+        std::printf("    MISSED: the default calibration took %.3f s wall (goal 0.5 s)\n", wall);
+        rc = 1;
+      }
+      if (!quick && seed == 7 && acc.rms_arcsec > 17.8) {
+        std::printf("    MISSED: %.1f\" against truth (goal: at most 17.8\")\n", acc.rms_arcsec);
+        rc = 1;
+      }
+    }
   }
 
   // Speed of applying a calibration (the DAQ's per-reading cost).
@@ -197,6 +216,7 @@ int run_sim_bench(bool quick, uint64_t seed) {
     double wall = seconds_since(t0);
     if (!r.ok()) {
       std::printf("  FAILED: %s\n", r.status().message().c_str());
+      rc = 1;
     } else {
       print_stats(r->calibration);
       std::printf("    wall time %.3f s\n", wall);
@@ -204,6 +224,10 @@ int run_sim_bench(bool quick, uint64_t seed) {
           heldout_accuracy(r->calibration, sphere.unit, {6, 11, 16, 21, 26}, quick ? 1000 : 4000);
       std::printf("    held-out 6–26 °C: %.1f\" RMS, near-zero %.1f\"\n", all.rms_arcsec,
                   all.near_zero_rms_arcsec);
+      if (!quick && seed == 7 && all.rms_arcsec > 17.0) {
+        std::printf("    MISSED: %.1f\" across 6–26 °C (goal: at most 17.0\")\n", all.rms_arcsec);
+        rc = 1;
+      }
       for (double t : {6.0, 16.0, 26.0}) {
         Accuracy a = heldout_accuracy(r->calibration, sphere.unit, {t}, quick ? 1000 : 4000);
         Accuracy b = heldout_accuracy(best, sphere.unit, {t}, quick ? 1000 : 4000);
@@ -212,7 +236,7 @@ int run_sim_bench(bool quick, uint64_t seed) {
       }
     }
   }
-  return 0;
+  return rc;
 }
 
 // Rigs with spoiled bins (`plumb simulate --outliers`): what the moving-bin cut rejects,
@@ -258,6 +282,7 @@ int run_moving_bench(bool quick, uint64_t seed) {
   std::vector<double> sorted = spreads;
   std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
   const double med = sorted[sorted.size() / 2];
+  int failed = 0;
   for (const Case& c : cases) {
     FitInput use;
     std::vector<size_t> index;  // input position of each reading used
@@ -275,6 +300,7 @@ int run_moving_bench(bool quick, uint64_t seed) {
     auto r = plumb::sensor::fit_calibration(use, o);
     if (!r.ok()) {
       std::printf("  %s: FAILED: %s\n", c.name, r.status().message().c_str());
+      failed = 1;
       continue;
     }
     int spoiled_cut = 0, clean_cut = 0, spoiled_left = 0, clean_unused = 0;
@@ -309,11 +335,99 @@ int run_moving_bench(bool quick, uint64_t seed) {
         r->calibration.stats.predicted_angle_rms_rad * kArcsec,
         r->calibration.stats.circle_runs_rejected.size(), r->calibration.n_inter());
   }
-  return 0;
+  return failed;
+}
+
+// Sensors of other designs (sim::Profile, docs/simulator.md "Other sensor designs"): for
+// each, the default calibration's held-out error against truth, the ratio of its predicted
+// error to that error on the same held-out directions, and what the model class can reach:
+// the best against truth over neighbouring grids (N_inter / 2, × 2) and smoothness (× 1/8,
+// × 8) on the same data. Goals (issue 12): error ≤ 1.5 × reachable, prediction ÷ error within
+// 0.67–1.5. Returns 1 when a design misses one.
+int run_design_bench(bool quick) {
+  const int n_sphere = quick ? 3000 : 10000;
+  const int n_circle = quick ? 360 : 720;
+  struct Design {
+    const char* name;
+    sim::Profile profile;
+    uint64_t seed;
+  };
+  const Design designs[] = {{"paper", sim::Profile::kPaper, 7},
+                            {"fine-ripple", sim::Profile::kFineRipple, 7},
+                            {"cross-axis", sim::Profile::kCrossAxis, 7},
+                            {"sign-scale", sim::Profile::kSignScale, 7},
+                            {"colored", sim::Profile::kColored, 7}};
+  std::printf(
+      "== sensor designs: %d sphere points + 4 × %d circle points at 20 °C, default fit; "
+      "held-out against truth\n",
+      n_sphere, n_circle);
+  std::printf("  %-12s %8s %10s %10s %10s %8s %8s %8s %7s  %s\n", "design", "N_inter", "smooth",
+              "error\"", "predicted\"", "ratio", "reach\"", "err/rch", "time s", "diagnosis");
+  int missed = 0;
+  for (const Design& d : designs) {
+    sim::Simulation sphere = run_sim(sim::RigKind::kSphere, n_sphere, 20, d.seed, 0, d.profile);
+    sim::Simulation circles = run_sim(sim::RigKind::kCircles, n_circle, 20, d.seed, 0, d.profile);
+    FitInput in;
+    in.sphere = plumb::sensor::sim_readings(sphere.data, false);
+    in.circles = plumb::sensor::sim_readings(circles.data, true);
+    auto t0 = std::chrono::steady_clock::now();
+    auto r = plumb::sensor::fit_calibration(in, FitOptions{});
+    const double wall = seconds_since(t0);
+    if (!r.ok()) {
+      std::printf("  %-12s FAILED: %s\n", d.name, r.status().message().c_str());
+      ++missed;
+      continue;
+    }
+    const Calibration& cal = r->calibration;
+    auto measure = [&](const Calibration& c, double* predicted) {
+      double e2 = 0, p2 = 0;
+      const auto pts = heldout_errors(c, sphere.unit, {20}, quick ? 2000 : 6000);
+      for (const HeldOutPoint& p : pts) {
+        e2 += p.error_rad * p.error_rad;
+        const double s = c.direction_sigma_rad(p.raw, p.temp_c);
+        p2 += s * s;
+      }
+      if (predicted) *predicted = std::sqrt(p2 / pts.size()) * kArcsec;
+      return std::sqrt(e2 / pts.size()) * kArcsec;
+    };
+    double predicted = 0;
+    const double err = measure(cal, &predicted);
+    double reach = err;
+    std::vector<FitOptions> oracle;
+    const int n = cal.n_inter();
+    for (int nn : {n / 2, n * 2}) {
+      if (nn < 1) continue;
+      FitOptions o;
+      o.n_inter = nn;
+      oracle.push_back(o);
+    }
+    for (double f : {1.0 / 8, 8.0}) {
+      if (n < 1) continue;
+      FitOptions o;
+      o.n_inter = n;
+      o.smoothness = cal.stats.smoothness * f;
+      oracle.push_back(o);
+    }
+    for (const FitOptions& o : oracle) {
+      auto q = plumb::sensor::fit_calibration(in, o);
+      if (q.ok()) reach = std::min(reach, measure(q->calibration, nullptr));
+    }
+    const double ratio = predicted / err;
+    const bool ok = err <= 1.5 * reach && ratio >= 0.67 && ratio <= 1.5;
+    missed += !ok;
+    std::printf("  %-12s %8d %10.3g %10.1f %10.1f %8.2f %8.1f %8.2f %7.2f  %s%s\n", d.name, n,
+                cal.stats.smoothness, err, predicted, ratio, reach, err / reach, wall,
+                cal.stats.diagnosis.substr(0, 48).c_str(), ok ? "" : "  MISSED");
+  }
+  std::printf(
+      "  %d of 5 designs missed a goal (error <= 1.5 x reachable, prediction / error "
+      "0.67-1.5)\n",
+      missed);
+  return missed > 0 ? 1 : 0;
 }
 
 int run_xsens_bench() {
-  std::string path = "/work/shared/data/xsens-static/xsens_acc.csv";
+  std::string path = PLUMB_SOURCE_DIR "/../shared/data/xsens-static/xsens_acc.csv";
   std::printf("== real recording: %s\n", path.c_str());
   plumb::io::CsvTable t;
   try {
@@ -368,6 +482,7 @@ int main(int argc, char** argv) {
   }
   int rc = run_sim_bench(quick, seed);
   rc |= run_moving_bench(quick, seed);
+  rc |= run_design_bench(quick);
   if (!quick) rc |= run_xsens_bench();
   return rc;
 }

@@ -81,6 +81,7 @@ json stats_json(const FitStats& s) {
           {"declared_noise_ratio", s.declared_ratio},
           {"noise_scale", s.noise_scale},
           {"model_sigma_g", s.model_sigma_g},
+          {"wander_sigma_g", s.wander_sigma_g},
           {"diagnosis", s.diagnosis},
           {"validation", val},
           {"smoothness", s.smoothness},
@@ -317,6 +318,7 @@ Result<Calibration> parse_calibration_json(std::string_view text) {
       get("declared_noise_ratio", cal.stats.declared_ratio);
       get("noise_scale", cal.stats.noise_scale);
       get("model_sigma_g", cal.stats.model_sigma_g);
+      get("wander_sigma_g", cal.stats.wander_sigma_g);
       get("smoothness", cal.stats.smoothness);
       get("smoothness_sigma_g", cal.stats.smoothness_sigma_g);
       if (f.contains("diagnosis") && f["diagnosis"].is_string())

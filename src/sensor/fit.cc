@@ -43,6 +43,7 @@ std::string fmt(double v, int digits = 3) {
 struct Point {
   Eigen::RowVector3d raw;
   Eigen::RowVector3d sig;  // declared standard error in output units (≈ raw σ / raw scale)
+  Eigen::RowVector3d sig_declared;  // as declared (sig also carries a kept moving bin's excess)
   double temp_c;
   int plane = -1;  // index of its circle run's plane, -1 for sphere points
   bool sphere_res = true;
@@ -77,6 +78,7 @@ class Problem {
     np_ = cal_.parameter_count();
     plane_n_.assign(planes, Eigen::RowVector3d(0, 0, 1));
     plane_c_.assign(planes, 0.0);
+    dead_.assign(planes, false);
     free_.assign(total(), true);
   }
 
@@ -102,6 +104,8 @@ class Problem {
   double& plane_c(int j) { return plane_c_[j]; }
   const Eigen::RowVector3d& plane_n(int j) const { return plane_n_[j]; }
   double plane_c(int j) const { return plane_c_[j]; }
+  // A plane without data (its run rejected): its parameters stay where they are.
+  void kill_plane(int j) { dead_[j] = true; }
   void copy_planes(const Problem& other) {
     for (int j = 0; j < std::min(planes(), other.planes()); ++j) {
       plane_n_[j] = other.plane_n_[j];
@@ -436,6 +440,16 @@ class Problem {
       row.r = plane_n_[j].squaredNorm() - 1;
       add_row(row, wg, false);
     }
+    if (H)
+      for (size_t j = 0; j < dead_.size(); ++j)
+        if (dead_[j])
+          for (int q = 0; q < 4; ++q) {
+            const int i = plane_index(static_cast<int>(j)) + q;
+            H->row(i).setZero();
+            H->col(i).setZero();
+            (*H)(i, i) = 1;
+            (*b)(i) = 0;
+          }
     return chi2;
   }
 
@@ -446,6 +460,7 @@ class Problem {
   std::vector<Eigen::RowVector3d> plane_n_;
   std::vector<double> plane_c_;
   std::vector<bool> free_;
+  std::vector<bool> dead_;
   std::vector<double> w_sphere_, w_planar_, decl_sphere_, decl_planar_;
   double wg_ = 1;
   bool priors_off_ = false;
@@ -473,7 +488,7 @@ Eigen::Matrix3d sqrtm_spd(const Eigen::Matrix3d& m) {
 // robust standard deviations (1.4826 × MAD) of all points are deactivated; returns how many
 // changed state.
 int reject_outliers(Problem& prob, std::vector<Point>& pts, const FitOptions& opt,
-                    std::vector<bool>& outlier) {
+                    std::vector<bool>& outlier, double floor_scale = 0) {
   std::vector<double> z(pts.size(), 0);
   std::vector<double> zs;
   for (size_t i = 0; i < pts.size(); ++i) {
@@ -486,8 +501,14 @@ int reject_outliers(Problem& prob, std::vector<Point>& pts, const FitOptions& op
   double med = median(zs);
   std::vector<double> dev;
   for (double v : zs) dev.push_back(std::abs(v - med));
-  double scale = 1.4826 * median(dev);
+  // Under a settled noise model z is N(0, 1): a point is an outlier only beyond both the
+  // robust scatter and the noise model (with few points the MAD alone can be tiny).
+  double scale = std::max(1.4826 * median(dev), floor_scale);
   int changed = 0;
+  int kept = 0;
+  for (size_t i = 0; i < pts.size(); ++i)
+    if (pts[i].active || outlier[i]) kept += std::abs(z[i] - med) <= opt.outlier_sigma * scale;
+  if (kept < 2 * prob.total()) return 0;  // too few would remain to fit: reject none
   for (size_t i = 0; i < pts.size(); ++i) {
     if (!pts[i].active && !outlier[i]) continue;
     bool bad = std::abs(z[i] - med) > opt.outlier_sigma * scale;
@@ -573,12 +594,14 @@ std::vector<bool> find_moving(const FitInput& input, const FitOptions& opt, FitS
   stats->points_rejected_moving = count;
   if (count > 0)
     messages->push_back(
-        std::to_string(count) + " bin" + (count > 1 ? "s" : "") + " rejected as moving (" +
+        std::to_string(count) + " bin" + (count > 1 ? "s" : "") + " flagged as moving (" +
         std::to_string(sphere_count) + " sphere, " + std::to_string(count - sphere_count) +
         " circle): spread above a static bin's, variance ratio > " +
         fmt(stats->moving_variance_ratio_limit, 3) + " (" + fmt(opt.moving_sigma, 2) +
         " sigma of a static bin's scatter; the worst " + fmt(worst, 3) +
-        "); the rig was still swinging or was knocked; --moving-sigma sets the cut");
+        "): the rig was still swinging or was knocked; each is refitted with its excess "
+        "spread as extra noise and rejected unless its residuals allow it; --moving-sigma "
+        "sets the cut");
   return moving;
 }
 
@@ -652,6 +675,7 @@ Status prepare(const FitInput& input, const std::vector<bool>& moving, Setup* su
     p.raw = r.raw;
     p.sig = r.sigma.minCoeff() > 0 ? Eigen::RowVector3d(r.sigma.cwiseQuotient(scale))
                                    : Eigen::RowVector3d::Constant(sig_default);
+    p.sig_declared = p.sig;
     p.temp_c = std::isnan(r.temp_c) ? su->t0_c : r.temp_c;
     if (i >= ns) {
       auto it = plane_of_run.find(r.run);
@@ -1128,35 +1152,49 @@ Status fit_final(Setup& su, const Choice& choice, const FitOptions& opt, FitRepo
     out->smooth_sigma_g = std::pow(prob.smooth_weight, -0.5);
   }
 
-  // A bin flagged as moving comes back when what its motion can add to its mean is within the
-  // noise model's allowance for a static bin (its excess spread, taken as white, adds no more
-  // variance than the noise model allows) and its residuals are within 2σ: on a sensor whose
-  // error is mostly model error (a real hand-held recording) a slightly larger spread does not
-  // make the bin worse than the others; a swinging rig's bin stays out.
+  // A bin flagged as moving is tried again with its excess spread as extra noise (what its
+  // motion adds to its mean, were the motion white): it is fitted with the rest, and it stays
+  // when its residuals are within 3σ of that noise, else it is rejected as moving. On a sensor
+  // whose error is mostly model error (a real hand-held recording) a somewhat larger spread
+  // does not make a pose worse than the others, and losing it can cost coverage; a bin that a
+  // knock or a swing moved stays out.
+  std::vector<size_t> tried;
   for (size_t i = 0; i < pts.size(); ++i) {
     Point& p = pts[i];
     if (!p.moving) continue;
-    const NoiseModel& nm = prob.noise;
-    if (nm.scale2 * p.excess_var > nm.scale2 * p.static_var + nm.model_var) continue;
-    double rs, rp;
-    prob.residuals(p, &rs, &rp, nullptr);
-    const bool ok = rs * rs * prob.sphere_weight(i) <= 4 &&
-                    (!prob.has_plane(p) || rp * rp * prob.planar_weight(i) <= 4);
-    if (ok) {
-      p.active = true;
-      p.moving = false;
-      ++out->restored;
-    }
+    tried.push_back(i);
+    p.active = true;
+    p.sig = (p.sig.array().square() + p.excess_var).sqrt().matrix();
   }
-  if (out->restored > 0) {
+  if (!tried.empty()) {
     if (Status s = solve_structure(&prob, pts, opt.sequential, opt); !s.ok()) return s;
-    report->messages.push_back(
-        std::to_string(out->restored) +
-        " of the bins flagged as moving kept: their excess spread adds less than the noise "
-        "model allows and their residuals are within 2 sigma");
+    int rejected = 0;
+    for (size_t i : tried) {
+      Point& p = pts[i];
+      double rs, rp;
+      prob.residuals(p, &rs, &rp, nullptr);
+      const bool ok = rs * rs * prob.sphere_weight(i) <= 9 &&
+                      (!prob.has_plane(p) || rp * rp * prob.planar_weight(i) <= 9);
+      if (ok) {
+        p.moving = false;
+        ++out->restored;
+      } else {
+        p.active = false;
+        p.sig = (p.sig.array().square() - p.excess_var).max(0).sqrt().matrix();
+        ++rejected;
+      }
+    }
+    if (rejected > 0)
+      if (Status s = solve_structure(&prob, pts, opt.sequential, opt); !s.ok()) return s;
+    if (out->restored > 0)
+      report->messages.push_back(
+          std::to_string(out->restored) +
+          " of the bins flagged as moving kept, with their excess spread as extra noise: their "
+          "residuals are within 3 sigma of it");
   }
 
-  // Circle runs whose shaft moved: planar χ²/n far above the sphere's.
+  // Circle runs whose shaft moved: planar χ²/n far above the sphere's, both against the
+  // declared noise alone (a model error adds the same to both; a moved shaft only to its run).
   auto reduced_sphere = [&]() {
     double chi = 0;
     int n = 0;
@@ -1164,7 +1202,7 @@ Status fit_final(Setup& su, const Choice& choice, const FitOptions& opt, FitRepo
       if (!pts[i].active || pts[i].plane >= 0) continue;
       double rs, rp;
       prob.residuals(pts[i], &rs, &rp, nullptr);
-      chi += rs * rs * prob.sphere_weight(i);
+      chi += rs * rs / std::max(prob.declared_sphere(i), 1e-300);
       ++n;
     }
     return n ? chi / n : 0.0;
@@ -1179,7 +1217,7 @@ Status fit_final(Setup& su, const Choice& choice, const FitOptions& opt, FitRepo
         if (!pts[i].active || pts[i].plane != j) continue;
         double rs, rp;
         prob.residuals(pts[i], &rs, &rp, nullptr);
-        chi += rp * rp * prob.planar_weight(i);
+        chi += rp * rp / std::max(prob.declared_planar(i), 1e-300);
         sq += rp * rp;
         ++n;
       }
@@ -1196,7 +1234,10 @@ Status fit_final(Setup& su, const Choice& choice, const FitOptions& opt, FitRepo
       for (Point& p : pts)
         if (p.plane >= 0 && std::find(bad.begin(), bad.end(), p.plane) != bad.end())
           p.active = false;
-      for (int j : bad) stats.circle_runs_rejected.push_back(su.run_ids[j]);
+      for (int j : bad) {
+        stats.circle_runs_rejected.push_back(su.run_ids[j]);
+        prob.kill_plane(j);
+      }
       if (Status s = solve_structure(&prob, pts, opt.sequential, opt); !s.ok()) return s;
       if (Status s = settle_noise(&prob, pts, su, opt, &out->ratio); !s.ok()) return s;
     }
@@ -1206,13 +1247,70 @@ Status fit_final(Setup& su, const Choice& choice, const FitOptions& opt, FitRepo
   out->outlier.assign(pts.size(), false);
   bool changed = false;
   for (int round = 0; round < 3; ++round) {
-    if (reject_outliers(prob, pts, opt, out->outlier) == 0) break;
+    if (reject_outliers(prob, pts, opt, out->outlier, 1.0) == 0) break;
     changed = true;
     if (Status s = solve_structure(&prob, pts, opt.sequential, opt); !s.ok()) return s;
   }
   if (changed)
     if (Status s = settle_noise(&prob, pts, su, opt, &out->ratio); !s.ok()) return s;
   return Status::Ok();
+}
+
+// The part of the model error that is correlated in time but not in direction: an offset
+// that wanders (a sensor whose errors are not white). It is noise to the weights, but not a
+// calibration error of any direction, so it does not enter the predicted error. With r the
+// sphere residuals, C_t = mean r_i·r_(i+1) over readings next in time (the input order) and
+// C_s = mean r_i·r_j over each reading's nearest neighbour in direction at least a tenth of the
+// readings (and 50) away in time: a systematic error of the model correlates in both, a wander only
+// in C_t; the wander's variance per axis is (C_t − C_s)/4 (a sphere row is ≈ 2·(|a| − 1)).
+double wander_variance(const Problem& prob, const std::vector<Point>& pts) {
+  std::vector<int> idx;
+  std::vector<Eigen::RowVector3d> dir;
+  std::vector<double> r;
+  for (size_t i = 0; i < pts.size(); ++i) {
+    if (!pts[i].active) continue;
+    double rs, rp;
+    Eigen::RowVector3d a;
+    prob.residuals(pts[i], &rs, &rp, &a);
+    idx.push_back(static_cast<int>(i));
+    dir.push_back(a.normalized());
+    r.push_back(rs);
+  }
+  const size_t n = r.size();
+  if (n < 200) return 0;
+  double ct = 0;
+  int nt = 0;
+  for (size_t k = 0; k + 1 < n; ++k)
+    if ((pts[idx[k]].plane >= 0) == (pts[idx[k + 1]].plane >= 0)) ct += r[k] * r[k + 1], ++nt;
+  // Nearest neighbour in direction, far in time, through a grid of cells of 0.05.
+  constexpr double kCell = 0.05;
+  const int far = std::max(50, static_cast<int>(n / 10));
+  auto key = [](int x, int y, int z) { return (int64_t(x) * 1000 + y) * 1000 + z; };
+  std::map<int64_t, std::vector<int>> grid;
+  auto cell = [&](double v) { return static_cast<int>(std::floor((v + 1.5) / kCell)); };
+  for (size_t k = 0; k < n; ++k)
+    grid[key(cell(dir[k](0)), cell(dir[k](1)), cell(dir[k](2)))].push_back(static_cast<int>(k));
+  double cs = 0;
+  int ns = 0;
+  for (size_t k = 0; k < n; ++k) {
+    const int cx = cell(dir[k](0)), cy = cell(dir[k](1)), cz = cell(dir[k](2));
+    double best = 1e300;
+    int arg = -1;
+    for (int dx = -1; dx <= 1; ++dx)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dz = -1; dz <= 1; ++dz) {
+          auto it = grid.find(key(cx + dx, cy + dy, cz + dz));
+          if (it == grid.end()) continue;
+          for (int j : it->second) {
+            if (std::abs(idx[j] - idx[k]) < far) continue;
+            const double d = (dir[j] - dir[k]).squaredNorm();
+            if (d < best) best = d, arg = j;
+          }
+        }
+    if (arg >= 0) cs += r[k] * r[arg], ++ns;
+  }
+  if (nt < 100 || ns < 100) return 0;
+  return std::max(0.0, (ct / nt - cs / ns) / 4);
 }
 
 // --- 6. Covariance, predicted errors and the summary.
@@ -1286,8 +1384,16 @@ Status finish(const FitInput& input, Setup& su, Final& fin, FitReport* report) {
   stats.declared_ratio = su.have_sigma ? fin.ratio : 0;
   stats.noise_scale = std::sqrt(prob.noise.scale2);
   stats.model_sigma_g = std::sqrt(prob.noise.model_var);
-  cal.model_sigma_g = stats.model_sigma_g;
+  const double wander =
+      prob.noise.model_var > 0 ? std::min(prob.noise.model_var, wander_variance(prob, su.pts)) : 0;
+  stats.wander_sigma_g = std::sqrt(wander);
+  cal.model_sigma_g = std::sqrt(prob.noise.model_var - wander);
   stats.diagnosis = diagnose(su.have_sigma, fin.ratio, stats.model_sigma_g);
+  if (wander > 0.25 * prob.noise.model_var)
+    stats.diagnosis += "; of it, " + fmt(stats.wander_sigma_g, 3) +
+                       " g per axis is correlated in time but not in direction (an offset that "
+                       "wanders), noise rather than a calibration error: the predicted error "
+                       "leaves it out";
 
   double sq = 0, sqp = 0, noise = 0, ang = 0, ang_max = 0;
   int nsq = 0, nsp = 0;
@@ -1303,7 +1409,7 @@ Status finish(const FitInput& input, Setup& su, Final& fin, FitReport* report) {
     double e = a.norm() - 1;
     sq += e * e;
     Eigen::RowVector3d dir = a / a.norm();
-    noise += dir.cwiseProduct(p.sig).squaredNorm();
+    noise += dir.cwiseProduct(p.sig_declared).squaredNorm();
     ++nsq;
     const double sigma_rad = cal.direction_sigma_rad(p.raw, p.temp_c);
     ang += sigma_rad * sigma_rad;

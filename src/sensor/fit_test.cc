@@ -189,13 +189,18 @@ TEST(FitCalibration, OutliersAreRejectedAndCounted) {
   // Radial bumps: a spherical constraint sees only the radial part of an error.
   auto dirs = spiral(1000);
   for (int i = 0; i < 1000; i += 100) in.sphere[i].raw += 0.01 * dirs[i];  // bumps: 50 σ
-  in.sphere[501].spread *= 20;                                             // rig still moving
+  in.sphere[501].spread *= 20;  // a noisy but static bin: its mean is fine, it is kept
+  in.sphere[502].spread *= 20;  // a knock: the spread and a 100 σ error of the mean
+  in.sphere[502].raw += 0.02 * dirs[502];
   FitOptions o;
   o.n_inter = 0;
   Result<FitReport> r = fit_calibration(in, o);
   ASSERT_TRUE(r.ok()) << r.status().message();
   EXPECT_EQ(r->calibration.stats.points_rejected_outlier, 10);
   EXPECT_EQ(r->calibration.stats.points_rejected_moving, 1);
+  EXPECT_EQ(r->calibration.stats.points_restored_moving, 1);
+  EXPECT_TRUE(r->sphere_used[501]);
+  EXPECT_FALSE(r->sphere_used[502]);
   EXPECT_FALSE(r->sphere_used[100]);
   EXPECT_TRUE(r->sphere_used[101]);
   EXPECT_NEAR(r->calibration.stats.residual_rms_g / r->calibration.stats.noise_floor_g, 1, 0.08);

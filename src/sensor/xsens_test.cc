@@ -1,4 +1,4 @@
-// The real Xsens recording (/work/shared/data/xsens-static, README there) through the stream
+// The real Xsens recording (../shared/data/xsens-static, README there) through the stream
 // path: static intervals, an affine calibration, and IMU-TK's reference values.
 #include <gtest/gtest.h>
 
@@ -12,7 +12,8 @@
 namespace plumb::sensor {
 namespace {
 
-const char* kPath = "/work/shared/data/xsens-static/xsens_acc.csv";
+// ../shared/ next to the repository (the project's shared data).
+const char* kPath = PLUMB_SOURCE_DIR "/../shared/data/xsens-static/xsens_acc.csv";
 
 TEST(Xsens, StreamPathMatchesTheReferenceValues) {
   if (!std::filesystem::exists(kPath)) GTEST_SKIP() << kPath << " not present";

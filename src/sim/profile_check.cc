@@ -1,6 +1,7 @@
 #include "sim/profile_check.h"
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
 
 #include "core/status.h"
@@ -51,6 +52,42 @@ double rms_norm_error(const std::vector<Eigen::RowVector3d>& readings) {
   double sum = 0.0;
   for (const auto& r : readings) sum += (r.norm() - 1.0) * (r.norm() - 1.0);
   return std::sqrt(sum / readings.size());
+}
+
+double table_error_variance(const Nonlinearity& nl, int m) {
+  const int grid = 20001;
+  const double step = 2.0 / m;
+  Eigen::MatrixXd a = Eigen::MatrixXd::Zero(m + 1, m + 1);
+  Eigen::VectorXd b = Eigen::VectorXd::Zero(m + 1);
+  auto cell = [&](double x, int& l, double& u) {
+    const double t = (x + 1.0) / step;
+    l = std::min(static_cast<int>(t), m - 1);
+    u = t - l;
+  };
+  for (int k = 0; k < grid; ++k) {
+    const double x = -1.0 + 2.0 * k / (grid - 1);
+    int l;
+    double u;
+    cell(x, l, u);
+    const double y = nl(x);
+    a(l, l) += (1 - u) * (1 - u);
+    a(l, l + 1) += (1 - u) * u;
+    a(l + 1, l) += (1 - u) * u;
+    a(l + 1, l + 1) += u * u;
+    b(l) += (1 - u) * y;
+    b(l + 1) += u * y;
+  }
+  const Eigen::VectorXd c = a.ldlt().solve(b);
+  double sum = 0;
+  for (int k = 0; k < grid; ++k) {
+    const double x = -1.0 + 2.0 * k / (grid - 1);
+    int l;
+    double u;
+    cell(x, l, u);
+    const double e = nl(x) - (c(l) * (1 - u) + c(l + 1) * u);
+    sum += x * x * e * e;
+  }
+  return sum / grid;
 }
 
 ProfileStats measure_profile(const SensorParams& unit, int n_points, double temp_c) {

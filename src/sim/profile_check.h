@@ -27,6 +27,11 @@ AffineCorrection fit_affine(const std::vector<Eigen::RowVector3d>& readings);
 // RMS of |r| − 1 over the readings.
 double rms_norm_error(const std::vector<Eigen::RowVector3d>& readings);
 
+// The best least-squares piecewise-linear table with m intervals over [−1, 1] (hat basis, as
+// Eqs. 8–12) for one channel's non-linearity; returns E[x²·error²] for x uniform (the error's
+// contribution to the variance of |r| − 1 on a uniform sphere).
+double table_error_variance(const Nonlinearity& nl, int m);
+
 struct ProfileStats {
   double raw_rms;            // RMS of |r| − 1 of noise-free readings, uniform sphere
   double affine_rms;         // the same after the best affine fit (Eq. 3)

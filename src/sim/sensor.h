@@ -1,4 +1,5 @@
-// The physics of one simulated accelerometer unit: an MMA8453Q with two thermometers.
+// The physics of one simulated accelerometer unit: an MMA8453Q with two thermometers (the
+// paper's unit), or one of four other designs with different error families.
 //
 // True specific force in, what the node reports out. The model, applied per raw sample, is
 //
@@ -18,11 +19,23 @@
 // The two thermometers sit below and above the chip (Sec. 2.1, 3.3.1): they read T ± half the
 // gradient, plus their own noise, rounded to their resolution.
 //
+// The other designs (docs/simulator.md, "Other sensor designs") extend the chain; each
+// extension is off (zero or empty) by default, and then the unit behaves exactly as above:
+//
+//   w      += Σ_k m_k(t)                                offset wander, Gauss–Markov processes
+//   u_i    = w_i · (1 + s_i⁺) if w_i ≥ 0, else w_i · (1 + s_i⁻)     sign-dependent scale
+//   v_i    = u_i + N_i(u_i) + Σ_{j≠i} (κ_ij · u_i · u_j + κ'_ij · u_j²)   channel mixing
+//   c_i    = clamp(round(counts_per_g · v_i + σ_i · n), count_min, count_max)
+//
+// The wander m_k(t) follows the simulator's clock (sample durations plus advance()); it is
+// constant over a bin and absent from expected_g(), which stays the noise-free truth.
+//
 // Usage:
 //   sim::SensorParams unit = sim::paper_profile(seed);         // a random paper-like unit
 //   sim::SensorSimulator node(unit, noise_seed);
 //   sim::RawSample s = node.sample(f_sensor_g, 22.0);          // one 800 Hz sample
 //   sim::Bin b = node.bin(f_sensor_g, 22.0, 400);              // what the firmware reports
+//   node.advance(1.5);                                         // the rig moves for 1.5 s
 //
 // Deterministic: the same parameters and noise seed give the same samples, bit for bit.
 #pragma once
@@ -66,7 +79,28 @@ struct SensorParams {
 
   std::array<Nonlinearity, 3> nonlinearity;  // N_x, N_y, N_z
 
-  // Readout: 10-bit signed counts at ±2 g (MMA8453Q, 2 g mode).
+  // Sign-dependent scale (the sign-scale design): channel i's gain is 1 + s_i⁺ for w_i ≥ 0
+  // and 1 + s_i⁻ for w_i < 0, applied before N_i. Zero: none.
+  Eigen::RowVector3d sign_scale_pos = Eigen::RowVector3d::Zero();  // s⁺, dimensionless
+  Eigen::RowVector3d sign_scale_neg = Eigen::RowVector3d::Zero();  // s⁻, dimensionless
+
+  // Channel mixing (the cross-axis design), added after N_i: channel i gains
+  // Σ_{j≠i} product(i, j)·u_i·u_j + square(i, j)·u_j². The diagonals are not used (a channel's
+  // own square is part of N_i). Zero: none.
+  Eigen::Matrix3d cross_product_per_g = Eigen::Matrix3d::Zero();  // κ, 1/g
+  Eigen::Matrix3d cross_square_per_g = Eigen::Matrix3d::Zero();   // κ', 1/g
+
+  // Offset wander (the colored design): each component is a first-order Gauss–Markov
+  // process per axis, dm = −m/τ·dt + σ·√(2/τ)·dW, stationary from the start; the components
+  // add to the offsets. Empty: none.
+  struct OffsetWander {
+    double time_constant_s;      // τ, s
+    Eigen::RowVector3d sigma_g;  // stationary standard deviation per axis, g
+  };
+  std::vector<OffsetWander> offset_wander;
+
+  // Readout: 10-bit signed counts at ±2 g (MMA8453Q, 2 g mode). The other designs have
+  // 12-, 14- and 16-bit converters; counts must fit int16.
   Eigen::RowVector3d noise_lsb = Eigen::RowVector3d::Constant(0.98);  // σ per raw sample, LSB
   double counts_per_g = 256.0;                                        // 1 LSB = 3.90625 mg
   int count_min = -512;
@@ -99,10 +133,32 @@ SensorParams paper_profile(uint64_t seed);
 // quantisation and thermometers of the paper profile. For tests and as a reference.
 SensorParams ideal_profile();
 
-// One raw sample: the MMA8453Q output registers (10-bit, two's complement, saturating) and
-// one reading of each thermometer.
+// Four designs whose errors differ in kind from the paper profile's, to test a calibration
+// beyond the paper's assumptions (docs/simulator.md, "Other sensor designs", has the
+// magnitudes and what each one stresses). Each is a random unit drawn from `seed`; all have
+// the paper's thermal drift (13e-5 /K RMS in |r|) and thermometers, and their own offsets,
+// scales, misalignment, noise and converter.
+//
+// 12-bit ±2 g converter (1024 counts/g); the non-linearity's fine structure has wavelengths
+// 0.008–0.04 g, about the 0.01 g node spacing of the paper's 200-interval table, and leaves
+// ≈ 1e-3 after an affine fit.
+SensorParams fine_ripple_profile(uint64_t seed);
+// 16-bit ±2 g converter (16384 counts/g); channel-mixing second-order terms κ, κ' of
+// 2e-4–5e-4 per g that no per-axis table can represent, plus a per-axis part of the paper's
+// shape at a quarter of its size (affine residual 5e-4).
+SensorParams cross_axis_profile(uint64_t seed);
+// 14-bit ±4 g converter (2048 counts/g); the gain of each channel differs by 1e-3–3e-3
+// between positive and negative readings (a kink at zero), plus a small smooth part.
+SensorParams sign_scale_profile(uint64_t seed);
+// 14-bit ±2 g converter (4096 counts/g) with low white noise (2.4e-5 g per 400-sample bin
+// mean) and an offset that wanders: Gauss–Markov, τ = 30–120 s, σ ≈ 1e-4 g per axis, plus
+// two slower components (10 τ, 100 τ; 5e-5 g each).
+SensorParams colored_profile(uint64_t seed);
+
+// One raw sample: the converter's output registers (two's complement, saturating; 10-bit for
+// the MMA8453Q) and one reading of each thermometer.
 struct RawSample {
-  std::array<int16_t, 3> counts;  // [-512, 511]
+  std::array<int16_t, 3> counts;  // [count_min, count_max], [-512, 511] for the MMA8453Q
   double temp_lo_c;
   double temp_hi_c;
 };
@@ -119,8 +175,9 @@ struct Bin {
 };
 
 // Integer accumulation as on the node (8-bit AVR): per axis, the sum of counts (int32) and the
-// sum of squared counts (uint32; n ≤ 16383 keeps it exact at full scale), plus the
-// thermometer readings. finish() turns it into a Bin.
+// sum of squared counts, plus the thermometer readings. finish() turns it into a Bin. The
+// node keeps the squares in a uint32, exact at full scale for 10-bit counts and n ≤ 16383;
+// here they are a uint64, the same numbers for 10-bit counts and exact for 16-bit ones too.
 class BinAccumulator {
  public:
   explicit BinAccumulator(double counts_per_g = 256.0) : counts_per_g_(counts_per_g) {}
@@ -128,7 +185,7 @@ class BinAccumulator {
   void add_temps(double temp_lo_c, double temp_hi_c);
   int n() const { return n_; }
   const std::array<int32_t, 3>& sums() const { return sum_; }
-  const std::array<uint32_t, 3>& sums_of_squares() const { return sumsq_; }
+  const std::array<uint64_t, 3>& sums_of_squares() const { return sumsq_; }
   // Requires n ≥ 1 (spread is 0 for n = 1) and at least one pair of temperatures.
   Bin finish() const;
 
@@ -136,7 +193,7 @@ class BinAccumulator {
   double counts_per_g_;
   int n_ = 0;
   std::array<int32_t, 3> sum_{0, 0, 0};
-  std::array<uint32_t, 3> sumsq_{0, 0, 0};
+  std::array<uint64_t, 3> sumsq_{0, 0, 0};
   int n_temps_ = 0;
   double temp_lo_sum_ = 0.0;
   double temp_hi_sum_ = 0.0;
@@ -149,32 +206,52 @@ class SensorSimulator {
   const SensorParams& params() const { return params_; }
 
   // The noise-free analog output v in g at the nominal scale, before quantisation and
-  // saturation: the exact expectation of a bin mean away from saturation.
+  // saturation: the exact expectation of a bin mean away from saturation (without the offset
+  // wander, which is a random process: the truth a calibration is scored against).
   // f_sensor_g: true specific force in the sensor frame, units of standard gravity.
   // temp_c: the chip's true temperature, °C.
   Eigen::RowVector3d expected_g(const Eigen::RowVector3d& f_sensor_g, double temp_c) const;
 
   // One raw sample at chip temperature temp_c (°C): counts and a fresh reading of each
-  // thermometer.
+  // thermometer. Advances the clock by 1 / sample_rate_hz.
   RawSample sample(const Eigen::RowVector3d& f_sensor_g, double temp_c);
 
   // A static bin of n raw samples (1 ≤ n ≤ 16383) at a constant force and temperature; the
-  // thermometers are read at thermo_rate_hz (at least once per bin).
+  // thermometers are read at thermo_rate_hz (at least once per bin). Advances the clock by
+  // n / sample_rate_hz; the offset wander is taken at the middle of the bin.
   Bin bin(const Eigen::RowVector3d& f_sensor_g, double temp_c, int n);
 
   // A bin during which the force changes (a rig still swinging, a knock): sample k of n sees
-  // f_at_sample(k). Draws the same noise as bin() does for a constant force.
+  // f_at_sample(k). Draws the same noise as bin() does for a constant force, and advances the
+  // clock as bin() does.
   Bin bin_varying(const std::function<Eigen::RowVector3d(int)>& f_at_sample, double temp_c, int n);
+
+  // Idle time between bins (a rig moving), seconds ≥ 0: only the offset wander sees it.
+  void advance(double seconds);
+  // The clock: the duration of all samples so far plus the idle time, s (0 at construction).
+  double time_s() const;
 
   // One thermometer pair reading at chip temperature temp_c.
   std::pair<double, double> read_thermometers(double temp_c);
 
  private:
+  // v for a force, with `extra_offset_g` added to the offsets when the unit has a wander.
+  Eigen::RowVector3d output_g(const Eigen::RowVector3d& f_sensor_g, double temp_c,
+                              const Eigen::RowVector3d& extra_offset_g) const;
+  // The sum of the wander components at time t_s (≥ every earlier request), advancing them.
+  Eigen::RowVector3d wander_g(double t_s);
   std::array<int16_t, 3> quantise(const Eigen::RowVector3d& v_g);
   Bin binned(int n, double temp_c, const std::function<Eigen::RowVector3d(int)>& v_at_sample);
 
   SensorParams params_;
   Rng rng_;
+  // The clock, kept as a sample count plus idle seconds so that it does not drift.
+  int64_t samples_ = 0;
+  double idle_s_ = 0.0;
+  // The wander's own stream (the white noise stays that of rng_), state and its time.
+  Rng wander_rng_;
+  std::vector<Eigen::RowVector3d> wander_state_g_;
+  double wander_time_s_ = 0.0;
 };
 
 }  // namespace plumb::sim

@@ -225,45 +225,6 @@ TEST(PaperProfile, MatchesThePapersStatistics) {
   EXPECT_LT((p.misalignment - Eigen::Matrix3d::Identity()).norm(), 1e-2);
 }
 
-// The best least-squares piecewise-linear table with m intervals over [−1, 1] (hat basis, as
-// Eqs. 8–12) for one channel's non-linearity; returns E[x²·error²] for x uniform (the error's
-// contribution to the variance of |r| − 1 on a uniform sphere).
-double table_error_variance(const Nonlinearity& nl, int m) {
-  const int grid = 20001;
-  const double step = 2.0 / m;
-  Eigen::MatrixXd a = Eigen::MatrixXd::Zero(m + 1, m + 1);
-  Eigen::VectorXd b = Eigen::VectorXd::Zero(m + 1);
-  auto cell = [&](double x, int& l, double& u) {
-    const double t = (x + 1.0) / step;
-    l = std::min(static_cast<int>(t), m - 1);
-    u = t - l;
-  };
-  for (int k = 0; k < grid; ++k) {
-    const double x = -1.0 + 2.0 * k / (grid - 1);
-    int l;
-    double u;
-    cell(x, l, u);
-    const double y = nl(x);
-    a(l, l) += (1 - u) * (1 - u);
-    a(l, l + 1) += (1 - u) * u;
-    a(l + 1, l) += (1 - u) * u;
-    a(l + 1, l + 1) += u * u;
-    b(l) += (1 - u) * y;
-    b(l + 1) += u * y;
-  }
-  const Eigen::VectorXd c = a.ldlt().solve(b);
-  double sum = 0;
-  for (int k = 0; k < grid; ++k) {
-    const double x = -1.0 + 2.0 * k / (grid - 1);
-    int l;
-    double u;
-    cell(x, l, u);
-    const double e = nl(x) - (c(l) * (1 - u) + c(l + 1) * u);
-    sum += x * x * e * e;
-  }
-  return sum / grid;
-}
-
 // "This specific MEMS accelerometer chip ... needs 2N_inter = 200 interpolation intervals"
 // (Sec. 3.1.2): with 100 the table cannot follow the fine structure to well below the 2e-4
 // noise; with 200 it can.

@@ -167,6 +167,7 @@ Simulation sphere(const SimulationRequest& r, SensorSimulator& node, uint64_t se
   for (size_t k = 0; k < points.size(); ++k) {
     const auto& p = points[k];
     t += kSphereMoveS;
+    node.advance(kSphereMoveS);
     const double temp = ambient.at(t + 0.5 * bin_s);
     const auto [b, outlier] = maker.make(p.f_sensor_g, temp);
     t += bin_s;
@@ -197,9 +198,13 @@ Simulation circles(const SimulationRequest& r, SensorSimulator& node, uint64_t s
   const double bin_s = r.bin_samples / node.params().sample_rate_hz;
   double t = 0.0;
   for (int run = 1; run <= 4; ++run) {
-    if (run > 1) t += kAttitudeSwapS;
+    if (run > 1) {
+      t += kAttitudeSwapS;
+      node.advance(kAttitudeSwapS);
+    }
     for (const CirclePoint& p : rig.run(run, r.points, r.gravity)) {
       t += kCircleMoveS;
+      node.advance(kCircleMoveS);
       const double temp = ambient.at(t + 0.5 * bin_s);
       const auto [b, outlier] = maker.make(p.f_sensor_g, temp);
       t += bin_s;
@@ -265,7 +270,22 @@ size_t Table::column(const std::string& name) const {
 }
 
 SensorParams unit_for(const SimulationRequest& request) {
-  return request.profile == Profile::kIdeal ? ideal_profile() : paper_profile(request.seed);
+  switch (request.profile) {
+    case Profile::kPaper:
+      return paper_profile(request.seed);
+    case Profile::kIdeal:
+      return ideal_profile();
+    case Profile::kFineRipple:
+      return fine_ripple_profile(request.seed);
+    case Profile::kCrossAxis:
+      return cross_axis_profile(request.seed);
+    case Profile::kSignScale:
+      return sign_scale_profile(request.seed);
+    case Profile::kColored:
+      return colored_profile(request.seed);
+  }
+  PLUMB_CHECK(false && "unknown profile");
+  return {};
 }
 
 Result<Simulation> simulate(const SimulationRequest& request) {

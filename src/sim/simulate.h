@@ -10,8 +10,9 @@
 //   const sim::Table& data = s->data;    // columns point,x,y,z,sx,sy,sz,n,temp,temp_lo,temp_hi
 //   const sim::Table& truth = s->truth;  // same rows: point,gx,gy,gz,temp_true,... (formats.md)
 //
-// Seeds: the unit is paper_profile(seed) (or ideal_profile()), the same for every kind and
-// temperature, so one seed is one physical unit across sphere, circles and stream runs. The
+// Seeds: the unit is paper_profile(seed) (or ideal_profile(), or another design's
+// xxx_profile(seed): `profile`), the same for every kind and temperature, so one seed is one
+// physical unit across sphere, circles and stream runs. The
 // rig imperfections and the noise come from streams derived from (seed, kind, temp, points),
 // or from noise_seed when given: two runs that differ in any of these are independent.
 #pragma once
@@ -28,7 +29,9 @@
 namespace plumb::sim {
 
 enum class RigKind { kSphere, kCircles, kStream };
-enum class Profile { kPaper, kIdeal };
+// The unit's design (sim/sensor.h): the paper's MMA8453Q, a perfect one, or one of the four
+// other designs (docs/simulator.md, "Other sensor designs").
+enum class Profile { kPaper, kIdeal, kFineRipple, kCrossAxis, kSignScale, kColored };
 // The two-axis rig's mesh: the Fibonacci lattice (exactly `points` points) or the icosahedral
 // geodesic dome with the frequency ν whose 10ν² + 2 vertices are nearest to `points`.
 enum class Mesh { kFibonacci, kGeodesic };
