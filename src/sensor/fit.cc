@@ -943,8 +943,8 @@ constexpr double kSmoothStart = 256;
 
 // N_inter and order by held-out validation (docs/calibration.md, "Model selection"): a fixed
 // pseudo-random fraction of the sphere and circle points is held out; on the rest the grid is
-// refined 25, 50, 100, ... (each fit started from the coarser one, exactly representable on
-// the finer grid) while the held-out χ² improves significantly. The smoothness is a
+// refined 10, 25, 50, 100, ... (each fit started from the coarser one, exactly representable on
+// the doubled grids) while the held-out χ² improves significantly. The smoothness is a
 // continuous penalty, the same on every grid; the final fit chooses its weight (REML).
 Result<Choice> select_model(const Setup& su, const Calibration& affine, const NoiseModel& noise,
                             const FitOptions& opt, FitStats* stats, std::string* why) {
@@ -966,7 +966,9 @@ Result<Choice> select_model(const Setup& su, const Calibration& affine, const No
   if (opt.n_inter > 0) {
     ladder = {opt.n_inter};
   } else if (opt.n_inter < 0) {
-    for (int n = 25; 2 * parameters_of(n, su.thermal, n_planes) <= active; n *= 2)
+    // 10, then 25, 50, 100, ...: the coarsest grid serves small data sets (a few hundred
+    // readings), the doubling ones let each fit start exactly from the one before.
+    for (int n = 10; 2 * parameters_of(n, su.thermal, n_planes) <= active; n = n == 10 ? 25 : 2 * n)
       ladder.push_back(n);
   }
   std::vector<TableOrder> orders;
@@ -986,8 +988,8 @@ Result<Choice> select_model(const Setup& su, const Calibration& affine, const No
   stats->validation.push_back({0, 0, best.score.rms_g, best.score.chi2});
   if (ladder.empty()) {
     *why = opt.n_inter == 0 ? "affine only, as asked"
-                            : "affine only: too few readings for tables (25 intervals need " +
-                                  std::to_string(2 * parameters_of(25, su.thermal, n_planes)) +
+                            : "affine only: too few readings for tables (10 intervals need " +
+                                  std::to_string(2 * parameters_of(10, su.thermal, n_planes)) +
                                   ", got " + std::to_string(active) + ")";
     return best;
   }
@@ -1007,7 +1009,8 @@ Result<Choice> select_model(const Setup& su, const Calibration& affine, const No
       prob->smooth_weight = std::pow(smooth_sigma(s, sigma_bar, N), -2);
       // A finer grid starts from the coarser fit, which it represents exactly: two steps
       // decide whether it is better; only the one kept is fitted to convergence.
-      const bool refine = prev != nullptr && opt.n_inter < 0 && !opt.sequential;
+      const bool refine =
+          prev != nullptr && opt.n_inter < 0 && !opt.sequential && N % prev->cal().n_inter() == 0;
       prob->iteration_limit = refine ? 2 : 0;
       if (Status st = solve_structure(prob.get(), pts, opt.sequential, opt); !st.ok()) return st;
       Score sc = score_heldout(*prob, pts, test, noise);
