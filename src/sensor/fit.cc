@@ -1062,14 +1062,13 @@ Result<Choice> select_model(const Setup& su, const Calibration& affine, const No
 // up to a constant. Each ladder step (factor 4) is evaluated from the converged fit to first
 // order in x and exactly in χ²; the walk goes on while the criterion falls. Returns the best
 // smoothness weight.
-double reml_weight(Problem* prob, std::vector<Point>& pts, double* criterion) {
+double reml_weight(Problem* prob, double* criterion) {
   const int ts = prob->cal().table_size();
   if (ts < 3) return prob->smooth_weight;
   const double rank_p = 3.0 * (ts - 2);
   const Eigen::VectorXd x0 = prob->get();
   const Eigen::VectorXd g1 = prob->smoothness_gradient();
   const double w0 = prob->smooth_weight;
-  (void)pts;
   auto evaluate = [&](double w, double* out) {
     Eigen::MatrixXd h = prob->normal;
     prob->add_smoothness(&h, w - w0);
@@ -1146,7 +1145,7 @@ Status fit_final(Setup& su, const Choice& choice, const FitOptions& opt, FitRepo
   if (choice.n_inter > 0 && opt.smoothness < 0 && !opt.sequential) {
     for (int round = 0; round < 3; ++round) {
       double crit = 0;
-      const double w = reml_weight(&prob, pts, &crit);
+      const double w = reml_weight(&prob, &crit);
       if (w == prob.smooth_weight) break;
       prob.smooth_weight = w;
       if (Status s = solve_structure(&prob, pts, false, opt); !s.ok()) return s;

@@ -12,7 +12,8 @@
 // Recordings: ../shared/data/xsens-static (always), and every CSV under the directories given
 // on the command line (for instance a folder of public recordings): `t,x,y,z` is a stream,
 // `x,y,z[,sx,sy,sz,n]` are poses. The CSVs of one folder whose poses are fewer than 15 each are
-// also pooled into one recording.
+// also pooled into one recording. PLUMB_BENCH_VERBOSE=1 prints each fold;
+// PLUMB_BENCH_NO_MOVING=1 turns the moving-bin cut off (to see what it does).
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
