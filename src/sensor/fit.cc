@@ -3,10 +3,9 @@
 //   1. validate the readings and cut the moving bins (find_moving);
 //   2. prepare: the ellipsoid start, the points in output units, coverage (prepare);
 //   3. the affine (+ thermal) stage and the first noise model (fit_affine_stage);
-//   4. model selection: N_inter, the smoothness and the table order by held-out validation
-//      (select_model);
-//   5. the final fit with the noise model re-estimated, moving bins restored when their
-//      residuals allow it, circle runs and outliers rejected (fit_final);
+//   4. model selection: N_inter and the table order by held-out validation (select_model);
+//   5. the final fit: the noise model re-estimated, the smoothness by REML, moving bins kept
+//      when their residuals allow it, circle runs and outliers rejected (fit_final);
 //   6. covariance, predicted errors and the summary (finish).
 #include "sensor/fit.h"
 
@@ -51,9 +50,9 @@ struct Point {
   bool active = true;
   bool moving = false;  // flagged by the spread cut (inactive unless restored)
   // For a flagged bin: the variance per axis its motion adds to its mean, were the motion
-  // white (declared units): (q − 1)·σ_static², q its variance ratio (find_moving).
+  // white (declared units): (q − 1)·σ_static², q its variance ratio (find_moving) and σ_static²
+  // the declared variance of the bin if static.
   double excess_var = 0;
-  double static_var = 0;  // σ_static², the declared variance per axis of the bin if static
 };
 
 // The noise model of one reading (docs/calibration.md, "The noise model"): per axis, the
@@ -331,14 +330,17 @@ class Problem {
   }
 
  private:
+  // Parameter i held where it is: its row and column of the normal equations become the
+  // identity's, its gradient zero.
+  static void freeze(Eigen::MatrixXd* h, Eigen::VectorXd* b, int i) {
+    h->row(i).setZero();
+    h->col(i).setZero();
+    (*h)(i, i) = 1;
+    (*b)(i) = 0;
+  }
   void fix_frozen(Eigen::MatrixXd* h, Eigen::VectorXd* b) const {
     for (int i = 0; i < total(); ++i)
-      if (!free_[i]) {
-        h->row(i).setZero();
-        h->col(i).setZero();
-        (*h)(i, i) = 1;
-        (*b)(i) = 0;
-      }
+      if (!free_[i]) freeze(h, b, i);
   }
 
   // χ² of data and priors; with H and b, also the Gauss–Newton normal equations H·δ = −b.
@@ -351,8 +353,8 @@ class Problem {
     double chi2 = 0;
     int rows = 0;
     Row rs, rp;
-    // One residual row of weight w into χ² and, with H, into the normal equations (the upper
-    // triangle; mirrored below). Data rows are counted (the reduced χ²), prior rows are not.
+    // One residual row of weight w into χ² and, with H, into the normal equations. Data rows
+    // are counted (the reduced χ²), prior rows are not.
     auto add_row = [&](const Row& row, double w, bool data) {
       chi2 += w * row.r * row.r;
       rows += data;
@@ -443,13 +445,7 @@ class Problem {
     if (H)
       for (size_t j = 0; j < dead_.size(); ++j)
         if (dead_[j])
-          for (int q = 0; q < 4; ++q) {
-            const int i = plane_index(static_cast<int>(j)) + q;
-            H->row(i).setZero();
-            H->col(i).setZero();
-            (*H)(i, i) = 1;
-            (*b)(i) = 0;
-          }
+          for (int q = 0; q < 4; ++q) freeze(H, b, plane_index(static_cast<int>(j)) + q);
     return chi2;
   }
 
@@ -621,8 +617,8 @@ const Reading& reading_at(const FitInput& input, size_t i) {
   return i < input.sphere.size() ? input.sphere[i] : input.circles[i - input.sphere.size()];
 }
 
-Status prepare(const FitInput& input, const std::vector<bool>& moving, Setup* su, FitStats* stats,
-               const FitOptions& opt) {
+Status prepare(const FitInput& input, const std::vector<bool>& moving, const std::vector<double>& q,
+               Setup* su, FitStats* stats, const FitOptions& opt) {
   const size_t ns = input.sphere.size(), nc = input.circles.size();
   std::vector<Eigen::RowVector3d> raws;
   for (size_t i = 0; i < ns + nc; ++i)
@@ -689,6 +685,19 @@ Status prepare(const FitInput& input, const std::vector<bool>& moving, Setup* su
     p.active = !moving[i];
     su->pts.push_back(p);
   }
+  // A flagged bin's excess: per axis (q − 1)·σ_static², σ_static² its declared variance over
+  // q when its spreads are per axis, else the typical declared variance of a static bin.
+  std::vector<double> sem2;
+  for (const Point& p : su->pts)
+    if (!p.moving) sem2.push_back(p.sig.squaredNorm() / 3);
+  const double typical = median(sem2);
+  for (size_t i = 0; i < su->pts.size(); ++i) {
+    Point& p = su->pts[i];
+    if (!p.moving || std::isnan(q[i])) continue;
+    const double static_var =
+        reading_at(input, i).samples > 1 ? p.sig.squaredNorm() / 3 / q[i] : typical;
+    p.excess_var = (q[i] - 1) * static_var;
+  }
 
   // Coverage: every one of the six axis directions needs readings within 60° of it.
   const char* names[6] = {"+x", "-x", "+y", "-y", "+z", "-z"};
@@ -726,7 +735,7 @@ Status prepare(const FitInput& input, const std::vector<bool>& moving, Setup* su
 // - ratio² ≤ 1 + 2·√(2/rows) (the readings scatter no more than they declare, to within the
 //   statistical scatter of ratio² itself; or less: over-declared noise, e.g. per-sample
 //   spreads without n), or no noise declared: scale2 = ratio², model_var = 0;
-// - ratio > 1: scale2 = 1 and model_var such that f·Σ r²/(v + c·model_var) = rows: what the
+// - otherwise: scale2 = 1 and model_var such that f·Σ r²/(v + c·model_var) = rows: what the
 //   declared noise does not explain is model error (conservative: it is not averaged down).
 NoiseModel estimate_noise(const Problem& prob, const std::vector<Point>& pts, double params,
                           bool have_sigma, double* ratio) {
@@ -784,7 +793,7 @@ double typical_sigma(const Problem& prob, const std::vector<Point>& pts) {
   return std::sqrt(std::max(median(v), 1e-30));
 }
 
-// The second-difference prior's 1/σ² for a smoothness s on a grid of N (FitOptions::smoothness).
+// The second-difference prior's σ for a smoothness s on a grid of N (FitOptions::smoothness).
 double smooth_sigma(double s, double sigma_bar, int n_inter) {
   return s * sigma_bar * std::pow(static_cast<double>(n_inter), -1.5);
 }
@@ -856,6 +865,41 @@ Status solve_structure(Problem* prob, std::vector<Point>& pts, bool sequential,
     p.planar_res = p.plane >= 0;
   }
   return s;
+}
+
+// --- 3. The affine stage.
+
+// The affine fit of Eq. 3 on every reading as a spherical constraint, with outliers rejected
+// against the declared noise, then the thermal term if the temperatures span enough; the
+// noise model of its residuals starts the selection. Its outliers are active again after it:
+// the full model judges them anew.
+Status fit_affine_stage(Setup& su, const FitOptions& opt, FitStats* stats, Calibration* affine,
+                        NoiseModel* noise) {
+  std::vector<bool> outlier(su.pts.size(), false);
+  auto prob = std::make_unique<Problem>(su.start, &su.pts, 0, opt);
+  if (Status s = prob->solve(); !s.ok()) return s;
+  for (int round = 0; round < 3; ++round) {
+    if (reject_outliers(*prob, su.pts, opt, outlier) == 0) break;
+    if (Status s = prob->solve(); !s.ok()) return s;
+  }
+  stats->stages.push_back({"affine", rms_sphere_points(prob->cal(), su.pts, false), 9});
+  if (su.thermal) {
+    Calibration c = prob->cal();
+    Eigen::VectorXd p = c.parameters();
+    c.set_thermal(true, su.t0_c);
+    Eigen::VectorXd q = Eigen::VectorXd::Zero(c.parameter_count());
+    q.head(9) = p;
+    c.set_parameters(q);
+    prob = std::make_unique<Problem>(c, &su.pts, 0, opt);
+    if (Status s = prob->solve(); !s.ok()) return s;
+    stats->stages.push_back({"affine+thermal", rms_sphere_points(prob->cal(), su.pts, false), 18});
+  }
+  *affine = prob->cal();
+  double ratio = 0;
+  *noise = estimate_noise(*prob, su.pts, affine->parameter_count(), su.have_sigma, &ratio);
+  for (size_t i = 0; i < su.pts.size(); ++i)
+    if (outlier[i]) su.pts[i].active = true;
+  return Status::Ok();
 }
 
 // --- 4. Model selection.
@@ -1059,10 +1103,10 @@ Result<Choice> select_model(const Setup& su, const Calibration& affine, const No
 // The smoothness by maximum marginal likelihood (REML; docs/calibration.md, "Model
 // selection"): with the data weighted by the noise model and the prior's row weight w,
 // −2·log p(data | w) = min over x of [χ²_data + w·|D·x|²] + log det(H_data + w·P) − rank(P)·log w
-// up to a constant. Each ladder step (factor 4) is evaluated from the converged fit to first
-// order in x and exactly in χ²; the walk goes on while the criterion falls. Returns the best
-// smoothness weight.
-double reml_weight(Problem* prob, double* criterion) {
+// up to a constant. Each ladder step (factor 2 in w) is evaluated from the converged fit to
+// first order in x and exactly in χ²; the walk goes on while the criterion falls. Returns the
+// best smoothness weight.
+double reml_weight(Problem* prob) {
   const int ts = prob->cal().table_size();
   if (ts < 3) return prob->smooth_weight;
   const double rank_p = 3.0 * (ts - 2);
@@ -1099,7 +1143,6 @@ double reml_weight(Problem* prob, double* criterion) {
     }
     if (moved) break;
   }
-  *criterion = best;
   return best_w;
 }
 
@@ -1123,8 +1166,8 @@ struct Final {
   std::unique_ptr<Problem> prob;
   std::vector<bool> outlier;
   int restored = 0;
-  double ratio = 0;           // residual ÷ declared noise
-  double smooth_sigma_g = 0;  // the smoothness prior's σ after the final REML step (0: as chosen)
+  double ratio = 0;   // residual ÷ declared noise
+  bool reml = false;  // the smoothness was chosen by REML (else as the selection left it)
 };
 
 Status fit_final(Setup& su, const Choice& choice, const FitOptions& opt, FitReport* report,
@@ -1144,14 +1187,13 @@ Status fit_final(Setup& su, const Choice& choice, const FitOptions& opt, FitRepo
   if (Status s = settle_noise(&prob, pts, su, opt, &out->ratio); !s.ok()) return s;
   if (choice.n_inter > 0 && opt.smoothness < 0 && !opt.sequential) {
     for (int round = 0; round < 3; ++round) {
-      double crit = 0;
-      const double w = reml_weight(&prob, &crit);
+      const double w = reml_weight(&prob);
       if (w == prob.smooth_weight) break;
       prob.smooth_weight = w;
       if (Status s = solve_structure(&prob, pts, false, opt); !s.ok()) return s;
       if (Status s = settle_noise(&prob, pts, su, opt, &out->ratio); !s.ok()) return s;
     }
-    out->smooth_sigma_g = std::pow(prob.smooth_weight, -0.5);
+    out->reml = true;
   }
 
   // A bin flagged as moving is tried again with its excess spread as extra noise (what its
@@ -1182,7 +1224,7 @@ Status fit_final(Setup& su, const Choice& choice, const FitOptions& opt, FitRepo
         ++out->restored;
       } else {
         p.active = false;
-        p.sig = (p.sig.array().square() - p.excess_var).max(0).sqrt().matrix();
+        p.sig = p.sig_declared;
         ++rejected;
       }
     }
@@ -1550,20 +1592,7 @@ Result<FitReport> fit_calibration(const FitInput& input, const FitOptions& opt) 
 
   // --- 2. Preparation.
   Setup su;
-  if (Status s = prepare(input, moving, &su, &stats, opt); !s.ok()) return s;
-  {
-    std::vector<double> sem2;
-    for (const Point& p : su.pts)
-      if (!p.moving) sem2.push_back(p.sig.squaredNorm() / 3);
-    const double typical = median(sem2);
-    for (size_t i = 0; i < su.pts.size(); ++i) {
-      Point& p = su.pts[i];
-      if (!p.moving || std::isnan(q[i])) continue;
-      const bool per_axis = reading_at(input, i).samples > 1;
-      p.static_var = per_axis ? p.sig.squaredNorm() / 3 / q[i] : typical;
-      p.excess_var = (q[i] - 1) * p.static_var;
-    }
-  }
+  if (Status s = prepare(input, moving, q, &su, &stats, opt); !s.ok()) return s;
   int active = 0;
   for (const Point& p : su.pts) active += p.active;
   if (opt.n_inter > 0 && 2 * parameters_of(opt.n_inter, su.thermal, su.planes()) > active)
@@ -1575,40 +1604,13 @@ Result<FitReport> fit_calibration(const FitInput& input, const FitOptions& opt) 
                       " readings; got " + std::to_string(active));
 
   // --- 3. The affine fit of Eq. 3 (+ the thermal term) and the first noise model.
-  std::vector<bool> outlier(su.pts.size(), false);
-  Calibration affine = su.start;
+  Calibration affine;
   NoiseModel noise;
-  {
-    auto prob = std::make_unique<Problem>(su.start, &su.pts, 0, opt);
-    if (Status s = prob->solve(); !s.ok()) return s;
-    for (int round = 0; round < 3; ++round) {
-      if (reject_outliers(*prob, su.pts, opt, outlier) == 0) break;
-      if (Status s = prob->solve(); !s.ok()) return s;
-    }
-    stats.stages.push_back({"affine", rms_sphere_points(prob->cal(), su.pts, false), 9});
-    if (su.thermal) {
-      Calibration c = prob->cal();
-      Eigen::VectorXd p = c.parameters();
-      c.set_thermal(true, su.t0_c);
-      Eigen::VectorXd q = Eigen::VectorXd::Zero(c.parameter_count());
-      q.head(9) = p;
-      c.set_parameters(q);
-      prob = std::make_unique<Problem>(c, &su.pts, 0, opt);
-      if (Status s = prob->solve(); !s.ok()) return s;
-      stats.stages.push_back({"affine+thermal", rms_sphere_points(prob->cal(), su.pts, false), 18});
-    }
-    affine = prob->cal();
-    double ratio = 0;
-    noise = estimate_noise(*prob, su.pts, affine.parameter_count(), su.have_sigma, &ratio);
-  }
-  // The affine stage's outliers get their chance again with the full model.
-  for (size_t i = 0; i < su.pts.size(); ++i)
-    if (outlier[i]) su.pts[i].active = true;
+  if (Status s = fit_affine_stage(su, opt, &stats, &affine, &noise); !s.ok()) return s;
 
   // --- 4. Model selection.
   Result<Choice> choice = select_model(su, affine, noise, opt, &stats, &stats.selection);
   if (!choice.ok()) return choice.status();
-  stats.smoothness_sigma_g = choice->smooth_sigma_g;
   if (stats.order_choice.empty())
     stats.order_choice = opt.order == FitOptions::Order::kAuto ? "auto" : "given";
 
@@ -1616,14 +1618,16 @@ Result<FitReport> fit_calibration(const FitInput& input, const FitOptions& opt) 
   Final fin;
   if (Status s = fit_final(su, choice.value(), opt, &report, &fin); !s.ok()) return s;
 
-  if (fin.smooth_sigma_g > 0) stats.smoothness_sigma_g = fin.smooth_sigma_g;
   if (choice->n_inter > 0) {
+    stats.smoothness_sigma_g = std::pow(fin.prob->smooth_weight, -0.5);
     stats.smoothness =
         stats.smoothness_sigma_g / smooth_sigma(1, choice->sigma_bar, choice->n_inter);
-    stats.selection += "; smoothness " + fmt(stats.smoothness) +
-                       (fin.smooth_sigma_g > 0
-                            ? " by maximum marginal likelihood (REML) under the final noise model"
-                            : " as given") +
+    const char* how = fin.reml             ? " by maximum marginal likelihood (REML) under "
+                                             "the final noise model"
+                      : opt.smoothness > 0 ? " as given"
+                                           : " where the search starts (no REML with the "
+                                             "paper's sequential procedure)";
+    stats.selection += "; smoothness " + fmt(stats.smoothness) + how +
                        " (sigma of a second difference " + fmt(stats.smoothness_sigma_g, 3) + " g)";
   }
   // --- 6. Covariance and summary.
