@@ -987,9 +987,10 @@ constexpr double kSmoothStart = 256;
 
 // N_inter and order by held-out validation (docs/calibration.md, "Model selection"): a fixed
 // pseudo-random fraction of the sphere and circle points is held out; on the rest the grid is
-// refined 10, 25, 50, 100, ... (each fit started from the coarser one, exactly representable on
-// the doubled grids) while the held-out χ² improves significantly. The smoothness is a
-// continuous penalty, the same on every grid; the final fit chooses its weight (REML).
+// refined 25, 50, 100, ... (10, 20, ... for small data sets; each fit started from the coarser one,
+// exactly representable on the doubled grids) while the held-out χ² improves significantly. The
+// smoothness is a continuous penalty, the same on every grid; the final fit chooses its weight
+// (REML).
 Result<Choice> select_model(const Setup& su, const Calibration& affine, const NoiseModel& noise,
                             const FitOptions& opt, FitStats* stats, std::string* why) {
   std::vector<Point> pts = su.pts;
@@ -1010,9 +1011,13 @@ Result<Choice> select_model(const Setup& su, const Calibration& affine, const No
   if (opt.n_inter > 0) {
     ladder = {opt.n_inter};
   } else if (opt.n_inter < 0) {
-    // 10, then 25, 50, 100, ...: the coarsest grid serves small data sets (a few hundred
-    // readings), the doubling ones let each fit start exactly from the one before.
-    for (int n = 10; 2 * parameters_of(n, su.thermal, n_planes) <= active; n = n == 10 ? 25 : 2 * n)
+    // 25, 50, 100, ...: each fit starts exactly from the one before. A data set too small for
+    // 25 intervals (a few hundred readings) tries 10. Not 10 first for every data set: a grid
+    // too coarse to follow fine structure would not improve on the affine fit, and the ladder
+    // would stop before the grid that does (the fine-ripple design: 244" at 10 against 75"
+    // at 200).
+    const bool small = 2 * parameters_of(25, su.thermal, n_planes) > active;
+    for (int n = small ? 10 : 25; 2 * parameters_of(n, su.thermal, n_planes) <= active; n *= 2)
       ladder.push_back(n);
   }
   std::vector<TableOrder> orders;

@@ -89,9 +89,29 @@ Recording read_recording(const fs::path& path) {
   return rec;
 }
 
+// plumb's predicted variance of |a| − 1 for a reading with declared spreads that it did not fit:
+// the reading's declared noise through the noise model (κ), the model error, and the calibration's
+// own uncertainty (J·Cov·Jᵀ along the direction).
+double radial_variance(const plumb::sensor::Calibration& cal, const Reading& r) {
+  plumb::sensor::Calibration::SparseJacobian jac;
+  const Eigen::RowVector3d a = cal.apply_sparse(r.raw, cal.t0_c(), &jac);
+  const Eigen::RowVector3d dir = a.normalized();
+  double param = 0;
+  if (cal.covariance.rows() == cal.parameter_count())
+    for (int x = 0; x < jac.count; ++x)
+      for (int y = 0; y < jac.count; ++y)
+        param += dir.dot(jac.value[x]) * cal.covariance(jac.index[x], jac.index[y]) *
+                 dir.dot(jac.value[y]);
+  const Eigen::RowVector3d sig = r.sigma.cwiseQuotient(cal.raw_scale());
+  const double kappa = cal.stats.noise_scale;
+  const double model = cal.stats.model_sigma_g;
+  return kappa * kappa * dir.cwiseProduct(sig).squaredNorm() + model * model + std::max(0.0, param);
+}
+
 struct Result {
   double plumb_rms = 0, ellipsoid_rms = 0;
   double diff_mean = 0, diff_se = 0;  // paired: plumb² − ellipsoid² per held-out pose
+  double z_rms = 0;  // held-out |a| − 1 over plumb's own predicted 1σ for it, RMS
   int folds_failed = 0;
   std::string model;
 };
@@ -101,6 +121,8 @@ Result kfold(const std::vector<Reading>& poses) {
   double sp = 0, se = 0;
   int n = 0;
   std::vector<double> diffs;
+  double z2 = 0;
+  int nz = 0;
   for (int fold = 0; fold < 5; ++fold) {
     FitInput in;
     std::vector<Reading> test;
@@ -142,6 +164,8 @@ Result kfold(const std::vector<Reading>& poses) {
       sp += ep * ep;
       se += ee * ee;
       diffs.push_back(ep * ep - ee * ee);
+      // Without declared spreads no per-reading noise is predicted (plumb apply gives none).
+      if (r.sigma.minCoeff() > 0) z2 += ep * ep / radial_variance(cal, r), ++nz;
       ++n;
     }
   }
@@ -149,6 +173,7 @@ Result kfold(const std::vector<Reading>& poses) {
   for (double d : diffs) res.diff_se += std::pow(d - res.diff_mean, 2);
   res.diff_se = diffs.size() > 1 ? std::sqrt(res.diff_se / (diffs.size() - 1) / diffs.size()) : 0;
   res.plumb_rms = n ? std::sqrt(sp / n) : NAN;
+  res.z_rms = nz ? std::sqrt(z2 / nz) : NAN;
   res.ellipsoid_rms = n ? std::sqrt(se / n) : NAN;
   return res;
 }
@@ -182,8 +207,8 @@ int main(int argc, char** argv) {
       i = j - 1;
     }
   }
-  std::printf("%-40s %6s %12s %12s %8s %6s  %s\n", "recording", "poses", "plumb", "ellipsoid",
-              "ratio", "z", "model (last fold) / note");
+  std::printf("%-40s %6s %12s %12s %8s %6s %6s  %s\n", "recording", "poses", "plumb", "ellipsoid",
+              "ratio", "z", "err/1σ", "model (last fold) / note");
   int worse = 0, compared = 0;
   for (const Recording& r : recs) {
     if (r.poses.size() < 15) {
@@ -197,14 +222,16 @@ int main(int argc, char** argv) {
     // Worse only where the paired difference is larger than its own scatter allows (2 SE).
     const bool bad = !(ratio <= 1.0) && k.diff_mean > 2 * k.diff_se;
     worse += bad;
-    std::printf("%-40s %6zu %12.4e %12.4e %8.3f %+6.1f  %s; %s%s\n", r.name.c_str(), r.poses.size(),
-                k.plumb_rms, k.ellipsoid_rms, ratio, k.diff_se > 0 ? k.diff_mean / k.diff_se : 0.0,
-                k.model.c_str(), r.note.c_str(), bad ? "  WORSE" : "");
+    std::printf("%-40s %6zu %12.4e %12.4e %8.3f %+6.1f %6.2f  %s; %s%s\n", r.name.c_str(),
+                r.poses.size(), k.plumb_rms, k.ellipsoid_rms, ratio,
+                k.diff_se > 0 ? k.diff_mean / k.diff_se : 0.0, k.z_rms, k.model.c_str(),
+                r.note.c_str(), bad ? "  WORSE" : "");
   }
   std::printf(
       "%d recordings compared (held-out RMS of |a| - 1, 5 interleaved folds; z: the paired "
-      "difference of squares over its standard error); plumb significantly worse than the "
-      "ellipsoid (z > 2) on %d\n",
+      "difference of squares over its standard error; err/1σ: RMS of plumb's held-out |a| - 1 "
+      "over its own predicted 1σ, 1 when the prediction is true); plumb significantly worse than "
+      "the ellipsoid (z > 2) on %d\n",
       compared, worse);
   return worse > 0 ? 1 : 0;
 }
