@@ -22,4 +22,14 @@ const char* status_code_name(StatusCode code) {
   return "unknown";
 }
 
+namespace internal {
+
+void die_value_of_error(const Status& status) {
+  std::fprintf(stderr, "plumb: Result::value() on an error (a bug: check ok() first): %s: %s\n",
+               status_code_name(status.code()), status.message().c_str());
+  std::abort();
+}
+
+}  // namespace internal
+
 }  // namespace plumb

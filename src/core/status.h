@@ -7,6 +7,9 @@
 //   Result<Calibration> r = fit(points);
 //   if (!r.ok()) return r.status();      // message says what and where
 //   use(r.value());
+//
+// value() (and -> ) on a Result that holds an error is a programmer error: it prints the
+// Status to stderr and aborts, like a failed PLUMB_CHECK.
 #pragma once
 
 #include <cstdio>
@@ -44,6 +47,11 @@ class [[nodiscard]] Status {
   std::string message_;
 };
 
+namespace internal {
+// Prints "Result::value() on an error: <code>: <message>" to stderr and aborts.
+[[noreturn]] void die_value_of_error(const Status& status);
+}  // namespace internal
+
 // A value or the Status that says why there is none.
 template <typename T>
 class [[nodiscard]] Result {
@@ -55,13 +63,22 @@ class [[nodiscard]] Result {
 
   bool ok() const { return value_.has_value(); }
   const Status& status() const { return status_; }
-  const T& value() const& { return *value_; }
-  T& value() & { return *value_; }
-  T&& value() && { return std::move(*value_); }
-  const T* operator->() const { return &*value_; }
-  T* operator->() { return &*value_; }
+  const T& value() const& { return checked(); }
+  T& value() & { return checked(); }
+  T&& value() && { return std::move(checked()); }
+  const T* operator->() const { return &checked(); }
+  T* operator->() { return &checked(); }
 
  private:
+  const T& checked() const {
+    if (!value_) internal::die_value_of_error(status_);
+    return *value_;
+  }
+  T& checked() {
+    if (!value_) internal::die_value_of_error(status_);
+    return *value_;
+  }
+
   std::optional<T> value_;
   Status status_;
 };
