@@ -107,6 +107,9 @@ TEST(HostNode, Identify) {
   EXPECT_EQ(id.value().capabilities,
             kCapAccelOk | kCapTempLoOk | kCapTempHiOk | kCapConfigFromEeprom);
   EXPECT_EQ(id.value().queue_capacity, kQueueBins);
+  // The worked examples of docs/protocol.md (identify, queue-status; their bytes are the
+  // vectors of protocol_test.cc) and docs/firmware.md show this depth: change them with it.
+  EXPECT_EQ(kQueueBins, 8);
   EXPECT_EQ(id.value().max_request_payload, kAppMaxPayload);
   // Another node's address gets nothing.
   EXPECT_TRUE(transact(node, make_identify(4, 2).words()).bytes.empty());
