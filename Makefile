@@ -14,14 +14,18 @@ CMAKE_BUILD_TYPE ?= RelWithDebInfo
 all: build
 
 # Subsystems add their own targets and steps in mk/*.mk:
-#   BUILD_STEPS += my-target  (built by `make` after the CMake build, before any test)
-#   TEST_STEPS += my-step     (run after the unit tests by `make test`)
+#   BUILD_STEPS += my-target  (built by `make` with the CMake build, before any test)
+#   TEST_STEPS += my-step     (run by `make test`, beside the unit tests under -j)
 #   BENCH_STEPS += my-bench   (run by `make bench`)
 #   DEMO_STEPS += my-demo     (run by `make demo`)
 BUILD_STEPS :=
 TEST_STEPS :=
 BENCH_STEPS :=
 DEMO_STEPS :=
+# Ordering: make -j runs the prerequisites of a target in any order, so nothing may rely on
+# the order in which they are listed. Every rule whose recipe runs an installed tool depends on
+# `deps`, directly or through `configure` or `build`; a file target names it order-only
+# (`out: in | deps`) so that it is not remade every time. `deps` runs once per make.
 -include mk/*.mk
 
 deps:
@@ -45,7 +49,7 @@ bench: build $(BENCH_STEPS)
 
 demo: build $(DEMO_STEPS)
 
-format:
+format: deps
 	@find src -name '*.h' -o -name '*.cc' | xargs clang-format -i
 
 format-check: deps

@@ -7,6 +7,9 @@
 #                         exceeds 512 bytes; run by `make test`
 #   make fuzz-frames      libFuzzer on the frame receiver and reply parser (short run); `make test`
 
+# Every rule that runs a tool (avr-g++, avr-objcopy, clang++) has `deps` as an order-only
+# prerequisite: under any -j it waits for scripts/install-deps.sh, without remaking the images
+# each time (the Makefile's "Ordering" note).
 FW_OUT ?= $(BUILD)/firmware
 AVR_CXX ?= avr-g++
 AVR_CXXFLAGS := -std=gnu++14 -Os -flto -Wall -Wextra -Werror -fno-exceptions -fno-rtti \
@@ -28,23 +31,23 @@ FW_IMAGES := $(foreach m,$(FW_MCUS),$(FW_OUT)/node-$(m).elf $(FW_OUT)/boot-$(m).
 
 firmware: $(FW_IMAGES) $(FW_IMAGES:.elf=.hex)
 
-$(FW_OUT)/node-%.elf: $(FW_APP_SRC) $(FW_HEADERS) mk/firmware.mk
+$(FW_OUT)/node-%.elf: $(FW_APP_SRC) $(FW_HEADERS) mk/firmware.mk | deps
 	@mkdir -p $(FW_OUT)
 	@echo "avr-g++ $@"
 	@$(AVR_CXX) -mmcu=$* $(AVR_CXXFLAGS) $(FW_APP_SRC) -Wl,--gc-sections -o $@
 
-$(FW_OUT)/node-atmega8-v2.elf: $(FW_APP_SRC) $(FW_HEADERS) mk/firmware.mk
+$(FW_OUT)/node-atmega8-v2.elf: $(FW_APP_SRC) $(FW_HEADERS) mk/firmware.mk | deps
 	@mkdir -p $(FW_OUT)
 	@echo "avr-g++ $@"
 	@$(AVR_CXX) -mmcu=atmega8 $(AVR_CXXFLAGS) -DPLUMB_FW_PATCH=1 $(FW_APP_SRC) -Wl,--gc-sections -o $@
 
-$(FW_OUT)/boot-%.elf: $(FW_BOOT_SRC) $(FW_HEADERS) mk/firmware.mk
+$(FW_OUT)/boot-%.elf: $(FW_BOOT_SRC) $(FW_HEADERS) mk/firmware.mk | deps
 	@mkdir -p $(FW_OUT)
 	@echo "avr-g++ $@"
 	@$(AVR_CXX) -mmcu=$* $(AVR_CXXFLAGS) $(FW_BOOT_SRC) -nostartfiles -Wl,--gc-sections \
 	  -Wl,--section-start=.text=$(FW_BOOT_START) -o $@
 
-$(FW_OUT)/%.hex: $(FW_OUT)/%.elf
+$(FW_OUT)/%.hex: $(FW_OUT)/%.elf | deps
 	@avr-objcopy -O ihex -R .eeprom $< $@
 
 firmware-check: firmware
@@ -53,7 +56,7 @@ firmware-check: firmware
 FUZZ_OUT := $(BUILD)/fuzz
 $(FUZZ_OUT)/frame_fuzz: src/protocol/frame_fuzz_main.cc src/protocol/frame.cc src/protocol/crc16.cc \
     src/protocol/wire.cc src/protocol/master.cc src/protocol/reply_check.cc src/core/status.cc \
-    $(wildcard src/protocol/*.h)
+    $(wildcard src/protocol/*.h) | deps
 	@mkdir -p $(FUZZ_OUT)
 	@echo "clang++ (libFuzzer) $@"
 	@clang++ -std=c++20 -O1 -g -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all \
