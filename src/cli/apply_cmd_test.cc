@@ -46,6 +46,7 @@ TEST(ApplyCmd, CalibratedRowsAreUnitVectorsAndOtherColumnsPassThrough) {
                       &out),
             0)
       << out;
+  EXPECT_EQ(plumb::cli::test::comment_after_header((d / "a.csv").string()), "");
   plumb::io::CsvTable t = plumb::io::read_csv((d / "a.csv").string());
   ASSERT_EQ(t.rows(), 300u);
   EXPECT_EQ(t.columns(),
@@ -82,8 +83,7 @@ TEST(ApplyCmd, PerReadingErrorsFromTheCalibrationAndTheReadingsNoise) {
   fs::path d = scratch("sigma");
   std::string s = (d / "s.csv").string(), h = (d / "h.csv").string();
   std::string out;
-  if (run_plumb("simulate sphere --points 2000 --seed 6 --out " + s, &out) != 0)
-    GTEST_SKIP() << "plumb simulate unavailable: " << out;
+  ASSERT_EQ(run_plumb("simulate sphere --points 2000 --seed 6 --out " + s, &out), 0) << out;
   ASSERT_EQ(run_plumb("simulate sphere --points 200 --seed 6 --noise-seed 99 --out " + h, &out), 0)
       << out;
   ASSERT_EQ(

@@ -66,12 +66,12 @@ TEST(CalibrateCmd, SimulatedSphereCirclesAndAShaftThatMoved) {
   fs::path d = scratch("sim");
   std::string s = (d / "s.csv").string(), c = (d / "c.csv").string();
   CmdResult a = run("simulate sphere --points 1500 --seed 4 --out " + s);
-  if (a.rc != 0) GTEST_SKIP() << "plumb simulate unavailable: " << a.out;
-  ASSERT_EQ(run("simulate circles --points 180 --seed 4 --shaft-shift-deg 0.5 "
-                "--shaft-shift-run 3 --out " +
-                c)
-                .rc,
-            0);
+  ASSERT_EQ(a.rc, 0) << a.out;
+  CmdResult b =
+      run("simulate circles --points 180 --seed 4 --shaft-shift-deg 0.5 "
+          "--shaft-shift-run 3 --out " +
+          c);
+  ASSERT_EQ(b.rc, 0) << b.out;
   CmdResult r = run("calibrate --sphere " + s + " --circles " + c + " --n-inter 25 --out " +
                     (d / "cal.json").string());
   ASSERT_EQ(r.rc, 0) << r.out;
@@ -86,7 +86,7 @@ TEST(CalibrateCmd, SpoiledBinsAreRejectedAsMoving) {
   std::string s = (d / "s.csv").string(), truth = (d / "t.csv").string();
   CmdResult a = run("simulate sphere --points 1500 --seed 4 --outliers 0.05 --truth " + truth +
                     " --out " + s);
-  if (a.rc != 0) GTEST_SKIP() << "plumb simulate unavailable: " << a.out;
+  ASSERT_EQ(a.rc, 0) << a.out;
   int spoiled = 0;
   {
     std::ifstream f(truth);
