@@ -166,8 +166,7 @@ class Problem {
     double prev = objective(nullptr, nullptr);
     for (iterations = 0; iterations < opt_.max_iterations; ++iterations) {
       if (iteration_limit > 0 && iterations >= iteration_limit) {
-        Eigen::VectorXd unused;
-        objective(&normal, &unused);
+        normal.resize(0, 0);  // a trial: no normal matrix of where it stopped
         return Status::Ok();
       }
       Eigen::VectorXd b;
@@ -197,7 +196,12 @@ class Problem {
       }
       double gain = prev - now;
       prev = now;
-      if (gain <= 1e-10 * now + 1e-300 || step * delta.cwiseAbs().maxCoeff() < 1e-13) {
+      // Converged when the step lowered χ² by less than 10⁻³ of a residual's mean χ²: it moved
+      // the parameters by about 0.03 of their standard error or less, and the next step, the
+      // problem being nearly quadratic, by far less (relative, so that the declared noise scale
+      // does not change where the iteration stops).
+      const double tol = 1e-3 * now / std::max(data_rows, 1);
+      if (gain <= tol || step * delta.cwiseAbs().maxCoeff() < 1e-13) {
         ++iterations;
 
         objective(&normal, &b);
@@ -214,17 +218,16 @@ class Problem {
 
   // The number of parameters the data determine: tr((H_data + priors)⁻¹·H_data), which the
   // smoothness prior, the gauge rows and |n| = 1 make smaller than total() (the residuals'
-  // degrees of freedom are rows − this).
-  double effective_parameters() {
-    Eigen::MatrixXd hd, h;
-    Eigen::VectorXd b;
-    priors_off_ = true;
-    objective(&hd, &b);
-    priors_off_ = false;
-    objective(&h, &b);
-    Eigen::LLT<Eigen::MatrixXd> llt(h);
+  // degrees of freedom are rows − this). From the last normal matrix H (the one of the current
+  // parameters after a solve): with the priors' part written as B·Bᵀ and H = L·Lᵀ, it is
+  // total() − tr(H⁻¹·B·Bᵀ) = total() − |L⁻¹·B|², one triangular solve instead of H⁻¹·H_data.
+  double effective_parameters() const {
+    if (normal.rows() != total()) return total();
+    Eigen::LLT<Eigen::MatrixXd> llt(normal);
     if (llt.info() != Eigen::Success) return total();
-    return llt.solve(hd).trace();
+    Eigen::MatrixXd z = prior_factor();
+    llt.matrixL().solveInPlace(z);
+    return total() - z.squaredNorm();
   }
 
   // The normal matrix at the current parameters, without a step (for the covariance).
@@ -310,6 +313,49 @@ class Problem {
       }
     }
     return out;
+  }
+
+  // The priors' part of the normal matrix (objective's gauge, smoothness and |n| = 1 rows, with
+  // the weights of the last normal matrix) as B·Bᵀ: one column per prior row, √weight times its
+  // gradient; a dead plane's four parameters, held by identity rows, as unit columns.
+  Eigen::MatrixXd prior_factor() const {
+    const int N = cal_.n_inter(), ts = cal_.table_size();
+    const bool tables = N > 0;
+    const int smooth_rows = tables && smooth_weight > 0 && ts >= 3 ? 3 * (ts - 2) : 0;
+    const int gauge_rows = tables && gauge ? 6 : 0;
+    int plane_cols = 0;
+    for (int j = 0; j < planes(); ++j) plane_cols += dead_[j] ? 4 : 1;
+    Eigen::MatrixXd b = Eigen::MatrixXd::Zero(total(), gauge_rows + smooth_rows + plane_cols);
+    int c = 0;
+    if (tables) {
+      const double sg = std::sqrt(wg_), ss = std::sqrt(smooth_weight);
+      for (int k = 0; k < 3; ++k) {
+        const int base = cal_.table_offset() + k * ts;
+        if (gauge) {
+          for (int i = 0; i < ts; ++i) {
+            b(base + i, c) = sg / ts;
+            b(base + i, c + 1) = sg * (i - N) / double(N) / ts;
+          }
+          c += 2;
+        }
+        if (smooth_rows > 0)
+          for (int m = 1; m + 1 < ts; ++m, ++c) {
+            b(base + m - 1, c) = ss;
+            b(base + m, c) = -2 * ss;
+            b(base + m + 1, c) = ss;
+          }
+      }
+    }
+    for (int j = 0; j < planes(); ++j) {
+      const int o = plane_index(j);
+      if (dead_[j]) {
+        for (int q = 0; q < 4; ++q) b(o + q, c++) = 1;
+        continue;
+      }
+      for (int q = 0; q < 3; ++q) b(o + q, c) = std::sqrt(wg_) * 2 * plane_n_[j](q);
+      ++c;
+    }
+    return b;
   }
 
   Eigen::VectorXd get() const {
@@ -1056,20 +1102,17 @@ Result<Choice> select_model(const Setup& su, const Calibration& affine, const No
       prob->copy_planes(prev ? *prev : *base);
       prob->noise = cur.noise;
       prob->smooth_weight = std::pow(smooth_sigma(s, sigma_bar, N), -2);
-      // A finer grid starts from the coarser fit, which it represents exactly: two steps
-      // decide whether it is better; only the one kept is fitted to convergence.
+      // A finer grid starts from the coarser fit, which it represents exactly, and takes one
+      // Gauss–Newton step: the problem is nearly quadratic (on the paper unit the next step
+      // lowers χ² by 10⁻⁷ of the first, moving the parameters by < 0.01 σ), so the step is the
+      // fit for the held-out decision and the start of the next grid; the final fit converges.
       const bool refine =
           prev != nullptr && opt.n_inter < 0 && !opt.sequential && N % prev->cal().n_inter() == 0;
-      prob->iteration_limit = refine ? 2 : 0;
+      prob->iteration_limit = refine ? 1 : 0;
       if (Status st = solve_structure(prob.get(), pts, opt.sequential, opt); !st.ok()) return st;
       Score sc = score_heldout(*prob, pts, test, noise);
       stats->validation.push_back({N, s, sc.rms_g, sc.chi2});
       if (opt.n_inter > 0 || significantly_better(sc, cur.score)) {
-        if (refine) {
-          prob->iteration_limit = 0;
-          if (Status st = prob->solve(); !st.ok()) return st;
-          sc = score_heldout(*prob, pts, test, noise);
-        }
         double ratio = 0;
         const NoiseModel nm =
             estimate_noise(*prob, pts, prob->total() - 4 * n_planes, su.have_sigma, &ratio);
@@ -1110,7 +1153,7 @@ Result<Choice> select_model(const Setup& su, const Calibration& affine, const No
 // −2·log p(data | w) = min over x of [χ²_data + w·|D·x|²] + log det(H_data + w·P) − rank(P)·log w
 // up to a constant. Each ladder step (factor 2 in w) is evaluated from the converged fit to
 // first order in x and exactly in χ²; the walk goes on while the criterion falls. Returns the
-// best smoothness weight.
+// best smoothness weight and leaves the parameters at the step to it (the refit's first step).
 double reml_weight(Problem* prob) {
   const int ts = prob->cal().table_size();
   if (ts < 3) return prob->smooth_weight;
@@ -1118,12 +1161,13 @@ double reml_weight(Problem* prob) {
   const Eigen::VectorXd x0 = prob->get();
   const Eigen::VectorXd g1 = prob->smoothness_gradient();
   const double w0 = prob->smooth_weight;
+  Eigen::VectorXd delta, best_delta;
   auto evaluate = [&](double w, double* out) {
     Eigen::MatrixXd h = prob->normal;
     prob->add_smoothness(&h, w - w0);
     Eigen::LLT<Eigen::MatrixXd> llt(h);
     if (llt.info() != Eigen::Success) return false;
-    const Eigen::VectorXd delta = -llt.solve((w - w0) * g1);
+    delta = -llt.solve((w - w0) * g1);
     prob->put(x0 + delta);
     const double save = prob->smooth_weight;
     prob->smooth_weight = w;
@@ -1144,10 +1188,12 @@ double reml_weight(Problem* prob) {
       if (!evaluate(w, &c) || !(c < best)) break;
       best = c;
       best_w = w;
+      best_delta = delta;
       moved = true;
     }
     if (moved) break;
   }
+  if (best_w != w0) prob->put(x0 + best_delta);  // the Gauss–Newton step to the new weight
   return best_w;
 }
 
