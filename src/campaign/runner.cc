@@ -32,7 +32,7 @@ void pause_ms(int ms) { std::this_thread::sleep_for(std::chrono::milliseconds(ms
 
 std::string num(double v) { return io::format_number(v); }
 
-// An append-only CSV file of one sensor: header + "# plan: <signature>" comment, then rows.
+// An append-only CSV file of one sensor: a "# plan: <signature>" comment, the header, then rows.
 class AppendLog {
  public:
   AppendLog(std::string path, std::vector<std::string> columns, std::string signature)
@@ -822,9 +822,9 @@ void write_pointing_obs(const std::string& stem, uint8_t tube, uint8_t hour,
     cols.push_back("true_ha_deg");
     cols.push_back("true_dec_deg");
   }
-  io::CsvWriter w(out_path, cols);
-  w.comment("pointing observations from " + campaign_file(stem, tube) + " and " +
-            campaign_file(stem, hour));
+  io::CsvWriter w(out_path, cols,
+                  {"pointing observations from " + campaign_file(stem, tube) + " and " +
+                   campaign_file(stem, hour)});
   const size_t ap = a.require("point"), ha = a.require("ha_deg"), dec = a.require("dec_deg");
   const size_t ax = a.require("x"), at = a.require("temp");
   const size_t hx = h.require("x"), ht = h.require("temp");
@@ -969,10 +969,10 @@ Result<SlewReport> run_slew(Link& link, const std::vector<SlewLeg>& legs, const 
     cols.push_back("true_dec_deg");
     if (o.true_model) cols.push_back("true_alt_deg");
   }
-  io::CsvWriter w(o.out, cols);
-  w.comment("slew session: tube node " + std::to_string(o.sensors[0]) + ", hour-axis node " +
-            std::to_string(o.sensors[1]) + ", bins of " + std::to_string(o.bin_samples) +
-            " samples");
+  io::CsvWriter w(
+      o.out, cols,
+      {"slew session: tube node " + std::to_string(o.sensors[0]) + ", hour-axis node " +
+       std::to_string(o.sensors[1]) + ", bins of " + std::to_string(o.bin_samples) + " samples"});
   SlewReport report;
   const size_t n = std::min(bins[0].size(), bins[1].size());
   if (n == 0) {

@@ -92,8 +92,7 @@ int run(const Options& o) {
     }
     rows.push_back(std::move(fields));
   }
-  io::CsvWriter w(o.out, columns);
-  w.comment("x,y,z calibrated with " + o.cal + " (units of local gravity)");
+  io::CsvWriter w(o.out, columns, {"x,y,z calibrated with " + o.cal + " (units of local gravity)"});
   for (const auto& f : rows) w.row(f);
   w.commit();
   if (o.out != "-") std::fprintf(stderr, "wrote %zu rows to %s\n", rows.size(), o.out.c_str());

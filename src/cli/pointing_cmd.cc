@@ -303,10 +303,9 @@ int run_solve(const SolveOpts& o) {
     ++counts[static_cast<int>(s.flag)];
     rows.push_back(std::move(fields));
   }
-  io::CsvWriter w(o.out, columns);
-  w.comment("plumb pointing solve --model " + o.model +
-            ": ha_deg/dec_deg are the mechanical "
-            "angles (|dec| > 90: flipped side)");
+  io::CsvWriter w(o.out, columns,
+                  {"plumb pointing solve --model " + o.model +
+                   ": ha_deg/dec_deg are the mechanical angles (|dec| > 90: flipped side)"});
   for (const auto& row : rows) w.row(row);
   w.commit();
   std::fprintf(stderr,
@@ -334,10 +333,10 @@ int run_horizon(const HorizonOpts& o) {
   std::vector<std::string> columns = t.columns();
   columns.push_back("alt_deg");
   columns.push_back("violated");
-  io::CsvWriter w(o.out, columns);
-  w.comment("limit " + fmt(o.limit_deg) + " deg, hysteresis " + fmt(o.hysteresis_deg) +
-            " deg, slew margin " + fmt(margin / kArcsec) + " arcsec, reading noise " +
-            fmt(model.noise_g / kArcsec) + " arcsec counted 3 times");
+  io::CsvWriter w(o.out, columns,
+                  {"limit " + fmt(o.limit_deg) + " deg, hysteresis " + fmt(o.hysteresis_deg) +
+                   " deg, slew margin " + fmt(margin / kArcsec) + " arcsec, reading noise " +
+                   fmt(model.noise_g / kArcsec) + " arcsec counted 3 times"});
   int violated = 0;
   for (size_t r = 0; r < t.rows(); ++r) {
     const Eigen::RowVector3d a = read_triple(t, r, *tube);
@@ -394,10 +393,10 @@ int run_simulate(const SimOpts& o) {
   for (const char* c : {"ax", "ay", "az"}) columns.push_back(c);
   if (!o.tube_only)
     for (const char* c : {"hx", "hy", "hz"}) columns.push_back(c);
-  io::CsvWriter w(o.out, columns);
-  w.comment("plumb pointing simulate: the paper's telescope (phi " + fmt(o.latitude_deg) +
-            " deg, Eq. 34, Eqs. 39-44), noise " + fmt(o.noise_g) + " g per bin, " +
-            std::to_string(o.bins) + " bin(s) per row, seed " + std::to_string(o.seed));
+  io::CsvWriter w(o.out, columns,
+                  {"plumb pointing simulate: the paper's telescope (phi " + fmt(o.latitude_deg) +
+                   " deg, Eq. 34, Eqs. 39-44), noise " + fmt(o.noise_g) + " g per bin, " +
+                   std::to_string(o.bins) + " bin(s) per row, seed " + std::to_string(o.seed)});
   for (int k = 0; k < o.count; ++k) {
     double tau, delta;
     sim::random_position(scope, rng, o.min_alt_deg * kDeg, &tau, &delta);

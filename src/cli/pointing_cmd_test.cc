@@ -132,6 +132,9 @@ TEST(PointingCmd, FitThenSolveRecoversHeldOutPositions) {
                   &out),
             0)
       << out;
+  // Its comment comes before the header, so CSV tools that take line 2 as a row read it.
+  EXPECT_EQ(slurp(dir() + "/solved.csv").rfind("# plumb pointing solve --model ", 0), 0u);
+  EXPECT_EQ(plumb::cli::test::comment_after_header(dir() + "/solved.csv"), "");
   plumb::io::CsvTable t = plumb::io::read_csv(dir() + "/solved.csv");
   ASSERT_EQ(t.rows(), 5u);
   const size_t ha = t.require("ha_deg"), dec = t.require("dec_deg"), flag = t.require("flag"),
@@ -198,6 +201,8 @@ TEST(PointingCmd, HorizonWithHysteresis) {
                   &out),
             0)
       << out;
+  EXPECT_EQ(slurp(dir() + "/track_out.csv").rfind("# limit 8 deg", 0), 0u);
+  EXPECT_EQ(plumb::cli::test::comment_after_header(dir() + "/track_out.csv"), "");
   plumb::io::CsvTable t = plumb::io::read_csv(dir() + "/track_out.csv");
   const size_t alt = t.require("alt_deg"), v = t.require("violated");
   const double expected_alt_75 = std::asin(std::cos(kLat * kDeg) * std::cos(75 * kDeg)) / kDeg;
@@ -268,6 +273,7 @@ TEST(PointingCmd, AstrometricReferencesEndToEnd) {
                   &out),
             0)
       << out;
+  EXPECT_EQ(plumb::cli::test::comment_after_header(dir() + "/astro_obs.csv"), "");
   plumb::io::CsvTable obs = plumb::io::read_csv(dir() + "/astro_obs.csv");
   obs.require("ra_j2000_deg");
   obs.require("utc");

@@ -1,8 +1,9 @@
 // `plumb sim`: the simulated bus on a Unix socket, for `plumb bridge --bus sim:SOCKET`. Hosts
 // either N sensor nodes at rest (the host build of the firmware, or with --simavr the AVR
 // images under simavr), or with --scene a whole scene of campaign/scene.h (rig2, rig1, scope,
-// static: motor nodes, sensor nodes, the astrometry node), writing its ground truth to
-// --truth as it goes (campaign/truth_file.h). docs/simulator.md, docs/demo.md.
+// static: motor nodes, sensor nodes, the astrometry node). Either way it writes its ground
+// truth to --truth bin by bin, flushed as each bin closes (nodes at rest: io::CsvWriter in
+// stream mode; scenes: campaign/truth_file.h). docs/simulator.md, docs/demo.md.
 #include <sys/socket.h>
 #include <sys/stat.h>
 #include <sys/un.h>
@@ -183,11 +184,14 @@ int run(const Options& o) {
     auto nodes = daq::parse_node_list(o.nodes);
     if (!nodes.ok()) throw CommandError(nodes.status().message());
     if (!o.truth.empty()) {
+      // Streamed: every row is on disk as its bin closes, so a killed simulator keeps it.
       truth = std::make_unique<io::CsvWriter>(
-          o.truth, std::vector<std::string>{"node", "seq", "n", "sum_x", "sum_y", "sum_z",
-                                            "sumsq_x", "sumsq_y", "sumsq_z", "temp_lo_raw",
-                                            "temp_hi_raw", "status", "t_sim_s"});
-      truth->comment("every bin the simulated nodes closed (plumb sim --truth)");
+          o.truth,
+          std::vector<std::string>{"node", "seq", "n", "sum_x", "sum_y", "sum_z", "sumsq_x",
+                                   "sumsq_y", "sumsq_z", "temp_lo_raw", "temp_hi_raw", "status",
+                                   "t_sim_s"},
+          std::vector<std::string>{"every bin the simulated nodes closed (plumb sim --truth)"},
+          io::CsvWriteMode::kStream);
     }
     std::optional<fil::FirmwareImages> images;
     if (!o.simavr_dir.empty()) {
@@ -289,12 +293,15 @@ const bool registered = register_command(
       app.add_option("--drop", o->drop, "probability that a node's reply is lost")
           ->capture_default_str();
       app.add_option("--vanish", o->vanish,
-                     "NODE:START_S:DURATION_S: the node leaves the bus for a while (repeatable)");
+                     "NODE:START_S:DURATION_S: the node leaves the bus at START_S for "
+                     "DURATION_S, both in simulated seconds since the simulator started serving "
+                     "(real seconds times --speed); repeatable");
       app.add_option("--fault-seed", o->fault_seed, "seed of the fault generator")
           ->capture_default_str();
       app.add_option("--truth", o->truth,
-                     "nodes at rest: CSV of every bin the nodes closed, written at exit; "
-                     "--scene: the scene's ground truth, appended and flushed bin by bin "
+                     "ground truth CSV, created afresh and written and flushed bin by bin as "
+                     "each bin closes (a killed simulator keeps every row so far): with nodes "
+                     "at rest every bin the nodes closed, with --scene the scene's truth "
                      "(docs/formats.md)");
       app.add_option("--scene", o->scene,
                      "host a scene instead of nodes at rest: rig2, rig1, scope or static "

@@ -1,6 +1,6 @@
 // `plumb sim --scene` as its own process: the truth file written as the bins close, SIGTERM,
 // a socket already taken, and a campaign through `plumb bridge` (--connect --truth) whose truth
-// columns match the simulator's file.
+// columns match the simulator's file; the truth of nodes at rest surviving SIGKILL; --help.
 #include <fcntl.h>
 #include <signal.h>
 #include <spawn.h>
@@ -84,6 +84,46 @@ TEST_F(SimScene, TruthIsOnDiskWhileRunningAndSigtermEndsCleanly) {
   }
   EXPECT_EQ(last_seq.size(), 2u);
   EXPECT_FALSE(fs::exists(path("s.sock"))) << "the socket is removed at exit";
+}
+
+// Nodes at rest: the truth is on disk bin by bin, so a simulator killed outright (SIGKILL, no
+// chance to clean up) leaves every row written so far, each a whole row.
+TEST_F(SimScene, NodesAtRestTruthSurvivesSigkill) {
+  Child sim({PLUMB_EXE, "sim", "--nodes", "1,2", "--speed", "20", "--bin-samples", "80", "--socket",
+             path("n.sock"), "--truth", path("truth.csv")},
+            path("sim.log"));
+  ASSERT_TRUE(wait_for_text(path("sim.log"), "plumb sim: serving", 10s)) << slurp(path("sim.log"));
+  // 0.1 s bins at 20x: about 200 bins per node and second.
+  std::this_thread::sleep_for(500ms);
+  sim.signal(SIGKILL);
+  ASSERT_EQ(sim.wait(5s), 128 + SIGKILL);
+  const std::string text = slurp(path("truth.csv"));
+  ASSERT_FALSE(text.empty()) << "no truth file after SIGKILL";
+  EXPECT_EQ(text.back(), '\n') << "a torn last row";
+  EXPECT_EQ(text.rfind("# every bin the simulated nodes closed", 0), 0u) << text.substr(0, 200);
+  const plumb::io::CsvTable t = plumb::io::read_csv(path("truth.csv"));
+  EXPECT_GT(t.rows(), 20u);
+  std::map<int, long> last_seq;
+  for (size_t r = 0; r < t.rows(); ++r) {
+    const int node = static_cast<int>(t.number(r, t.require("node")));
+    ASSERT_TRUE(node == 1 || node == 2) << t.where(r);
+    const long seq = static_cast<long>(t.number(r, t.require("seq")));
+    if (last_seq.count(node)) {
+      EXPECT_EQ(seq, last_seq[node] + 1) << t.where(r);
+    }
+    last_seq[node] = seq;
+    EXPECT_EQ(t.number(r, t.require("n")), 80) << t.where(r);
+  }
+  EXPECT_EQ(last_seq.size(), 2u);
+}
+
+// --help says what the units of --vanish are and how --truth is written.
+TEST_F(SimScene, HelpGivesVanishUnitsAndHowTheTruthIsWritten) {
+  ASSERT_EQ(run_plumb("sim --help", path("help.log")), 0) << slurp(path("help.log"));
+  const std::string help = slurp(path("help.log"));
+  EXPECT_NE(help.find("simulated seconds"), std::string::npos) << help;
+  EXPECT_NE(help.find("flushed bin by bin"), std::string::npos) << help;
+  EXPECT_EQ(help.find("written at exit"), std::string::npos) << help;
 }
 
 TEST_F(SimScene, RefusesASocketInUseOrAFileInTheWay) {

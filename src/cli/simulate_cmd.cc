@@ -52,8 +52,7 @@ sim::Profile profile_named(const std::string& name) {
 }
 
 void write_table(const std::string& path, const sim::Table& table, const std::string& comment) {
-  io::CsvWriter w(path, table.columns);
-  w.comment(comment);
+  io::CsvWriter w(path, table.columns, {comment});
   std::vector<std::string> fields(table.columns.size());
   for (const auto& row : table.rows) {
     for (size_t c = 0; c < row.size(); ++c) fields[c] = io::format_number(row[c]);

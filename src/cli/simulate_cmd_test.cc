@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <string>
 
+#include "cli/test_support.h"
 #include "io/csv.h"
 
 namespace {
@@ -52,6 +53,10 @@ TEST_F(SimulateCmd, SphereWritesTheDocumentedColumnsAndTruth) {
       run_plumb("simulate sphere --points 40 --seed 3 --temp 22.86 --profile paper --out " +
                 path("s.csv") + " --truth " + path("t.csv"));
   ASSERT_EQ(r.status, 0) << r.err;
+  // The command that made it comes first, before the header (docs/formats.md).
+  EXPECT_EQ(plumb::io::read_text_file(path("s.csv")).rfind("# ", 0), 0u);
+  EXPECT_EQ(plumb::cli::test::comment_after_header(path("s.csv")), "");
+  EXPECT_EQ(plumb::cli::test::comment_after_header(path("t.csv")), "");
   const plumb::io::CsvTable data = plumb::io::read_csv(path("s.csv"));
   const plumb::io::CsvTable truth = plumb::io::read_csv(path("t.csv"));
   EXPECT_EQ(data.rows(), 40u);

@@ -4,12 +4,14 @@
 //   std::string out;
 //   int rc = plumb::cli::test::run_plumb("calibrate --sphere s.csv --out c.json", &out);
 //   std::filesystem::path d = plumb::cli::test::scratch("calibrate", "ok");
+//   EXPECT_EQ(plumb::cli::test::comment_after_header("out.csv"), "");
 #pragma once
 
 #include <sys/wait.h>
 
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <string>
 
 namespace plumb::cli::test {
@@ -35,6 +37,26 @@ inline std::filesystem::path scratch(const std::string& group, const std::string
   std::filesystem::remove_all(d);
   std::filesystem::create_directories(d);
   return d;
+}
+
+// docs/formats.md: a CSV that plumb writes has its '#' comment lines only before the header.
+// Returns "" if so, else "file:line: text" of the first comment after the header (or that the
+// file has no header).
+inline std::string comment_after_header(const std::string& path) {
+  std::ifstream f(path);
+  bool header = false;
+  int line_no = 0;
+  for (std::string line; std::getline(f, line);) {
+    ++line_no;
+    const size_t first = line.find_first_not_of(" \t\r");
+    if (first == std::string::npos) continue;
+    if (line[first] != '#') {
+      header = true;
+    } else if (header) {
+      return path + ":" + std::to_string(line_no) + ": " + line;
+    }
+  }
+  return header ? "" : path + ": no header";
 }
 
 }  // namespace plumb::cli::test

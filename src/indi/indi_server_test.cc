@@ -572,7 +572,7 @@ TEST(IndiServer, BridgeModeShowsTheNodesLatestBins) {
     ASSERT_EQ(v.size(), 8u);
   }
   ASSERT_TRUE(bridge->stop());
-  ASSERT_TRUE(sim.stop()) << read_all(home / "sim.log");  // writes the truth file at exit
+  ASSERT_TRUE(sim.stop()) << read_all(home / "sim.log");  // every truth row is then on disk
 
   EXPECT_EQ(std::stod(v["Plumb.PLUMB_SENSOR_TUBE.NODE"]), 1);
   EXPECT_EQ(std::stod(v["Plumb.PLUMB_SENSOR_HOUR.NODE"]), 2);

@@ -191,31 +191,45 @@ std::string format_number(double value, int significant_digits) {
   return buf;
 }
 
-CsvWriter::CsvWriter(std::string path, const std::vector<std::string>& columns)
-    : path_(std::move(path)), width_(columns.size()) {
+CsvWriter::CsvWriter(std::string path, const std::vector<std::string>& columns,
+                     const std::vector<std::string>& comments, CsvWriteMode mode)
+    : path_(std::move(path)), width_(columns.size()), mode_(mode) {
   if (path_ == "-") {
     out_ = stdout;
   } else {
-    tmp_path_ = path_ + ".tmp." + std::to_string(::getpid());
-    out_ = std::fopen(tmp_path_.c_str(), "wb");
+    if (mode_ == CsvWriteMode::kAtomic) tmp_path_ = path_ + ".tmp." + std::to_string(::getpid());
+    const std::string& target = mode_ == CsvWriteMode::kAtomic ? tmp_path_ : path_;
+    out_ = std::fopen(target.c_str(), "wb");
     if (!out_) throw InputError(path_ + ": cannot write: " + std::strerror(errno));
   }
-  row(columns);
+  for (const std::string& c : comments) {
+    size_t begin = 0;
+    for (;;) {
+      const size_t end = c.find('\n', begin);
+      const std::string_view part = std::string_view(c).substr(begin, end - begin);
+      std::fprintf(out_, "# %.*s\n", static_cast<int>(part.size()), part.data());
+      if (end == std::string::npos) break;
+      begin = end + 1;
+    }
+  }
+  write_line(columns);
+  flush_stream();
 }
 
 CsvWriter::~CsvWriter() {
   if (out_ && out_ != stdout) {
     std::fclose(out_);
-    if (!committed_) std::remove(tmp_path_.c_str());
+    if (mode_ == CsvWriteMode::kAtomic && !committed_) std::remove(tmp_path_.c_str());
   }
-}
-
-void CsvWriter::comment(std::string_view text) {
-  std::fprintf(out_, "# %.*s\n", static_cast<int>(text.size()), text.data());
 }
 
 void CsvWriter::row(const std::vector<std::string>& fields) {
   if (fields.size() != width_) throw std::logic_error("CsvWriter::row: wrong number of fields");
+  write_line(fields);
+  flush_stream();
+}
+
+void CsvWriter::write_line(const std::vector<std::string>& fields) {
   for (size_t i = 0; i < fields.size(); ++i) {
     const std::string& f = fields[i];
     if (i) std::fputc(',', out_);
@@ -233,10 +247,17 @@ void CsvWriter::row(const std::vector<std::string>& fields) {
   std::fputc('\n', out_);
 }
 
+void CsvWriter::flush_stream() {
+  if (mode_ == CsvWriteMode::kStream && std::fflush(out_) != 0 && stream_errno_ == 0)
+    stream_errno_ = errno;
+}
+
 void CsvWriter::commit() {
-  if (out_ == stdout) {
-    std::fflush(stdout);
+  if (out_ == stdout || mode_ == CsvWriteMode::kStream) {
+    if (std::fflush(out_) != 0 && stream_errno_ == 0) stream_errno_ = errno;
     committed_ = true;
+    if (stream_errno_ != 0)
+      throw InputError(path_ + ": cannot write: " + std::strerror(stream_errno_));
     return;
   }
   bool ok = std::fflush(out_) == 0;

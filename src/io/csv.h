@@ -9,8 +9,17 @@
 //   size_t x = t.require("x");                    // "points.csv: no column 'x' (header: ...)"
 //   double v = t.number(row, x);                  // "points.csv:17: column 'x': 'abc' is ..."
 //
-// Writing goes to a temporary file beside the target that replaces the target only on
-// commit(), so a failed run never leaves a half-written output. "-" means standard output.
+// Writing puts the comment lines first, then the header, then the rows: no comment ever
+// follows the header, so tools that take the first line as the header and every later line as
+// a row (pandas' and spreadsheets' defaults, with comment lines skipped or removed) read it.
+// By default the output goes to a temporary file beside the target that replaces the target
+// only on commit(), so a failed run never leaves a half-written output. CsvWriteMode::kStream
+// writes the target itself and flushes every row, for a file that must keep what was written
+// when its writer is killed. "-" means standard output.
+//
+//   CsvWriter w("out.csv", {"x", "y"}, {"made by plumb apply --cal cal.json"});
+//   w.row({"1", "2"});
+//   w.commit();                                   // InputError if it could not be written
 #pragma once
 
 #include <cstdio>
@@ -70,24 +79,42 @@ std::string format_number(double value);
 // Fixed number of significant digits, for human-readable columns.
 std::string format_number(double value, int significant_digits);
 
+enum class CsvWriteMode {
+  // A temporary file, moved onto the target by commit(); without commit() nothing is written.
+  kAtomic,
+  // The target itself, truncated; the comments, the header and every row are flushed as they
+  // are written, so a writer killed at any moment (SIGKILL) leaves every complete row so far.
+  kStream,
+};
+
 class CsvWriter {
  public:
-  CsvWriter(std::string path, const std::vector<std::string>& columns);
+  // Opens the output and writes `comments` (each a "# text" line; a newline in one starts
+  // another) and the header. InputError if it cannot be opened.
+  CsvWriter(std::string path, const std::vector<std::string>& columns,
+            const std::vector<std::string>& comments = {},
+            CsvWriteMode mode = CsvWriteMode::kAtomic);
   ~CsvWriter();
   CsvWriter(const CsvWriter&) = delete;
   CsvWriter& operator=(const CsvWriter&) = delete;
 
-  void comment(std::string_view text);  // a "# text" line
+  // One row, as many fields as columns (std::logic_error otherwise). Not thread-safe.
   void row(const std::vector<std::string>& fields);
-  // Flushes and moves the temporary file onto the target. Without it, nothing is written.
+  // kAtomic: flushes, fsyncs and moves the temporary file onto the target. kStream: flushes.
+  // InputError naming the file if anything written could not be.
   void commit();
 
  private:
+  void write_line(const std::vector<std::string>& fields);
+  void flush_stream();
+
   std::string path_;
   std::string tmp_path_;
   FILE* out_ = nullptr;
   size_t width_;
+  CsvWriteMode mode_;
   bool committed_ = false;
+  int stream_errno_ = 0;  // kStream: the first failed flush's errno
 };
 
 }  // namespace plumb::io

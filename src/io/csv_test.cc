@@ -1,8 +1,11 @@
 #include "io/csv.h"
 
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 
 namespace plumb::io {
 namespace {
@@ -64,8 +67,7 @@ TEST(Csv, WriterRoundTripAndNothingWithoutCommit) {
   }
   EXPECT_FALSE(std::filesystem::exists(path));
   {
-    CsvWriter w(path, {"name", "v"});
-    w.comment("test");
+    CsvWriter w(path, {"name", "v"}, {"test"});
     w.row({"a,b", format_number(0.1)});
     w.row({"c", format_number(-1.0 / 3.0)});
     w.commit();
@@ -75,6 +77,42 @@ TEST(Csv, WriterRoundTripAndNothingWithoutCommit) {
   EXPECT_EQ(t.text(0, 0), "a,b");
   EXPECT_EQ(t.number(0, 1), 0.1);
   EXPECT_EQ(t.number(1, 1), -1.0 / 3.0);
+  std::filesystem::remove_all(dir);
+}
+
+TEST(Csv, WriterPutsCommentsBeforeTheHeaderOnly) {
+  auto dir = std::filesystem::temp_directory_path() / ("plumb_csvc_" + std::to_string(getpid()));
+  std::filesystem::create_directories(dir);
+  const std::string path = (dir / "out.csv").string();
+  {
+    CsvWriter w(path, {"a", "b"}, {"made by a test", "two\nlines"});
+    w.row({"1", "2"});
+    w.commit();
+  }
+  EXPECT_EQ(read_text_file(path), "# made by a test\n# two\n# lines\na,b\n1,2\n");
+  std::filesystem::remove_all(dir);
+}
+
+// kStream: the header and each row are in the file as soon as they are written (a killed
+// writer keeps them; the CLI test kills plumb sim to show it), and commit() only flushes.
+TEST(Csv, StreamWriterHasEveryRowOnDiskBeforeCommit) {
+  auto dir = std::filesystem::temp_directory_path() / ("plumb_csvs_" + std::to_string(getpid()));
+  std::filesystem::create_directories(dir);
+  const std::string path = (dir / "out.csv").string();
+  std::ofstream(path) << "old content\n";
+  {
+    CsvWriter w(path, {"a", "b"}, {"streamed"}, CsvWriteMode::kStream);
+    EXPECT_EQ(read_text_file(path), "# streamed\na,b\n");
+    w.row({"1", "2"});
+    EXPECT_EQ(read_text_file(path), "# streamed\na,b\n1,2\n");
+    w.row({"3", "4"});
+    EXPECT_EQ(read_csv(path).rows(), 2u);
+  }  // no commit: what was written stays
+  EXPECT_EQ(read_text_file(path), "# streamed\na,b\n1,2\n3,4\n");
+  EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir),
+                          std::filesystem::directory_iterator()),
+            1)
+      << "no temporary file";
   std::filesystem::remove_all(dir);
 }
 
