@@ -9,12 +9,21 @@
 # simulated bus, writing its ground truth to OUT/truth-*.csv) and `plumb bridge`, and the
 # campaigns connect to the bridge (--connect). PLUMB_DEMO_PROCESSES=inprocess runs each
 # campaign with --sim SCENE instead (the same stack inside the campaign process).
+# Resuming a failed campaign (see resume below) and faults put in on purpose:
+#   PLUMB_DEMO_VANISH="OBSERVATORY:NODE:START_S:DURATION_S ..."  passes --vanish
+#     NODE:START_S:DURATION_S (simulated seconds) to that observatory's plumb sim: a fault the
+#     caller injects, expected to make one campaign on that observatory fail and be resumed.
+#   PLUMB_DEMO_STRICT=1 (make test): every resume is counted and reported; a resume that no
+#     injected fault accounts for fails the run (at the end, after the report and checks), and
+#     so does an injected fault that made nothing fail (the resume path went untested).
 set -euo pipefail
 BUILD=${1:-build}
 OUT=${2:-demo-out}
 MODE=${3:-full}
 P="$BUILD/plumb"
 PROCESSES=${PLUMB_DEMO_PROCESSES:-separate}
+STRICT=${PLUMB_DEMO_STRICT:-0}
+read -r -a VANISH <<< "${PLUMB_DEMO_VANISH:-}"
 # Bins in samples at 800 Hz: sphere points, held-out points, circle steps, pointing references.
 # The full run's long held-out bins keep the score's own noise small (docs/calibration.md); its
 # circles set the direction error (it falls as 1/sqrt(circle time)).
@@ -30,6 +39,14 @@ fi
 case "$PROCESSES" in separate|inprocess) ;; *)
   echo "demo: PLUMB_DEMO_PROCESSES must be 'separate' or 'inprocess'" >&2; exit 1 ;;
 esac
+case "$STRICT" in 0|1) ;; *) echo "demo: PLUMB_DEMO_STRICT must be 0 or 1" >&2; exit 1 ;; esac
+for v in ${VANISH[@]+"${VANISH[@]}"}; do
+  [[ $v =~ ^(rig2|heldout|rig1|scope):[0-9]+:[0-9.]+:[0-9.]+$ ]] || {
+    echo "demo: PLUMB_DEMO_VANISH: '$v' is not OBSERVATORY:NODE:START_S:DURATION_S" \
+      "(OBSERVATORY: rig2, heldout, rig1 or scope)" >&2; exit 1; }
+  [ "$PROCESSES" = separate ] || {
+    echo "demo: PLUMB_DEMO_VANISH needs separate processes (plumb sim --vanish)" >&2; exit 1; }
+done
 [ -x "$P" ] || { echo "demo: $P not found; run make first" >&2; exit 1; }
 mkdir -p "$OUT"
 # A fresh run: the campaign files are resumable, so old ones would be resumed, not replaced.
@@ -93,8 +110,17 @@ observatory() {
     CONNECT=(--sim "$scene" --seed "$seed" --speed "$SPEED")
     return 0
   fi
-  local sock="$RUN/$name.sock" port="$RUN/$name.port" extra=()
+  local sock="$RUN/$name.sock" port="$RUN/$name.port" extra=() v
   [ "$scene" = scope ] && extra=(--astrometry 30 --latitude 47.5)
+  FAULTS_LEFT=0
+  for v in ${VANISH[@]+"${VANISH[@]}"}; do
+    [ "${v%%:*}" = "$name" ] || continue
+    extra+=(--vanish "${v#*:}")
+    FAULTS_LEFT=$((FAULTS_LEFT + 1))
+    INJECTED=$((INJECTED + 1))
+    echo "   injected fault: --vanish ${v#*:} on $name (node:start:duration, simulated s)"
+    echo "injected fault: --vanish ${v#*:} on $name" >> "$OUT/timing.txt"
+  done
   "$P" sim --scene "$scene" --seed "$seed" --motors "$motors" --sensors "$sensors" "${extra[@]}" \
     --speed "$SPEED" --socket "$sock" --truth "$OUT/truth-$name.csv" 2> "$OUT/sim-$name.log" &
   SIM_PID=$!
@@ -107,6 +133,7 @@ observatory() {
   BRIDGE_PID=$!
   PIDS+=("$BRIDGE_PID")
   wait_for "$BRIDGE_PID" "plumb bridge ($name, see $OUT/bridge-$name.log)" test -s "$port"
+  OBSERVATORY=$name
   CONNECT=(--connect "127.0.0.1:$(cat "$port")" --truth "$OUT/truth-$name.csv")
   echo "   plumb sim --scene $scene (pid $SIM_PID) + plumb bridge on 127.0.0.1:$(cat "$port") (pid $BRIDGE_PID)"
 }
@@ -129,17 +156,32 @@ forget() {  # forget PID...: drop stopped processes from PIDS
 
 # resume CMD...: runs a campaign; the campaigns are resumable, so when one fails (on a loaded
 # machine the simulated bus can miss the bridge's deadlines seven times in a row) it is run
-# again and carries on where it stopped, without losing or duplicating a point. Counted in
-# timing.txt.
+# again and carries on where it stopped, without losing or duplicating a point. Every resume
+# is counted, in timing.txt and at the end; one on an observatory with an injected fault not
+# yet accounted for is put down to that fault, any other is UNINJECTED (PLUMB_DEMO_STRICT).
+RESUMES=0
+RESUMES_INJECTED=0
+INJECTED=0
+FAULTS_LEFT=0
+OBSERVATORY=""
 resume() {
-  local attempt rc
+  local attempt rc cause
   for attempt in 1 2 3; do
     rc=0
     run "$@" || rc=$?
     [ $rc = 0 ] && return 0
     [ $rc = 1 ] || return $rc
-    echo "demo: the campaign failed (attempt $attempt of 3); running it again to resume" >&2
-    echo "resumed after a failure: $3 $4" >> "$OUT/timing.txt"
+    RESUMES=$((RESUMES + 1))
+    if ((FAULTS_LEFT > 0)); then
+      FAULTS_LEFT=$((FAULTS_LEFT - 1))
+      RESUMES_INJECTED=$((RESUMES_INJECTED + 1))
+      cause="the injected fault on $OBSERVATORY"
+    else
+      cause="UNINJECTED (no injected fault accounts for it)"
+      [ "$STRICT" = 1 ] && echo "demo: this resume will fail the run (PLUMB_DEMO_STRICT=1)" >&2
+    fi
+    echo "demo: the campaign failed (attempt $attempt of 3; cause: $cause); running it again to resume" >&2
+    echo "resumed after a failure: $2 $3 on ${OBSERVATORY:-in-process}; cause: $cause" >> "$OUT/timing.txt"
     sleep 2  # let late replies to the failed attempt drain from the bus
   done
   return 1
@@ -218,5 +260,19 @@ else
   echo "(separate processes only)"
 fi
 step done
+UNINJECTED=$((RESUMES - RESUMES_INJECTED))
+summary="resumes: $RESUMES ($RESUMES_INJECTED after the $INJECTED injected fault(s), $UNINJECTED uninjected)"
 echo
+echo "demo: $summary"
+echo "$summary" >> "$OUT/timing.txt"
+if [ "$STRICT" = 1 ]; then
+  if ((UNINJECTED > 0)); then
+    echo "demo: FAIL: $UNINJECTED campaign(s) resumed after a failure that no injected fault explains (timing.txt)" >&2
+    exit 1
+  fi
+  if ((RESUMES_INJECTED < INJECTED)); then
+    echo "demo: FAIL: $((INJECTED - RESUMES_INJECTED)) injected fault(s) made no campaign fail, so resuming went untested" >&2
+    exit 1
+  fi
+fi
 echo "demo: done in $(( $(date +%s) - start )) s; everything is in $OUT/ (report.txt, *.png, timing.txt)"
