@@ -22,6 +22,7 @@ struct Options {
   std::string stream;
   std::string out = "cal.json";
   int n_inter = -1;
+  int max_n_inter = sensor::FitOptions{}.max_n_inter;
   double smoothness = -1;
   std::string order = "before";
   bool sequential = false;
@@ -124,8 +125,11 @@ int run(const Options& o) {
   }
   sensor::FitOptions fo;
   fo.n_inter = o.n_inter;
+  if (o.max_n_inter < 1) throw CommandError("--max-n-inter must be at least 1");
+  fo.max_n_inter = o.max_n_inter;
   if (!(o.smoothness == -1 || o.smoothness > 0))
-    throw CommandError("--smoothness must be positive, or -1 to choose it by held-out validation");
+    throw CommandError(
+        "--smoothness must be positive, or -1 to choose it by maximum marginal likelihood");
   fo.smoothness = o.smoothness;
   fo.sequential = o.sequential;
   if (!(o.moving_sigma >= 0)) throw CommandError("--moving-sigma must be 0 (no cut) or positive");
@@ -153,7 +157,7 @@ int run(const Options& o) {
               cal.thermal() ? "linear in T" : "no", cal.parameter_count());
   std::printf("model selection: %s\n", st.selection.c_str());
   for (const auto& c : st.validation)
-    std::printf("  held-out check N_inter=%d smoothness %g: chi2/row %.4g, RMS |a|-1 %.3e g\n",
+    std::printf("  held-out check N_inter=%d smoothness %.3g: chi2/row %.4g, RMS |a|-1 %.3e g\n",
                 c.n_inter, c.smoothness, c.heldout_chi2, c.heldout_rms_g);
   std::printf("residual RMS of |a| - 1 by stage:\n");
   for (const auto& g : st.stages)
@@ -192,9 +196,13 @@ const bool registered = register_command(
                      "table resolution N_inter (2·N_inter intervals); -1 chooses by held-out "
                      "validation, 0 is affine only")
           ->capture_default_str();
+      app.add_option("--max-n-inter", o->max_n_inter,
+                     "the finest grid the automatic choice tries (the fit's time grows as "
+                     "N_inter^3: about 1 s per step at 400, 8 s at 800)")
+          ->capture_default_str();
       app.add_option("--smoothness", o->smoothness,
                      "roughness of the tables, scale-free (docs/calibration.md, \"Model "
-                     "selection\"); -1 chooses it by held-out validation")
+                     "selection\"); -1 chooses it by maximum marginal likelihood (REML)")
           ->capture_default_str();
       app.add_option("--order", o->order,
                      "tables before the affine step (on each raw channel), after it (the "

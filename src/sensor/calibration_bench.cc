@@ -15,7 +15,8 @@
 //   model class reaches on the same data;
 // It exits non-zero when a goal is missed (the speed, seed 7's 17.8", thermal 17.0", a design).
 // - rigs with 5 % spoiled bins: the moving-bin cut against the truth, and its effect;
-// `--quick` runs a smaller version (for make demo); `--seed N` simulates another unit (7).
+// `--quick` runs a smaller version (for make demo); `--seed N` simulates another unit (7);
+// `--only sim|moving|designs|xsens` runs one part.
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -476,13 +477,21 @@ int run_xsens_bench() {
 int main(int argc, char** argv) {
   bool quick = false;
   uint64_t seed = 7;
+  std::string only;
   for (int i = 1; i < argc; ++i) {
     if (std::strcmp(argv[i], "--quick") == 0) quick = true;
     if (std::strcmp(argv[i], "--seed") == 0 && i + 1 < argc) seed = std::stoull(argv[++i]);
+    if (std::strcmp(argv[i], "--only") == 0 && i + 1 < argc) only = argv[++i];
   }
-  int rc = run_sim_bench(quick, seed);
-  rc |= run_moving_bench(quick, seed);
-  rc |= run_design_bench(quick);
-  if (!quick) rc |= run_xsens_bench();
+  if (!only.empty() && only != "sim" && only != "moving" && only != "designs" && only != "xsens") {
+    std::fprintf(stderr, "calibration_bench: --only takes sim, moving, designs or xsens\n");
+    return 2;
+  }
+  auto want = [&](const char* part) { return only.empty() || only == part; };
+  int rc = 0;
+  if (want("sim")) rc |= run_sim_bench(quick, seed);
+  if (want("moving")) rc |= run_moving_bench(quick, seed);
+  if (want("designs")) rc |= run_design_bench(quick);
+  if (!quick && want("xsens")) rc |= run_xsens_bench();
   return rc;
 }

@@ -950,6 +950,8 @@ Status fit_affine_stage(Setup& su, const FitOptions& opt, FitStats* stats, Calib
 
 // --- 4. Model selection.
 
+double reml_weight(Problem* prob, bool rougher_only = false);
+
 // Held-out score of a fit: per test point its χ² under a fixed noise model (the affine stage's,
 // the same for every candidate; sphere row and, on a circle, planar row), their mean per row,
 // and the RMS of |a| − 1.
@@ -1054,6 +1056,7 @@ Result<Choice> select_model(const Setup& su, const Calibration& affine, const No
   }
   const int n_planes = su.planes();
   std::vector<int> ladder;
+  int capped = 0;  // the first grid the data would support above opt.max_n_inter
   if (opt.n_inter > 0) {
     ladder = {opt.n_inter};
   } else if (opt.n_inter < 0) {
@@ -1063,8 +1066,13 @@ Result<Choice> select_model(const Setup& su, const Calibration& affine, const No
     // would stop before the grid that does (the fine-ripple design: 244" at 10 against 75"
     // at 200).
     const bool small = 2 * parameters_of(25, su.thermal, n_planes) > active;
-    for (int n = small ? 10 : 25; 2 * parameters_of(n, su.thermal, n_planes) <= active; n *= 2)
+    for (int n = small ? 10 : 25; 2 * parameters_of(n, su.thermal, n_planes) <= active; n *= 2) {
+      if (n > opt.max_n_inter) {
+        capped = n;
+        break;
+      }
       ladder.push_back(n);
+    }
   }
   std::vector<TableOrder> orders;
   if (opt.order == FitOptions::Order::kAuto)
@@ -1088,7 +1096,7 @@ Result<Choice> select_model(const Setup& su, const Calibration& affine, const No
                                   ", got " + std::to_string(active) + ")";
     return best;
   }
-  const double s = opt.smoothness > 0 ? opt.smoothness : kSmoothStart;
+  const bool auto_smooth = opt.smoothness < 0 && !opt.sequential;
   const Choice affine_choice = best;
   std::string order_note, stop_note;
   bool first_order = true;
@@ -1096,6 +1104,7 @@ Result<Choice> select_model(const Setup& su, const Calibration& affine, const No
     Choice cur = affine_choice;
     std::unique_ptr<Problem> prev;
     std::string stop;
+    double s = opt.smoothness > 0 ? opt.smoothness : kSmoothStart;
     for (int N : ladder) {
       const Calibration& from = prev ? prev->cal() : base->cal();
       auto prob = std::make_unique<Problem>(resampled(from, N, order), &pts, n_planes, opt);
@@ -1116,6 +1125,24 @@ Result<Choice> select_model(const Setup& su, const Calibration& affine, const No
         double ratio = 0;
         const NoiseModel nm =
             estimate_noise(*prob, pts, prob->total() - 4 * n_planes, su.have_sigma, &ratio);
+        if (auto_smooth) {
+          // A rougher table for this grid and the next, where REML under this grid's noise
+          // model asks for one: a sensor with structure finer than the paper's (the
+          // fine-ripple design) needs it, and with the start's smoothness a finer grid would
+          // not show its gain (N_inter 200 and 75" against 28" at 800). Never smoother: a
+          // grid too coarse for the structure takes what it cannot follow as noise, and a
+          // smoother prior would hide what the next grid gains. The final fit's REML sets the
+          // weight of the grid chosen.
+          prob->noise = nm;
+          prob->linearize();
+          const double w = reml_weight(prob.get(), true);
+          if (w != prob->smooth_weight) {
+            prob->smooth_weight = w;
+            s = std::pow(w, -0.5) / smooth_sigma(1, sigma_bar, N);
+            sc = score_heldout(*prob, pts, test, noise);
+            stats->validation.push_back({N, s, sc.rms_g, sc.chi2});
+          }
+        }
         cur = choice_of(*prob, smooth_sigma(s, sigma_bar, N), nm, std::move(sc));
         cur.sigma_bar = sigma_bar;
         prev = std::move(prob);
@@ -1126,8 +1153,13 @@ Result<Choice> select_model(const Setup& su, const Calibration& affine, const No
       break;
     }
     if (stop.empty() && opt.n_inter < 0)
-      stop = "a finer grid would need more than the " + std::to_string(active) +
-             " readings (two per parameter)";
+      stop = capped > 0 ? "N_inter " + std::to_string(capped) +
+                              " not tried: the data would support it, but it is above the "
+                              "limit of " +
+                              std::to_string(opt.max_n_inter) +
+                              " (max_n_inter; the time grows as N_inter^3)"
+                        : "a finer grid would need more than the " + std::to_string(active) +
+                              " readings (two per parameter)";
     if (orders.size() > 1)
       order_note += std::string(table_order_name(order)) + " N=" + std::to_string(cur.n_inter) +
                     ": chi2 " + fmt(cur.score.chi2, 4) + "; ";
@@ -1154,7 +1186,8 @@ Result<Choice> select_model(const Setup& su, const Calibration& affine, const No
 // up to a constant. Each ladder step (factor 2 in w) is evaluated from the converged fit to
 // first order in x and exactly in χ²; the walk goes on while the criterion falls. Returns the
 // best smoothness weight and leaves the parameters at the step to it (the refit's first step).
-double reml_weight(Problem* prob) {
+// With `rougher_only`, the walk goes only to smaller weights.
+double reml_weight(Problem* prob, bool rougher_only) {
   const int ts = prob->cal().table_size();
   if (ts < 3) return prob->smooth_weight;
   const double rank_p = 3.0 * (ts - 2);
@@ -1182,6 +1215,7 @@ double reml_weight(Problem* prob) {
   double best_w = w0, best = 0;
   if (!evaluate(w0, &best)) return w0;
   for (double dir : {0.5, 2.0}) {  // a weight 2x smaller is a smoothness √2 larger
+    if (rougher_only && dir > 1) break;
     bool moved = false;
     for (double w = w0 * dir; w > 1e-12 && w < 1e40; w *= dir) {
       double c;

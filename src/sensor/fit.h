@@ -67,11 +67,17 @@ struct FitOptions {
   // held-out χ² significantly and the data has at least two readings per parameter; 0 fits
   // the affine model only.
   int n_inter = -1;
+  // The finest grid the automatic choice tries. The dense solver's time grows as N_inter³
+  // (about 0.1 s per Gauss–Newton step at N_inter 200, 1 s at 400, 8 s at 800 on one core), and
+  // the stored covariance as N_inter²; the summary says when the data would support a finer
+  // grid than this.
+  int max_n_inter = 400;
   // Roughness of the tables (dimensionless, scale-free): the second-difference prior has
   // σ = smoothness · σ̄ · N_inter^(−3/2), with σ̄ the typical total noise of one reading from
   // the noise model, so that it is the same continuous penalty ∫T''² on every grid and does
-  // not depend on the units or on how the noise is declared. −1 chooses it by held-out
-  // validation (a factor-4 ladder); larger is rougher.
+  // not depend on the units or on how the noise is declared. −1 chooses it by maximum
+  // marginal likelihood (REML) in the final fit, after the grid's selection has made it
+  // rougher where a grid's REML asked for that; larger is rougher.
   double smoothness = -1;
   enum class Order { kAuto, kAfterAffine, kBeforeAffine };
   Order order = Order::kBeforeAffine;
