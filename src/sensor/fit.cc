@@ -1,3 +1,4 @@
+#include <cstdio>
 // The calibration fit (docs/calibration.md). The pipeline of fit_calibration, each step a
 // function of its own:
 //   1. validate the readings and cut the moving bins (find_moving);
@@ -1387,59 +1388,41 @@ Status fit_final(Setup& su, const Choice& choice, const FitOptions& opt, FitRepo
 
 // The part of the model error that is correlated in time but not in direction: an offset
 // that wanders (a sensor whose errors are not white). It is noise to the weights, but not a
-// calibration error of any direction, so it does not enter the predicted error. With r the
-// sphere residuals, C_t = mean r_i·r_(i+1) over readings next in time (the input order) and
-// C_s = mean r_i·r_j over each reading's nearest neighbour in direction at least a tenth of the
-// readings (and 50) away in time: a systematic error of the model correlates in both, a wander only
-// in C_t; the wander's variance per axis is (C_t − C_s)/4 (a sphere row is ≈ 2·(|a| − 1)).
+// calibration error of any direction, so it does not enter the predicted error.
+// A sphere residual is r ≈ 2·d·e, d the reading's direction and e its error vector. For two
+// readings close in time (1 to 3 apart in the input order) but at least 20° apart in
+// direction, a wander with per-axis variance σ_w² (shared by both) gives
+// E[r_i·r_j] = 4·σ_w²·(d_i·d_j), while a systematic error of the model, being a function of the
+// direction, does not correlate over that angle, nor does white noise. So
+// σ_w² = Σ r_i·r_j·c_ij / (4·Σ c_ij²), c_ij = d_i·d_j, by least squares over those pairs. Without
+// enough such pairs (a rig that steps to the next direction nearby, a few hand-held poses) it
+// is 0 and the whole model error stays calibration error: an error correlated neither in time
+// nor in direction (structure finer than the mesh) stays too.
 double wander_variance(const Problem& prob, const std::vector<Point>& pts) {
-  std::vector<int> idx;
   std::vector<Eigen::RowVector3d> dir;
   std::vector<double> r;
-  for (size_t i = 0; i < pts.size(); ++i) {
-    if (!pts[i].active) continue;
+  for (const Point& p : pts) {
+    if (!p.active || p.plane >= 0) continue;
     double rs, rp;
     Eigen::RowVector3d a;
-    prob.residuals(pts[i], &rs, &rp, &a);
-    idx.push_back(static_cast<int>(i));
+    prob.residuals(p, &rs, &rp, &a);
     dir.push_back(a.normalized());
     r.push_back(rs);
   }
   const size_t n = r.size();
-  if (n < 200) return 0;
-  double ct = 0;
-  int nt = 0;
-  for (size_t k = 0; k + 1 < n; ++k)
-    if ((pts[idx[k]].plane >= 0) == (pts[idx[k + 1]].plane >= 0)) ct += r[k] * r[k + 1], ++nt;
-  // Nearest neighbour in direction, far in time, through a grid of cells of 0.05.
-  constexpr double kCell = 0.05;
-  const int far = std::max(50, static_cast<int>(n / 10));
-  auto key = [](int x, int y, int z) { return (int64_t(x) * 1000 + y) * 1000 + z; };
-  std::map<int64_t, std::vector<int>> grid;
-  auto cell = [&](double v) { return static_cast<int>(std::floor((v + 1.5) / kCell)); };
-  for (size_t k = 0; k < n; ++k)
-    grid[key(cell(dir[k](0)), cell(dir[k](1)), cell(dir[k](2)))].push_back(static_cast<int>(k));
-  double cs = 0;
-  int ns = 0;
-  for (size_t k = 0; k < n; ++k) {
-    const int cx = cell(dir[k](0)), cy = cell(dir[k](1)), cz = cell(dir[k](2));
-    double best = 1e300;
-    int arg = -1;
-    for (int dx = -1; dx <= 1; ++dx)
-      for (int dy = -1; dy <= 1; ++dy)
-        for (int dz = -1; dz <= 1; ++dz) {
-          auto it = grid.find(key(cx + dx, cy + dy, cz + dz));
-          if (it == grid.end()) continue;
-          for (int j : it->second) {
-            if (std::abs(idx[j] - idx[k]) < far) continue;
-            const double d = (dir[j] - dir[k]).squaredNorm();
-            if (d < best) best = d, arg = j;
-          }
-        }
-    if (arg >= 0) cs += r[k] * r[arg], ++ns;
-  }
-  if (nt < 100 || ns < 100) return 0;
-  return std::max(0.0, (ct / nt - cs / ns) / 4);
+  const double max_c = std::cos(20 * M_PI / 180);
+  double num = 0, den = 0;
+  int pairs = 0;
+  for (size_t i = 0; i < n; ++i)
+    for (size_t lag = 1; lag <= 3 && i + lag < n; ++lag) {
+      const double c = dir[i].dot(dir[i + lag]);
+      if (c > max_c) continue;
+      num += r[i] * r[i + lag] * c;
+      den += c * c;
+      ++pairs;
+    }
+  if (pairs < 200 || den < 50) return 0;
+  return std::max(0.0, num / (4 * den));
 }
 
 // --- 6. Covariance, predicted errors and the summary.
