@@ -93,8 +93,8 @@ void Acquisition::failed(NodeState& s, uint8_t node, const Status& why) {
   }
   ++s.consecutive_failures;
   if (s.consecutive_failures < options_.failures_before_backoff) return;
-  s.backoff_s = s.backoff_s == 0 ? options_.backoff_initial_s
-                                 : std::min(options_.backoff_max_s, 2 * s.backoff_s);
+  const double limit = backoff_limit_s(s);
+  s.backoff_s = std::min(limit, s.backoff_s == 0 ? options_.backoff_initial_s : 2 * s.backoff_s);
   s.next_try_unix = now() + s.backoff_s;
   if (s.report.answering) {
     s.report.answering = false;
@@ -103,6 +103,13 @@ void Acquisition::failed(NodeState& s, uint8_t node, const Status& why) {
         "; retrying with back-off");
     static_cast<void>(storage_.record_event(now(), node, "down", why.message()));
   }
+}
+
+double Acquisition::backoff_limit_s(const NodeState& s) const {
+  // The queue holds queue_bins × period_s of host time: a node that comes back is probed
+  // within half of it, so half the queue is still free of overflow when it is read again.
+  if (s.queue_bins == 0 || s.period_s <= 0) return options_.backoff_max_s;
+  return std::min(options_.backoff_max_s, 0.5 * s.queue_bins * s.period_s);
 }
 
 void Acquisition::succeeded(NodeState& s, uint8_t node) {
@@ -123,6 +130,7 @@ Status Acquisition::sync(NodeState& s, uint8_t node) {
   if (!r.ok()) return r.status();
   Result<protocol::QueueStatus> q = protocol::parse_queue_status(r.value());
   if (!q.ok()) return q.status();
+  s.queue_bins = q->capacity;
   s.bins_limit = static_cast<uint8_t>(std::clamp<int>(q->capacity / 2, 1, options_.max_bins));
   s.max_bins = std::min(s.max_bins, s.bins_limit);
   Result<std::optional<int64_t>> last = storage_.last_seq(node);
@@ -238,7 +246,13 @@ Result<size_t> Acquisition::finish_download(NodeState& s, const InFlight& f, boo
       }
     }
     const double offset = s.have_offset ? 0.5 * (s.offset_lo + s.offset_hi) : received - seq_t;
-    for (StoredBin& row : rows) row.t_unix = static_cast<double>(row.seq) * s.period_s + offset;
+    // Without a bracket yet (the first replies were full), the newest bin ended before the
+    // reply came back, by up to a period on a node that is read as its bins come: ± a period.
+    const double half_width = s.have_offset ? 0.5 * (s.offset_hi - s.offset_lo) : s.period_s;
+    for (StoredBin& row : rows) {
+      row.t_unix = static_cast<double>(row.seq) * s.period_s + offset;
+      row.t_half_width_s = half_width;
+    }
   }
   // When the next poll is worth it: at once if the reply was full (more may be queued), else
   // just after the next bin is due, or soon if the model does not predict yet.
@@ -413,12 +427,17 @@ Result<size_t> Acquisition::pass(bool keep_last) {
     if (!s.synced || !s.backlog || mine) {
       if (!drain(false)) return storage_error_;
     }
+    // A node that stopped answering is probed with its queue status (sync: a short request
+    // and reply), not with a download; the cursor is checked against storage again, since the
+    // node may have restarted while it was away. When it answers it is read at once.
+    if (!s.report.answering) s.synced = false;
     if (!s.synced) {
       if (Status st = sync(s, node); !st.ok()) {
         if (!storage_error_.ok()) return storage_error_;
         failed(s, node, st);
         continue;
       }
+      if (!s.report.answering) succeeded(s, node);
     }
     Result<InFlight> f = begin_download(s, node, !flight.empty());
     if (!f.ok()) {

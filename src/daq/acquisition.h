@@ -7,7 +7,14 @@
 // the cursor comes from the database). Bins come back oldest first; a jump in seq (the node's
 // queue overflowed while nobody read it) is stored as a gap. A node that stays silent
 // `failures_before_backoff` times in a row is reported and retried with exponential back-off;
-// the other nodes keep flowing. Corrupted replies (CRC errors) prove the node is alive: they
+// the other nodes keep flowing. The back-off never exceeds half the node's queue time (queue
+// depth from its queue status × bin period, in host seconds): a node that comes back is read
+// before its queue has overflowed for more than half of it, so it loses at most about half a
+// queue of the bins it closes after its return (backoff_max_s alone, 5 s of wall-clock time,
+// kept a 0.8 s queue unread for up to 5 s). A down node is probed with a queue-status request
+// (a 6-byte request, an 8-byte reply; it also re-checks the cursor against storage, as at
+// start-up, so a node that restarted while away is seen), not with a download, and read again
+// at once when it answers. Corrupted replies (CRC errors) prove the node is alive: they
 // are retried at once with fewer bins per download (halved on each CRC error, grown by one
 // on each success), which keeps a noisy line moving: at 1% bad bytes a 7-bin reply (225
 // bytes) arrives intact 10% of the time, a 2-bin reply 45%.
@@ -57,6 +64,7 @@ struct AcquisitionOptions {
   uint8_t max_bins = protocol::kMaxBinsPerReply;
   int failures_before_backoff = 5;  // consecutive timeouts; CRC errors never count
   double backoff_initial_s = 0.25;
+  // Host seconds; and never more than half the node's queue time, once that is known.
   double backoff_max_s = 5.0;
   // Pause after a pass in which no node had a bin (keeps an idle bus from being saturated by
   // empty polls; bounds the added latency).
@@ -136,6 +144,7 @@ class Acquisition {
     bool have_offset = false;
     double not_before_unix = 0;  // next poll when the queue was found empty
     uint8_t bins_limit = 0;      // max_bins capped at half the node's queue
+    uint8_t queue_bins = 0;      // the node's queue capacity (0: not known yet)
     bool backlog = false;        // the last reply was full: more bins are waiting
   };
   // A download request sent to the bridge whose answer has not been read yet.
@@ -164,6 +173,8 @@ class Acquisition {
   // commit and released after it (options.overlap_commit); it is left in flight_.
   Result<size_t> finish_download(NodeState& s, const InFlight& f, bool may_send_ahead = false);
   void failed(NodeState& s, uint8_t node, const Status& why);
+  // The longest back-off for this node: backoff_max_s, and half its queue time once known.
+  double backoff_limit_s(const NodeState& s) const;
   void succeeded(NodeState& s, uint8_t node);
   void log(const std::string& line) const;
   double now() const;

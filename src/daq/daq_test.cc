@@ -4,6 +4,9 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <set>
+
 #include <nlohmann/json.hpp>
 
 #include "bus/pty_test_support.h"
@@ -812,18 +815,58 @@ TEST(Acquisition, VanishedNodeIsRetriedAndItsLostBinsAreGaps) {
   config.faults.vanish.push_back({2, 2.0, 4.0});
   SimRig rig({1, 2}, config);
   std::string path = testing::temp_path("acq-vanish") + ".db";
-  AcquisitionOptions o;
-  o.backoff_max_s = 0.25;  // real seconds: 1 simulated second at speed 4
-  AcquisitionRun r = run_acquisition(rig, {1, 2}, 10.0, path, o);
+  AcquisitionRun r = run_acquisition(rig, {1, 2}, 10.0, path);
   EXPECT_EQ(r.mismatched, 0u);
   EXPECT_EQ(r.missing_without_gap, 0u);
   EXPECT_GT(r.gap_bins, 0u);
   auto db = Storage::open(path);
   // Node 1 kept flowing: about 10 bins per simulated second.
   EXPECT_GT(db.value()->bins(1).value().size(), 85u);
-  // Before (2 s) and after (4 s, less up to 1 s of back-off and the 8 bins queued) its
-  // absence.
+  // Before (2 s) and after (4 s, less about half a queue lost to the back-off, and the 8 bins
+  // queued) its absence.
   EXPECT_GT(db.value()->bins(2).value().size(), 45u);
+}
+
+// A node that leaves the bus for 5 s and comes back is read again before its queue (8 bins,
+// 0.8 s) has overflowed for long: the back-off is bounded by half the queue's time and probes
+// with a queue-status request. Whatever it closes after its return, but for about half a
+// queue (and the two transactions before the first acknowledgement), is stored.
+TEST(Acquisition, AReturningNodeIsReadBeforeItsQueueOverflows) {
+  bus::SimBusConfig config = fast_bus(4.0);
+  const double leave_s = 2.0, back_s = 7.0, end_s = 12.0;
+  config.faults.vanish.push_back({2, leave_s, back_s - leave_s});
+  SimRig rig({1, 2}, config);
+  const std::string path = testing::temp_path("acq-return") + ".db";
+  AcquisitionRun r = run_acquisition(rig, {1, 2}, end_s, path);  // default back-off options
+  EXPECT_EQ(r.mismatched, 0u);
+  EXPECT_EQ(r.missing_without_gap, 0u);
+  auto db = Storage::open(path);
+  std::set<int64_t> stored;
+  int64_t last_stored = -1;
+  const std::vector<StoredBin> bins2 = db.value()->bins(2).value();
+  for (const StoredBin& b : bins2) {
+    stored.insert(b.bin.seq);
+    last_stored = std::max<int64_t>(last_stored, b.bin.seq);
+  }
+  // Node 2's bins that closed after it came back, up to the last one the DAQ stored.
+  size_t after = 0, lost_after = 0, closed = 0;
+  auto truth = rig.truth();
+  for (const auto& [seq, t] : truth[2]) {
+    ++closed;
+    if (t.t_sim_s < back_s || seq > last_stored) continue;
+    ++after;
+    if (!stored.count(seq)) ++lost_after;
+  }
+  std::printf(
+      "[ measured ] node 2 away %.0f s: %zu of %zu bins stored (%.0f %%); of the %zu it closed "
+      "after its return, %zu lost\n",
+      back_s - leave_s, stored.size(), closed, 100.0 * double(stored.size()) / double(closed),
+      after, lost_after);
+  RecordProperty("lost_after_return", static_cast<int>(lost_after));
+  ASSERT_GT(after, 30u);
+  EXPECT_LE(lost_after, 8u) << "more than one queue (8 bins) lost after the node came back";
+  // Node 1 kept flowing meanwhile.
+  EXPECT_GT(db.value()->bins(1).value().size(), 105u);
 }
 
 }  // namespace
