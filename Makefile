@@ -9,7 +9,7 @@ BUILD ?= build
 JOBS ?= $(shell nproc)
 CMAKE_BUILD_TYPE ?= RelWithDebInfo
 
-.PHONY: all deps configure cmake-build build test unit-test bench demo format format-check clean
+.PHONY: all deps configure cmake-build demo-build build test unit-test bench demo format format-check clean
 
 all: build
 
@@ -39,6 +39,12 @@ build: cmake-build $(BUILD_STEPS)
 cmake-build: configure
 	@cmake --build $(BUILD) -j $(JOBS)
 
+# make demo builds only what it runs: the command line, the INDI driver and the firmware
+# images (not the tests and benchmarks, two thirds of the build).
+DEMO_TARGETS := plumb indi_plumb
+demo-build: configure $(filter firmware,$(BUILD_STEPS))
+	@cmake --build $(BUILD) -j $(JOBS) --target $(DEMO_TARGETS)
+
 unit-test: build
 	@cd $(BUILD) && ctest --output-on-failure -j $(JOBS) --timeout 600
 
@@ -47,7 +53,7 @@ test: unit-test format-check $(TEST_STEPS)
 bench: build $(BENCH_STEPS)
 	@for b in $(BUILD)/bench/*; do [ -x "$$b" ] || continue; echo "== $$(basename $$b)"; "$$b" || exit 1; done
 
-demo: build $(DEMO_STEPS)
+demo: demo-build $(DEMO_STEPS)
 
 format: deps
 	@find src -name '*.h' -o -name '*.cc' | xargs clang-format -i

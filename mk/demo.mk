@@ -11,7 +11,7 @@
 DEMO_STEPS += campaign-demo
 TEST_STEPS += campaign-e2e
 
-campaign-demo: build
+campaign-demo: demo-build
 	@bash scripts/demo.sh $(BUILD) demo-out full
 
 E2E_VANISH ?= heldout:11:20:40

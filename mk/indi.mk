@@ -2,5 +2,5 @@
 # (Its tests, including the indiserver ones, run in ctest as plumb_indi_test.)
 .PHONY: indi-demo
 DEMO_STEPS += indi-demo
-indi-demo: build
+indi-demo: demo-build
 	@bash src/indi/indi_demo.sh $(BUILD)
