@@ -1,7 +1,7 @@
 # The INDI driver: plumb_indi (the testable glue, no INDI) and the indi_plumb executable
 # (INDI::Telescope over it, linked with Debian's libindidriver 1.9).
 find_library(ERFA_LIBRARY erfa REQUIRED)
-plumb_module(NAME indi DEPS plumb_core plumb_io plumb_protocol plumb_daq plumb_mount plumb_sensor plumb_sim
+plumb_module(NAME indi DEPS plumb_core plumb_io plumb_protocol plumb_daq plumb_live plumb_mount plumb_sensor plumb_sim
              ${ERFA_LIBRARY})
 
 find_package(PkgConfig REQUIRED)

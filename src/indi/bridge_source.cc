@@ -1,5 +1,6 @@
 #include "indi/bridge_source.h"
 
+#include <algorithm>
 #include <cmath>
 #include <utility>
 
@@ -36,56 +37,52 @@ Result<protocol::Bin> BridgeNodeReader::read_latest(uint8_t node) {
 
 std::string BridgeNodeReader::describe() const { return "bridge " + host_port_; }
 
-SensorSample sample_from_bin(const protocol::Bin& bin, const char* role, int node,
-                             double time_unix_s) {
-  const protocol::BinStats st = protocol::bin_stats(bin);
-  SensorSample s;
-  s.role = role;
-  s.node = node;
-  double spread2 = 0;
-  for (int k = 0; k < 3; ++k) {
-    s.raw_g[k] = st.mean_g[k];
-    spread2 += st.stddev_g[k] * st.stddev_g[k];
+BridgeSource::BridgeSource(std::unique_ptr<NodeReader> reader, live::Setup setup)
+    : reader_(std::move(reader)), setup_(std::move(setup)) {
+  PLUMB_CHECK(reader_ != nullptr && setup_.tube_node > 0 && setup_.hour_node >= 0);
+}
+
+live::Bin BridgeSource::stamped(const protocol::Bin& bin, int node, double now_unix_s,
+                                Stamp& stamp) {
+  live::Bin b = live::bin_from_protocol(bin, node, now_unix_s, 0, now_unix_s);
+  if (stamp.last_read_s < 0 || bin.seq != stamp.seq) {
+    // A new bin: it ended at most a period before now, and after the last read that still
+    // returned its predecessor.
+    double lo = now_unix_s - b.period_s;
+    if (stamp.last_read_s >= 0 && static_cast<uint16_t>(bin.seq - stamp.seq) == 1)
+      lo = std::max(lo, stamp.last_read_s);
+    stamp.seq = bin.seq;
+    stamp.first_read_s = now_unix_s;
+    stamp.t_err_s = std::max(0.0, now_unix_s - lo);
   }
-  s.spread_g = std::sqrt(spread2 / 3);
-  s.samples = bin.n;
-  s.seq = bin.seq;
-  s.temp_lo_c = st.temp_lo_c;
-  s.temp_hi_c = st.temp_hi_c;
-  s.time_unix_s = time_unix_s;
-  return s;
+  stamp.last_read_s = now_unix_s;
+  b.t_s = stamp.first_read_s;
+  b.t_err_s = stamp.t_err_s;
+  return b;
 }
 
-BridgeSource::BridgeSource(std::unique_ptr<NodeReader> reader, int tube_node, int hour_node,
-                           LiveSolver solver)
-    : reader_(std::move(reader)),
-      tube_node_(tube_node),
-      hour_node_(hour_node),
-      solver_(std::move(solver)) {
-  PLUMB_CHECK(reader_ != nullptr && tube_node > 0 && hour_node >= 0);
-}
-
-Result<LiveSample> BridgeSource::read(double now_unix_s) {
-  Result<protocol::Bin> tube = reader_->read_latest(static_cast<uint8_t>(tube_node_));
+Result<SourceBins> BridgeSource::read(double now_unix_s) {
+  const int tube_node = setup_.tube_node, hour_node = setup_.hour_node;
+  Result<protocol::Bin> tube = reader_->read_latest(static_cast<uint8_t>(tube_node));
   if (!tube.ok()) return Status(tube.status().code(), "tube sensor: " + tube.status().message());
   if (tube->n == 0 ||
       protocol::counts_per_g(static_cast<uint8_t>(protocol::bin_status_range(tube->status))) == 0)
     return Status(StatusCode::kInvalidInput,
-                  "tube sensor (node " + std::to_string(tube_node_) +
+                  "tube sensor (node " + std::to_string(tube_node) +
                       "): its latest bin is empty or has an invalid range code; check the "
                       "node's configuration");
-  const SensorSample tube_sample = sample_from_bin(tube.value(), "tube", tube_node_, now_unix_s);
-  if (hour_node_ == 0) return solver_.solve(tube_sample, nullptr);
-
-  Result<protocol::Bin> hour = reader_->read_latest(static_cast<uint8_t>(hour_node_));
-  if (!hour.ok() || hour->n == 0) return solver_.solve(tube_sample, nullptr);
-  const SensorSample hour_sample = sample_from_bin(hour.value(), "hour", hour_node_, now_unix_s);
-  return solver_.solve(tube_sample, &hour_sample);
+  SourceBins out;
+  out.tube = stamped(tube.value(), tube_node, now_unix_s, tube_stamp_);
+  if (hour_node == 0) return out;
+  Result<protocol::Bin> hour = reader_->read_latest(static_cast<uint8_t>(hour_node));
+  if (hour.ok() && hour->n > 0)
+    out.hour = stamped(hour.value(), hour_node, now_unix_s, hour_stamp_);
+  return out;
 }
 
 std::string BridgeSource::describe() const {
-  std::string s = reader_->describe() + ", tube node " + std::to_string(tube_node_);
-  if (hour_node_ > 0) s += ", hour-axis node " + std::to_string(hour_node_);
+  std::string s = reader_->describe() + ", tube node " + std::to_string(setup_.tube_node);
+  if (setup_.hour_node > 0) s += ", hour-axis node " + std::to_string(setup_.hour_node);
   return s;
 }
 

@@ -1,14 +1,20 @@
-// The live solution from real sensor nodes, read through `plumb bridge`.
+// The sensor nodes' bins, read through `plumb bridge`.
 //
 // On each read() the source asks the tube node (and the hour-axis node, if there is one) for
 // its latest completed bin with the protocol's ReadLatest command — which, unlike Download,
-// acknowledges nothing, so a `plumb daq` logging the same nodes loses no bin — rebuilds the
-// bin's mean and spread exactly from its integer sums (protocol::bin_stats), and hands both to
-// the LiveSolver. The bus sits behind NodeReader so that tests drive a fake:
+// acknowledges nothing, so a `plumb daq` logging the same nodes loses no bin — and rebuilds
+// the bin's mean and spread exactly from its integer sums (live::bin_from_protocol). The bus
+// sits behind NodeReader so that tests drive a fake:
 //
 //   auto reader = BridgeNodeReader::connect("127.0.0.1:7420", token);   // daq::BridgeClient
-//   BridgeSource source(std::move(reader.value()), /*tube=*/1, /*hour=*/2, std::move(solver));
-//   Result<LiveSample> s = source.read(now);
+//   BridgeSource source(std::move(reader.value()), setup);   // setup: nodes, model, cals
+//   Result<SourceBins> b = source.read(now);
+//
+// Bin times. ReadLatest carries no clock: a bin is stamped with the time it was first read (a
+// new seq), which its end precedes by at most a period (the node would have closed the next
+// one) and follows the last read that still returned the previous bin. Its t_err_s is the
+// width of that bracket, so the live pipeline pairs the tube and hour bins of one poll within
+// it.
 //
 // A tube node that does not answer is an error (no solution); an hour-axis node that does not
 // answer leaves the tube sensor alone, and the solver flags the result when that is ambiguous.
@@ -19,7 +25,6 @@
 #include <string>
 
 #include "daq/bridge_client.h"
-#include "indi/live_solver.h"
 #include "indi/source.h"
 #include "protocol/wire.h"
 
@@ -53,25 +58,28 @@ class BridgeNodeReader : public NodeReader {
   uint8_t seq_ = 0;
 };
 
-// One bin as a SensorSample (raw mean and spread in g at the node's nominal scale, the two
-// thermometers, its seq); calibrated_g is left for the LiveSolver.
-SensorSample sample_from_bin(const protocol::Bin& bin, const char* role, int node,
-                             double time_unix_s);
-
 class BridgeSource : public PositionSource {
  public:
-  // hour_node 0: no hour-axis sensor.
-  BridgeSource(std::unique_ptr<NodeReader> reader, int tube_node, int hour_node, LiveSolver solver);
+  // setup.hour_node 0: no hour-axis sensor.
+  BridgeSource(std::unique_ptr<NodeReader> reader, live::Setup setup);
 
-  Result<LiveSample> read(double now_unix_s) override;
+  Result<SourceBins> read(double now_unix_s) override;
   std::string describe() const override;
-  const LiveSolver* live_solver() const override { return &solver_; }
+  const live::Setup& setup() const override { return setup_; }
 
  private:
+  // A node's latest bin and when it was read, for the bin times above.
+  struct Stamp {
+    uint16_t seq = 0;         // the bin read last
+    double first_read_s = 0;  // when it was first read
+    double t_err_s = 0;       // its bracket's width
+    double last_read_s = -1;  // the latest read of it (-1: none yet)
+  };
+  static live::Bin stamped(const protocol::Bin& bin, int node, double now_unix_s, Stamp& stamp);
+
   std::unique_ptr<NodeReader> reader_;
-  int tube_node_;
-  int hour_node_;
-  LiveSolver solver_;
+  live::Setup setup_;
+  Stamp tube_stamp_, hour_stamp_;
 };
 
 }  // namespace plumb::indi

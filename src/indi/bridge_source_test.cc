@@ -6,6 +6,7 @@
 #include <map>
 #include <memory>
 #include <numbers>
+#include <vector>
 
 #include "indi/driver_core.h"
 #include "mount/model.h"
@@ -56,55 +57,78 @@ class FakeReader : public NodeReader {
   std::string describe() const override { return "fake bus"; }
 };
 
-TEST(SampleFromBin, RebuildsMeanSpreadAndTemperatures) {
-  const Eigen::RowVector3d g(0.3, -0.5, 0.81);
-  protocol::Bin b = make_bin(g, 12.25, 12.5, 7);
-  b.temp_hi = protocol::kTempInvalid;
-  const SensorSample s = sample_from_bin(b, "tube", 3, 100.0);
-  for (int k = 0; k < 3; ++k) EXPECT_NEAR(s.raw_g[k], g[k], 2e-4);
-  EXPECT_GT(s.spread_g, 0.1 / 256);  // the dither is there
-  EXPECT_LT(s.spread_g, 1.0 / 256);
-  EXPECT_DOUBLE_EQ(s.temp_lo_c, 12.25);
-  EXPECT_TRUE(std::isnan(s.temp_hi_c));
-  EXPECT_EQ(s.node, 3);
-  EXPECT_EQ(s.role, "tube");
-  EXPECT_EQ(s.seq, 7);
+live::Setup paper_setup() {
+  return {.model = sim::paper_telescope().truth,
+          .tube_node = 1,
+          .hour_node = 2,
+          .tube_cal = sensor::Calibration(),
+          .hour_cal = sensor::Calibration()};
 }
 
 struct Rig {
   sim::Telescope scope{sim::paper_telescope(), 5};
   FakeReader* reader = new FakeReader;
-  BridgeSource source;
-  Rig()
-      : source(std::unique_ptr<NodeReader>(reader), 1, 2,
-               LiveSolver(sim::paper_telescope().truth, sensor::Calibration(),
-                          sensor::Calibration())) {}
+  BridgeSource source{std::unique_ptr<NodeReader>(reader), paper_setup()};
 };
 
-TEST(BridgeSource, SolvesFromTheNodesBins) {
+// The bins as the nodes sent them, solved by the live pipeline as the driver does.
+TEST(BridgeSource, ReadsTheNodesBins) {
   Rig rig;
-  const mount::MountModel& truth = rig.scope.config().truth;
+  live::Pipeline pipeline(rig.source.setup(), {.average_window_s = 0});
+  uint16_t seq = 1;
   for (auto [tau, delta] : {std::pair{0.6, 0.3}, std::pair{-1.2, 2.6}, std::pair{2.0, -0.4}}) {
     const sim::TelescopeReading r = rig.scope.read(tau, delta);
-    rig.reader->bins.insert_or_assign(1, make_bin(r.tube_g, 15, 15.25, 1));
-    rig.reader->bins.insert_or_assign(2, make_bin(r.hour_g, 15, 15.25, 1));
-    const Result<LiveSample> s = rig.source.read(1000);
-    ASSERT_TRUE(s.ok()) << s.status().message();
-    EXPECT_EQ(s->flag, SolutionFlag::kOk);
-    ASSERT_EQ(s->sensors.size(), 2u);
-    const HaDec want = mount::pointing_of(truth, {tau, delta});
-    const double err =
-        separation_rad(s->pointing.ha_rad, s->pointing.dec_rad, want.ha_rad, want.dec_rad);
+    rig.reader->bins.insert_or_assign(1, make_bin(r.tube_g, 15, 15.25, seq));
+    rig.reader->bins.insert_or_assign(2, make_bin(r.hour_g, 15, 15.25, seq));
+    ++seq;
+    const Result<SourceBins> b = rig.source.read(1000 + seq);
+    ASSERT_TRUE(b.ok()) << b.status().message();
+    ASSERT_TRUE(b->hour.has_value());
+    EXPECT_EQ(b->tube.node, 1);
+    EXPECT_EQ(b->hour->node, 2);
+    EXPECT_LT((b->tube.raw_g - r.tube_g).norm(), 3e-3);  // 1/256 g counts, dithered
+    EXPECT_DOUBLE_EQ(b->tube.temp_hi_c, 15.25);
+    pipeline.add(*b->hour);
+    pipeline.add(b->tube);
+    pipeline.flush();
+    ASSERT_TRUE(pipeline.latest().has_value());
+    const live::Output& o = *pipeline.latest();
+    EXPECT_EQ(o.solution.flag, mount::Flag::kOk);
+    ASSERT_TRUE(o.hour_used);
+    const double err = std::hypot(wrap_pi(o.solution.ha_rad - tau) * std::cos(delta),
+                                  wrap_pi(o.solution.dec_rad - delta));
     // Noise 2e-4 g plus the bins' rounding: within 5σ of the solver's own uncertainty.
-    EXPECT_LT(err, 5 * s->sigma_rad + 1e-4) << tau << " " << delta;
-    EXPECT_NEAR(s->alt_rad, mount::altitude(truth, tau, delta), 1e-3);
-    EXPECT_EQ(std::abs(s->mech.dec_rad) > kPi / 2, std::abs(delta) > kPi / 2);
+    EXPECT_LT(err, 5 * o.solution.sigma_rad + 1e-4) << tau << " " << delta;
+    EXPECT_NEAR(o.alt_rad, mount::altitude(sim::paper_telescope().truth, tau, delta), 1e-3);
   }
+}
+
+// A bin is stamped with the time it was first read; it ended at most a period (here 0.5 s)
+// before, and after the last read of its predecessor.
+TEST(BridgeSource, StampsEachBinWithItsFirstRead) {
+  Rig rig;
+  const Eigen::RowVector3d g(0, 0, 1);
+  rig.reader->bins.insert_or_assign(1, make_bin(g, 15, 15, 40));
+  Result<SourceBins> b = rig.source.read(1000.0);
+  ASSERT_TRUE(b.ok());
+  EXPECT_EQ(b->tube.t_s, 1000.0);
+  EXPECT_DOUBLE_EQ(b->tube.t_err_s, 0.5);  // nothing read before: one period
+  EXPECT_EQ(b->tube.received_s, 1000.0);
+  b = rig.source.read(1000.2);  // the same bin
+  EXPECT_EQ(b->tube.t_s, 1000.0);
+  EXPECT_EQ(b->tube.received_s, 1000.2);
+  rig.reader->bins.insert_or_assign(1, make_bin(g, 15, 15, 41));
+  b = rig.source.read(1000.3);
+  EXPECT_EQ(b->tube.t_s, 1000.3);
+  EXPECT_NEAR(b->tube.t_err_s, 0.1, 1e-9);  // bin 40 was still there at 1000.2
+  rig.reader->bins.insert_or_assign(1, make_bin(g, 15, 15, 45));
+  b = rig.source.read(1003.0);
+  EXPECT_DOUBLE_EQ(b->tube.t_err_s, 0.5);  // bins were missed: one period again
 }
 
 TEST(BridgeSource, TubeNodeSilentIsAnErrorNamingIt) {
   Rig rig;
-  const Result<LiveSample> s = rig.source.read(1000);
+  const Result<SourceBins> s = rig.source.read(1000);
   ASSERT_FALSE(s.ok());
   EXPECT_EQ(s.status().code(), StatusCode::kUnavailable);
   EXPECT_EQ(s.status().message(), "tube sensor: node 1: ReadLatest: no reply within 7.0 ms");
@@ -113,9 +137,9 @@ TEST(BridgeSource, TubeNodeSilentIsAnErrorNamingIt) {
 TEST(BridgeSource, HourNodeSilentLeavesTheTubeAlone) {
   Rig rig;
   rig.reader->bins.insert_or_assign(1, make_bin(rig.scope.read(0.5, 0.2).tube_g, 15, 15, 1));
-  const Result<LiveSample> s = rig.source.read(1000);
+  const Result<SourceBins> s = rig.source.read(1000);
   ASSERT_TRUE(s.ok());
-  EXPECT_EQ(s->sensors.size(), 1u);
+  EXPECT_FALSE(s->hour.has_value());
 }
 
 TEST(BridgeSource, RejectsAnEmptyBin) {
@@ -123,7 +147,7 @@ TEST(BridgeSource, RejectsAnEmptyBin) {
   protocol::Bin b = make_bin(Eigen::RowVector3d(0, 0, 1), 15, 15, 1);
   b.n = 0;
   rig.reader->bins.insert_or_assign(1, b);
-  const Result<LiveSample> s = rig.source.read(1000);
+  const Result<SourceBins> s = rig.source.read(1000);
   ASSERT_FALSE(s.ok());
   EXPECT_NE(s.status().message().find("node 1"), std::string::npos);
 }
@@ -134,9 +158,8 @@ TEST(BridgeSource, RejectsAnEmptyBin) {
 TEST(BridgeSource, TheAverageTakesEachBinOnce) {
   auto* reader = new FakeReader;
   const mount::MountModel truth = sim::paper_telescope().truth;
-  DriverCore core(std::make_unique<BridgeSource>(
-      std::unique_ptr<NodeReader>(reader), 1, 2,
-      LiveSolver(truth, sensor::Calibration(), sensor::Calibration())));
+  DriverCore core(
+      std::make_unique<BridgeSource>(std::unique_ptr<NodeReader>(reader), paper_setup()));
   DriverConfig c;
   c.site = {47.9 * kPi / 180, 19 * kPi / 180, 0};
   ASSERT_TRUE(core.set_config(c).ok());

@@ -8,7 +8,6 @@
 #include <vector>
 
 #include "indi/driver_core.h"
-#include "indi/live_solver.h"
 #include "indi/sim_source.h"
 #include "mount/model.h"
 #include "sim/telescope.h"
@@ -219,7 +218,7 @@ TEST(DriverAverage, HorizonAlarmTripsOnTheSameBinAsWithoutAveraging) {
   EXPECT_EQ(tripped_at, first_below);
 }
 
-// A source whose bins are scripted sensor readings, solved by a real LiveSolver: the paper's
+// A source whose bins are scripted sensor readings, solved by the live pipeline: the paper's
 // mount with both sensors, noise-free readings at one position.
 class BinSource : public PositionSource {
  public:
@@ -228,38 +227,42 @@ class BinSource : public PositionSource {
     double time_s;
   };
   explicit BinSource(const mount::MountModel& model)
-      : model_(model), solver_(model, sensor::Calibration(), sensor::Calibration()) {}
+      : setup_{.model = model,
+               .tube_node = 1,
+               .hour_node = 2,
+               .tube_cal = sensor::Calibration(),
+               .hour_cal = sensor::Calibration()} {}
 
   std::deque<Bin> script;
   MechanicalAngles at{0.5, 0.3};
   double spread_g = 1e-3;
   int samples = 100;
 
-  Result<LiveSample> read(double /*now_unix_s*/) override {
+  Result<SourceBins> read(double /*now_unix_s*/) override {
     PLUMB_CHECK(!script.empty());
     const Bin b = script.front();
     script.pop_front();
-    const Eigen::RowVector3d tube = mount::tube_reading(model_, at.ha_rad, at.dec_rad);
-    const Eigen::RowVector3d hour = mount::hour_reading(model_, at.ha_rad);
-    SensorSample t, h;
-    for (int k = 0; k < 3; ++k) {
-      t.raw_g[k] = tube[k];
-      h.raw_g[k] = hour[k];
-    }
-    t.role = "tube";
-    h.role = "hour";
-    t.spread_g = h.spread_g = spread_g;
-    t.samples = h.samples = samples;
-    t.seq = h.seq = b.seq;
-    t.time_unix_s = h.time_unix_s = b.time_s;
-    return solver_.solve(t, &h);
+    auto bin = [&](int node, const Eigen::RowVector3d& g) {
+      live::Bin out;
+      out.node = node;
+      out.raw_g = g;
+      out.spread_g = Eigen::RowVector3d::Constant(spread_g);
+      out.samples = samples;
+      out.seq = b.seq;
+      out.t_s = out.received_s = b.time_s;
+      out.period_s = kBin;
+      return out;
+    };
+    SourceBins out;
+    out.tube = bin(1, mount::tube_reading(setup_.model, at.ha_rad, at.dec_rad));
+    out.hour = bin(2, mount::hour_reading(setup_.model, at.ha_rad));
+    return out;
   }
   std::string describe() const override { return "scripted bins"; }
-  const LiveSolver* live_solver() const override { return &solver_; }
+  const live::Setup& setup() const override { return setup_; }
 
  private:
-  mount::MountModel model_;
-  LiveSolver solver_;
+  live::Setup setup_;
 };
 
 mount::MountModel paper_model(double noise_g) {
@@ -331,7 +334,7 @@ class FailingThenBins : public BinSource {
   using BinSource::BinSource;
   bool failing = false;
   int reads = 0;
-  Result<LiveSample> read(double now_unix_s) override {
+  Result<SourceBins> read(double now_unix_s) override {
     ++reads;
     if (failing) return Status(StatusCode::kUnavailable, "bridge: connection refused");
     return BinSource::read(now_unix_s);
@@ -391,14 +394,16 @@ TEST(DriverAverage, SamplingBetweenPollsAveragesEveryBin) {
   SimulatedSource::Options o;
   o.bin_period_s = 0.1;
   SimulatedSource sim(o);
-  const Result<LiveSample> a = sim.read(kT0 + 0.01), b = sim.read(kT0 + 0.09),
+  const Result<SourceBins> a = sim.read(kT0 + 0.01), b = sim.read(kT0 + 0.09),
                            c = sim.read(kT0 + 0.11);
   ASSERT_TRUE(a.ok() && b.ok() && c.ok());
-  EXPECT_EQ(a->pointing.ha_rad, b->pointing.ha_rad);
-  EXPECT_EQ(a->time_unix_s, b->time_unix_s);
-  EXPECT_NE(a->pointing.ha_rad, c->pointing.ha_rad);
-  EXPECT_EQ(a->sensors[0].seq, static_cast<int>(int64_t(std::floor((kT0 + 0.01) / 0.1)) % 65536));
-  EXPECT_EQ(c->sensors[0].seq, (a->sensors[0].seq + 1) % 65536);
+  EXPECT_EQ(a->tube.raw_g, b->tube.raw_g);
+  EXPECT_EQ(a->tube.t_s, b->tube.t_s);
+  EXPECT_NE(a->tube.raw_g, c->tube.raw_g);
+  EXPECT_EQ(a->tube.seq, static_cast<int>(int64_t(std::floor((kT0 + 0.01) / 0.1)) % 65536));
+  EXPECT_EQ(c->tube.seq, (a->tube.seq + 1) % 65536);
+  ASSERT_TRUE(a->hour.has_value());
+  EXPECT_EQ(a->hour->seq, a->tube.seq);
 }
 
 TEST(DriverAverage, RejectsAWindowOutOfRange) {

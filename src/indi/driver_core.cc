@@ -4,7 +4,8 @@
 #include <numbers>
 #include <utility>
 
-#include "indi/live_solver.h"
+#include "mount/horizon.h"
+#include "mount/optical_axis.h"
 
 namespace plumb::indi {
 namespace {
@@ -13,7 +14,54 @@ constexpr double kArcsecPerRad = 206264.80624709636;
 
 bool finite(double v) { return std::isfinite(v); }
 
+const live::Setup& setup_of(const std::unique_ptr<PositionSource>& source) {
+  PLUMB_CHECK(source != nullptr);
+  return source->setup();
+}
+
+live::HorizonOptions horizon_options(const DriverConfig& c) {
+  return {
+      .limit_rad = c.horizon_limit_rad,
+      .hysteresis_rad = c.horizon_hysteresis_rad,
+      .margin_rad = mount::slew_error_rad({c.slew_rate_rad_s, c.slew_accel_rad_s2, c.lever_arm_m})};
+}
+
+SensorSample sensor_sample(const live::Reading& r, const char* role) {
+  SensorSample s;
+  s.role = role;
+  s.node = r.bin.node;
+  for (int k = 0; k < 3; ++k) {
+    s.raw_g[k] = r.bin.raw_g[k];
+    s.calibrated_g[k] = r.calibrated_g[k];
+  }
+  s.spread_g = std::sqrt(r.bin.spread_g.squaredNorm() / 3);
+  s.samples = r.bin.samples;
+  s.temp_lo_c = r.bin.temp_lo_c;
+  s.temp_hi_c = r.bin.temp_hi_c;
+  s.norm_error = r.norm_error;
+  s.cal_fit_rms_g = r.cal_fit_rms_g;
+  s.time_unix_s = r.bin.t_s;
+  s.seq = static_cast<int>(r.bin.seq);
+  return s;
+}
+
 }  // namespace
+
+SolutionFlag to_solution_flag(mount::Flag flag) {
+  switch (flag) {
+    case mount::Flag::kOk:
+      return SolutionFlag::kOk;
+    case mount::Flag::kAmbiguous:
+      return SolutionFlag::kAmbiguous;
+    case mount::Flag::kOffStripe:
+      return SolutionFlag::kOffStripe;
+    case mount::Flag::kInconsistent:
+      return SolutionFlag::kInconsistent;
+    case mount::Flag::kNearPole:
+      return SolutionFlag::kNearPole;
+  }
+  return SolutionFlag::kNoData;
+}
 
 const char* solution_flag_name(SolutionFlag flag) {
   switch (flag) {
@@ -47,10 +95,8 @@ const char* horizon_state_name(HorizonState state) {
 
 DriverCore::DriverCore(std::unique_ptr<PositionSource> source)
     : source_(std::move(source)),
-      horizon_limit_(config_.horizon_limit_rad, config_.horizon_hysteresis_rad) {
-  PLUMB_CHECK(source_ != nullptr);
-  reset_average();
-}
+      pipeline_(setup_of(source_), {.average_window_s = config_.average_window_s,
+                                    .horizon = horizon_options(config_)}) {}
 
 Status DriverCore::set_config(const DriverConfig& c) {
   const double half_pi = std::numbers::pi / 2;
@@ -71,10 +117,10 @@ Status DriverCore::set_config(const DriverConfig& c) {
       c.lever_arm_m < 0)
     return {StatusCode::kInvalidInput,
             "slew rate, acceleration and lever arm (≥ 0) must be finite"};
-  // Longer windows mistake tracking for motion (mount/average.h; plumb daq --average).
-  if (!(c.average_window_s >= 0 && c.average_window_s <= 10))
+  // Longer windows mistake tracking for motion (live::kMaxAverageWindowS).
+  if (!(c.average_window_s >= 0 && c.average_window_s <= live::kMaxAverageWindowS))
     return {StatusCode::kInvalidInput, "averaging window must be 0 (off) to 10 seconds"};
-  const bool window_changed = c.average_window_s != config_.average_window_s || !averager_;
+  const bool window_changed = c.average_window_s != config_.average_window_s;
   const bool limit_moved = c.horizon_limit_rad != config_.horizon_limit_rad ||
                            c.horizon_hysteresis_rad != config_.horizon_hysteresis_rad ||
                            c.slew_rate_rad_s != config_.slew_rate_rad_s ||
@@ -82,45 +128,50 @@ Status DriverCore::set_config(const DriverConfig& c) {
                            c.lever_arm_m != config_.lever_arm_m;
   config_ = c;
   if (limit_moved) {
-    const double margin =
-        mount::slew_error_rad({c.slew_rate_rad_s, c.slew_accel_rad_s2, c.lever_arm_m});
-    horizon_limit_ = mount::HorizonLimit(c.horizon_limit_rad, c.horizon_hysteresis_rad, margin);
+    pipeline_.set_horizon(horizon_options(c));
     horizon_ = HorizonState::kUnknown;  // re-decided on the next reading
   }
-  if (window_changed) reset_average();
+  if (window_changed) pipeline_.set_average_window(c.average_window_s);
   return Status::Ok();
 }
 
-void DriverCore::reset_average() {
-  averager_.reset();
-  if (config_.average_window_s > 0 && source_->live_solver() != nullptr)
-    averager_.emplace(mount::AverageOptions{.window_s = config_.average_window_s});
-  mean_.reset();
-  last_tube_seq_ = -1;
-  last_hour_seq_ = -1;
+bool DriverCore::read(double system_now_unix_s, std::string* error) {
+  Result<SourceBins> r = source_->read(system_now_unix_s);
+  if (!r.ok()) {
+    *error = r.status().message();
+    return false;
+  }
+  // The hour bin first, so that the tube bin finds it there; flush() decides the tube bin now
+  // in any case (the driver wants an answer at each poll).
+  if (r->hour) pipeline_.add(*r->hour);
+  pipeline_.add(r->tube);
+  pipeline_.flush();
+  if (!pipeline_.latest()) {
+    *error = "the source has no solution yet";
+    return false;
+  }
+  return true;
 }
 
-void DriverCore::add_to_average(const LiveSample& sample) {
-  if (!averager_ || sample.flag == SolutionFlag::kNoData || sample.sensors.empty()) return;
-  // ReadLatest answers with the same bin until the node closes the next one. The tube's bin
-  // decides (the sample's time is its): an hour-axis bin that is newer waits for the next one.
-  const int tube_seq = sample.sensors[0].seq;
-  if (tube_seq >= 0 && mean_ && tube_seq == last_tube_seq_) return;
-  last_tube_seq_ = tube_seq;
-  Eigen::RowVector3d hour_g;
-  mount::LiveReading reading = source_->live_solver()->reading(sample, &hour_g);
-  // An hour-axis bin that an earlier tube bin already brought in is averaged once.
-  const int hour_seq = sample.sensors.size() > 1 ? sample.sensors[1].seq : -1;
-  reading.hour_new = hour_seq < 0 || hour_seq != last_hour_seq_;
-  last_hour_seq_ = hour_seq;
-  mean_ = averager_->add(reading);
+LiveSample DriverCore::to_sample(const live::Output& out) const {
+  LiveSample l;
+  l.mech = {out.solution.ha_rad, out.solution.dec_rad};
+  l.pointing = mount::pointing_of(pipeline_.model(), l.mech);
+  l.alt_rad = out.alt_rad;
+  l.sigma_rad = out.solution.sigma_rad;
+  l.residual_g = out.solution.residual_g;
+  l.model_fit_rms_g = pipeline_.model().fit.rms_g;
+  l.flag = to_solution_flag(out.solution.flag);
+  l.sensors.push_back(sensor_sample(out.tube, "tube"));
+  if (out.hour) l.sensors.push_back(sensor_sample(*out.hour, "hour"));
+  l.time_unix_s = out.tube.bin.t_s;
+  return l;
 }
 
 void DriverCore::sample(double system_now_unix_s) {
-  if (!averager_ || !sampling_ok_) return;
-  Result<LiveSample> r = source_->read(system_now_unix_s);
-  sampling_ok_ = r.ok() && r->flag != SolutionFlag::kNoData;
-  if (sampling_ok_) add_to_average(r.value());
+  if (config_.average_window_s <= 0 || !sampling_ok_) return;
+  std::string error;
+  sampling_ok_ = read(system_now_unix_s, &error);
 }
 
 void DriverCore::set_mount_position(double ra_rad, double dec_rad) {
@@ -132,47 +183,43 @@ void DriverCore::clear_mount_position() { mount_radec_.reset(); }
 Snapshot DriverCore::update(double system_now_unix_s) {
   Snapshot s;
   s.utc_unix_s = system_now_unix_s + config_.clock_offset_s;
-  Result<LiveSample> r = source_->read(system_now_unix_s);
   const HorizonState before = horizon_;
-  sampling_ok_ = r.ok() && r->flag != SolutionFlag::kNoData;
-  if (!sampling_ok_) reset_average();  // the bins after an outage start a new window
-  if (!r.ok()) {
-    s.error = r.status().message();
+  sampling_ok_ = read(system_now_unix_s, &s.error);
+  if (!sampling_ok_) {
+    pipeline_.reset();  // the bins after an outage start afresh (a new average window)
     horizon_ = HorizonState::kUnknown;
     s.horizon = horizon_;
     s.horizon_changed = before != horizon_;
     return s;
   }
-  s.sample = std::move(r).value();
-  if (s.sample.flag == SolutionFlag::kNoData) {
-    s.error = "the source has no solution yet";
-    horizon_ = HorizonState::kUnknown;
-    s.horizon = horizon_;
-    s.horizon_changed = before != horizon_;
-    return s;
-  }
+  const live::Output& out = *pipeline_.latest();
   s.ok = true;
+  s.sample = to_sample(out);
   // The bin was read now: its position is the mount's at the poll instant (as the horizon's).
   s.bin_sky = to_sky(s.sample.pointing, pier_side(s.sample.mech, config_.pier_unknown_band_rad),
                      config_.site, s.utc_unix_s, config_.atmosphere);
   s.sky = s.bin_sky;
 
-  const double alt = s.sample.alt_rad;
-  const bool tripped = horizon_limit_.update(alt, s.sample.sigma_rad);
-  horizon_ = tripped ? HorizonState::kBelow : HorizonState::kAbove;
-  s.horizon_trip_rad = horizon_limit_.trip_altitude_rad(s.sample.sigma_rad);
-  s.horizon_margin_rad = alt - s.horizon_trip_rad;
+  horizon_ = out.below ? HorizonState::kBelow : HorizonState::kAbove;
+  s.horizon_trip_rad = out.trip_alt_rad;
+  s.horizon_margin_rad = out.alt_rad - out.trip_alt_rad;
   s.horizon = horizon_;
   s.horizon_changed = before != horizon_;
 
-  add_to_average(s.sample);
-  if (mean_) {
+  if (out.average) {
+    const live::Average& mean = *out.average;
     AveragedPosition a;
-    a.solution = source_->live_solver()->solve_mean(*mean_);
-    a.bins = mean_->count;
+    a.solution.mech = {mean.solution.ha_rad, mean.solution.dec_rad};
+    a.solution.pointing = mount::pointing_of(pipeline_.model(), a.solution.mech);
+    a.solution.sigma_rad = mean.solution.sigma_rad;
+    a.solution.residual_g = mean.solution.residual_g;
+    a.solution.model_fit_rms_g = pipeline_.model().fit.rms_g;
+    a.solution.flag = to_solution_flag(mean.solution.flag);
+    a.solution.time_unix_s = mean.mean.t_mid_s;
+    a.bins = mean.mean.count;
     // The mean of the bins' read times (system clock) is the instant the mean reading
     // describes; the client's offset makes it UTC, as for the poll instant.
-    a.utc_unix_s = mean_->t_mid_s + config_.clock_offset_s;
+    a.utc_unix_s = mean.mean.t_mid_s + config_.clock_offset_s;
     a.sky = to_sky(a.solution.pointing, pier_side(a.solution.mech, config_.pier_unknown_band_rad),
                    config_.site, a.utc_unix_s, config_.atmosphere);
     a.used = a.solution.flag == SolutionFlag::kOk || s.sample.flag != SolutionFlag::kOk;

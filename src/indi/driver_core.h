@@ -11,34 +11,79 @@
 //   if (s.ok) publish(s.sky.ra_rad, ...); else show(s.error);
 //   if (s.horizon == HorizonState::kBelow) alert();
 //
-// The horizon limit is mount::HorizonLimit (Sec. 4.4): the alarm is raised when the altitude
-// drops below the trip altitude (limit + slew margin + 3σ) and cleared only when it is back
-// above trip + hysteresis, so noise near the limit does not make the alarm flicker. Altitude is
+// The source's bins go through the live pipeline (src/live, live/pipeline.h), as those of
+// `plumb daq --model`: calibration, pairing of the tube and hour bins by bin time, the noise of
+// the reading, the solution, the horizon switch and the average all happen there. DriverCore
+// turns its output into what INDI shows: the sky position (JNow RA/Dec, Az/Alt, pier side),
+// the horizon state, the mount difference.
+//
+// The horizon limit is mount::HorizonLimit (Sec. 4.4) in the pipeline: the alarm is raised when
+// the altitude drops below the trip altitude (limit + slew margin + 3σ) and cleared only when it
+// is back above trip + hysteresis, so noise near the limit does not make the alarm flicker. It
+// takes every tube bin the driver reads once, those of update() and of sample(). Altitude is
 // the sensors' own (Eq. 50), never derived from a clock or a site that might be wrong.
 //
 // Averaging. With average_window_s > 0 (default 1 s) the published sky position (`sky`, and
 // the mount difference) is the solution of the mean of the last average_window_s seconds of
-// bins (mount::ReadingAverager, as `plumb daq --average`): the bins of every update() and of
-// every sample() in between (a tube bin read twice, same seq, counts once), restarted when the
+// bins (the pipeline's average, as `plumb daq --average`): the bins of every update() and of
+// every sample() in between (a bin read twice, same seq, counts once), restarted when the
 // mount moves. It is the mount's position at the window's mean time, so it is converted to
 // RA/Dec with the sidereal time of that instant (the bins' read times, system clock, plus the
 // client's clock offset). The horizon alarm, the altitude, Az/Alt and pier side stay those of
-// the poll's own bin (`bin_sky`): averaging never delays the safety path.
+// the newest bin (`bin_sky`): averaging never delays the safety path.
 #pragma once
 
 #include <cstddef>
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include <Eigen/Core>
 
 #include "indi/sky.h"
 #include "indi/source.h"
-#include "mount/average.h"
-#include "mount/horizon.h"
+#include "live/pipeline.h"
+#include "mount/solve.h"
 
 namespace plumb::indi {
+
+// One sensor's bin as the driver shows it.
+struct SensorSample {
+  std::string role;                    // "tube" or "hour"
+  int node = 0;                        // bus address of the node
+  double raw_g[3] = {0, 0, 0};         // bin mean at the node's nominal scale, g (uncalibrated)
+  double calibrated_g[3] = {0, 0, 0};  // after the calibration, units of local gravity
+  double spread_g = 0;                 // RMS of the per-axis spreads of the raw samples, g
+  int samples = 0;                     // samples in the bin (0: unknown)
+  double temp_lo_c = 0;                // thermometer below the chip, °C
+  double temp_hi_c = 0;                // thermometer above the chip, °C
+  double norm_error = 0;               // |calibrated| − 1: a calibration health figure
+  double cal_fit_rms_g = 0;  // the calibration's own fit residual (its file's stats; 0: unknown)
+  double time_unix_s = 0;    // the bin's time (first read), system clock, s since the Unix epoch
+  int seq = -1;              // the node's bin sequence number; -1: unknown
+};
+
+// The solver's verdict on a reading (mirrors the `flag` column of `plumb pointing solve`).
+enum class SolutionFlag { kOk, kAmbiguous, kOffStripe, kInconsistent, kNearPole, kNoData };
+
+const char* solution_flag_name(SolutionFlag flag);
+SolutionFlag to_solution_flag(mount::Flag flag);
+
+// A solution as the driver shows it.
+struct LiveSample {
+  MechanicalAngles mech;       // from the solver
+  HaDec pointing;              // observed hour angle and declination of the optical axis
+  double alt_rad = 0;          // altitude of the optical axis from the sensors (Eq. 50)
+  double sigma_rad = 0;        // 1σ pointing uncertainty of this solution, radians
+  double residual_g = 0;       // RMS residual of the solve over the channels used, g
+  double model_fit_rms_g = 0;  // the mount model's fit residual (its file's; 0: unknown)
+  SolutionFlag flag = SolutionFlag::kNoData;
+  std::vector<SensorSample> sensors;  // the tube's, and the hour-axis bin paired with it
+  // The tube bin's time: the system clock (the driver's `now`, without the client's clock
+  // offset), seconds since the Unix epoch.
+  double time_unix_s = 0;
+};
 
 struct DriverConfig {
   Site site;
@@ -72,6 +117,7 @@ struct MountDifference {
 // The solution of the mean of the last average_window_s seconds of bins.
 struct AveragedPosition {
   LiveSample solution;    // mech, pointing, sigma_rad, residual_g, flag of the mean reading
+                          // (no sensors, no altitude: those stay per bin)
   size_t bins = 0;        // readings averaged (1 right after the mount moved)
   double utc_unix_s = 0;  // their mean time, UTC: the instant `sky` is for
   SkyPosition sky;        // JNow etc. of the mean at utc_unix_s
@@ -83,8 +129,9 @@ struct Snapshot {
   bool ok = false;
   std::string error;      // why there is no solution (when !ok)
   double utc_unix_s = 0;  // the poll instant (system clock + offset): bin_sky's time
-  LiveSample sample;      // what the source said: the poll's bin
-  SkyPosition bin_sky;    // the poll's bin alone: JNow RA/Dec, Az/Alt, pier side, LST
+  LiveSample sample;      // the newest tube bin's solution (this poll's, or the one before it
+                          // while the node has not closed the next bin)
+  SkyPosition bin_sky;    // that bin alone: JNow RA/Dec, Az/Alt, pier side, LST
   // The published position: average->sky when the average is used, else bin_sky.
   SkyPosition sky;
   std::optional<AveragedPosition> average;  // when averaging is on and the source allows it
@@ -107,9 +154,9 @@ class DriverCore {
   // Polls the source once. `system_now_unix_s` is the system clock; the snapshot's time adds
   // the client's clock offset.
   Snapshot update(double system_now_unix_s);
-  // Between updates: reads the source once more and adds its bin to the average only (no
-  // horizon, no snapshot), so that the average holds every bin, not only the polls' (the
-  // driver calls it every 100 ms). Does nothing while averaging is off, or when the last
+  // Between updates: reads the source once more and gives its bins to the pipeline (the
+  // average and the horizon switch), so that the average holds every bin, not only the polls'
+  // (the driver calls it every 100 ms). Does nothing while averaging is off, or when the last
   // update or sample failed (a bridge that is down is retried by update() alone).
   void sample(double system_now_unix_s);
 
@@ -120,21 +167,16 @@ class DriverCore {
   PositionSource& source() { return *source_; }
 
  private:
+  // Reads the source into the pipeline; false (with the reason) when it failed.
+  bool read(double system_now_unix_s, std::string* error);
+  LiveSample to_sample(const live::Output& out) const;
+
   std::unique_ptr<PositionSource> source_;
   DriverConfig config_;
-  mount::HorizonLimit horizon_limit_;
+  live::Pipeline pipeline_;
   HorizonState horizon_ = HorizonState::kUnknown;
   std::optional<HaDec> mount_radec_;  // ra in ha_rad, dec in dec_rad
-
-  // Adds a solved bin to the average unless it is the one added last (same tube seq).
-  void add_to_average(const LiveSample& sample);
-  void reset_average();
-
-  std::optional<mount::ReadingAverager> averager_;  // when average_window_s > 0
-  std::optional<mount::ReadingAverage> mean_;       // after the latest bin added
-  int last_tube_seq_ = -1;                          // of the bin added last
-  int last_hour_seq_ = -1;                          // its hour-axis bin
-  bool sampling_ok_ = false;                        // the last read succeeded
+  bool sampling_ok_ = false;          // the last read succeeded
 };
 
 }  // namespace plumb::indi

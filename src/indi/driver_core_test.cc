@@ -5,6 +5,7 @@
 #include <cmath>
 #include <deque>
 #include <numbers>
+#include <vector>
 
 namespace plumb::indi {
 namespace {
@@ -13,30 +14,47 @@ constexpr double kPi = std::numbers::pi;
 constexpr double kDeg = kPi / 180;
 constexpr double kT0 = 1797109200.0;  // 2026-12-12T21:00:00Z
 
+// An ideal mount without an hour-axis sensor whose tube sensor reads gravity along its x axis
+// at the altitude: (sin h, 0, cos h) is a tube on the meridian at altitude h (its x axis is the
+// optical axis, Eq. 50). Noise-free, with a model noise of next to nothing: σ ≈ 0.
+live::Setup ideal_setup() {
+  live::Setup s;
+  s.model.latitude_rad = 47.9 * kDeg;
+  s.model.noise_g = 1e-15;
+  s.tube_node = 1;
+  return s;
+}
+
+live::Bin at_altitude(double alt_deg) {
+  live::Bin b;
+  b.node = 1;
+  b.raw_g = Eigen::RowVector3d(std::sin(alt_deg * kDeg), 0, std::cos(alt_deg * kDeg));
+  return b;
+}
+
 // Answers with the queued results in order, then repeats the last one.
 class ScriptedSource : public PositionSource {
  public:
-  std::deque<Result<LiveSample>> script;
+  std::deque<Result<live::Bin>> script;
   std::vector<double> asked_at;
 
-  Result<LiveSample> read(double now_unix_s) override {
+  Result<SourceBins> read(double now_unix_s) override {
     asked_at.push_back(now_unix_s);
     PLUMB_CHECK(!script.empty());
-    Result<LiveSample> r = script.front();
+    Result<live::Bin> r = script.front();
     if (script.size() > 1) script.pop_front();
-    return r;
+    if (!r.ok()) return r.status();
+    SourceBins b;
+    b.tube = r.value();
+    b.tube.t_s = b.tube.received_s = now_unix_s;
+    return b;
   }
   std::string describe() const override { return "scripted"; }
-};
+  const live::Setup& setup() const override { return setup_; }
 
-LiveSample at_altitude(double alt_deg) {
-  LiveSample s;
-  s.mech = {0.2, 0.3};
-  s.pointing = {0.2, 0.3};
-  s.alt_rad = alt_deg * kDeg;
-  s.flag = SolutionFlag::kOk;
-  return s;
-}
+ private:
+  live::Setup setup_ = ideal_setup();
+};
 
 struct Fixture {
   ScriptedSource* source;
@@ -62,7 +80,8 @@ TEST(DriverCore, HorizonAlarmHasHysteresis) {
     ASSERT_TRUE(s.ok) << s.error;
     EXPECT_EQ(s.horizon, expected[i]) << "step " << i << " alt " << alts[i];
     EXPECT_EQ(s.horizon_changed, changed[i]) << "step " << i;
-    EXPECT_NEAR(s.horizon_margin_rad, (alts[i] - 10) * kDeg, 1e-12);
+    EXPECT_NEAR(s.horizon_margin_rad, (alts[i] - 10) * kDeg, 1e-9);
+    EXPECT_NEAR(s.sample.alt_rad, alts[i] * kDeg, 1e-12);
   }
 }
 
@@ -87,13 +106,16 @@ TEST(DriverCore, SourceErrorIsReportedAndClearsTheHorizonState) {
   EXPECT_TRUE(s.horizon_changed);
 }
 
+// A tube bin with no usable mean (all zero) before any other: no solution yet.
 TEST(DriverCore, NoDataIsNotASolution) {
   Fixture f;
-  LiveSample empty;
+  live::Bin empty;
+  empty.node = 1;
   f.source->script = {empty};
   const Snapshot s = f.core.update(kT0);
   EXPECT_FALSE(s.ok);
   EXPECT_NE(s.error.find("no solution"), std::string::npos);
+  EXPECT_EQ(s.sample.flag, SolutionFlag::kNoData);
 }
 
 TEST(DriverCore, ClockOffsetShiftsTheSkyNotTheSource) {

@@ -2,8 +2,8 @@
 //
 // Held-out positions of the paper's telescope (random, above 5° true altitude, both sides of
 // the pier), one binned reading each (2e-4 g per axis), through the driver's whole path:
-// SimulatedSource → LiveSolver → DriverCore → JNow RA/Dec and Az/Alt. The truth is where the
-// true mount points, through the same JNow conversion, so the figures are those of the
+// SimulatedSource → DriverCore (the live pipeline, src/live) → JNow RA/Dec and Az/Alt. The truth is
+// where the true mount points, through the same JNow conversion, so the figures are those of the
 // sensors and the solver as the driver uses them. Also: the horizon alarm against the true
 // altitude, the cost of one driver update, and the averaged coordinates (PLUMB_AVERAGING,
 // 1 s): ten 0.1 s bins at rest per position, against the truth at the window's mean time.

@@ -302,6 +302,14 @@ class PlumbTelescope : public INDI::Telescope {
 
  protected:
   bool Connect() override {
+    const int tube_node = int(NodesNP[0].getValue()), hour_node = int(NodesNP[1].getValue());
+    if (tube_node < 1 || hour_node < 0 || hour_node == tube_node) {
+      LOGF_ERROR(
+          "Not connected: the tube node (%d) must be a node address and the hour-axis "
+          "node (%d) another one, or 0 for none (Plumb → Nodes).",
+          tube_node, hour_node);
+      return false;
+    }
     plumb::Result<std::unique_ptr<plumb::indi::PositionSource>> source =
         isSimulation() ? make_simulated_source() : make_bridge_source();
     if (!source.ok()) {
@@ -480,8 +488,11 @@ class PlumbTelescope : public INDI::Telescope {
     if (!reader.ok()) return reader.status();
     sim_ = nullptr;
     return std::unique_ptr<plumb::indi::PositionSource>(std::make_unique<plumb::indi::BridgeSource>(
-        std::move(reader).value(), tube_node, hour_node,
-        plumb::indi::LiveSolver(model.value(), tube_cal.value(), hour_cal)));
+        std::move(reader).value(), plumb::live::Setup{.model = std::move(model).value(),
+                                                      .tube_node = tube_node,
+                                                      .hour_node = hour_node,
+                                                      .tube_cal = std::move(tube_cal).value(),
+                                                      .hour_cal = std::move(hour_cal)}));
   }
 
   void apply_config() {

@@ -32,7 +32,7 @@ sim::TelescopeConfig telescope_config(const SimulatedSource::Options& o) {
   return c;
 }
 
-// The model the solver is given: the true one, whose only noise is the sensors' white noise,
+// The model the bins are solved with: the true one, whose only noise is the sensors' white noise,
 // reported with each reading (as one sample of spread noise_g), so that next to nothing is left
 // for the model's own residual, which does not average down: a floor of 1e-3 of the white noise
 // (0.04″ at 2e-4 g), since mount::Solver wants one > 0.
@@ -47,8 +47,11 @@ mount::MountModel solver_model(const mount::MountModel& truth) {
 SimulatedSource::SimulatedSource(const Options& options)
     : options_(options),
       telescope_(telescope_config(options), options.seed),
-      solver_(solver_model(telescope_.config().truth), sensor::Calibration(),
-              sensor::Calibration()),
+      setup_{.model = solver_model(telescope_.config().truth),
+             .tube_node = options.tube_node,
+             .hour_node = telescope_.config().truth.has_hour_sensor ? options.hour_node : 0,
+             .tube_cal = sensor::Calibration(),
+             .hour_cal = sensor::Calibration()},
       position_(options.start),
       target_(options.start) {
   PLUMB_CHECK(options.slew_rate_rad_s > 0);
@@ -97,7 +100,7 @@ bool SimulatedSource::moving(double now_unix_s) {
   return position_.ha_rad != target_.ha_rad || position_.dec_rad != target_.dec_rad;
 }
 
-Result<LiveSample> SimulatedSource::read(double now_unix_s) {
+Result<SourceBins> SimulatedSource::read(double now_unix_s) {
   advance(now_unix_s);
   int seq = -1;
   if (options_.bin_period_s > 0) {
@@ -107,26 +110,25 @@ Result<LiveSample> SimulatedSource::read(double now_unix_s) {
     seq = static_cast<int>(number % 65536);
   }
   const sim::TelescopeReading r = telescope_.read(position_.ha_rad, position_.dec_rad);
-  auto sample = [&](const char* role, int node, const Eigen::RowVector3d& g) {
-    SensorSample s;
-    s.role = role;
-    s.node = node;
-    for (int k = 0; k < 3; ++k) s.raw_g[k] = g[k];  // calibrated already: identity calibration
-    s.temp_lo_c = options_.ambient_c;
-    s.temp_hi_c = options_.ambient_c;
+  auto bin = [&](int node, const Eigen::RowVector3d& g) {
+    live::Bin b;
+    b.node = node;
+    b.raw_g = g;  // calibrated already: identity calibration
+    b.temp_lo_c = options_.ambient_c;
+    b.temp_hi_c = options_.ambient_c;
     // Each reading is one sample of the white noise: its σ is the bin's, and independent of
     // every other reading's (the averager relies on both).
-    s.spread_g = options_.noise_g;
-    s.samples = 1;
-    s.time_unix_s = now_unix_s;
-    s.seq = seq;
-    return s;
+    b.spread_g = Eigen::RowVector3d::Constant(options_.noise_g);
+    b.samples = 1;
+    b.t_s = now_unix_s;  // made now, exactly: both sensors' bins pair
+    b.received_s = now_unix_s;
+    b.period_s = options_.bin_period_s;
+    b.seq = seq;
+    return b;
   };
-  const SensorSample tube = sample("tube", options_.tube_node, r.tube_g);
-  const SensorSample hour = sample("hour", options_.hour_node, r.hour_g);
-  LiveSample out = telescope_.config().truth.has_hour_sensor ? solver_.solve(tube, &hour)
-                                                             : solver_.solve(tube, nullptr);
-  if (options_.bin_period_s > 0) bin_ = out;
+  SourceBins out{.tube = bin(options_.tube_node, r.tube_g), .hour = std::nullopt};
+  if (setup_.hour_node != 0) out.hour.emplace(bin(options_.hour_node, r.hour_g));
+  if (options_.bin_period_s > 0) bin_.emplace(out);
   return out;
 }
 

@@ -2,13 +2,13 @@
 // INDI's simulation mode, for demos and for the driver's tests.
 //
 // The truth is sim::Telescope (src/sim/telescope.h): the paper's mount (Sec. 4.3) or a given
-// model, two sensors with white noise on their calibrated readings. The readings go through
-// the same LiveSolver as the bridge mode's, given the true model (a perfectly fitted one), so
-// what comes out differs from the truth by the sensor noise only. The thermometers read a set
+// model, two sensors with white noise on their calibrated readings. Its setup() is the true
+// model (a perfectly fitted one) with identity calibrations, so what the live pipeline makes of
+// the bins differs from the truth by the sensor noise only. The thermometers read a set
 // ambient temperature. Every read() is a new, independent reading (a new bin, seq −1; or one per
-// Options::bin_period_s, as indi_plumb's simulation mode has it), whose
-// white noise is reported as one sample of spread noise_g: the solver's model has noise_g 0, so
-// that σ is the reading's own and a mean of n readings has σ/√n.
+// Options::bin_period_s, as indi_plumb's simulation mode has it), stamped with the time it was
+// made, whose white noise is reported as one sample of spread noise_g: the setup's model has a
+// noise_g of next to nothing, so that σ is the reading's own and a mean of n readings has σ/√n.
 //
 // The mount stands still unless told to move (it does not track): set_target() starts a
 // "slew" in which each mechanical axis turns towards its target at a fixed rate, as a real
@@ -25,7 +25,7 @@
 #include <optional>
 #include <string>
 
-#include "indi/live_solver.h"
+#include "indi/sky.h"
 #include "indi/source.h"
 #include "mount/model.h"
 #include "sim/telescope.h"
@@ -70,21 +70,21 @@ class SimulatedSource : public PositionSource {
   const mount::MountModel& true_model() const { return telescope_.config().truth; }
   bool moving(double now_unix_s);
 
-  Result<LiveSample> read(double now_unix_s) override;
+  Result<SourceBins> read(double now_unix_s) override;
   std::string describe() const override;
-  const LiveSolver* live_solver() const override { return &solver_; }
+  const live::Setup& setup() const override { return setup_; }
 
  private:
   void advance(double now_unix_s);
 
   Options options_;
   sim::Telescope telescope_;
-  LiveSolver solver_;
+  live::Setup setup_;
   MechanicalAngles position_;
   MechanicalAngles target_;
   double last_time_s_ = -1;  // no time seen yet
   // With bin_period_s > 0: the bin read last and its number.
-  std::optional<LiveSample> bin_;
+  std::optional<SourceBins> bin_;
   int64_t bin_number_ = 0;
 };
 

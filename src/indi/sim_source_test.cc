@@ -4,6 +4,9 @@
 
 #include <cmath>
 #include <numbers>
+#include <vector>
+
+#include "mount/optical_axis.h"
 
 namespace plumb::indi {
 namespace {
@@ -76,19 +79,25 @@ TEST(SimulatedSource, SolutionsScatterAroundTheTruthByTheSensorNoise) {
   sim.truth(kT0);
   ASSERT_TRUE(sim.set_target({1.0, 0.5}, false, kT0).ok());
   const HaDec truth = sim.true_pointing(kT0 + 1);
+  live::Pipeline pipeline(sim.setup(), {.average_window_s = 0});
   double sum2 = 0, sigma2 = 0;
   const int n = 400;
   for (int i = 0; i < n; ++i) {
-    const Result<LiveSample> r = sim.read(kT0 + 1 + i);
+    const Result<SourceBins> r = sim.read(kT0 + 1 + i);
     ASSERT_TRUE(r.ok());
-    ASSERT_EQ(r->flag, SolutionFlag::kOk);
-    ASSERT_EQ(r->sensors.size(), 2u);
-    const double e =
-        separation_rad(r->pointing.ha_rad, r->pointing.dec_rad, truth.ha_rad, truth.dec_rad);
+    ASSERT_TRUE(r->hour.has_value());
+    EXPECT_EQ(r->tube.temp_lo_c, o.ambient_c);
+    pipeline.add(*r->hour);
+    const std::vector<live::Output> out = pipeline.add(r->tube);
+    ASSERT_EQ(out.size(), 1u);
+    ASSERT_EQ(out[0].solution.flag, mount::Flag::kOk);
+    ASSERT_TRUE(out[0].hour_used);
+    const HaDec p =
+        mount::pointing_of(sim.setup().model, {out[0].solution.ha_rad, out[0].solution.dec_rad});
+    const double e = separation_rad(p.ha_rad, p.dec_rad, truth.ha_rad, truth.dec_rad);
     sum2 += e * e;
-    sigma2 += r->sigma_rad * r->sigma_rad;
-    EXPECT_NEAR(r->sensors[0].norm_error, 0, 1e-3);
-    EXPECT_EQ(r->sensors[0].temp_lo_c, o.ambient_c);
+    sigma2 += out[0].solution.sigma_rad * out[0].solution.sigma_rad;
+    EXPECT_NEAR(out[0].tube.norm_error, 0, 1e-3);
   }
   // The scatter is what the solver's own 1σ says it is (within sampling error and the
   // non-Gaussian tail of a 2-D error), and it is not zero: the noise is really there.
