@@ -15,6 +15,8 @@
 // ≈50″ but not negligible for a 1″ astrometric reference; pressure from the standard
 // atmosphere at the site's height when not given (refraction on); 10 °C, 50 % humidity,
 // 0.55 µm.
+//
+// The hour angle and declination found here are the reference (τ_k, δ_k) of Eq. 36.
 #pragma once
 
 #include <string>

@@ -20,6 +20,7 @@ double HorizonLimit::trip_altitude_rad(double sigma_rad) const {
   return limit_rad_ + margin_rad_ + 3.0 * sigma_rad;
 }
 
+// alt_rad is Eq. 50's altitude (sin h = a_x, generalised: Solver::altitude_from_tube).
 bool HorizonLimit::update(double alt_rad, double sigma_rad) {
   const double trip = trip_altitude_rad(sigma_rad);
   if (violated_) {

@@ -35,6 +35,8 @@ int term_from_letter(std::string_view letter) {
   return -1;
 }
 
+// H of Eq. 29, X of Eq. 30 and T of Eq. 31, as exact rotations (not their first-order forms),
+// so that the model needs no small-angle bound such as Eq. 32.
 Eigen::Matrix3d MountModel::H() const {
   return exp_so3(Eigen::Vector3d(terms[kTermA], terms[kTermB], terms[kTermC]));
 }
@@ -45,10 +47,12 @@ Eigen::Matrix3d MountModel::T() const {
   return exp_so3(Eigen::Vector3d(terms[kTermG], terms[kTermH], terms[kTermI]));
 }
 
+// Eq. 37 (−g·G) followed by H.
 Eigen::RowVector3d vertical_in_mount(const MountModel& m) {
   return kUp * latitude_matrix(m.latitude_rad) * m.H();
 }
 
+// −g·G·P with P = H·Pt·X·Pd·T of Eq. 28, exact (Eq. 33, its first-order expansion, is not used).
 Eigen::RowVector3d vertical_in_optical_frame(const MountModel& m, double tau_rad,
                                              double delta_rad) {
   return vertical_in_mount(m) * hour_matrix(tau_rad) * m.X() * dec_matrix(delta_rad) * m.T();
@@ -60,6 +64,8 @@ Eigen::Matrix3d flexure_rotation(double tf_rad, const Eigen::RowVector3d& u) {
   return exp_so3(tf_rad * ex.cross(u.transpose()));
 }
 
+// Eq. 19, a = −g·R, with R = G·(Pt·Pd)·A of Eq. 24 generalised by Eq. 28 (and F). Eq. 23 is
+// the same product in column form, a = Rᵀ·(−g).
 Eigen::RowVector3d tube_reading(const MountModel& m, double tau_rad, double delta_rad) {
   const Eigen::RowVector3d u = vertical_in_optical_frame(m, tau_rad, delta_rad);
   return u * flexure_rotation(m.terms[kTermTF], u) * m.tube_attitude;
@@ -70,6 +76,7 @@ Eigen::RowVector3d hour_reading(const MountModel& m, double tau_rad) {
   return vertical_in_mount(m) * hour_matrix(tau_rad) * m.hour_attitude;
 }
 
+// Eq. 50 generalised: sin h = x component of the vertical in the optical frame.
 double altitude(const MountModel& m, double tau_rad, double delta_rad) {
   const double s = vertical_in_optical_frame(m, tau_rad, delta_rad)(0);
   return std::asin(std::clamp(s, -1.0, 1.0));

@@ -13,6 +13,9 @@
 // of the zenith distance (TPOINT's TF). All angles in radians; τ west positive, δ north
 // positive, both over (−π, π] so that the two sides of the pier, (τ, δ) and (τ + π, π − δ),
 // are distinct mechanical states that point the tube the same way.
+// In the paper's terms: a = −g·R (Eq. 19) with R = G·P·A (Eq. 24) and P = H·Pt·X·Pd·T
+// (Eq. 28); G, Pt, Pd are Eq. 25, Eq. 26, Eq. 27 (mount/rotation.h); H, X, T are Eq. 29,
+// Eq. 30, Eq. 31.
 //
 //   MountModel m;  m.latitude_rad = 0.836;  m.terms[kTermB] = 2e-4;  m.tube_attitude = A;
 //   Eigen::RowVector3d a = tube_reading(m, tau, delta);
@@ -73,6 +76,7 @@ struct MountModel {
   std::array<double, kTermCount> terms{};  // radians
   std::array<double, kTermCount> sigma{};  // 1σ of the terms, radians (0: fixed/unknown)
   std::array<bool, kTermCount> fitted{};   // whether the fit estimated the term
+  // A of Eq. 24 (the paper's tube sensor: Eq. 34, orthonormalised).
   Eigen::Matrix3d tube_attitude = Eigen::Matrix3d::Identity();  // A, a rotation
   bool has_hour_sensor = false;
   Eigen::Matrix3d hour_attitude = Eigen::Matrix3d::Identity();  // A1, a rotation
@@ -85,13 +89,16 @@ struct MountModel {
   Eigen::Matrix3d T() const;  // exp(g, h, i), Eq. 31
 };
 
-// u' = v·G·H: the local vertical in the frame of the (misaligned) polar axis.
+// u' = v·G·H: the local vertical in the frame of the (misaligned) polar axis; for H = I it is
+// Eq. 37, −g·G = (cos φ, 0, sin φ).
 Eigen::RowVector3d vertical_in_mount(const MountModel& m);
-// v·G·H·Pt(τ)·X·Pd(δ)·T: the vertical in the optical frame, whose x axis is the optical axis.
+// v·G·H·Pt(τ)·X·Pd(δ)·T = −g·G·P (P of Eq. 28): the vertical in the optical frame, whose x axis
+// is the optical axis.
 Eigen::RowVector3d vertical_in_optical_frame(const MountModel& m, double tau_rad, double delta_rad);
 // F of the tube flexure term for the vertical u in the optical frame (identity when tf = 0).
 Eigen::Matrix3d flexure_rotation(double tf_rad, const Eigen::RowVector3d& u);
-// The tube sensor's ideal calibrated reading, g (unit vector).
+// The tube sensor's ideal calibrated reading, g (unit vector): Eq. 19 with R of Eq. 24 (and
+// the flexure F); for the ideal mount with A = I it is Eq. 45.
 Eigen::RowVector3d tube_reading(const MountModel& m, double tau_rad, double delta_rad);
 // The hour-axis sensor's ideal calibrated reading, g (unit vector). Needs has_hour_sensor.
 Eigen::RowVector3d hour_reading(const MountModel& m, double tau_rad);

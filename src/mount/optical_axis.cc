@@ -9,6 +9,8 @@
 
 namespace plumb::mount {
 
+// Eq. 20, x = R·x0, for the optical axis, with R = P of Eq. 28 (G left out: see the header).
+// The tube frame's other axes (Eq. 21, Eq. 22) are not needed.
 HaDec pointing_of(const MountModel& model, const MechanicalAngles& mech) {
   const Eigen::Vector3d q = model.H() * hour_matrix(mech.ha_rad) * model.X() *
                             dec_matrix(mech.dec_rad) * model.T() * Eigen::Vector3d::UnitX();

@@ -3,7 +3,8 @@
 // The pointing solver (mount::Solver) answers in the mount's mechanical angles (τ, δ): the
 // angles of its two axes, which a misaligned mount turns into a slightly different direction
 // on the sky. The optical axis, in the frame of the true celestial pole, is (Eqs. 19–31, column
-// form of the row-vector product)
+// form of the row-vector product: the tube frame's x axis x = R·x0 of Eq. 20, with P = H·Pt·X·Pd·T
+// of Eq. 28 in place of R)
 //
 //   q = H · Pt(τ) · X · Pd(δ) · T · e_x,     sky declination = asin q_z,
 //                                           sky hour angle  = atan2(−q_y, q_x)  (west positive)

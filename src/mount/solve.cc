@@ -18,7 +18,7 @@ struct AxesEval {
 AxesEval evaluate(const Eigen::RowVector3d& u, const Eigen::Matrix3d& X, double st, double ct,
                   double sd, double cd) {
   AxesEval e;
-  e.p << u(0) * ct - u(1) * st, u(0) * st + u(1) * ct, u(2);
+  e.p << u(0) * ct - u(1) * st, u(0) * st + u(1) * ct, u(2);  // u·Pt(τ), Eq. 26
   e.dp << -u(0) * st - u(1) * ct, u(0) * ct - u(1) * st, 0.0;
   const Eigen::RowVector3d w = e.p * X;
   const Eigen::RowVector3d dw = e.dp * X;
@@ -34,7 +34,9 @@ AxesEval evaluate(const Eigen::RowVector3d& u, const Eigen::Matrix3d& X, double 
 }
 
 // δ (with its sine and cosine) from the unit vector z once τ is known (Eqs. 47-49
-// generalised): (z_x, z_z) is (w_x, w_z) turned by δ, w = u'·Pt(τ)·X.
+// generalised): (z_x, z_z) is (w_x, w_z) turned by δ, w = u'·Pt(τ)·X. For the ideal mount
+// w = (cos φ cos τ, ·, sin φ), so xs is d_x of Eq. 48, ys is d_y of Eq. 49 and
+// δ = atan2(ys, xs) is Eq. 47.
 struct Branch {
   double st, ct, delta, sd, cd;
 };
@@ -94,6 +96,8 @@ Solver::Solver(const MountModel& model, const SolveOptions& options)
   hour_phase_ = std::atan2(u_(1), u_(0));
 }
 
+// Eq. 35, a·Aᵀ = −g·G·P: the reading with the sensor's attitude removed (here T and the
+// flexure too, so that z = u'·Pt·X·Pd).
 Eigen::RowVector3d Solver::tube_to_axes(const Eigen::RowVector3d& tube_g) const {
   const double tf = model_.terms[kTermTF];
   if (tf == 0) return tube_g * tube_inv_;
@@ -105,6 +109,7 @@ Eigen::RowVector3d Solver::tube_to_axes(const Eigen::RowVector3d& tube_g) const 
   return u * t_inv_;
 }
 
+// Eq. 50 generalised: sin h = (z·T)_x, the x component in the optical frame.
 double Solver::altitude_from_tube(const Eigen::RowVector3d& tube_g) const {
   const Eigen::RowVector3d z = tube_to_axes(tube_g);
   const double s = z.dot(t_col0_.transpose()) / z.norm();
@@ -121,7 +126,7 @@ Solution Solver::solve(const Eigen::RowVector3d& tube_g, const Eigen::RowVector3
   PLUMB_CHECK(zn > 0);
   const Eigen::RowVector3d zu = z / zn;
 
-  // The two branches of Eq. 46: cos(τ − θ) = (z_y − γ)/R.
+  // Eq. 45 solved for τ first: the two branches of Eq. 46, cos(τ − θ) = (z_y − γ)/R.
   const double q = (zu(1) - gamma_) / radius_;
   bool off_stripe = false;
   double c = q;
@@ -191,7 +196,7 @@ Solution Solver::solve(const Eigen::RowVector3d& tube_g, const Eigen::RowVector3
 
   s.ha_rad = tau;
   s.dec_rad = delta;
-  s.alt_rad = std::asin(std::clamp(e.y.dot(t_col0_.transpose()), -1.0, 1.0));
+  s.alt_rad = std::asin(std::clamp(e.y.dot(t_col0_.transpose()), -1.0, 1.0));  // Eq. 50
   const double det = normal.determinant();
   if (det > 1e-300) {
     s.covariance = sigma * sigma * normal.inverse();

@@ -7,9 +7,12 @@
 //   if (s.flag != Flag::kOk) ...                // never use a flagged answer silently
 //
 // Method. The rigid model a = v·G·H·Pt(τ)·X·Pd(δ)·T·A inverts in closed form, which is
-// Eqs. 45-49 generalised to the exact H, X, T: with z = a·Aᵀ·Tᵀ/|a| and u' = v·G·H,
+// Eqs. 45-49 generalised to the exact H, X, T: with z = a·Aᵀ·Tᵀ/|a| (Eq. 35: a·Aᵀ = −g·G·P) and
+// u' = v·G·H, z = u'·Pt(τ)·X·Pd(δ) (Eq. 45 when H = X = T = I) gives
 //   z_y = α cos τ + β sin τ + γ       (α, β, γ from u' and X; Eq. 46 when H = X = I)
 //   δ   = atan2(w_z z_x − w_x z_z, w_x z_x + w_z z_z),  w = u'·Pt(τ)·X   (Eqs. 47-49).
+// For the ideal mount the two arguments of the atan2 are d_y of Eq. 49 and d_x of Eq. 48, and
+// the atan2 is Eq. 47.
 // Because every factor is a rotation, the unit vector z/|z| is also the maximum-likelihood
 // estimate under isotropic white noise, so this start is already exact for the tube alone; the
 // tube-flexure term (pose dependent) is removed first by a fixed-point iteration. With the
@@ -86,7 +89,8 @@ class Solver {
   const MountModel& model() const { return model_; }
 
  private:
-  // z = the tube reading carried into the frame of u'·Pt·X·Pd (flexure and T·A removed).
+  // z = the tube reading carried into the frame of u'·Pt·X·Pd (flexure and T·A removed): the
+  // a·Aᵀ of Eq. 35, with T moved to the reading's side.
   Eigen::RowVector3d tube_to_axes(const Eigen::RowVector3d& tube_g) const;
 
   MountModel model_;

@@ -74,6 +74,7 @@ void Calibration::set_calibration_site(std::optional<Site> site) {
   gravity_scale_ = 1;
 }
 
+// Eq. 18 (to first order; gravity.h): the ratio of normal gravity at the two sites.
 Result<Calibration> Calibration::relocated(const Site& use) const {
   if (!cal_site_)
     return Status(StatusCode::kInvalidInput,
@@ -131,7 +132,9 @@ std::vector<std::string> Calibration::parameter_names() const {
   return names;
 }
 
-// Eqs. 8–12: L = floor(t/Δ), clamped so that |t| > 1 extrapolates the outermost interval.
+// Eqs. 8–12: the table term C_L·(R − t/Δ) + C_R·(t/Δ − L) of Eq. 8 (Eq. 9, Eq. 10 for the y
+// and z channels), with L = floor(t/Δ) of Eq. 11, clamped so that |t| > 1 extrapolates the
+// outermost interval, and R = L + 1 of Eq. 12.
 double Calibration::table_value(int axis, double t, double* slope, int* left, double* frac) const {
   double s = t * n_inter_;  // t / Δ
   int l = static_cast<int>(std::floor(s));
@@ -151,7 +154,7 @@ Eigen::RowVector3d Calibration::apply_sparse(const Eigen::RowVector3d& raw, doub
   Eigen::RowVector3d u = (raw - raw_offset_).cwiseQuotient(raw_scale_);
   double dt = thermal_ ? temp_c - t0_c_ : 0.0;
   Eigen::Matrix3d M = Eigen::Matrix3d::Identity();
-  if (thermal_) M += dt * dA_;
+  if (thermal_) M += dt * dA_;  // the thermal term of Eq. 17, below
   const bool tables = n_inter_ > 0;
   const int n = table_size();
   double slope[3] = {0, 0, 0}, frac[3] = {0, 0, 0};
@@ -159,20 +162,22 @@ Eigen::RowVector3d Calibration::apply_sparse(const Eigen::RowVector3d& raw, doub
   Eigen::RowVector3d w;
   Eigen::RowVector3d v;  // input of the affine step (before) or of the tables (after)
   if (order_ == TableOrder::kAfterAffine || !tables) {
-    v = u + u * A_ + d_;
+    v = u + u * A_ + d_;  // Eq. 3
     w = v;
-    if (tables)
+    if (tables)  // Eqs. 8–10 (Eq. 8, Eq. 9, Eq. 10) on the affine output
       for (int k = 0; k < 3; ++k) w(k) += table_value(k, v(k), &slope[k], &left[k], &frac[k]);
   } else {
-    v = u;
+    v = u;  // Eqs. 8–10 (Eq. 8, Eq. 9, Eq. 10) on each raw channel, then Eq. 3
     for (int k = 0; k < 3; ++k) v(k) += table_value(k, u(k), &slope[k], &left[k], &frac[k]);
     w = v + v * A_ + d_;
   }
+  // Eq. 17 generalised: the paper's k·Â, k = (T − T0)/(Tc − T0), is (T − T0)·Ȧ here.
   Eigen::RowVector3d out = w * M;
   if (thermal_) out += dt * dd_;
-  out *= gravity_scale_;
+  out *= gravity_scale_;  // Eq. 18 (relocated)
   if (!jac) return out;
 
+  // d out / d p: the functions f_i(r) of Eqs. 4–6 (Eq. 4, Eq. 5, Eq. 6) at this reading.
   const double g = gravity_scale_;
   int c = 0;
   auto put = [&](int index, const Eigen::RowVector3d& value) {

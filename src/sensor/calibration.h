@@ -1,8 +1,9 @@
 // The accelerometer calibration: the model that turns a raw reading into a unit vector.
 //
 // A Calibration maps one raw three-axis reading (in any units: g at a nominal scale, or ADC
-// counts) and the sensor temperature to the specific force in units of local gravity, so that a
-// static reading has |a| = 1 (Mészáros et al. 2014, Sec. 3, Eq. 2). It is produced by
+// counts; at rest its true value obeys x² + y² + z² = g0², Eq. 1) and the sensor temperature to
+// the specific force in units of local gravity, so that a static reading has |a| = 1
+// (Mészáros et al. 2014, Sec. 3, Eq. 2). It is produced by
 // sensor::fit_calibration (sensor/fit.h), stored as versioned JSON (docs/formats.md,
 // "Calibration file") and applied by the DAQ, the pointing fit and `plumb apply`:
 //
@@ -14,11 +15,14 @@
 //      ellipsoid start, one scale for all axes; brings any units to about ±1);
 //   2. the affine step of Eq. 3, v = u + u·A + d with A symmetric (the symmetry fixes the global
 //      rotation that spherical constraints cannot see);
-//   3. per-axis piecewise-linear tables of Eqs. 8–12 over [-1, 1] with 2·N_inter intervals,
-//      either after the affine step (the paper's order, TableOrder::kAfterAffine) or on each
-//      pre-scaled raw channel before it (TableOrder::kBeforeAffine);
+//   3. per-axis piecewise-linear tables of Eqs. 8–12 over [-1, 1] with 2·N_inter intervals
+//      (Eq. 8, Eq. 9, Eq. 10 for x, y, z; L and R of Eq. 11 and Eq. 12), either after the affine
+//      step (the paper's order, TableOrder::kAfterAffine) or on each pre-scaled raw channel
+//      before it (TableOrder::kBeforeAffine);
 //   4. the thermal term, linear in T − T0 (Eq. 17 generalised): w + (T − T0)·(w·Ȧ + ḋ);
 //   5. the local-gravity ratio g_cal / g_use (Eq. 18) when applied at another site.
+// Each step is linear in its own parameters, x' = x + Σ p_i f_i(r): the form of Eqs. 4–6
+// (Eq. 4, Eq. 5, Eq. 6), which the fit's Eq. 7 linearises (sensor/fit.h).
 #pragma once
 
 #include <Eigen/Core>
@@ -107,7 +111,9 @@ class Calibration {
   Eigen::RowVector3d apply(const Eigen::RowVector3d& raw, double temp_c) const;
 
   // The same as apply() with its Jacobian with respect to the parameter vector of layout():
-  // row k of *jac is d a_k / d p (dense, 3 × parameter_count()). Used by the fit and the tests.
+  // row k of *jac is d a_k / d p (dense, 3 × parameter_count()): the functions f_i of Eqs. 4–6
+  // (Eq. 4, Eq. 5, Eq. 6) at this reading. Used by the fit (the gradient of Eq. 7's residual
+  // |a|² − 1) and the tests.
   Eigen::RowVector3d apply_with_jacobian(const Eigen::RowVector3d& raw, double temp_c,
                                          Eigen::MatrixXd* jac) const;
 
@@ -156,7 +162,8 @@ class Calibration {
   void set_calibration_site(std::optional<Site> site);
   const std::optional<Site>& calibration_site() const { return cal_site_; }
   // A copy that reads in units of local gravity at `use`: outputs are scaled by
-  // g(calibration site) / g(use). Needs a calibration site (kInvalidInput otherwise).
+  // g(calibration site) / g(use) (Eq. 18 to first order in height; gravity.h), so that Eq. 2
+  // holds at `use`. Needs a calibration site (kInvalidInput otherwise).
   Result<Calibration> relocated(const Site& use) const;
   double gravity_scale() const { return gravity_scale_; }
 

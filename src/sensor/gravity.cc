@@ -21,6 +21,7 @@ double normal_gravity_on_ellipsoid(double latitude_rad) {
 double normal_gravity(double latitude_rad, double height_m) {
   double s2 = std::sin(latitude_rad) * std::sin(latitude_rad);
   double h = height_m;
+  // Eq. 18, Δg/g0 = −2Δh/R, is the first-order term with R ≈ a (the bracket is 1 + O(f)).
   double factor = 1 - 2.0 / kA * (1 + kF + kM - 2 * kF * s2) * h + 3.0 / (kA * kA) * h * h;
   return normal_gravity_on_ellipsoid(latitude_rad) * factor;
 }

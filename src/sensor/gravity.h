@@ -15,7 +15,7 @@ namespace plumb::sensor {
 double normal_gravity_on_ellipsoid(double latitude_rad);
 
 // Normal gravity at height_m metres above the ellipsoid (free-air correction to second order in
-// h/a, NIMA TR8350.2 Eq. 4-3). Valid for |h| ≲ 20 km; error < 1e-6 relative there.
+// h/a, NIMA TR8350.2 formula (4-3)). Valid for |h| ≲ 20 km; error < 1e-6 relative there.
 // To first order this is Eq. 18, Δg/g = −2Δh/R.
 double normal_gravity(double latitude_rad, double height_m);
 
