@@ -67,10 +67,10 @@ struct NoiseModel {
   double planar(double declared) const { return scale2 * declared + model_var; }
 };
 
-// The least-squares problem of Eqs. 7 and 16 for one model structure: the calibration's
-// parameters followed by (n, C) of each plane. Gauss–Newton with step halving, iterated until
-// χ² stops decreasing. Priors: the table gauge, the second-difference smoothness prior
-// (weight smooth_weight per row), |n| = 1.
+// The least-squares problem of Eqs. 7 and 16 (Eq. 7, Eq. 16) for one model structure: the
+// calibration's parameters followed by (n, C) of each plane. Gauss–Newton with step halving,
+// iterated until χ² stops decreasing. Priors: the table gauge, the second-difference smoothness
+// prior (weight smooth_weight per row), |n| = 1.
 class Problem {
  public:
   Problem(Calibration cal, std::vector<Point>* points, int planes, const FitOptions& opt)
@@ -113,7 +113,8 @@ class Problem {
     }
   }
 
-  // Fits each plane of (n, C) to its run's currently calibrated points (Eqs. 13–14).
+  // Fits each plane of (n, C) to its run's currently calibrated points (Eqs. 13–14: Eq. 13 the
+  // plane n·a = C, Eq. 14 |n| = 1).
   void init_planes(bool only_outside_d0) {
     int m = planes();
     std::vector<std::vector<Eigen::RowVector3d>> per(m);
@@ -238,7 +239,8 @@ class Problem {
     objective(&normal, &b);
   }
 
-  // Residuals of one point with the current parameters: sphere (|a|² − 1) and planar (n·a − C).
+  // Residuals of one point with the current parameters: sphere (|a|² − 1, the target |a| = 1
+  // of Eq. 2; its rows are Eq. 7's) and planar (n·a − C, Eq. 13; their χ² is Eq. 16).
   void residuals(const Point& p, double* rs, double* rp, Eigen::RowVector3d* a_out) const {
     Eigen::RowVector3d a = cal_.apply(p.raw, p.temp_c);
     *rs = a.squaredNorm() - 1;
@@ -250,8 +252,9 @@ class Problem {
   double declared_sphere(size_t i) const { return decl_sphere_[i]; }
   double declared_planar(size_t i) const { return decl_planar_[i]; }
 
-  // The sphere and planar rows of point p linearised: residual and gradient (sparse, in the
-  // problem's parameter vector). Returns the number of rows (1 or 2).
+  // The sphere (Eq. 2 linearised, Eq. 7) and planar (Eq. 13, Eq. 16) rows of point p:
+  // residual and gradient (sparse, in the problem's parameter vector). Returns the number of rows
+  // (1 or 2).
   struct Row {
     double r = 0;
     int count = 0;
@@ -430,7 +433,7 @@ class Problem {
     data_rows = rows;
     if (priors_off_) return chi2;
 
-    // Priors: the table gauge, the second-difference prior, |n| = 1.
+    // Priors: the table gauge, the second-difference prior, |n| = 1 (Eq. 14).
     double wg = 1;
     if (H) {
       double sum = 0;
