@@ -1,1 +1,2 @@
-plumb_module(NAME core)
+# Status/Result, and the rotation helpers of core/rotation.h (on Eigen).
+plumb_module(NAME core DEPS Eigen3::Eigen)
