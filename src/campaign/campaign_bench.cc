@@ -10,7 +10,7 @@
 
 #include "campaign/local_observatory.h"
 #include "campaign/runner.h"
-#include "sim/rigs.h"
+#include "rig/mesh.h"
 
 namespace {
 
@@ -20,7 +20,7 @@ using namespace plumb::campaign;
 void travel() {
   const protocol::MotorConfig c = {3200, 300, 48000, 96000, 400, 0};
   for (int n : {1500, 5000}) {
-    const auto mesh = sim::fibonacci_sphere(n);
+    const auto mesh = rig::fibonacci_sphere(n);
     const double given = plan_travel_steps(sphere_plan(mesh, {21, 22}, {c, c}));
     const double tour = plan_travel_steps(sphere_plan(mesh, {21, 22}, {c, c}, true));
     const double deg = 360.0 / protocol::motor_steps_per_output_rev(c);
@@ -50,7 +50,7 @@ void speed(double factor, size_t points, bool tour, bool overlap, int poll_us) {
     }
     configs.push_back(c.value());
   }
-  const Plan plan = sphere_plan(sim::fibonacci_sphere(points), s.motors, configs, tour);
+  const Plan plan = sphere_plan(rig::fibonacci_sphere(points), s.motors, configs, tour);
   const auto dir =
       std::filesystem::temp_directory_path() / ("plumb-campaign-bench-" + std::to_string(getpid()));
   std::filesystem::create_directories(dir);

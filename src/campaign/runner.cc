@@ -16,8 +16,9 @@
 #include "io/csv.h"
 #include "mount/model.h"
 #include "mount/rotation.h"
+#include "rig/mesh.h"
+#include "rig/two_axis.h"
 #include "sensor/fit.h"
-#include "sim/rigs.h"
 
 namespace plumb::campaign {
 namespace {
@@ -443,9 +444,9 @@ std::vector<size_t> sphere_tour(const std::vector<Eigen::RowVector3d>& mesh) {
   // Rig angles of every point; bands of θ with about the mesh spacing as height.
   std::vector<double> theta(n), psi(n);
   for (size_t k = 0; k < n; ++k) {
-    const sim::RigAngles a = sim::TwoAxisRig::angles_for(mesh[k]);
-    theta[k] = 0.5 * (a.gear1_rad + a.gear2_rad);
-    psi[k] = 0.5 * (a.gear1_rad - a.gear2_rad);
+    const rig::TiltRoll a = rig::tilt_roll(rig::gear_angles_for(mesh[k]));
+    theta[k] = a.tilt_rad;
+    psi[k] = a.roll_rad;
   }
   const double spacing = std::sqrt(4 * std::numbers::pi / static_cast<double>(n));
   const int bands = std::max(1, static_cast<int>(std::lround(std::numbers::pi / spacing)));
@@ -490,7 +491,7 @@ Plan sphere_plan(const std::vector<Eigen::RowVector3d>& mesh_in, const std::vect
   p.motors = motors;
   p.columns = {"dir_x", "dir_y", "dir_z", "gear1_deg", "gear2_deg"};
   for (const Eigen::RowVector3d& d : mesh) {
-    const sim::RigAngles a = sim::TwoAxisRig::angles_for(d);
+    const rig::GearAngles a = rig::gear_angles_for(d);
     PlanStep s;
     s.targets = {protocol::motor_steps_for(a.gear1_rad, configs[0]),
                  protocol::motor_steps_for(a.gear2_rad, configs[1])};
@@ -563,7 +564,7 @@ std::vector<std::pair<double, double>> reference_positions(int count, double lat
   mount::MountModel ideal;
   ideal.latitude_rad = latitude_rad;
   std::vector<std::pair<double, double>> candidates;
-  for (const Eigen::RowVector3d& v : sim::fibonacci_sphere(40 * std::max(count, 1))) {
+  for (const Eigen::RowVector3d& v : rig::fibonacci_sphere(40 * std::max(count, 1))) {
     const double delta = std::asin(std::clamp(v.z(), -1.0, 1.0));
     const double tau = std::atan2(v.y(), v.x());
     if (std::abs(delta) > 1.35) continue;

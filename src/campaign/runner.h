@@ -119,7 +119,7 @@ struct Plan {
 };
 
 // Sphere (two-axis rig): `mesh` directions in the platform frame; the inverse kinematics of
-// the differential (sim::TwoAxisRig::angles_for) gives the gear angles, the motors' own
+// the differential (rig::gear_angles_for, rig/two_axis.h) gives the gear angles, the motors' own
 // configuration (steps per output revolution) the microsteps. With `tour`, the points are
 // visited in the order of sphere_tour (short moves) instead of the mesh's; the signature says
 // which, so a file of one order is never resumed with the other.
@@ -128,7 +128,7 @@ Plan sphere_plan(const std::vector<Eigen::RowVector3d>& mesh, const std::vector<
 
 // An order of the mesh points for the two-axis rig that keeps the gear moves short: the
 // directions in rig angles θ = (α1 + α2)/2 ∈ [−π/2, π/2] (tilt) and ψ = (α1 − α2)/2 (roll,
-// sim::TwoAxisRig::angles_for) are cut into bands of θ about sqrt(4π/N) high (the mesh
+// rig::tilt_roll) are cut into bands of θ about sqrt(4π/N) high (the mesh
 // spacing), each band is swept in ψ, alternately up and down (a boustrophedon), so consecutive
 // points are neighbours on the sphere and ψ never wraps around. Returns a permutation of
 // 0..N−1. For a Fibonacci lattice (consecutive points 137.5° apart in longitude) it cuts the

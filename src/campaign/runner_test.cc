@@ -15,7 +15,7 @@
 
 #include "campaign/local_observatory.h"
 #include "io/csv.h"
-#include "sim/rigs.h"
+#include "rig/mesh.h"
 
 namespace plumb::campaign {
 namespace {
@@ -46,18 +46,11 @@ std::vector<protocol::MotorConfig> configs(Link& link, const std::vector<uint8_t
   return out;
 }
 
-TEST(RigKinematics, InverseThenForwardIsIdentity) {
-  for (const Eigen::RowVector3d& d : sim::fibonacci_sphere(200)) {
-    const sim::RigAngles a = sim::TwoAxisRig::angles_for(d);
-    EXPECT_LT((sim::TwoAxisRig::ideal_direction(a) - d).norm(), 1e-12);
-  }
-}
-
 TEST(Runner, SphereReadingsFollowTheCommandedDirections) {
   auto obs = LocalObservatory::start(rig2_options(), 40.0);
   ASSERT_TRUE(obs.ok()) << obs.status().message();
   Link link(obs.value()->client());
-  const auto mesh = sim::fibonacci_sphere(12);
+  const auto mesh = rig::fibonacci_sphere(12);
   Plan plan = sphere_plan(mesh, {21, 22}, configs(link, {21, 22}));
   CampaignOptions o;
   o.sensors = {11, 12};
@@ -93,7 +86,7 @@ TEST(Runner, SphereReadingsFollowTheCommandedDirections) {
 }
 
 TEST(Runner, ResumeLosesAndDuplicatesNothing) {
-  const auto mesh = sim::fibonacci_sphere(10);
+  const auto mesh = rig::fibonacci_sphere(10);
   CampaignOptions o;
   o.sensors = {11, 12};
   o.stem = temp_stem("resume");
@@ -145,7 +138,7 @@ TEST(Runner, ResumeLosesAndDuplicatesNothing) {
     auto obs = LocalObservatory::start(rig2_options(), 40.0);
     ASSERT_TRUE(obs.ok());
     Link link(obs.value()->client());
-    Plan other = sphere_plan(sim::fibonacci_sphere(11), {21, 22}, configs(link, {21, 22}));
+    Plan other = sphere_plan(rig::fibonacci_sphere(11), {21, 22}, configs(link, {21, 22}));
     auto r = run_campaign(link, other, o);
     ASSERT_FALSE(r.ok());
     EXPECT_NE(r.status().message().find("another campaign"), std::string::npos)
@@ -222,7 +215,7 @@ TEST(Runner, ManualHolderPromptsOncePerAttitudeAndOnResume) {
 }
 
 TEST(SphereTour, VisitsEveryPointOnceWithShortMoves) {
-  const auto mesh = sim::fibonacci_sphere(2000);
+  const auto mesh = rig::fibonacci_sphere(2000);
   const std::vector<size_t> order = sphere_tour(mesh);
   ASSERT_EQ(order.size(), mesh.size());
   std::vector<size_t> sorted = order;
@@ -247,7 +240,7 @@ TEST(Runner, TourWithOverlapReadsAtRestAndReportsTheTime) {
   auto obs = LocalObservatory::start(rig2_options(), 40.0);
   ASSERT_TRUE(obs.ok()) << obs.status().message();
   Link link(obs.value()->client());
-  const auto mesh = sim::fibonacci_sphere(16);
+  const auto mesh = rig::fibonacci_sphere(16);
   Plan plan = sphere_plan(mesh, {21, 22}, configs(link, {21, 22}), true);
   CampaignOptions o;
   o.sensors = {11, 12};

@@ -19,7 +19,7 @@
 #include "cli/command.h"
 #include "daq/acquisition.h"
 #include "io/csv.h"
-#include "sim/rigs.h"
+#include "rig/mesh.h"
 
 namespace plumb::cli {
 namespace {
@@ -163,7 +163,7 @@ int run_impl(const Options& o) {
     }
     if (o.order != "tour" && o.order != "mesh") throw CommandError("--order: tour or mesh");
     plan = campaign::sphere_plan(
-        o.points > 0 ? sim::fibonacci_sphere(o.points) : sim::geodesic_mesh(o.level), motors,
+        o.points > 0 ? rig::fibonacci_sphere(o.points) : rig::geodesic_mesh(o.level), motors,
         configs, o.order == "tour");
   } else if (o.kind == "circles") {
     if (o.steps < 3) throw CommandError("--steps: at least 3 shaft positions per circle");

@@ -1,5 +1,7 @@
 # Physics of the sensor (MMA8453Q unit), the calibration rigs and the telescope.
-plumb_module(NAME sim DEPS plumb_core plumb_io Eigen3::Eigen)
+# The telescope's truth is its own kinematics; from src/mount it takes only the parameter record
+# (mount::MountModel) and the observation type of the fit (mount::Observation).
+plumb_module(NAME sim DEPS plumb_core plumb_io plumb_rig Eigen3::Eigen)
 if(TARGET plumb_mount)
   target_link_libraries(plumb_sim PUBLIC plumb_mount)
 endif()

@@ -2,11 +2,10 @@
 
 #include <algorithm>
 #include <cmath>
-#include <map>
 #include <numbers>
-#include <tuple>
 
 #include "core/status.h"
+#include "rig/single_axis.h"
 
 namespace plumb::sim {
 namespace {
@@ -27,56 +26,6 @@ Eigen::Matrix3d small_rotation(const Eigen::Vector3d& w) {
 
 }  // namespace
 
-Eigen::Matrix3d rotation(const Eigen::Vector3d& axis_unit, double angle_rad) {
-  return Eigen::AngleAxisd(angle_rad, axis_unit).toRotationMatrix();
-}
-
-std::vector<Eigen::RowVector3d> fibonacci_sphere(int n) {
-  PLUMB_CHECK(n >= 1);
-  const double golden_angle = std::numbers::pi * (3.0 - std::sqrt(5.0));
-  std::vector<Eigen::RowVector3d> points;
-  points.reserve(n);
-  for (int k = 0; k < n; ++k) {
-    const double z = -1.0 + (2.0 * k + 1.0) / n;
-    const double r = std::sqrt(std::max(0.0, 1.0 - z * z));
-    const double phi = golden_angle * k;
-    points.emplace_back(r * std::cos(phi), r * std::sin(phi), z);
-  }
-  return points;
-}
-
-std::vector<Eigen::RowVector3d> geodesic_mesh(int frequency) {
-  PLUMB_CHECK(frequency >= 1);
-  const double t = (1.0 + std::sqrt(5.0)) / 2.0;
-  std::vector<Eigen::Vector3d> v = {{-1, t, 0}, {1, t, 0}, {-1, -t, 0}, {1, -t, 0},
-                                    {0, -1, t}, {0, 1, t}, {0, -1, -t}, {0, 1, -t},
-                                    {t, 0, -1}, {t, 0, 1}, {-t, 0, -1}, {-t, 0, 1}};
-  for (auto& p : v) p.normalize();
-  const int faces[20][3] = {{0, 11, 5}, {0, 5, 1},  {0, 1, 7},   {0, 7, 10}, {0, 10, 11},
-                            {1, 5, 9},  {5, 11, 4}, {11, 10, 2}, {10, 7, 6}, {7, 1, 8},
-                            {3, 9, 4},  {3, 4, 2},  {3, 2, 6},   {3, 6, 8},  {3, 8, 9},
-                            {4, 9, 5},  {2, 4, 11}, {6, 2, 10},  {8, 6, 7},  {9, 8, 1}};
-  // Points shared by neighbouring faces are merged on a fine grid (they agree to ~1e-15).
-  std::map<std::tuple<long, long, long>, Eigen::RowVector3d> unique;
-  const int nu = frequency;
-  for (const auto& f : faces) {
-    for (int i = 0; i <= nu; ++i) {
-      for (int j = 0; j <= nu - i; ++j) {
-        const int k = nu - i - j;
-        const Eigen::Vector3d p = ((i * v[f[0]] + j * v[f[1]] + k * v[f[2]]) / nu).normalized();
-        const auto key = std::make_tuple(std::lround(p.x() * 1e7), std::lround(p.y() * 1e7),
-                                         std::lround(p.z() * 1e7));
-        unique.emplace(key, p.transpose());
-      }
-    }
-  }
-  std::vector<Eigen::RowVector3d> points;
-  points.reserve(unique.size());
-  for (const auto& [key, p] : unique) points.push_back(p);
-  PLUMB_CHECK(points.size() == static_cast<size_t>(10 * nu * nu + 2));
-  return points;
-}
-
 TwoAxisRig::TwoAxisRig(const TwoAxisRigParams& params, uint64_t seed)
     : params_(params), rng_(mix_seed(seed, kTwoAxisLabel)) {
   base_ = small_rotation(gaussian_vector(rng_, params_.base_tilt_sigma_rad));
@@ -85,25 +34,11 @@ TwoAxisRig::TwoAxisRig(const TwoAxisRigParams& params, uint64_t seed)
   mount_ = small_rotation(gaussian_vector(rng_, params_.mount_sigma_rad));
 }
 
-RigAngles TwoAxisRig::angles_for(const Eigen::RowVector3d& platform_dir) {
-  const Eigen::RowVector3d e = platform_dir.normalized();
-  const double theta = std::atan2(-e.x(), std::hypot(e.y(), e.z()));
-  const double psi = std::atan2(e.y(), e.z());
-  return {theta + psi, theta - psi};
-}
-
-Eigen::RowVector3d TwoAxisRig::ideal_direction(const RigAngles& a) {
-  const double theta = 0.5 * (a.gear1_rad + a.gear2_rad);
-  const double psi = 0.5 * (a.gear1_rad - a.gear2_rad);
-  return Eigen::RowVector3d(-std::sin(theta), std::cos(theta) * std::sin(psi),
-                            std::cos(theta) * std::cos(psi));
-}
-
-Eigen::RowVector3d TwoAxisRig::specific_force(const RigAngles& a, double gravity) const {
-  const double theta = 0.5 * (a.gear1_rad + a.gear2_rad);
-  const double psi = 0.5 * (a.gear1_rad - a.gear2_rad);
+Eigen::RowVector3d TwoAxisRig::specific_force(const rig::GearAngles& a, double gravity) const {
+  const rig::TiltRoll d = rig::tilt_roll(a);
   const Eigen::RowVector3d up(0.0, 0.0, gravity);
-  return up * base_ * rotation(Eigen::Vector3d::UnitY(), theta) * rotation(arm_axis_, psi) * mount_;
+  return up * base_ * rotation(Eigen::Vector3d::UnitY(), d.tilt_rad) *
+         rotation(arm_axis_, d.roll_rad) * mount_;
 }
 
 std::vector<TwoAxisPoint> TwoAxisRig::scan(const std::vector<Eigen::RowVector3d>& mesh,
@@ -113,7 +48,7 @@ std::vector<TwoAxisPoint> TwoAxisRig::scan(const std::vector<Eigen::RowVector3d>
   for (const auto& dir : mesh) {
     TwoAxisPoint p;
     p.commanded = dir.normalized();
-    p.commanded_angles = angles_for(p.commanded);
+    p.commanded_angles = rig::gear_angles_for(p.commanded);
     p.actual_angles = {p.commanded_angles.gear1_rad + params_.step_error_sigma_rad * rng_.normal(),
                        p.commanded_angles.gear2_rad + params_.step_error_sigma_rad * rng_.normal()};
     p.f_sensor_g = specific_force(p.actual_angles, gravity);
@@ -122,16 +57,10 @@ std::vector<TwoAxisPoint> TwoAxisRig::scan(const std::vector<Eigen::RowVector3d>
   return out;
 }
 
-std::array<Eigen::RowVector3d, 4> SingleAxisRig::nominal_normals() {
-  const double s = 1.0 / std::sqrt(3.0);
-  return {Eigen::RowVector3d(s, s, s), Eigen::RowVector3d(s, -s, -s), Eigen::RowVector3d(-s, s, -s),
-          Eigen::RowVector3d(-s, -s, s)};
-}
-
 SingleAxisRig::SingleAxisRig(const SingleAxisRigParams& params, uint64_t seed)
     : params_(params), rng_(mix_seed(seed, kSingleAxisLabel)) {
   PLUMB_CHECK(params_.shift_run >= 0 && params_.shift_run <= 4);
-  const auto nominal = nominal_normals();
+  const auto nominal = rig::holder_normals();
   for (int k = 0; k < 4; ++k) {
     const double sign = rng_.uniform() < 0.5 ? -1.0 : 1.0;
     tilt_[k] = sign * rng_.uniform(params_.tilt_min_rad, params_.tilt_max_rad);

@@ -7,10 +7,14 @@
 // f_world = −g = (0, 0, γ), γ = local gravity / standard gravity. A chain of frames reads
 // f_sensor = f_world · Q1 · Q2 · …, where each Q is the active rotation of a child frame
 // relative to its parent (the child's axes are the columns of Q in the parent frame), as in
-// the paper's a = −g·G·Pt·Pd·A (Eqs. 19–24).
+// the paper's a = −g·G·Pt·Pd·A (Eqs. 19–24). The rotations are core/rotation.h's.
+//
+// The ideal geometry that real rigs share (the meshes, the differential's inverse kinematics,
+// the holder's normals) is the rig module's (src/rig); these classes add a real rig's
+// imperfections to it.
 //
 //   sim::TwoAxisRig rig({}, seed);
-//   for (const auto& p : rig.scan(sim::fibonacci_sphere(10000), 1.0)) use(p.f_sensor_g);
+//   for (const auto& p : rig.scan(rig::fibonacci_sphere(10000), 1.0)) use(p.f_sensor_g);
 //
 //   sim::SingleAxisRig shaft({}, seed);
 //   auto points = shaft.run(1, 720, 1.0);   // run 1 of 4, 720 steps over one revolution
@@ -25,32 +29,31 @@
 #include <cstdint>
 #include <vector>
 
+#include "core/rotation.h"
+#include "rig/mesh.h"
+#include "rig/two_axis.h"
 #include "sim/random.h"
 
 namespace plumb::sim {
 
-// exp([axis]× · angle) with the skew layout of Eq. 29: the active rotation by angle_rad
-// (right-handed) about the unit vector axis, as a matrix acting on column vectors.
-Eigen::Matrix3d rotation(const Eigen::Vector3d& axis_unit, double angle_rad);
+// exp_so3(angle_rad · axis_unit) (core/rotation.h): the child frame turned by angle_rad
+// (right-handed) about the unit vector axis_unit of its parent; row vectors of the parent
+// frame times it give the child's coordinates.
+inline Eigen::Matrix3d rotation(const Eigen::Vector3d& axis_unit, double angle_rad) {
+  return exp_so3(angle_rad * axis_unit);
+}
 
-// n near-uniform unit vectors (Fibonacci / golden-angle lattice), ordered from z = −1 to
-// z = +1 along a spiral. Its Delaunay triangulation is a near-homogeneous triangle mesh: the
-// nearest-neighbour distance is ≈ 0.89·√(8π / (√3·n)) (0.89 of an ideal hexagonal packing)
-// with a spread of ~1.3 % RMS (measured for n = 2000 in rigs_test.cc). n ≥ 1.
-std::vector<Eigen::RowVector3d> fibonacci_sphere(int n);
+// The meshes the rigs scan (rig/mesh.h), also under their old names here.
+using rig::fibonacci_sphere;
+using rig::geodesic_mesh;
 
-// The class-I geodesic (icosahedral) mesh of the given frequency ν ≥ 1: 10ν² + 2 unit
-// vertices (ν = 32 gives 10242), each icosahedron face cut into ν² triangles and projected
-// onto the sphere.
-std::vector<Eigen::RowVector3d> geodesic_mesh(int frequency);
-
-// The two-axis differential (paper Sec. 3.1.1): two driven bevel gears on a horizontal axis
-// (world y0, east–west) with angles α1, α2 (radians, both right-handed about +y0); the cross
-// turns about that axis by θ = (α1 + α2)/2, and the free gear carrying the platform turns about
-// the cross's arm (its x axis) by ψ = (α1 − α2)/2 (equal gears). The platform attitude is
+// The two-axis differential (paper Sec. 3.1.1; ideal kinematics in rig/two_axis.h): two driven
+// bevel gears on a horizontal axis (world y0) at α1, α2; the cross tilts by θ = (α1 + α2)/2
+// about that axis, the platform rolls by ψ = (α1 − α2)/2 about the cross's arm. A real rig's
+// platform attitude is
 //   f_platform = f_world · B · rot(y, θ) · rot(arm, ψ),   f_sensor = f_platform · M,
-// B a small base tilt, M the sensor's mounting on the platform. With B = M = I and the arm ⊥,
-// ẑ·rot(y, θ)·rot(x, ψ) = (−sin θ, cos θ sin ψ, cos θ cos ψ): every direction is reachable.
+// B a small base tilt, arm a little off the cross's x axis, M the sensor's mounting on the
+// platform. With B = M = I and the arm ⊥ it is the ideal rig::ideal_direction.
 struct TwoAxisRigParams {
   double base_tilt_sigma_rad = 1e-3;   // driven axis off horizontal / base not level
   double arm_skew_sigma_rad = 5e-4;    // arm axis not exactly ⊥ to the driven axis
@@ -58,31 +61,20 @@ struct TwoAxisRigParams {
   double step_error_sigma_rad = 2e-4;  // per gear and commanded position ("points off")
 };
 
-struct RigAngles {
-  double gear1_rad;  // α1
-  double gear2_rad;  // α2
-};
-
 struct TwoAxisPoint {
-  Eigen::RowVector3d commanded;   // the mesh point: wanted gravity direction, platform frame
-  RigAngles commanded_angles;     // what the motors were told (ideal inverse kinematics)
-  RigAngles actual_angles;        // with the step error
-  Eigen::RowVector3d f_sensor_g;  // truth: specific force in the sensor frame, standard g
+  Eigen::RowVector3d commanded;      // the mesh point: wanted gravity direction, platform frame
+  rig::GearAngles commanded_angles;  // what the motors were told (rig::gear_angles_for)
+  rig::GearAngles actual_angles;     // with the step error
+  Eigen::RowVector3d f_sensor_g;     // truth: specific force in the sensor frame, standard g
 };
 
 class TwoAxisRig {
  public:
   TwoAxisRig(const TwoAxisRigParams& params, uint64_t seed);
 
-  // Ideal inverse kinematics (B = M = I, arm ⊥): gear angles that bring the unit vector
-  // `platform_dir` (platform frame) to the zenith. θ ∈ [−π/2, π/2], ψ ∈ (−π, π].
-  static RigAngles angles_for(const Eigen::RowVector3d& platform_dir);
-  // Ideal forward kinematics: the platform-frame direction of the zenith for gear angles.
-  static Eigen::RowVector3d ideal_direction(const RigAngles& angles);
-
   // Truth with this rig's imperfections: the specific force in the sensor frame for gear
   // angles `angles` and local gravity `gravity` (units of standard gravity).
-  Eigen::RowVector3d specific_force(const RigAngles& angles, double gravity) const;
+  Eigen::RowVector3d specific_force(const rig::GearAngles& angles, double gravity) const;
 
   // Visits the mesh in order; each commanded position gets a fresh step error.
   std::vector<TwoAxisPoint> scan(const std::vector<Eigen::RowVector3d>& mesh, double gravity);
@@ -99,7 +91,7 @@ class TwoAxisRig {
 
 // The single-axis rig (paper Sec. 3.2.1): a shaft a little off horizontal (along y0, tilted
 // by ε about x0), the unit on a polyhedral holder in one of four attitudes whose shaft
-// direction in the sensor frame is near one of
+// direction in the sensor frame is near one of rig::holder_normals(),
 //   (1, 1, 1)/√3, (1, −1, −1)/√3, (−1, 1, −1)/√3, (−1, −1, 1)/√3.
 //   f_sensor = f_world · rot(x, ε_k) · W(φ) · rot(y, φ) · M_k
 // φ the shaft angle, M_k the attitude (y·M_k = n_k), W(φ) a once-per-revolution bearing
@@ -130,8 +122,6 @@ class SingleAxisRig {
  public:
   SingleAxisRig(const SingleAxisRigParams& params, uint64_t seed);
 
-  // The ideal circle normals (±1, ±1, ±1)/√3 of the four attitudes, run 1..4 → index 0..3.
-  static std::array<Eigen::RowVector3d, 4> nominal_normals();
   // True shaft direction in the sensor frame in run (1..4): the circle normal n_k.
   Eigen::RowVector3d normal(int run) const;
   // True shaft tilt ε_k of run (1..4), radians, before any fault.

@@ -7,33 +7,11 @@
 #include <cmath>
 #include <numbers>
 
+#include "rig/mesh.h"
+#include "rig/single_axis.h"
+
 namespace plumb::sim {
 namespace {
-
-// Nearest-neighbour distances by brute force (small meshes only).
-std::vector<double> nearest_distances(const std::vector<Eigen::RowVector3d>& p) {
-  std::vector<double> d(p.size(), 1e9);
-  for (size_t i = 0; i < p.size(); ++i)
-    for (size_t j = 0; j < p.size(); ++j)
-      if (i != j) d[i] = std::min(d[i], (p[i] - p[j]).norm());
-  return d;
-}
-
-struct Spread {
-  double mean, cv, min_over_mean, max_over_mean;
-};
-
-Spread spread(const std::vector<double>& d) {
-  double sum = 0, sum2 = 0;
-  for (double x : d) {
-    sum += x;
-    sum2 += x * x;
-  }
-  const double mean = sum / d.size();
-  return {mean, std::sqrt(sum2 / d.size() - mean * mean) / mean,
-          *std::min_element(d.begin(), d.end()) / mean,
-          *std::max_element(d.begin(), d.end()) / mean};
-}
 
 // Total-least-squares plane n·p = C with |n| = 1 (Eqs. 13–14): the normal is the direction of
 // least variance about the centroid.
@@ -61,63 +39,10 @@ Plane fit_plane(const std::vector<Eigen::RowVector3d>& p) {
   return plane;
 }
 
-TEST(Mesh, FibonacciIsUnitAndNearHomogeneous) {
-  const auto p = fibonacci_sphere(2000);
-  ASSERT_EQ(p.size(), 2000u);
-  Eigen::RowVector3d centroid = Eigen::RowVector3d::Zero();
-  for (const auto& x : p) {
-    EXPECT_NEAR(x.norm(), 1.0, 1e-12);
-    centroid += x;
-  }
-  EXPECT_LT(centroid.norm() / p.size(), 1e-3);
-  const Spread s = spread(nearest_distances(p));
-  // Every point's nearest neighbour is at ≈ 0.89 of the spacing of an ideal hexagonal packing,
-  // √(8π / (√3·n)), with a spread of ~1 %.
-  const double hex = std::sqrt(8.0 * std::numbers::pi / (std::sqrt(3.0) * 2000));
-  EXPECT_NEAR(s.mean / hex, 0.89, 0.03);
-  EXPECT_LT(s.cv, 0.03);
-  EXPECT_GT(s.min_over_mean, 0.85);
-  EXPECT_LT(s.max_over_mean, 1.1);
-}
-
-TEST(Mesh, GeodesicHasTenNuSquaredPlusTwoNearHomogeneousVertices) {
-  EXPECT_EQ(geodesic_mesh(1).size(), 12u);
-  EXPECT_EQ(geodesic_mesh(2).size(), 42u);
-  EXPECT_EQ(geodesic_mesh(32).size(), 10242u);
-  const auto p = geodesic_mesh(12);
-  ASSERT_EQ(p.size(), 1442u);
-  for (const auto& x : p) EXPECT_NEAR(x.norm(), 1.0, 1e-12);
-  const Spread s = spread(nearest_distances(p));
-  EXPECT_LT(s.cv, 0.1);
-  EXPECT_GT(s.min_over_mean, 0.75);
-  EXPECT_LT(s.max_over_mean, 1.25);
-}
-
-TEST(TwoAxisRig, InverseKinematicsRoundTripsOverTheSphere) {
-  for (const auto& d : fibonacci_sphere(500)) {
-    const RigAngles a = TwoAxisRig::angles_for(d);
-    EXPECT_LT((TwoAxisRig::ideal_direction(a) - d).norm(), 1e-12);
-  }
-  // Level platform: both gears at zero.
-  const RigAngles zero = TwoAxisRig::angles_for(Eigen::RowVector3d(0, 0, 1));
-  EXPECT_NEAR(zero.gear1_rad, 0.0, 1e-15);
-  EXPECT_NEAR(zero.gear2_rad, 0.0, 1e-15);
-  // Turning both gears together tips the platform about the driven axis (θ); turning them
-  // against each other spins the free gear about the arm (ψ).
-  EXPECT_LT((TwoAxisRig::ideal_direction({0.3, 0.3}) -
-             Eigen::RowVector3d(-std::sin(0.3), 0, std::cos(0.3)))
-                .norm(),
-            1e-15);
-  EXPECT_LT((TwoAxisRig::ideal_direction({0.3, -0.3}) -
-             Eigen::RowVector3d(0, std::sin(0.3), std::cos(0.3)))
-                .norm(),
-            1e-15);
-}
-
 TEST(TwoAxisRig, PerfectRigReachesTheMeshAndImperfectOneIsSlightlyOff) {
   TwoAxisRigParams perfect{0.0, 0.0, 0.0, 0.0};
   TwoAxisRig ideal(perfect, 1);
-  const auto mesh = fibonacci_sphere(300);
+  const auto mesh = rig::fibonacci_sphere(300);
   for (const auto& p : ideal.scan(mesh, 1.0002)) {
     EXPECT_LT((p.f_sensor_g - 1.0002 * p.commanded).norm(), 1e-12);
   }
@@ -137,7 +62,7 @@ TEST(TwoAxisRig, PerfectRigReachesTheMeshAndImperfectOneIsSlightlyOff) {
 
 TEST(TwoAxisRig, DeterministicForASeed) {
   TwoAxisRig a({}, 9), b({}, 9), c({}, 10);
-  const auto mesh = fibonacci_sphere(20);
+  const auto mesh = rig::fibonacci_sphere(20);
   const auto pa = a.scan(mesh, 1.0), pb = b.scan(mesh, 1.0), pc = c.scan(mesh, 1.0);
   for (size_t k = 0; k < mesh.size(); ++k) {
     EXPECT_EQ(pa[k].f_sensor_g, pb[k].f_sensor_g);
@@ -147,7 +72,7 @@ TEST(TwoAxisRig, DeterministicForASeed) {
 
 TEST(SingleAxisRig, FourNormalsNearTheCubeDiagonalsAndPlanarCircles) {
   SingleAxisRig rig({}, 4);
-  const auto nominal = SingleAxisRig::nominal_normals();
+  const auto nominal = rig::holder_normals();
   const double gamma = 0.9999;
   for (int run = 1; run <= 4; ++run) {
     const Eigen::RowVector3d n = rig.normal(run);

@@ -1,0 +1,13 @@
+#include "rig/single_axis.h"
+
+#include <cmath>
+
+namespace plumb::rig {
+
+std::array<Eigen::RowVector3d, 4> holder_normals() {
+  const double s = 1.0 / std::sqrt(3.0);
+  return {Eigen::RowVector3d(s, s, s), Eigen::RowVector3d(s, -s, -s), Eigen::RowVector3d(-s, s, -s),
+          Eigen::RowVector3d(-s, -s, s)};
+}
+
+}  // namespace plumb::rig
