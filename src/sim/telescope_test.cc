@@ -3,8 +3,11 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/LU>
+#include <algorithm>
 #include <cmath>
 #include <numbers>
+
+#include "mount/model.h"
 
 namespace plumb::sim {
 namespace {
@@ -106,6 +109,101 @@ TEST(Telescope, HourSensorTurnsWithTheHourAngleAndSeesNoDeclination) {
   const TelescopeReading r1 = scope.read(0.4, 0.1), r2 = scope.read(0.4, 1.3);
   EXPECT_EQ(r1.hour_g, r2.hour_g);
   EXPECT_GT((r1.tube_g - r2.tube_g).norm(), 0.5);
+}
+
+// A mount with large random misalignment (every term of Eqs. 29-31 a few degrees, the tube
+// flexure too), random sensor attitudes, at a random latitude.
+mount::MountModel random_mount(Rng& rng) {
+  mount::MountModel m;
+  m.latitude_rad = rng.uniform(-1.5, 1.5);
+  for (int t = mount::kTermA; t <= mount::kTermI; ++t) m.terms[t] = 0.05 * rng.normal();
+  m.terms[mount::kTermTF] = 0.02 * rng.normal();
+  m.tube_attitude = random_attitude(rng);
+  m.has_hour_sensor = true;
+  m.hour_attitude = random_attitude(rng);
+  return m;
+}
+
+struct Disagreement {
+  double tube_g = 0, hour_g = 0, sin_alt = 0;
+};
+
+// The largest difference between the simulator's kinematic truth and the pointing model's
+// equations over `poses` random (τ, δ), both over (−π, π].
+Disagreement disagreement(const mount::MountModel& truth, const mount::MountModel& model, Rng& rng,
+                          int poses) {
+  TelescopeConfig c;
+  c.truth = truth;
+  const Telescope scope(c, 1);
+  Disagreement d;
+  for (int k = 0; k < poses; ++k) {
+    const double tau = rng.uniform(-kPi, kPi), delta = rng.uniform(-kPi, kPi);
+    d.tube_g = std::max(
+        d.tube_g, (scope.true_tube_gravity(tau, delta) - mount::tube_reading(model, tau, delta))
+                      .cwiseAbs()
+                      .maxCoeff());
+    d.hour_g = std::max(
+        d.hour_g,
+        (scope.true_hour_gravity(tau) - mount::hour_reading(model, tau)).cwiseAbs().maxCoeff());
+    // sin h, not h: asin loses digits near the zenith.
+    d.sin_alt = std::max(d.sin_alt, std::abs(std::sin(scope.true_altitude(tau, delta)) -
+                                             std::sin(mount::altitude(model, tau, delta))));
+  }
+  return d;
+}
+
+TEST(Telescope, KinematicTruthAgreesWithThePointingModelsEquations) {
+  // The second method: the simulator turns the mount's physical axes about one another in the
+  // world frame (telescope_frames); the pointing model multiplies the paper's matrices
+  // G·H·Pt·X·Pd·T·F·A (mount/model.h). Written apart, they agree to rounding if both are right.
+  Rng rng(20140716);
+  Disagreement worst;
+  for (int n = 0; n < 100; ++n) {
+    const mount::MountModel m = random_mount(rng);
+    const Disagreement d = disagreement(m, m, rng, 100);
+    worst.tube_g = std::max(worst.tube_g, d.tube_g);
+    worst.hour_g = std::max(worst.hour_g, d.hour_g);
+    worst.sin_alt = std::max(worst.sin_alt, d.sin_alt);
+  }
+  EXPECT_LT(worst.tube_g, 1e-12);
+  EXPECT_LT(worst.hour_g, 1e-12);
+  EXPECT_LT(worst.sin_alt, 1e-12);
+}
+
+TEST(Telescope, TheSecondMethodSeesAnErrorOfOneNanoradianInAnyTerm) {
+  // The agreement above is not slack: a model whose term is off by 1e-9 rad (0.2 mas), or whose
+  // latitude is, disagrees with the truth by far more than the tolerance of 1e-12.
+  Rng rng(7);
+  const mount::MountModel m = random_mount(rng);
+  for (int t = -1; t < mount::kTermCount; ++t) {
+    mount::MountModel off = m;
+    (t < 0 ? off.latitude_rad : off.terms[t]) += 1e-9;
+    const Disagreement d = disagreement(m, off, rng, 200);
+    EXPECT_GT(d.tube_g, 1e-10) << (t < 0 ? "latitude" : mount::term_info(t).letter);
+  }
+}
+
+TEST(Telescope, FramesAreRotationsAndTheAxesTurnAboutThemselves) {
+  // Physical checks of the chain: every frame is a rotation; the hour axis turns about the
+  // polar housing's z (it stays put), the declination frame about its own y.
+  Rng rng(12);
+  const mount::MountModel m = random_mount(rng);
+  const TelescopeFrames a = telescope_frames(m, 0.3, 0.5), b = telescope_frames(m, 1.4, -2.0);
+  for (const Eigen::Matrix3d* r :
+       {&a.polar, &a.hour, &a.declination, &a.optical, &a.tube_sensor, &a.hour_sensor}) {
+    EXPECT_LT((r->transpose() * *r - Eigen::Matrix3d::Identity()).norm(), 1e-14);
+    EXPECT_NEAR(r->determinant(), 1.0, 1e-14);
+  }
+  EXPECT_LT((a.polar - b.polar).norm(), 1e-15);
+  EXPECT_LT((a.hour.col(2) - a.polar.col(2)).norm(), 1e-15);
+  EXPECT_LT((b.hour.col(2) - a.polar.col(2)).norm(), 1e-15);
+  const TelescopeFrames c = telescope_frames(m, 0.3, -1.0);
+  EXPECT_LT((c.hour - a.hour).norm(), 1e-15);
+  EXPECT_LT((c.declination.col(1) - a.declination.col(1)).norm(), 1e-15);
+  // The hour angle turns the hour frame by exactly Δτ about the polar axis, west positive:
+  // the frame's x moves from the meridian towards the west (−y0 at τ = 0).
+  const double cos_turn = a.hour.col(0).dot(b.hour.col(0));
+  EXPECT_NEAR(cos_turn, std::cos(1.4 - 0.3), 1e-14);
 }
 
 TEST(Telescope, RandomPositionsAreAboveTheLimitOnBothSides) {
