@@ -41,6 +41,7 @@ struct Options {
   double lever_arm_m = 0.5;
   // Pass/fail thresholds for the end-to-end test (0 = not checked).
   double max_cal_g = 0;
+  double max_cal_arcsec = 0;
   double max_pointing_arcsec = 0;
 };
 
@@ -267,6 +268,12 @@ int run(const Options& o) {
                          io::format_number(s.norm_rms_g, 3) + " g above " +
                          io::format_number(o.max_cal_g, 3));
     }
+    // |a| − 1 does not see an error along the sphere; the direction error does.
+    if (o.max_cal_arcsec > 0 && !(s.angle_rms_rad / kArcsec <= o.max_cal_arcsec)) {
+      failures.push_back("node " + n + " held-out direction error RMS " +
+                         io::format_number(s.angle_rms_rad / kArcsec, 3) + "\" above " +
+                         io::format_number(o.max_cal_arcsec, 3) + "\"");
+    }
   }
   rep << "  (paper: raw 0.021; affine 0.0021; full model 2.3-2.6e-4 g = 48-54\" with 2e-4 "
          "noise)\n\n";
@@ -455,6 +462,9 @@ const bool registered = register_command(
       report->add_option("--bin-s", o->bin_s, "the session's bin length, s")->capture_default_str();
       report->add_option("--max-cal-g", o->max_cal_g,
                          "fail (exit 3) if a held-out calibrated RMS |a|-1 exceeds this");
+      report->add_option("--max-cal-arcsec", o->max_cal_arcsec,
+                         "fail (exit 3) if a held-out calibrated direction error RMS (after the "
+                         "frame rotation) exceeds this, arcsec");
       report->add_option("--max-pointing-arcsec", o->max_pointing_arcsec,
                          "fail (exit 3) if the tracking pointing error RMS exceeds this");
       auto cal_path = std::make_shared<std::string>();
