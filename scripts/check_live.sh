@@ -2,7 +2,7 @@
 # Checks the live solutions `plumb daq --model` printed during the demo's slew session
 # (OUT/live.csv) against the simulator's truth (OUT/truth-scope.csv, docs/formats.md "Scene
 # truth"). Used by scripts/demo.sh (step 8); docs/demo.md explains the criteria.
-# Usage: scripts/check_live.sh PLUMB OUT TUBE HOUR LIMIT_DEG [K [M [BIN]]]
+# Usage: scripts/check_live.sh PLUMB OUT TUBE HOUR LIMIT_DEG [K [M [BIN [KW]]]]
 #
 #  1. The solver's own 1σ of every reading comes from `plumb pointing solve` on the same
 #     calibrated readings, a second method beside daq's `sigma_arcsec` (which uses each
@@ -18,6 +18,11 @@
 #     (2026-12-12, with this noise): RMS(e)/RMS(σ) 0.96-1.08 over four quick runs, 0.87 in a
 #     full run; worst e/σ 1.68-1.94 (quick, ~800-1800 readings at rest each) and 3.02 (full);
 #     K and M are the worst × 1.5 rounded up.
+#     Absolute bound (KW, default 99 = off; the demo gives 4): RMS(e) <= KW · RMS(σ_white), the
+#     white-noise limit of each reading (its σ with the bins' white noise alone, σ·WHITE/NOISE:
+#     the solver's σ is linear in the noise). A σ ratio alone gets easier to pass as the fit
+#     gets worse (σ grows with the fit residual); this bound does not. Measured (2026-12-19, two
+#     quick runs): 2.00 and 2.60; KW = the worst × 1.5 rounded up.
 #  2b. With plumb daq --average (avg_* columns): each averaged solution whose avg_bins tube
 #     readings were all at rest, against the mean of the truth over those bins, by the same
 #     K and M against its avg_sigma_arcsec (measured 2026-12-17: ratio 1.11, worst 1.62σ in a
@@ -32,13 +37,13 @@
 #     that reading, which its switch used: the reading's own bins' noise, so it varies from
 #     reading to reading around the median σ used here).
 set -euo pipefail
-P=$1; OUT=$2; TUBE=$3; HOUR=$4; LIMIT=$5; K=${6:-2}; M=${7:-5}; BIN=${8:-80}
+P=$1; OUT=$2; TUBE=$3; HOUR=$4; LIMIT=$5; K=${6:-2}; M=${7:-5}; BIN=${8:-80}; KW=${9:-99}
 LIVE="$OUT/live.csv"; TRUTH="$OUT/truth-scope.csv"
 for f in "$LIVE" "$TRUTH" "$OUT/model.json"; do
   [ -s "$f" ] || { echo "check-live: $f missing or empty" >&2; exit 1; }
 done
-# 1. Tube rows with a solution, each with the latest hour-axis reading before it (as daq pairs
-# them), as input for plumb pointing solve.
+# 1. Tube rows with a solution, each with the hour-axis reading daq paired it with (hour_seq;
+# the latest one before it from a daq without that column), as input for plumb pointing solve.
 awk -F, -v tube="$TUBE" -v hour="$HOUR" '
   /^#/ { next }
   !hdr { for (i = 1; i <= NF; i++) c[$i] = i; hdr = 1
@@ -47,7 +52,8 @@ awk -F, -v tube="$TUBE" -v hour="$HOUR" '
          avg = ("avg_bins" in c)
          print "seq,ax,ay,az,hx,hy,hz,daq_ha,daq_dec,daq_horizon,daq_flag,daq_sigma" \
                (avg ? ",avg_bins,avg_ha,avg_dec,avg_flag,avg_sigma" : ""); next }
-  $c["node"] == hour && $c["cal_x_g"] != "" { h = $c["cal_x_g"] "," $c["cal_y_g"] "," $c["cal_z_g"] }
+  $c["node"] == hour && $c["cal_x_g"] != "" { h = $c["cal_x_g"] "," $c["cal_y_g"] "," $c["cal_z_g"]; hs[$c["seq"]] = h }
+  $c["node"] == tube && $c["ha_deg"] != "" && ("hour_seq" in c) { h = ($c["hour_seq"] in hs) ? hs[$c["hour_seq"]] : "" }
   $c["node"] == tube && $c["ha_deg"] != "" && h != "" {
     print $c["seq"] "," $c["cal_x_g"] "," $c["cal_y_g"] "," $c["cal_z_g"] "," h "," \
           $c["ha_deg"] "," $c["dec_deg"] "," $c["horizon"] "," $c["flag"] "," $c["sigma_arcsec"] \
@@ -59,10 +65,13 @@ WHITE=$(awk -F, -v n="$BIN" '/^#/ { next } !hdr { for (i = 1; i <= NF; i++) c[$i
 FIT=$(grep -o '"noise_g": *[0-9.eE+-]*' "$OUT/model.json" | head -n 1 | sed 's/.*: *//')
 NOISE=$(awk -v a="$WHITE" -v b="${FIT:-0}" 'BEGIN { printf "%.6g", sqrt(a * a + b * b) }')
 echo "noise of a live reading: bin white noise $WHITE g (+) fit residual ${FIT:-0} g = $NOISE g per axis"
+# The solver's sigma is linear in the noise it is given (checked: x2 noise gives x2.000 sigma), so
+# a reading's white-noise limit is its sigma x WHITE / NOISE.
+WFRAC=$(awk -v a="$WHITE" -v b="$NOISE" 'BEGIN { printf "%.6g", (b > 0 ? a / b : 0) }')
 "$P" pointing solve --model "$OUT/model.json" --in "$OUT/live-solve-in.csv" --noise-g "$NOISE" \
   --out "$OUT/live-solved.csv" > "$OUT/live-solve.log" 2>&1
 # 2, 3. Join with the truth by the tube node's bin seq (the truth's latest row of each seq).
-awk -F, -v tube="$TUBE" -v limit="$LIMIT" -v K="$K" -v M="$M" '
+awk -F, -v tube="$TUBE" -v limit="$LIMIT" -v K="$K" -v M="$M" -v KW="$KW" -v wfrac="$WFRAC" '
   function wrap(d) { while (d > 180) d -= 360; while (d <= -180) d += 360; return d }
   function abs(x) { return x < 0 ? -x : x }
   BEGIN { pi = atan2(0, -1); deg = pi / 180; as = 3600 }
@@ -119,7 +128,7 @@ awk -F, -v tube="$TUBE" -v limit="$LIMIT" -v K="$K" -v M="$M" '
     # Pointing, readings at rest with an ok solution.
     if (!rest[s] || $c["daq_flag"] != "ok") next
     e = sqrt((wrap($c["ha_deg"] - ha[s]) * cos(dec[s] * deg)) ^ 2 + ($c["dec_deg"] - dec[s]) ^ 2) * as
-    m++; se += e * e; ss += sig * sig
+    m++; se += e * e; ss += sig * sig; sw += (sig * wfrac) ^ 2
     if (e > M * sig) outliers++
     if (e / sig > worst) worst = e / sig
   }
@@ -128,12 +137,15 @@ awk -F, -v tube="$TUBE" -v limit="$LIMIT" -v K="$K" -v M="$M" '
     rms_e = m ? sqrt(se / m) : 0; rms_s = m ? sqrt(ss / m) : 0
     printf "live readings: %d solved (%d without truth); daq vs pointing solve: max %.3f\"\n", n, notruth + 0, maxdiff
     printf "at rest: %d readings, error RMS %.1f\" against the solver 1-sigma RMS %.1f\" (ratio %.2f, limit %g); worst e/sigma %.2f (limit %g), %d beyond\n", m, rms_e, rms_s, rms_s ? rms_e / rms_s : 0, K, worst, M, outliers + 0
+    rms_w = m ? sqrt(sw / m) : 0
+    printf "at rest: white-noise limit (the bins own noise alone) RMS %.1f\"; error / limit %.2f (limit %g)\n", rms_w, rms_w ? rms_e / rms_w : 0, KW
     if (am) printf "averaged (daq --average), at rest: %d readings of %.1f bins on average, error RMS %.1f\" against the 1-sigma RMS %.1f\" (ratio %.2f, limit %g); worst e/sigma %.2f (limit %g), %d beyond\n", am, abins / am, sqrt(ase / am), sqrt(ass / am), sqrt(ase / ass), K, aworst, M, aout + 0
     printf "horizon at %g deg: %d readings, %d truly below the band, %d tripped, %d missed, %d false alarms\n", limit, n, truly_below + 0, tripped + 0, missed + 0, false_alarm + 0
     bad = 0
     if (maxdiff > 1) { print "FAIL: daq and pointing solve disagree"; bad = 1 }
     if (m < 10) { print "FAIL: fewer than 10 readings at rest"; bad = 1 }
     if (rms_e > K * rms_s) { print "FAIL: pointing error RMS above K sigma"; bad = 1 }
+    if (rms_e > KW * rms_w) { print "FAIL: pointing error RMS above KW times the white-noise limit"; bad = 1 }
     if (outliers > 0) { print "FAIL: readings beyond M sigma"; bad = 1 }
     if (am > 0 && sqrt(ase / am) > K * sqrt(ass / am)) { print "FAIL: averaged pointing error RMS above K sigma"; bad = 1 }
     if (aout > 0) { print "FAIL: averaged readings beyond M sigma"; bad = 1 }

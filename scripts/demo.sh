@@ -255,7 +255,7 @@ step "7/8 report"
 run "$P" demo report --dir "$OUT" --limit 10 --slew-speed 3 --bin-s 0.1 "${@:4}"
 step "8/8 live solutions of plumb daq --model against the simulator's truth"
 if [ "$PROCESSES" = separate ]; then
-  bash "$(dirname "$0")/check_live.sh" "$P" "$OUT" 11 12 10 2 5 80 | tee "$OUT/live-check.txt"
+  bash "$(dirname "$0")/check_live.sh" "$P" "$OUT" 11 12 10 2 5 80 4 | tee "$OUT/live-check.txt"
 else
   echo "(separate processes only)"
 fi
