@@ -1,124 +1,27 @@
 #include "campaign/scene.h"
 
-#include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
 #include <numbers>
 #include <set>
 
 #include "campaign/motor_node.h"
-#include "firmware/host_node.h"
-#include "mount/rotation.h"
+#include "core/rotation.h"
 #include "protocol/motor.h"
+#include "rig/two_axis.h"
 #include "sim/random.h"
 #include "sim/rigs.h"
 #include "sim/sensor.h"
+#include "sim/telescope.h"
+#include "simnode/sensor_node.h"
 
 namespace plumb::campaign {
 namespace {
 
-Eigen::Matrix3d random_rotation(sim::Rng& rng) {
-  Eigen::Quaterniond q(rng.normal(), rng.normal(), rng.normal(), rng.normal());
-  return q.normalized().toRotationMatrix();
-}
-
 Eigen::Matrix3d small_rotation(sim::Rng& rng, double sigma_rad) {
-  const Eigen::Vector3d w(rng.normal() * sigma_rad, rng.normal() * sigma_rad,
-                          rng.normal() * sigma_rad);
-  return w.norm() == 0 ? Eigen::Matrix3d::Identity() : sim::rotation(w.normalized(), w.norm());
+  return exp_so3(Eigen::Vector3d(rng.normal() * sigma_rad, rng.normal() * sigma_rad,
+                                 rng.normal() * sigma_rad));
 }
-
-// A sensor node: the host build of the node firmware whose virtual MMA8453Q samples a
-// simulated unit (sim::SensorSimulator) at the force the scene gives for that instant.
-class SceneSensorNode final : public bus::SimNode {
- public:
-  SceneSensorNode(Scene* scene, size_t index, uint8_t address, uint64_t unit_seed,
-                  uint64_t noise_seed, int baud, uint16_t bin_samples)
-      : scene_(scene),
-        index_(index),
-        address_(address),
-        sensor_(sim::paper_profile(unit_seed), noise_seed) {
-    const double half_gradient = 0.5 * sensor_.params().thermo_gradient_c;
-    firmware::HostNodeOptions h;
-    h.address = address;
-    h.uid = 0x504C0000u + address;
-    h.baud = baud;
-    h.config = firmware::kDefaultConfig;
-    h.config.bin_samples = bin_samples;
-    h.accel = [this](double t) {
-      last_f_ = scene_->force(index_, t);
-      if (!have_first_) {
-        first_f_ = last_f_;
-        first_pose_ = scene_->pose(t);
-        have_first_ = true;
-      }
-      return sensor_.sample(last_f_, scene_temperature_c(t)).counts;
-    };
-    h.temp_lo = [half_gradient](double t) { return scene_temperature_c(t) - half_gradient; };
-    h.temp_hi = [half_gradient](double t) { return scene_temperature_c(t) + half_gradient; };
-    node_ = std::make_unique<firmware::HostNode>(h);
-    last_next_seq_ = node_->node().next_seq;
-  }
-
-  uint8_t address() const override { return address_; }
-
-  void advance_to(double t_s) override {
-    // In steps of at most 5 ms, so that every bin's close is seen even when the bus jumps
-    // ahead on a busy host (the truth of a bin is taken when it closes).
-    while (node_->now() + 0.005 < t_s) {
-      node_->advance_to(node_->now() + 0.005);
-      note_bin();
-    }
-    node_->advance_to(t_s);
-    note_bin();
-  }
-
-  void note_bin() {
-    const firmware::Node& n = node_->node();
-    if (n.next_seq != last_next_seq_ && n.have_latest) {
-      last_next_seq_ = n.next_seq;
-      protocol::Bin b;
-      if (protocol::decode_bin(n.latest, protocol::kBinSize, &b)) {
-        BinTruth truth;
-        truth.f_start_g = first_f_;
-        truth.f_end_g = last_f_;
-        truth.t_end_s = node_->now();
-        truth.temp_c = scene_temperature_c(truth.t_end_s);
-        const auto end_pose = scene_->pose(truth.t_end_s);
-        if (first_pose_ && end_pose) {
-          truth.has_pose = true;
-          truth.ha_start_rad = first_pose_->first;
-          truth.dec_start_rad = first_pose_->second;
-          truth.ha_end_rad = end_pose->first;
-          truth.dec_end_rad = end_pose->second;
-        }
-        scene_->record_bin(address_, b.seq, truth);
-      }
-      have_first_ = false;
-    }
-  }
-
-  bool takes_words_early() const override { return true; }
-  void on_word(bus::Word w, double end_s) override { node_->receive(w, end_s); }
-
-  std::vector<bus::TimedWord> take_output() override {
-    std::vector<bus::TimedWord> out;
-    for (const firmware::HostNode::TxWord& w : node_->take_output()) out.push_back({w.t_s, w.word});
-    return out;
-  }
-
- private:
-  Scene* scene_;
-  size_t index_;
-  uint8_t address_;
-  sim::SensorSimulator sensor_;
-  std::unique_ptr<firmware::HostNode> node_;
-  uint16_t last_next_seq_ = 0;
-  Eigen::RowVector3d last_f_ = Eigen::RowVector3d::Zero();
-  Eigen::RowVector3d first_f_ = Eigen::RowVector3d::Zero();
-  bool have_first_ = false;
-  std::optional<std::pair<double, double>> first_pose_;
-};
 
 // The astrometry node: answers sky-position with the two axes' true angles plus noise.
 class AstrometryNode final : public bus::SimNode {
@@ -151,8 +54,8 @@ class AstrometryNode final : public bus::SimNode {
       encode_identify(id, out);
       out_len = kIdentifySize;
     } else if (cmd == kCmdSkyPosition) {
-      const double ha = mount::wrap_pi(ha_->output_angle_at(t_s) + sigma_ * rng_.normal());
-      const double dec = mount::wrap_pi(dec_->output_angle_at(t_s) + sigma_ * rng_.normal());
+      const double ha = wrap_pi(ha_->output_angle_at(t_s) + sigma_ * rng_.normal());
+      const double dec = wrap_pi(dec_->output_angle_at(t_s) + sigma_ * rng_.normal());
       encode_sky_position({static_cast<int32_t>(std::lround(ha * 1e8)),
                            static_cast<int32_t>(std::lround(dec * 1e8))},
                           out);
@@ -201,7 +104,7 @@ class Rig2Scene final : public Scene {
     add_sensors();
   }
   Eigen::RowVector3d force(size_t k, double t) const override {
-    const sim::RigAngles a{motors_[0]->output_angle_at(t), motors_[1]->output_angle_at(t)};
+    const rig::GearAngles a{motors_[0]->output_angle_at(t), motors_[1]->output_angle_at(t)};
     const Eigen::RowVector3d f0 = rig_.specific_force(a, options_.gravity);
     return k == 0 ? f0 : Eigen::RowVector3d(f0 * rig_.mount().transpose() * mounts_[k]);
   }
@@ -242,9 +145,9 @@ class ScopeScene final : public Scene {
     sim::Rng rng(sim::mix_seed(o.seed, 21));
     model_.latitude_rad = o.latitude_rad;
     for (int t = mount::kTermA; t <= mount::kTermI; ++t) model_.terms[t] = 2e-3 * rng.normal();
-    model_.tube_attitude = random_rotation(rng);
+    model_.tube_attitude = sim::random_attitude(rng);
     model_.has_hour_sensor = true;
-    model_.hour_attitude = random_rotation(rng);
+    model_.hour_attitude = sim::random_attitude(rng);
     MotorNodeParams ha = motor_params(o.motors[0], o, 0.2);
     MotorNodeParams dec = motor_params(o.motors[1], o, 0.3);
     // A worm-driven mount: 144:1 reduction, 2 °/s at most.
@@ -267,14 +170,11 @@ class ScopeScene final : public Scene {
     return std::make_pair(motors_[0]->output_angle_at(t), motors_[1]->output_angle_at(t));
   }
   Eigen::RowVector3d force(size_t k, double t) const override {
-    const double tau = motors_[0]->output_angle_at(t);
-    if (options_.kinematics) {
-      return scope_sensor_force(
-          model_, k, k == 1 ? options_.hour_lever_m : options_.tube_lever_m,
-          [this](double s) { return *pose(s); }, t, options_.gravity);
-    }
-    if (k == 1) return options_.gravity * mount::hour_reading(model_, tau);
-    return options_.gravity * mount::tube_reading(model_, tau, motors_[1]->output_angle_at(t));
+    const Eigen::RowVector3d lever = !options_.kinematics ? Eigen::RowVector3d::Zero()
+                                     : k == 1             ? options_.hour_lever_m
+                                                          : options_.tube_lever_m;
+    return scope_sensor_force(
+        model_, k, lever, [this](double s) { return *pose(s); }, t, options_.gravity);
   }
 
  private:
@@ -286,7 +186,7 @@ class StaticScene final : public Scene {
   explicit StaticScene(const SceneOptions& o) : Scene(o) {
     sim::Rng rng(sim::mix_seed(o.seed, 31));
     for (size_t k = 0; k < o.sensors.size(); ++k) {
-      forces_.push_back(o.gravity * Eigen::RowVector3d(0, 0, 1) * random_rotation(rng));
+      forces_.push_back(o.gravity * Eigen::RowVector3d(0, 0, 1) * sim::random_attitude(rng));
     }
     add_sensors();
   }
@@ -305,12 +205,39 @@ double scene_temperature_c(double t_s) {
 std::vector<std::unique_ptr<bus::SimNode>> Scene::take_nodes() { return std::move(nodes_); }
 
 void Scene::add_sensors() {
+  sensors_.resize(options_.sensors.size());
   for (size_t k = 0; k < options_.sensors.size(); ++k) {
     const uint8_t a = options_.sensors[k];
-    const uint64_t unit = sim::mix_seed(options_.units_seed, a);
-    nodes_.push_back(std::make_unique<SceneSensorNode>(this, k, a, sim::mix_seed(unit, 1),
-                                                       sim::mix_seed(options_.seed, 100 + a),
-                                                       options_.baud, options_.bin_samples));
+    simnode::SensorNodeOptions s;
+    s.address = a;
+    s.baud = options_.baud;
+    s.bin_samples = options_.bin_samples;
+    s.unit = sim::paper_profile(sim::mix_seed(sim::mix_seed(options_.units_seed, a), 1));
+    s.noise_seed = sim::mix_seed(options_.seed, 100 + a);
+    s.force_g = [this, k](double t) { return force(k, t); };
+    s.temp_c = scene_temperature_c;
+    // The pose must be taken when the bin starts: the motors keep only the recent past.
+    s.on_bin_start = [this, k](double t) { sensors_[k].start_pose = pose(t); };
+    s.on_bin = [this, k, a](const protocol::Bin& b, const simnode::BinSeen& seen) {
+      BinTruth truth;
+      truth.f_start_g = seen.f_first_g;
+      truth.f_end_g = seen.f_last_g;
+      truth.t_end_s = seen.t_close_s;
+      truth.temp_c = scene_temperature_c(truth.t_end_s);
+      const auto start_pose = sensors_[k].start_pose;
+      const auto end_pose = pose(truth.t_end_s);
+      if (start_pose && end_pose) {
+        truth.has_pose = true;
+        truth.ha_start_rad = start_pose->first;
+        truth.dec_start_rad = start_pose->second;
+        truth.ha_end_rad = end_pose->first;
+        truth.dec_end_rad = end_pose->second;
+      }
+      record_bin(a, b.seq, truth);
+    };
+    Result<std::unique_ptr<bus::SimNode>> node = simnode::make_sensor_node(std::move(s));
+    PLUMB_CHECK(node.ok());  // the host build with both world callbacks cannot fail
+    nodes_.push_back(std::move(node).value());
   }
 }
 
@@ -338,33 +265,28 @@ Eigen::RowVector3d scope_sensor_force(
     const std::function<std::pair<double, double>(double t_s)>& pose, double t_s, double gravity,
     double h_s) {
   constexpr double kStandardGravity = 9.80665;  // m/s²
-  // World (x0 south, y0 east, z0 zenith) row vectors times R give the sensor-side frame: the
-  // optical frame (tube) or the frame after Pt (hour axis); a body-fixed r sits at r·Rᵀ.
-  const Eigen::Matrix3d site = mount::latitude_matrix(m.latitude_rad) * m.H();
-  const Eigen::Matrix3d x = m.X(), tt = m.T();
-  auto frame = [&](const std::pair<double, double>& p) -> Eigen::Matrix3d {
-    const Eigen::Matrix3d hour = site * mount::hour_matrix(p.first);
-    if (sensor == 1) return hour;
-    return hour * x * mount::dec_matrix(p.second) * tt;
+  PLUMB_CHECK(sensor == 0 || m.has_hour_sensor);
+  // The telescope's own kinematics (sim/telescope.h), world-from-body frames: the lever arm is
+  // fixed in the optical frame (tube) or the hour axis's frame, a body-fixed r sits at r·Wᵀ.
+  auto frames = [&](const std::pair<double, double>& p) {
+    return sim::telescope_frames(m, p.first, p.second);
+  };
+  auto lever_frame = [sensor](const sim::TelescopeFrames& f) -> const Eigen::Matrix3d& {
+    return sensor == 1 ? f.hour : f.optical;
   };
   const std::pair<double, double> p0 = pose(t_s);
-  const Eigen::Matrix3d r0 = frame(p0);
-  Eigen::RowVector3d up = gravity * mount::kUp;  // the specific force at rest, world frame
+  const sim::TelescopeFrames f0 = frames(p0);
+  Eigen::RowVector3d up(0, 0, gravity);  // the specific force at rest, world frame
   if (lever_m.squaredNorm() > 0) {
     const std::pair<double, double> p1 = pose(t_s - h_s), p2 = pose(t_s - 2 * h_s);
     if (p1 != p0 || p2 != p0) {  // at rest the point does not accelerate
-      const Eigen::RowVector3d x0 = lever_m * r0.transpose();
-      const Eigen::RowVector3d x1 = lever_m * frame(p1).transpose();
-      const Eigen::RowVector3d x2 = lever_m * frame(p2).transpose();
+      const Eigen::RowVector3d x0 = lever_m * lever_frame(f0).transpose();
+      const Eigen::RowVector3d x1 = lever_m * lever_frame(frames(p1)).transpose();
+      const Eigen::RowVector3d x2 = lever_m * lever_frame(frames(p2)).transpose();
       up += (x0 - 2 * x1 + x2) / (h_s * h_s * kStandardGravity);
     }
   }
-  if (sensor == 1) {
-    PLUMB_CHECK(m.has_hour_sensor);
-    return up * r0 * m.hour_attitude;
-  }
-  const Eigen::RowVector3d u = mount::kUp * r0;  // the vertical in the optical frame
-  return up * r0 * mount::flexure_rotation(m.terms[mount::kTermTF], u) * m.tube_attitude;
+  return up * (sensor == 1 ? f0.hour_sensor : f0.tube_sensor);
 }
 
 std::optional<BinTruth> Scene::truth(uint8_t address, uint16_t seq) const {

@@ -1,8 +1,9 @@
 // Scenes: the physical world behind the simulated bus of `plumb sim` and of the campaign
 // tool's in-process mode. A scene builds the bus nodes of one setup (motor nodes, sensor nodes
-// running the host build of the firmware, an astrometry node) wired to one model of the
-// mechanics, so that every sensor's true specific force follows from the motors' true output
-// angles at each simulated instant (motor angles → attitude → gravity in the sensor frame).
+// running the host build of the firmware on a simulated unit (simnode/sensor_node.h), an
+// astrometry node) wired to one model of the mechanics, so that every sensor's true specific force
+// follows from the motors' true output angles at each simulated instant (motor angles → attitude →
+// gravity in the sensor frame).
 //
 //   rig2   the two-axis differential rig (sim::TwoAxisRig, Sec. 3.1.1): motors[0], motors[1]
 //          drive the two bevel gears α1, α2; every sensor sits on the platform with its own
@@ -12,7 +13,9 @@
 //          holder (runs 1..4). On hardware the operator turns the holder when prompted; in
 //          simulation moving this node does it.
 //   scope  an equatorial mount at latitude 47.5° with misalignment terms a..i drawn from the
-//          seed (mount::MountModel): motors[0] = hour axis τ, motors[1] = declination axis δ;
+//          seed (recorded as a mount::MountModel, moved by the simulated telescope's own
+//          kinematics, sim::telescope_frames): motors[0] = hour axis τ, motors[1] = declination
+//          axis δ;
 //          sensors[0] on the tube (attitude A), sensors[1] on the hour axis (A1). While the
 //          axes move, each sensor also feels the acceleration of its own point, ω×(ω×r) + α×r
 //          and the cross terms of the two axes (Sec. 4.4), from the motors' true motion and
@@ -118,6 +121,11 @@ class Scene {
   std::vector<MotorNode*> motors_;
 
  private:
+  // Per sensor (SimBus thread): the pose when its current bin started.
+  struct SensorState {
+    std::optional<std::pair<double, double>> start_pose;
+  };
+  std::vector<SensorState> sensors_;
   mutable std::mutex mutex_;
   std::map<uint8_t, std::map<uint16_t, BinTruth>> truth_;
   TruthSink sink_;
@@ -130,15 +138,17 @@ class Scene {
 Result<std::unique_ptr<Scene>> make_scene(const SceneOptions& options);
 
 // The specific force, standard g, in the frame of a scope sensor fixed at `lever_m` (metres)
-// on the mount `m` whose axes follow pose(t) = (τ, δ) radians: gravity · (the ideal reading of
-// mount::tube_reading / hour_reading) plus the acceleration of the sensor's point, taken
+// on the mount `m` whose axes follow pose(t) = (τ, δ) radians, from the simulated telescope's
+// own kinematics (sim::telescope_frames, not the estimator's equations): gravity seen from the
+// sensor's frame plus the acceleration of the sensor's point, taken
 // from the exact rotations by second differences of its position over pose(t), pose(t − h),
 // pose(t − 2h): for a single axis turning at rate ω with angular acceleration α this is
 // ω×(ω×r) + α×r (centripetal ω²r⊥ towards the axis, tangential α r⊥); for two axes moving at
 // once it includes their cross terms. Backward differences, so `pose` is only asked about the
 // recent past (accurate to O(h) in α, O(h²) in ω for smooth motion). sensor 0 = tube (lever
-// arm in the optical frame, Eq. 28 without F), 1 = hour axis (lever arm in the frame after
-// Pt, Eq. 19 with A1). Units: lever arm m, accelerations / 9.80665 m/s².
+// arm in the optical frame, TelescopeFrames::optical), 1 = hour axis (lever arm in the frame
+// that turns with the hour axis, TelescopeFrames::hour). Units: lever arm m, accelerations /
+// 9.80665 m/s².
 Eigen::RowVector3d scope_sensor_force(
     const mount::MountModel& m, size_t sensor, const Eigen::RowVector3d& lever_m,
     const std::function<std::pair<double, double>(double t_s)>& pose, double t_s, double gravity,

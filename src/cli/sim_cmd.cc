@@ -24,14 +24,14 @@
 #include <thread>
 #include <vector>
 
-#include "bus/firmware_node.h"
 #include "bus/sim_bus.h"
 #include "campaign/scene.h"
 #include "campaign/truth_file.h"
 #include "cli/command.h"
 #include "daq/acquisition.h"
-#include "fil/sim_node.h"
+#include "fil/sensor_node.h"
 #include "io/csv.h"
+#include "simnode/sensor_node.h"
 
 namespace plumb::cli {
 namespace {
@@ -201,24 +201,14 @@ int run(const Options& o) {
       images = found.value();
     }
     for (uint8_t a : nodes.value()) {
-      if (images) {
-        fil::SimavrSimNodeOptions so;
-        so.images = *images;
-        so.address = a;
-        so.seed = o.seed * 1000 + a;
-        so.bin_samples = static_cast<uint16_t>(o.bin_samples);
-        auto node = fil::make_simavr_sim_node(so);
-        if (!node.ok()) throw CommandError("--simavr: " + node.status().message());
-        sim_nodes.push_back(std::move(node).value());
-        continue;
-      }
-      bus::FirmwareNodeOptions fo;
-      fo.address = a;
-      fo.seed = o.seed * 1000 + a;
-      fo.baud = o.baud;
-      fo.bin_samples = static_cast<uint16_t>(o.bin_samples);
+      simnode::RestingNodeOptions ro;
+      ro.address = a;
+      ro.seed = o.seed * 1000 + a;
+      ro.baud = o.baud;
+      ro.bin_samples = static_cast<uint16_t>(o.bin_samples);
+      ro.simavr_images = images;
       if (truth) {
-        fo.on_bin = [&truth, &truth_mutex](uint8_t node, const protocol::Bin& b, double t) {
+        ro.on_bin = [&truth, &truth_mutex](uint8_t node, const protocol::Bin& b, double t) {
           std::lock_guard<std::mutex> lock(truth_mutex);
           truth->row({std::to_string(node), std::to_string(b.seq), std::to_string(b.n),
                       std::to_string(b.sum[0]), std::to_string(b.sum[1]), std::to_string(b.sum[2]),
@@ -227,7 +217,9 @@ int run(const Options& o) {
                       std::to_string(b.temp_hi), std::to_string(b.status), io::format_number(t)});
         };
       }
-      sim_nodes.push_back(bus::make_firmware_node(fo));
+      auto node = simnode::make_resting_node(ro);
+      if (!node.ok()) throw CommandError("--simavr: " + node.status().message());
+      sim_nodes.push_back(std::move(node).value());
     }
     what = std::to_string(nodes.value().size()) + " nodes (" + o.nodes + ")" +
            (images ? " under simavr" : "");

@@ -7,7 +7,7 @@ add_library(fil_simavr INTERFACE)
 target_include_directories(fil_simavr INTERFACE ${SIMAVR_INCLUDE_DIR}/simavr)
 target_link_libraries(fil_simavr INTERFACE ${SIMAVR_LIBRARY})
 
-plumb_module(NAME fil DEPS plumb_core plumb_protocol plumb_firmware fil_simavr TEST_DEPS plumb_sim plumb_bus)
+plumb_module(NAME fil DEPS plumb_core plumb_protocol plumb_firmware fil_simavr TEST_DEPS plumb_sim)
 
 # The harness's own test program (testfw/echo.c), built for the atmega8 twice: as an
 # application at 0 and linked into a 1024-word boot section at 0x1800.
