@@ -1,4 +1,7 @@
 // `plumb daq`: poll nodes through a bridge, store every bin once, print them as they come.
+// With --model the tube and hour-axis bins go through the live pipeline (src/live), and a tube
+// bin's row is printed once the pipeline has paired it with the hour-axis bin of its time.
+#include <algorithm>
 #include <cmath>
 #include <csignal>
 #include <cstdio>
@@ -17,10 +20,8 @@
 #include "daq/bridge_client.h"
 #include "daq/storage.h"
 #include "io/csv.h"
-#include "mount/average.h"
-#include "mount/horizon.h"
+#include "live/pipeline.h"
 #include "mount/model.h"
-#include "mount/solve.h"
 #include "protocol/master.h"
 #include "sensor/calibration.h"
 
@@ -68,13 +69,6 @@ std::string num(double v, int digits = 6) {
   return std::isfinite(v) ? io::format_number(v, digits) : std::string("nan");
 }
 
-double chip_temp_c(const protocol::BinStats& s) {
-  if (std::isfinite(s.temp_lo_c) && std::isfinite(s.temp_hi_c)) {
-    return 0.5 * (s.temp_lo_c + s.temp_hi_c);
-  }
-  return std::isfinite(s.temp_lo_c) ? s.temp_lo_c : s.temp_hi_c;
-}
-
 int run(const Options& o) {
   auto nodes = daq::parse_node_list(o.nodes);
   if (!nodes.ok()) throw CommandError(nodes.status().message());
@@ -88,10 +82,8 @@ int run(const Options& o) {
   if (o.overlap != "on" && o.overlap != "off") {
     throw CommandError("--overlap is 'on' or 'off'");
   }
-  // Longer windows mistake tracking for motion: the window's mean lags the newest reading by
-  // half the window at 15"/s, and beyond ~20 s (computed, for 4.5e-4 g bins) that lag passes the
-  // motion test's noise.
-  if (!(o.average_s >= 0 && o.average_s <= 10)) {
+  // Longer windows mistake tracking for motion (live::kMaxAverageWindowS).
+  if (!(o.average_s >= 0 && o.average_s <= live::kMaxAverageWindowS)) {
     throw CommandError("--average must be 0 (off) .. 10 seconds");
   }
 
@@ -109,40 +101,48 @@ int run(const Options& o) {
     if (!cal.ok()) throw io::InputError(path + ": " + cal.status().message());
     cals.emplace(node->front(), std::move(cal.value()));
   }
-  std::optional<mount::Solver> solver;
-  std::optional<mount::HorizonLimit> horizon;
-  uint8_t tube = 0, hour = 0;
+  // --model: the live pipeline (src/live) of the tube and hour-axis nodes.
+  std::optional<live::Setup> setup;
   if (!o.model.empty()) {
     auto model = mount::parse_model_json(io::read_text_file(o.model));
     if (!model.ok()) throw io::InputError(o.model + ": " + model.status().message());
-    tube = static_cast<uint8_t>(o.tube >= 0 ? o.tube : nodes->front());
+    live::Setup s;
+    s.tube_node = o.tube >= 0 ? o.tube : nodes->front();
     if (model->has_hour_sensor) {
       if (o.hour >= 0) {
-        hour = static_cast<uint8_t>(o.hour);
+        s.hour_node = o.hour;
       } else if (nodes->size() >= 2) {
-        hour = nodes.value()[1] == tube ? nodes.value()[0] : nodes.value()[1];
+        s.hour_node = nodes.value()[1] == s.tube_node ? nodes.value()[0] : nodes.value()[1];
       }
     }
-    for (uint8_t n : {tube, hour}) {
-      if (n != 0 && !cals.count(n)) {
+    for (int n : {s.tube_node, s.hour_node}) {
+      if (n != 0 && !cals.count(static_cast<uint8_t>(n))) {
         throw CommandError("--model needs calibrated readings: give --cal " + std::to_string(n) +
                            "=FILE for node " + std::to_string(n));
       }
     }
-    solver.emplace(model.value());
-    horizon.emplace(o.horizon_deg / kDeg, 0.5 / kDeg);
+    for (int n : {s.tube_node, s.hour_node}) {
+      if (n != 0 && std::find(nodes->begin(), nodes->end(), n) == nodes->end()) {
+        throw CommandError("--tube/--hour " + std::to_string(n) + " is not one of --nodes " +
+                           o.nodes);
+      }
+    }
+    if (s.hour_node == s.tube_node) throw CommandError("--hour must differ from --tube");
+    s.model = std::move(model).value();
+    s.tube_cal = cals.at(static_cast<uint8_t>(s.tube_node));
+    if (s.hour_node != 0) s.hour_cal = cals.at(static_cast<uint8_t>(s.hour_node));
+    setup = std::move(s);
   }
-  std::optional<mount::ReadingAverager> averager;
-  if (solver && o.average_s > 0) averager.emplace(mount::AverageOptions{.window_s = o.average_s});
+  const bool averaging = setup && o.average_s > 0;
 
   std::vector<std::string> columns = {"time_utc", "node", "seq",  "x_g",       "y_g",      "z_g",
                                       "sx_g",     "sy_g", "sz_g", "temp_lo_c", "temp_hi_c"};
   if (!cals.empty()) columns.insert(columns.end(), {"cal_x_g", "cal_y_g", "cal_z_g"});
-  if (solver) {
+  if (setup) {
     columns.insert(columns.end(),
-                   {"ha_deg", "dec_deg", "alt_deg", "horizon", "flag", "sigma_arcsec"});
+                   {"ha_deg", "dec_deg", "alt_deg", "horizon", "flag", "sigma_arcsec", "hour_seq"});
   }
-  if (averager) {
+  if (averaging) {
     columns.insert(columns.end(), {"avg_bins", "avg_time_utc", "avg_ha_deg", "avg_dec_deg",
                                    "avg_flag", "avg_sigma_arcsec"});
   }
@@ -162,18 +162,52 @@ int run(const Options& o) {
     auto j = nlohmann::json::parse(stats.value(), nullptr, false);
     if (j.is_object() && j.contains("speed") && j["speed"].is_number()) time_scale = j["speed"];
   }
-  std::map<uint8_t, Eigen::RowVector3d> latest_cal;
-  std::map<uint8_t, mount::BinSpread> latest_spread;  // each node's latest bin: spreads and n
-  std::map<uint8_t, int64_t> latest_seq;
-  int64_t averaged_hour_seq = -1;  // the hour-axis bin of the newest averaged reading
+  if (!(time_scale > 0)) time_scale = 1.0;
+  // The pipeline runs on node time (the bins' estimated ends times the simulator's speed), so
+  // that a bin period is n / ODR and --average counts seconds of the nodes' time.
+  std::optional<live::Pipeline> pipeline;
+  if (setup) {
+    pipeline.emplace(*setup, live::Options{.average_window_s = o.average_s,
+                                           .horizon = {.limit_rad = o.horizon_deg / kDeg}});
+  }
+  // Tube rows wait for the pipeline to pair their bin with an hour-axis bin; by seq.
+  std::map<int64_t, std::vector<std::string>> tube_rows;
+  auto write = [&](const std::vector<std::string>& row) {
+    csv->row(row);
+    if (csv_path == "-") std::fflush(stdout);
+  };
+  const size_t pointing_columns = 7 + (averaging ? 6 : 0);
+  auto write_solved = [&](const std::vector<live::Output>& outs) {
+    for (const live::Output& out : outs) {
+      auto it = tube_rows.find(out.tube.bin.seq);
+      if (it == tube_rows.end()) continue;
+      std::vector<std::string>& row = it->second;
+      const mount::Solution& sol = out.solution;
+      row.insert(row.end(), {num(sol.ha_rad * kDeg, 7), num(sol.dec_rad * kDeg, 7),
+                             num(out.alt_rad * kDeg, 7), out.below ? "below" : "ok",
+                             mount::flag_name(sol.flag), num(sol.sigma_rad * kDeg * 3600, 4),
+                             out.hour ? std::to_string(out.hour->bin.seq) : ""});
+      if (out.average) {
+        // The mean of the last --average seconds of node time, restarted when the mount moves;
+        // it describes the mount at the mean time of its bins (avg_time_utc).
+        const live::Average& a = *out.average;
+        row.insert(row.end(),
+                   {std::to_string(a.mean.count), iso_time(a.mean.t_mid_s / time_scale),
+                    num(a.solution.ha_rad * kDeg, 7), num(a.solution.dec_rad * kDeg, 7),
+                    mount::flag_name(a.solution.flag), num(a.solution.sigma_rad * kDeg * 3600, 4)});
+      }
+      write(row);
+      tube_rows.erase(it);
+    }
+  };
   daq::AcquisitionOptions ao;
   ao.nodes = nodes.value();
   ao.max_bins = static_cast<uint8_t>(o.max_bins);
   // auto: stagger three or more nodes, never a pointing setup (--model wants the tube and
   // hour sensors' bins simultaneous).
-  ao.stagger = o.stagger == "on" || (o.stagger == "auto" && nodes->size() >= 3 && !solver);
+  ao.stagger = o.stagger == "on" || (o.stagger == "auto" && nodes->size() >= 3 && !setup);
   ao.overlap_commit = o.overlap == "on";
-  ao.time_scale = time_scale > 0 ? time_scale : 1.0;
+  ao.time_scale = time_scale;
   ao.log = [](const std::string& line) { std::fprintf(stderr, "plumb daq: %s\n", line.c_str()); };
   ao.on_bin = [&](const daq::StoredBin& b) {
     if (!csv) return;
@@ -182,65 +216,26 @@ int run(const Options& o) {
         iso_time(b.t_unix),    std::to_string(b.node), std::to_string(b.seq), num(s.mean_g[0]),
         num(s.mean_g[1]),      num(s.mean_g[2]),       num(s.stddev_g[0], 3), num(s.stddev_g[1], 3),
         num(s.stddev_g[2], 3), num(s.temp_lo_c, 5),    num(s.temp_hi_c, 5)};
+    live::Bin bin =
+        live::bin_from_protocol(b.bin, b.node, b.t_unix * time_scale, b.t_half_width_s * time_scale,
+                                b.received_unix * time_scale);
+    bin.seq = b.seq;  // unwrapped
     if (!cals.empty()) {
       auto it = cals.find(b.node);
       if (it == cals.end()) {
         row.insert(row.end(), {"", "", ""});
       } else {
-        Eigen::RowVector3d raw(s.mean_g[0], s.mean_g[1], s.mean_g[2]);
-        Eigen::RowVector3d a = it->second.apply(raw, chip_temp_c(s));
-        latest_cal[b.node] = a;
-        latest_seq[b.node] = b.seq;
-        latest_spread[b.node] = {Eigen::RowVector3d(s.stddev_g[0], s.stddev_g[1], s.stddev_g[2]),
-                                 std::max<int>(1, b.bin.n)};
+        const Eigen::RowVector3d a = live::calibrate(bin, it->second).calibrated_g;
         row.insert(row.end(), {num(a[0], 7), num(a[1], 7), num(a[2], 7)});
       }
     }
-    if (solver) {
-      if (b.node == tube && latest_cal.count(tube)) {
-        const Eigen::RowVector3d* hour_g =
-            hour != 0 && latest_cal.count(hour) ? &latest_cal[hour] : nullptr;
-        if (!solver->model().has_hour_sensor) hour_g = nullptr;
-        // The noise this reading carries: its bins' own and the model's residual in quadrature.
-        const double white_g = hour_g != nullptr
-                                   ? mount::bins_white_g({latest_spread[tube], latest_spread[hour]})
-                                   : mount::bins_white_g({latest_spread[tube]});
-        const double floor_g = solver->model().noise_g;
-        mount::Solution sol =
-            solver->solve(latest_cal[tube], hour_g, nullptr, std::hypot(white_g, floor_g));
-        // The horizon switch takes every bin as it comes: no averaging delays a stop.
-        bool below = horizon->update(solver->altitude_from_tube(latest_cal[tube]), sol.sigma_rad);
-        row.insert(row.end(), {num(sol.ha_rad * kDeg, 7), num(sol.dec_rad * kDeg, 7),
-                               num(sol.alt_rad * kDeg, 7), below ? "below" : "ok",
-                               mount::flag_name(sol.flag), num(sol.sigma_rad * kDeg * 3600, 4)});
-        if (averager) {
-          // An hour-axis bin goes into the average once: several tube bins may arrive before
-          // the next hour bin (a backlog read in one download, or a silent hour node).
-          const bool hour_new = hour_g != nullptr && latest_seq[hour] != averaged_hour_seq;
-          if (hour_g != nullptr) averaged_hour_seq = latest_seq[hour];
-          // The mean of the last --average seconds of the node's time (the simulator's, at its
-          // speed), restarted when the mount moves; it describes the mount at the mean time of
-          // its bins (avg_time_utc). Each sensor's channels are weighed by its own bin noise.
-          const mount::ReadingAverage m = averager->add(
-              {.t_s = b.t_unix * ao.time_scale,
-               .tube_g = latest_cal[tube],
-               .hour_g = hour_g,
-               .white_g = mount::bins_white_g({latest_spread[tube]}),
-               .hour_white_g = hour_g ? mount::bins_white_g({latest_spread[hour]}) : -1.0,
-               .hour_new = hour_new});
-          const mount::Solution avg = solver->solve(m.tube_g, m.has_hour ? &m.hour_g : nullptr,
-                                                    nullptr, std::hypot(m.white_g, floor_g));
-          row.insert(row.end(), {std::to_string(m.count), iso_time(m.t_mid_s / ao.time_scale),
-                                 num(avg.ha_rad * kDeg, 7), num(avg.dec_rad * kDeg, 7),
-                                 mount::flag_name(avg.flag), num(avg.sigma_rad * kDeg * 3600, 4)});
-        }
-      } else {
-        row.insert(row.end(), {"", "", "", "", "", ""});
-        if (averager) row.insert(row.end(), {"", "", "", "", "", ""});
-      }
+    if (pipeline && b.node == setup->tube_node && pipeline->takes(bin)) {
+      tube_rows[b.seq] = std::move(row);
+    } else {
+      row.resize(row.size() + (pipeline ? pointing_columns : 0));
+      write(row);
     }
-    csv->row(row);
-    if (csv_path == "-") std::fflush(stdout);
+    if (pipeline) write_solved(pipeline->add(bin));
   };
   daq::Acquisition acquisition(*client.value(), *storage.value(), ao);
   std::signal(SIGINT, on_signal);
@@ -251,6 +246,7 @@ int run(const Options& o) {
     return g_stop != 0 || (o.duration_s > 0 && std::chrono::steady_clock::now() - start >
                                                    std::chrono::duration<double>(o.duration_s));
   });
+  if (pipeline && csv) write_solved(pipeline->flush());
   if (csv) csv->commit();
   for (const daq::NodeReport& r : acquisition.reports()) {
     std::fprintf(stderr,
@@ -278,7 +274,8 @@ const bool registered = register_command(
                      "NODE=cal.json: calibrated columns for that node "
                      "(repeatable)");
       app.add_option("--model", o->model,
-                     "model.json: live hour angle, declination, altitude, horizon flag");
+                     "model.json: live hour angle, declination, altitude, horizon flag, each "
+                     "tube bin solved with the hour-axis bin of its time (hour_seq)");
       app.add_option("--average", o->average_s,
                      "with --model: also solve the mean of the last S seconds of readings "
                      "(restarted when the mount moves; avg_* columns); 0 = off, at most 10")

@@ -7,6 +7,8 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -278,59 +280,205 @@ TEST(DaqEndToEnd, CommitsLostToAPowerCutBecomeAGap) {
   EXPECT_EQ(c.gap_bins, static_cast<size_t>(gap));
 }
 
+// ---- an ideal German equatorial mount from its physical axes, for the expected values ----
+// World frame x0 south, y0 east, z0 zenith (docs/conventions.md); a sensor at rest reads the
+// upward unit vector in its own axes.
+using Vec = std::array<double, 3>;
+using Mat = std::array<Vec, 3>;  // rows
+
+constexpr double kPi = 3.14159265358979323846;
+constexpr double kDeg = kPi / 180;
+
+Vec scaled(const Vec& a, double k) { return {a[0] * k, a[1] * k, a[2] * k}; }
+Vec sum(const Vec& a, const Vec& b) { return {a[0] + b[0], a[1] + b[1], a[2] + b[2]}; }
+double dot(const Vec& a, const Vec& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+Vec cross(const Vec& a, const Vec& b) {
+  return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
+}
+Vec unit(const Vec& a) { return scaled(a, 1 / std::sqrt(dot(a, a))); }
+
+// The hour-axis frame's axes (world vectors) at hour angle τ: z along the polar axis (north,
+// elevation φ); at τ = 0, x at the meridian's equator point and y east; τ turns x west.
+std::array<Vec, 3> hour_axes(double phi, double tau) {
+  const Vec pole = {-std::cos(phi), 0, std::sin(phi)}, equator = {std::sin(phi), 0, std::cos(phi)},
+            east = {0, 1, 0};
+  return {sum(scaled(equator, std::cos(tau)), scaled(east, -std::sin(tau))),
+          sum(scaled(equator, std::sin(tau)), scaled(east, std::cos(tau))), pole};
+}
+// The tube frame: x (the optical axis) turned from the hour frame's x towards the pole by δ.
+std::array<Vec, 3> tube_axes(double phi, double tau, double delta) {
+  const std::array<Vec, 3> h = hour_axes(phi, tau);
+  return {sum(scaled(h[0], std::cos(delta)), scaled(h[2], std::sin(delta))), h[1],
+          sum(scaled(h[0], -std::sin(delta)), scaled(h[2], std::cos(delta)))};
+}
+// The upward unit vector in a frame's coordinates.
+Vec vertical_in(const std::array<Vec, 3>& axes) { return {axes[0][2], axes[1][2], axes[2][2]}; }
+
+// The rotation A with u·A = v for unit row vectors u, v (about u × v): the attitude of a
+// sensor that reads v where an ideal one reads u.
+Mat attitude_taking(const Vec& u, const Vec& v) {
+  const Vec k = unit(cross(u, v));
+  const double c = dot(u, v), s = std::sqrt(std::max(0.0, 1 - c * c));
+  // M = c I + s [k]x + (1 − c) k kᵀ turns u into v (column vectors); A = Mᵀ.
+  Mat m{};
+  const Mat kx = {Vec{0, -k[2], k[1]}, Vec{k[2], 0, -k[0]}, Vec{-k[1], k[0], 0}};
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) m[i][j] = (i == j ? c : 0) + s * kx[i][j] + (1 - c) * k[i] * k[j];
+  Mat a{};
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) a[i][j] = m[j][i];
+  return a;
+}
+
+std::string json_rows(const Mat& a) {
+  char buf[256];
+  std::snprintf(buf, sizeof buf,
+                "[[%.15f, %.15f, %.15f], [%.15f, %.15f, %.15f], [%.15f, %.15f, %.15f]]", a[0][0],
+                a[0][1], a[0][2], a[1][0], a[1][1], a[1][2], a[2][0], a[2][1], a[2][2]);
+  return buf;
+}
+
+// The mean raw reading of each node in a `plumb daq` CSV, and its bins' white noise (per axis,
+// g: the samples' spread over sqrt(80 samples), RMS over the axes and rows).
+struct NodeMean {
+  Vec g{};
+  double white_g = 0;
+  size_t rows = 0;
+};
+std::map<int, NodeMean> node_means(const std::string& csv_path) {
+  plumb::io::CsvTable t = plumb::io::read_csv(csv_path);
+  std::map<int, NodeMean> out;
+  std::map<int, double> white2;
+  for (size_t r = 0; r < t.rows(); ++r) {
+    NodeMean& m = out[static_cast<int>(t.number(r, t.require("node")))];
+    int k = 0;
+    for (const char* c : {"x_g", "y_g", "z_g"}) m.g[k++] += t.number(r, t.require(c));
+    for (const char* c : {"sx_g", "sy_g", "sz_g"}) {
+      const double s = t.number(r, t.require(c));
+      white2[static_cast<int>(t.number(r, t.require("node")))] += s * s / (3 * 80);
+    }
+    ++m.rows;
+  }
+  for (auto& [node, m] : out) {
+    m.g = scaled(m.g, 1.0 / double(m.rows));
+    m.white_g = std::sqrt(white2[node] / double(m.rows));
+  }
+  return out;
+}
+
+// The pointing columns of `plumb daq --model` against the truth: two nodes at rest (the tube
+// sensor 3 and the hour-axis sensor 4) whose model says that this is the mount at τ = 20°,
+// δ = 30° (an ideal mount at 47.9° north, the sensors' attitudes taken from their readings).
+// The hour angle and declination must be those, within what the bins' noise allows; every flag
+// "ok"; the horizon switch "below" with the limit above the true altitude (66.4°) and "ok" with
+// it below; each tube bin paired with the hour bin of its own seq; the averages likewise.
 TEST(DaqEndToEnd, CalibratedAndPointingColumns) {
   Dir dir;
   const std::string exe = PLUMB_EXE;
+  SimAndBridge rig(dir, {"--nodes", "3,4", "--speed", "2"});
+  ASSERT_TRUE(rig.up) << rig.why();
+  // First the nodes' rest readings, uncalibrated.
   {
-    std::ofstream cal(dir / "cal.json");
+    Child d({exe, "daq", "--connect", rig.at, "--nodes", "3,4", "--csv", dir / "rest.csv",
+             "--duration", "1.5"},
+            dir / "rest.log");
+    ASSERT_EQ(d.wait(20s), 0) << slurp(dir / "rest.log");
+  }
+  std::map<int, NodeMean> rest = node_means(dir / "rest.csv");
+  ASSERT_GE(rest[3].rows, 10u);
+  ASSERT_GE(rest[4].rows, 10u);
+  const double phi = 47.9 * kDeg, tau = 20 * kDeg, delta = 30 * kDeg;
+  const double true_alt_deg = std::asin(tube_axes(phi, tau, delta)[0][2]) / kDeg;
+  ASSERT_NEAR(true_alt_deg, 66.44, 0.01);
+  for (int node : {3, 4}) {
+    // A calibration that only scales the unit to |a| = 1 at rest.
+    const double norm = std::sqrt(dot(rest[node].g, rest[node].g));
+    std::ofstream cal(dir / ("cal" + std::to_string(node) + ".json"));
     cal << R"({"format": "plumb-calibration", "version": 1,
-      "prescale": {"offset": [0, 0, 0], "scale": [1, 1, 1]}, "tables": null,
+      "prescale": {"offset": [0, 0, 0], "scale": [)"
+        << norm << ", " << norm << ", " << norm << R"(]}, "tables": null,
       "affine": {"A": {"xx": 0, "yy": 0, "zz": 0, "xy": 0, "xz": 0, "yz": 0}, "d": [0, 0, 0]},
       "thermal": null, "site": null})";
+  }
+  {
+    const Mat tube_a = attitude_taking(vertical_in(tube_axes(phi, tau, delta)), unit(rest[3].g));
+    const Mat hour_a = attitude_taking(vertical_in(hour_axes(phi, tau)), unit(rest[4].g));
     std::ofstream model(dir / "model.json");
     model << R"({"format": "plumb-mount-model", "version": 1, "latitude_deg": 47.9,
-      "terms": {}, "tube_attitude": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "hour_attitude": null,
-      "noise_g": 0.00025})";
+      "terms": {}, "tube_attitude": )"
+          << json_rows(tube_a) << R"(, "hour_attitude": )" << json_rows(hour_a)
+          << R"(, "noise_g": 0.00002})";
   }
-  SimAndBridge rig(dir, {"--nodes", "3", "--speed", "2"});
-  ASSERT_TRUE(rig.up) << rig.why();
-  Child daq({exe, "daq", "--connect", rig.at, "--nodes", "3", "--cal", "3=" + (dir / "cal.json"),
-             "--model", dir / "model.json", "--csv", dir / "out.csv", "--duration", "2.5"},
-            dir / "daq.log");
-  ASSERT_EQ(daq.wait(20s), 0) << slurp(dir / "daq.log");
-  plumb::io::CsvTable t = plumb::io::read_csv(dir / "out.csv");
-  ASSERT_GT(t.rows(), 10u);
-  for (const char* col : {"cal_x_g", "cal_y_g", "cal_z_g", "ha_deg", "dec_deg", "alt_deg"}) {
-    size_t c = t.require(col);
-    for (size_t r = 0; r < t.rows(); ++r) t.number(r, c);  // every row has a finite number
+  // One bin's error bound, radians: 5σ of the white noise through the geometry (the hour angle
+  // is known to white / cos φ from the hour sensor, the declination to white from the tube's),
+  // plus the rest readings' own error (their mean over the first run's bins).
+  const double white = std::max(rest[3].white_g, rest[4].white_g);
+  const double per_bin = white * std::sqrt(1 + 1 / (std::cos(phi) * std::cos(phi)));
+  const double reference = 3 * per_bin / std::sqrt(double(std::min(rest[3].rows, rest[4].rows)));
+  for (const double limit_deg : {70.0, 60.0}) {
+    SCOPED_TRACE("horizon limit " + std::to_string(limit_deg));
+    const std::string out = dir / ("out" + std::to_string(int(limit_deg)) + ".csv");
+    Child daq(
+        {exe, "daq", "--connect", rig.at, "--nodes", "3,4", "--cal", "3=" + (dir / "cal3.json"),
+         "--cal", "4=" + (dir / "cal4.json"), "--model", dir / "model.json", "--horizon-deg",
+         std::to_string(limit_deg), "--csv", out, "--duration", "2"},
+        dir / "daq.log");
+    ASSERT_EQ(daq.wait(20s), 0) << slurp(dir / "daq.log");
+    plumb::io::CsvTable t = plumb::io::read_csv(out);
+    size_t tube_rows = 0, full = 0;
+    long first_seq = -1;
+    double err2 = 0;
+    for (size_t r = 0; r < t.rows(); ++r) {
+      const int node = static_cast<int>(t.number(r, t.require("node")));
+      // Calibrated: |a| = 1 at rest, within the noise.
+      const double norm =
+          std::sqrt(t.number(r, t.require("cal_x_g")) * t.number(r, t.require("cal_x_g")) +
+                    t.number(r, t.require("cal_y_g")) * t.number(r, t.require("cal_y_g")) +
+                    t.number(r, t.require("cal_z_g")) * t.number(r, t.require("cal_z_g")));
+      EXPECT_NEAR(norm, 1.0, 8 * white);
+      if (node == 4) {
+        EXPECT_EQ(t.text(r, t.require("ha_deg")), "");  // the hour sensor's rows: no solution
+        continue;
+      }
+      ++tube_rows;
+      EXPECT_EQ(t.text(r, t.require("flag")), "ok");
+      EXPECT_EQ(t.text(r, t.require("horizon")), limit_deg > true_alt_deg ? "below" : "ok");
+      // The nodes were powered together: bin k of one ends with bin k of the other. The first
+      // bins of a run (the queue's backlog, read before the DAQ's bin-time model has a
+      // bracket) are known to a period only, and may pair with a neighbour.
+      const long seq = std::stol(t.text(r, t.require("seq")));
+      const long hour_seq = std::stol(t.text(r, t.require("hour_seq")));
+      if (first_seq < 0) first_seq = seq;
+      EXPECT_LE(std::abs(hour_seq - seq), seq < first_seq + 10 ? 1 : 0) << "row " << r;
+      const double dha = (t.number(r, t.require("ha_deg")) - 20) * kDeg;
+      const double ddec = (t.number(r, t.require("dec_deg")) - 30) * kDeg;
+      const double e = std::hypot(dha * std::cos(delta), ddec);
+      EXPECT_LT(e, 5 * per_bin + reference) << "row " << r << ": " << e / kDeg << " deg";
+      err2 += e * e;
+      EXPECT_NEAR(t.number(r, t.require("alt_deg")), true_alt_deg, (5 * white + reference) / kDeg);
+      // --average 1 (the default): at rest the window fills to the 10 bins of one second of node
+      // time (at --speed 2); its mean time lies within it.
+      const int bins = std::stoi(t.text(r, t.require("avg_bins")));
+      EXPECT_GE(bins, 1);
+      EXPECT_LE(bins, 11);  // estimated bin times jitter: an 11th may fit in the second
+      EXPECT_LE(t.text(r, t.require("avg_time_utc")), t.text(r, t.require("time_utc")));
+      EXPECT_EQ(t.text(r, t.require("avg_flag")), "ok");
+      const double ae =
+          std::hypot((t.number(r, t.require("avg_ha_deg")) - 20) * kDeg * std::cos(delta),
+                     (t.number(r, t.require("avg_dec_deg")) - 30) * kDeg);
+      EXPECT_LT(ae, 5 * per_bin / std::sqrt(double(bins)) + reference) << "row " << r;
+      full += bins >= 10;
+    }
+    EXPECT_GT(tube_rows, 20u);
+    EXPECT_GT(full, 3u);
+    // And as a whole: the RMS within one σ of the geometry's bound (and the reference's error).
+    EXPECT_LT(std::sqrt(err2 / double(tube_rows)), per_bin + reference);
+    std::printf(
+        "[ measured ] plumb daq --model, %zu tube bins: error RMS %.1f\" (bound on the RMS "
+        "%.1f\", on one bin %.1f\")\n",
+        tube_rows, std::sqrt(err2 / double(tube_rows)) / kDeg * 3600,
+        (per_bin + reference) / kDeg * 3600, (5 * per_bin + reference) / kDeg * 3600);
   }
-  const std::set<std::string> flags = {"ok", "ambiguous", "off-stripe", "inconsistent",
-                                       "near-pole"};
-  for (size_t r = 0; r < t.rows(); ++r) {
-    EXPECT_TRUE(flags.count(t.text(r, t.require("flag")))) << t.text(r, t.require("flag"));
-    const std::string h = t.text(r, t.require("horizon"));
-    EXPECT_TRUE(h == "ok" || h == "below") << h;
-    // A unit at rest: the calibrated reading has |a| close to 1 g (paper-like unit, raw
-    // within a few percent).
-    double norm = std::hypot(t.number(r, t.require("cal_x_g")), t.number(r, t.require("cal_y_g")),
-                             t.number(r, t.require("cal_z_g")));
-    EXPECT_NEAR(norm, 1.0, 0.1);
-  }
-  // --average 1 (the default): at rest the window fills to the 10 bins of one second of node
-  // time (at --speed 2) and its mean time lies within it. (This unit's rest reading is off the
-  // identity model's stripe, so the solutions are flagged: their accuracy against the truth
-  // is checked by scripts/check_live.sh in the end-to-end demo, criterion 2b.)
-  size_t full = 0;
-  for (size_t r = 0; r < t.rows(); ++r) {
-    const int bins = std::stoi(t.text(r, t.require("avg_bins")));
-    EXPECT_GE(bins, 1);
-    EXPECT_LE(bins, 11);  // estimated bin times jitter: an 11th may fit in the second
-    EXPECT_LE(t.text(r, t.require("avg_time_utc")), t.text(r, t.require("time_utc")));
-    EXPECT_TRUE(flags.count(t.text(r, t.require("avg_flag"))));
-    t.number(r, t.require("avg_dec_deg"));
-    full += bins >= 10;
-  }
-  EXPECT_GT(full, 3u);
 }
 
 TEST(DaqEndToEnd, StaggerSpreadsTheBinEndsOverThePeriod) {

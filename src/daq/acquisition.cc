@@ -246,9 +246,10 @@ Result<size_t> Acquisition::finish_download(NodeState& s, const InFlight& f, boo
       }
     }
     const double offset = s.have_offset ? 0.5 * (s.offset_lo + s.offset_hi) : received - seq_t;
-    // Without a bracket yet (the first replies were full), the newest bin ended before the
-    // reply came back, by up to a period on a node that is read as its bins come: ± a period.
-    const double half_width = s.have_offset ? 0.5 * (s.offset_hi - s.offset_lo) : s.period_s;
+    // Without a bracket yet (the replies were full: a backlog) the newest bin ended before the
+    // reply came back, by up to the queue's time.
+    const double half_width = s.have_offset ? 0.5 * (s.offset_hi - s.offset_lo)
+                                            : std::max<int>(1, s.queue_bins) * s.period_s;
     for (StoredBin& row : rows) {
       row.t_unix = static_cast<double>(row.seq) * s.period_s + offset;
       row.t_half_width_s = half_width;

@@ -12,7 +12,7 @@
 // before its queue has overflowed for more than half of it, so it loses at most about half a
 // queue of the bins it closes after its return (backoff_max_s alone, 5 s of wall-clock time,
 // kept a 0.8 s queue unread for up to 5 s). A down node is probed with a queue-status request
-// (a 6-byte request, an 8-byte reply; it also re-checks the cursor against storage, as at
+// (a 6-byte request, a 15-byte reply; it also re-checks the cursor against storage, as at
 // start-up, so a node that restarted while away is seen), not with a download, and read again
 // at once when it answers. Corrupted replies (CRC errors) prove the node is alive: they
 // are retried at once with fewer bins per download (halved on each CRC error, grown by one

@@ -49,7 +49,7 @@ struct StoredBin {
   int64_t seq = 0;    // unwrapped sequence number (wire seq = seq mod 2^16)
   double t_unix = 0;  // estimated end of the bin, seconds since 1970 (UTC)
   // How well: the bin ended within t_unix ± this, s (the half width of the acquisition's
-  // bracket, acquisition.h; not stored in the database).
+  // bracket, acquisition.h, or the queue's time before there is one; not stored).
   double t_half_width_s = 0;
   double received_unix = 0;  // when the DAQ received it
   protocol::Bin bin{};       // the integers as the node sent them
