@@ -16,6 +16,7 @@ find_package(CLI11 REQUIRED)
 find_package(GTest REQUIRED)
 find_package(benchmark REQUIRED)
 find_package(Threads REQUIRED)
+find_package(Ceres REQUIRED)
 
 enable_testing()
 include(GoogleTest)

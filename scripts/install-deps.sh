@@ -11,7 +11,7 @@ packages=(
   python3
   # libraries
   libeigen3-dev liberfa-dev nlohmann-json3-dev libcli11-dev libasio-dev
-  libsqlite3-dev sqlite3
+  libsqlite3-dev sqlite3 libceres-dev
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev
   # firmware and firmware-in-the-loop

@@ -6,7 +6,7 @@
 //   Result<FitResult> fit = fit_pointing(obs, opt);
 //   fit->model;                                 // ready for Solver (mount/solve.h)
 //
-// Method (docs/pointing.md has the details):
+// Method (docs/pointing.md §3 has the details):
 //   1. Closed-form start: with all terms zero, each sensor's attitude is the rotation that best
 //      carries the ideal readings onto the measured ones (Wahba's problem, solved by the SVD of
 //      Σ a_kᵀ b_k: Kabsch).
@@ -16,10 +16,17 @@
 //      (relative singular value below rank_tolerance) is unobservable, fixed at 0, and
 //      reported with the combination of the others that it equals and why (e.g. c: a rotation
 //      of the polar axis about the local vertical, which no accelerometer can see).
-//   3. Levenberg-Marquardt on the exact model (model.h) of the free parameters, residuals of
+//   3. Least squares on the exact model (model.h) of the free parameters, by Ceres Solver
+//      (Levenberg-Marquardt, dense QR, derivatives by automatic differentiation), residuals of
 //      all channels with equal weight; attitudes are updated multiplicatively, A = exp(θ)·A0.
-//   4. Uncertainties from s²(JᵀJ)⁻¹ with s² = RSS/(n − p); correlations; per-observation
-//      residuals with outliers flagged (χ² of the observation above the 1e-3 level); BIC.
+//   4. Outliers (FitOptions::reject_outliers, on by default): a robust fit (`loss`, its scale
+//      tied to the residuals' own robust noise estimate) finds them; an observation whose χ²
+//      in either sensor is above `outlier_chi2` is left out and the fit is redone by plain
+//      least squares on the others, until the set left out no longer changes. The parameters,
+//      their uncertainties, the noise and the BIC are those of that final fit.
+//   5. Uncertainties from s²(JᵀJ)⁻¹ with s² = RSS/(n − p) over the observations kept;
+//      correlations; per-observation residuals of every observation against the final model
+//      (those left out are flagged `outlier`); BIC.
 #pragma once
 
 #include <Eigen/Core>
@@ -55,7 +62,21 @@ struct FitOptions {
   std::optional<Eigen::Matrix3d> reference_attitude;
   double rank_tolerance = 1e-6;  // relative singular value of an unobservable direction
   double outlier_chi2 = 16.27;   // per observation and sensor (3 dof, 1e-3 false alarm)
-  int max_iterations = 200;
+  // Leave the observations flagged as outliers out and refit without them (step 4 above).
+  // false: one least-squares fit of all observations; outliers are only flagged.
+  bool reject_outliers = true;
+  // The loss of the fit that looks for outliers (the final fit is least squares), applied to
+  // each sensor's 3-channel residual r of an observation: ρ(|r|²) with the scale
+  // c = loss_scale · σ_r, σ_r = 1.4826 · median|channel residual| · √(n/(n − p)) of a first
+  // least-squares fit (a robust noise estimate: an outlier does not inflate it, and the answer
+  // does not change when all readings' noise is scaled). kCauchy: ρ(s) = c² ln(1 + s/c²);
+  // kHuber: ρ(s) = s up to s = c², then 2c√s − c²; kNone: least squares, the outliers are
+  // then peeled off by refitting until none is left (σ-clipping).
+  enum class Loss { kNone, kHuber, kCauchy };
+  Loss loss = Loss::kCauchy;
+  // √χ²₃(0.95) = 2.80: 95 % of good 3-channel residuals lie inside the loss's quadratic core.
+  double loss_scale = 2.8;
+  int max_iterations = 200;  // per least-squares solve
 };
 
 struct ParameterEstimate {
@@ -70,7 +91,10 @@ struct ObservationResidual {
   Eigen::RowVector3d hour_g = Eigen::RowVector3d::Zero();
   double tube_arcsec = 0;  // |tube residual| as an angle
   double hour_arcsec = 0;
-  bool outlier = false;
+  // χ² of the observation (the larger of its sensors' |r|²/s²) against the final noise s;
+  // above FitOptions::outlier_chi2 for an outlier.
+  double chi2 = 0;
+  bool outlier = false;  // flagged; with reject_outliers, also left out of the final fit
 };
 
 struct Unobservable {
@@ -84,13 +108,16 @@ struct FitResult {
   std::vector<ParameterEstimate> free;  // the fitted parameters, in fit order
   Eigen::MatrixXd correlation;          // of `free`
   std::vector<Unobservable> unobservable;
-  int null_space_dimension = 0;  // from the SVD of the full candidate Jacobian
-  std::vector<ObservationResidual> residuals;
+  int null_space_dimension = 0;                // from the SVD of the full candidate Jacobian
+  std::vector<ObservationResidual> residuals;  // one per observation, in input order
+  // Indices (0-based, ascending) of the observations left out of the final fit as outliers.
+  std::vector<int> excluded;
+  // n, RSS and p below are those of the final fit: the observations kept.
   int channels = 0;
   double rms_g = 0;    // sqrt(RSS / n)
   double noise_g = 0;  // sqrt(RSS / (n − p))
   double bic = 0;      // n ln(RSS/n) + p ln n
-  int iterations = 0;
+  int iterations = 0;  // Ceres iterations, summed over every solve of the fit
   // The paper's letters for T·A against FitOptions::reference_attitude (when given and A was
   // estimated): T_equiv = exp(g, h, i); e′ = e + h. Radians, with 1σ.
   bool has_reference_view = false;
@@ -98,8 +125,9 @@ struct FitResult {
   double e_prime_sigma = 0, g_sigma = 0, i_sigma = 0;
 };
 
-// kInsufficientData: fewer than 3 observations, or references that do not span two directions.
-// kInvalidInput: a non-finite or zero reading. kNotConverged: the iteration limit.
+// kInsufficientData: fewer than 3 observations, or references that do not span two directions
+// (also once the outliers are left out). kInvalidInput: a non-finite or zero reading.
+// kNotConverged: the iteration limit, or the solver failed.
 Result<FitResult> fit_pointing(const std::vector<Observation>& observations,
                                const FitOptions& options);
 

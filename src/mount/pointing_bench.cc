@@ -7,13 +7,18 @@
 //      model (the estimator itself) and with a model fitted to 23 observations (everything).
 //   2. The paper-style fit (φ = 47.9°, Eq. 34, Eqs. 39-44, 23 positions, noise 2.5e-4) repeated
 //      over independent noise: how often each term is within 2σ of the truth, the residual
-//      against the noise, and the fit time.
-//   3. Solve throughput on one core.
+//      against the noise, and the fit time (wall clock, and CPU time of the thread, which a
+//      machine shared with builds does not inflate).
+//   3. The same with 3 of the 23 references spoiled (a direction error of 5′-30′, 6-35σ), for
+//      each robust loss and without rejection: the terms against the truth, outliers found and
+//      good references left out.
+//   4. Solve throughput on one core.
 #include <Eigen/LU>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <ctime>
 #include <numbers>
 #include <vector>
 
@@ -139,6 +144,89 @@ double seconds_since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
+double thread_cpu_seconds() {
+  timespec t;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
+}
+
+// The paper-style fit repeated over `trials` noise realisations, with `spoiled` references
+// whose tube reading is turned by min_arcmin-max_arcmin in a random direction.
+struct PaperTrials {
+  int trials = 0, failures = 0;
+  int within[6] = {0, 0, 0, 0, 0, 0};  // a, b, d, e', g, i within 2σ of the truth
+  double noise_sum = 0;
+  int found = 0, missed = 0, good_left_out = 0, runs_with_good_left_out = 0;
+  std::vector<double> wall_s, cpu_s;
+};
+
+PaperTrials paper_trials(const mount::FitOptions& base, int trials, int spoiled, double min_arcmin,
+                         double max_arcmin) {
+  const sim::TelescopeConfig paper = sim::paper_telescope();
+  Eigen::Matrix3d A34;
+  A34 << 0.6307, -0.7759, -0.0135, -0.3365, -0.2577, -0.9057, 0.6993, 0.5758, -0.4237;
+  PaperTrials out;
+  out.trials = trials;
+  for (int t = 0; t < trials; ++t) {
+    sim::Telescope s(paper, 100 + t);
+    sim::Rng rng(1000 + t);
+    std::vector<mount::Observation> obs = observe(s, rng, 23, false);
+    std::vector<bool> bad(obs.size(), false);
+    for (int k = 0; k < spoiled;) {
+      const size_t j = rng.below(obs.size());
+      if (bad[j]) continue;
+      bad[j] = true;
+      ++k;
+      Eigen::RowVector3d d(rng.normal(), rng.normal(), rng.normal());
+      const Eigen::RowVector3d a = obs[j].tube_g.normalized();
+      d = (d - d.dot(a) * a).normalized();
+      obs[j].tube_g =
+          (obs[j].tube_g + rng.uniform(min_arcmin, max_arcmin) / 60 * kDeg * d).normalized();
+    }
+    mount::FitOptions opt = base;
+    opt.latitude_rad = paper.truth.latitude_rad;
+    opt.reference_attitude = A34;
+    const auto t0 = std::chrono::steady_clock::now();
+    const double c0 = thread_cpu_seconds();
+    Result<mount::FitResult> f = mount::fit_pointing(obs, opt);
+    out.cpu_s.push_back(thread_cpu_seconds() - c0);
+    out.wall_s.push_back(seconds_since(t0));
+    if (!f.ok()) {
+      ++out.failures;
+      continue;
+    }
+    auto term = [&](const char* name) {
+      for (const mount::ParameterEstimate& e : f->free)
+        if (e.name == name) return e;
+      return mount::ParameterEstimate{};
+    };
+    const mount::ParameterEstimate a = term("a"), b = term("b"), d = term("d");
+    out.within[0] += std::abs(a.value + 0.00091) < 2 * a.sigma;
+    out.within[1] += std::abs(b.value - 0.00019) < 2 * b.sigma;
+    out.within[2] += std::abs(d.value + 0.00011) < 2 * d.sigma;
+    out.within[3] += std::abs(f->e_prime - 0.00975) < 2 * f->e_prime_sigma;
+    out.within[4] += std::abs(f->g - 0.00082) < 2 * f->g_sigma;
+    out.within[5] += std::abs(f->i + 0.00070) < 2 * f->i_sigma;
+    out.noise_sum += f->noise_g;
+    int good_out = 0;
+    for (size_t k = 0; k < obs.size(); ++k) {
+      const bool flagged = f->residuals[k].outlier;
+      out.found += bad[k] && flagged;
+      out.missed += bad[k] && !flagged;
+      good_out += !bad[k] && flagged;
+    }
+    out.good_left_out += good_out;
+    out.runs_with_good_left_out += good_out > 0;
+  }
+  std::sort(out.wall_s.begin(), out.wall_s.end());
+  std::sort(out.cpu_s.begin(), out.cpu_s.end());
+  return out;
+}
+
+double percent_within(const PaperTrials& p, int k) {
+  return 100.0 * p.within[k] / (p.trials - p.failures);
+}
+
 }  // namespace
 
 int main() {
@@ -186,57 +274,65 @@ int main() {
                  measure(fit_both_1s, scope, true, 10, n, 16));
 
   // --- 2. the paper-style fit, repeated
-  const sim::TelescopeConfig paper = sim::paper_telescope();
-  Eigen::Matrix3d A34;
-  A34 << 0.6307, -0.7759, -0.0135, -0.3365, -0.2577, -0.9057, 0.6993, 0.5758, -0.4237;
   const int trials = 200;
-  int within[6] = {0, 0, 0, 0, 0, 0};
-  double noise_sum = 0;
-  std::vector<double> times;
-  int failures = 0;
-  for (int t = 0; t < trials; ++t) {
-    sim::Telescope s(paper, 100 + t);
-    sim::Rng rng(1000 + t);
-    const std::vector<mount::Observation> obs = observe(s, rng, 23, false);
-    mount::FitOptions opt;
-    opt.latitude_rad = paper.truth.latitude_rad;
-    opt.reference_attitude = A34;
-    const auto t0 = std::chrono::steady_clock::now();
-    Result<mount::FitResult> f = mount::fit_pointing(obs, opt);
-    times.push_back(seconds_since(t0));
-    if (!f.ok()) {
-      ++failures;
-      continue;
-    }
-    auto term = [&](const char* name) {
-      for (const mount::ParameterEstimate& e : f->free)
-        if (e.name == name) return e;
-      return mount::ParameterEstimate{};
-    };
-    const mount::ParameterEstimate a = term("a"), b = term("b"), d = term("d");
-    within[0] += std::abs(a.value + 0.00091) < 2 * a.sigma;
-    within[1] += std::abs(b.value - 0.00019) < 2 * b.sigma;
-    within[2] += std::abs(d.value + 0.00011) < 2 * d.sigma;
-    within[3] += std::abs(f->e_prime - 0.00975) < 2 * f->e_prime_sigma;
-    within[4] += std::abs(f->g - 0.00082) < 2 * f->g_sigma;
-    within[5] += std::abs(f->i + 0.00070) < 2 * f->i_sigma;
-    noise_sum += f->noise_g;
-  }
-  std::sort(times.begin(), times.end());
-  const int ok = trials - failures;
+  const PaperTrials clean = paper_trials(mount::FitOptions{}, trials, 0, 0, 0);
   std::printf(
       "paper-style fit (phi 47.9 deg, Eq. 34, Eqs. 39-44, 23 positions, noise 2.5e-4), "
       "%d trials, %d failed:\n",
-      trials, failures);
+      trials, clean.failures);
   const char* names[] = {"a", "b", "d", "e'", "g", "i"};
   std::printf("  within 2 sigma of truth (expect ~95%%):");
-  for (int k = 0; k < 6; ++k) std::printf(" %s %.1f%%", names[k], 100.0 * within[k] / ok);
-  std::printf("\n  mean noise estimate %.4g g (truth 2.5e-4: ratio %.3f)\n", noise_sum / ok,
-              noise_sum / ok / 2.5e-4);
-  std::printf("  fit time for 23 observations: median %.2f ms, max %.2f ms\n",
-              1e3 * times[times.size() / 2], 1e3 * times.back());
+  for (int k = 0; k < 6; ++k) std::printf(" %s %.1f%%", names[k], percent_within(clean, k));
+  const int ok = trials - clean.failures;
+  std::printf("\n  mean noise estimate %.4g g (truth 2.5e-4: ratio %.3f)\n", clean.noise_sum / ok,
+              clean.noise_sum / ok / 2.5e-4);
+  std::printf(
+      "  fit time for 23 observations: median %.2f ms, max %.2f ms (thread CPU: median %.2f "
+      "ms)\n",
+      1e3 * clean.wall_s[clean.wall_s.size() / 2], 1e3 * clean.wall_s.back(),
+      1e3 * clean.cpu_s[clean.cpu_s.size() / 2]);
 
-  // --- 3. throughput
+  // --- 3. outliers, by loss
+  std::printf(
+      "outliers: the same fit, clean and with 3 of 23 references spoiled by 5'-30' (6-35 "
+      "sigma) or by 1-3 deg (a wrong reference), %d trials each\n",
+      trials);
+  std::printf("  %-20s %-8s %-35s %6s %8s %7s %9s %7s\n", "rejection", "refs",
+              "within 2 sigma: a b d e' g i [%]", "noise", "found", "missed", "good out", "CPU ms");
+  struct Mode {
+    const char* name;
+    bool reject;
+    mount::FitOptions::Loss loss;
+  } modes[] = {{"none (flag only)", false, mount::FitOptions::Loss::kNone},
+               {"clipping, no loss", true, mount::FitOptions::Loss::kNone},
+               {"Huber 2.8 sigma_r", true, mount::FitOptions::Loss::kHuber},
+               {"Cauchy 2.8 sigma_r", true, mount::FitOptions::Loss::kCauchy}};
+  struct Spoil {
+    const char* name;
+    int count;
+    double min_arcmin, max_arcmin;
+  } spoils[] = {{"clean", 0, 0, 0}, {"3 x 5-30'", 3, 5, 30}, {"3 x 1-3d", 3, 60, 180}};
+  for (const Mode& m : modes)
+    for (const Spoil& sp : spoils) {
+      mount::FitOptions opt;
+      opt.reject_outliers = m.reject;
+      opt.loss = m.loss;
+      const PaperTrials p = paper_trials(opt, trials, sp.count, sp.min_arcmin, sp.max_arcmin);
+      const int n_ok = p.trials - p.failures;
+      char within[64];
+      std::snprintf(within, sizeof within, "%5.1f %5.1f %5.1f %5.1f %5.1f %5.1f",
+                    percent_within(p, 0), percent_within(p, 1), percent_within(p, 2),
+                    percent_within(p, 3), percent_within(p, 4), percent_within(p, 5));
+      std::printf("  %-20s %-8s %-35s %6.3f %4d/%-3d %7d %4d (%2d) %7.2f%s\n", m.name, sp.name,
+                  within, p.noise_sum / n_ok / 2.5e-4, p.found, sp.count * p.trials, p.missed,
+                  p.good_left_out, p.runs_with_good_left_out, 1e3 * p.cpu_s[p.cpu_s.size() / 2],
+                  p.failures ? "  FAILED FITS" : "");
+    }
+  std::printf(
+      "  (noise: mean estimate / truth; good out: good references flagged (in how many "
+      "trials))\n");
+
+  // --- 4. throughput
   std::vector<sim::TelescopeReading> readings;
   std::vector<double> hints;
   sim::Rng rng(77);
