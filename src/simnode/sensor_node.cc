@@ -18,14 +18,14 @@ class SensorSimNode final : public bus::SimNode {
 
   // Starts the firmware: the host build, or the AVR images under simavr.
   Status start() {
+    // The firmware's clock starts at power-on; the world's is the bus's.
     const double half_gradient = 0.5 * sensor_.params().thermo_gradient_c;
-    const double power_on_s = options_.power_on_s;
     firmware::AccelSource accel = [this](double t) { return sample(t + options_.power_on_s); };
-    firmware::TempSource temp_lo = [this, half_gradient, power_on_s](double t) {
-      return options_.temp_c(t + power_on_s) - half_gradient;
+    firmware::TempSource temp_lo = [this, half_gradient](double t) {
+      return options_.temp_c(t + options_.power_on_s) - half_gradient;
     };
-    firmware::TempSource temp_hi = [this, half_gradient, power_on_s](double t) {
-      return options_.temp_c(t + power_on_s) + half_gradient;
+    firmware::TempSource temp_hi = [this, half_gradient](double t) {
+      return options_.temp_c(t + options_.power_on_s) + half_gradient;
     };
     protocol::Config config = firmware::kDefaultConfig;
     config.bin_samples = options_.bin_samples;
