@@ -14,10 +14,10 @@
 #include <thread>
 #include <vector>
 
-#include "bus/firmware_node.h"
 #include "bus/sim_bus.h"
 #include "bus/sim_transport.h"
 #include "daq/bridge_server.h"
+#include "simnode/sensor_node.h"
 
 namespace plumb::daq::testing {
 
@@ -48,7 +48,7 @@ class SimRig {
     std::vector<std::unique_ptr<bus::SimNode>> nodes;
     for (size_t i = 0; i < addresses.size(); ++i) {
       const uint8_t a = addresses[i];
-      bus::FirmwareNodeOptions o;
+      simnode::RestingNodeOptions o;
       o.address = a;
       o.seed = 1000 + a;
       o.baud = config.baud;
@@ -58,7 +58,9 @@ class SimRig {
         std::lock_guard<std::mutex> lock(mutex_);
         truth_[node][b.seq] = {b, t, wall_unix()};
       };
-      nodes.push_back(bus::make_firmware_node(o));
+      Result<std::unique_ptr<bus::SimNode>> node = simnode::make_resting_node(o);
+      PLUMB_CHECK(node.ok());  // the host build cannot fail to start
+      nodes.push_back(std::move(node).value());
     }
     bus_ = std::make_unique<bus::SimBus>(config, std::move(nodes));
     sim_thread_ = std::thread([this] { static_cast<void>(bus_->serve(socket_)); });

@@ -4,10 +4,3 @@
 plumb_module(NAME simnode
   DEPS plumb_core plumb_protocol plumb_bus plumb_firmware plumb_fil plumb_sim Eigen3::Eigen)
 
-# The daq tests still include the old bus/firmware_node.h (a forwarding header until src/daq
-# includes simnode/sensor_node.h itself); they need this library to link.
-foreach(target plumb_daq_test daq_bench)
-  if(TARGET ${target})
-    target_link_libraries(${target} PRIVATE plumb_simnode)
-  endif()
-endforeach()
