@@ -83,7 +83,9 @@ static_assert(kTermB == kTermA + 1 && kTermC == kTermA + 2 && kTermD == kTermA +
               kTermG == kTermA + 6 && kTermTF == kTermA + 9 && kTermCount == 10);
 
 // measured − model of the tube sensor at one reference position, 3 channels, g:
-// a = v·G·H·Pt(τ)·X·Pd(δ)·T·F·exp(θ)·A0 (Eqs. 19, 24, 28; F the flexure of model.h).
+// a = v·G·H·Pt(τ)·X·Pd(δ)·T·F·exp(θ)·A0 (Eq. 19 a = −g·R, Eq. 24, Eq. 28 P = H·Pt·X·Pd·T; the
+// small rotations of Eq. 29, Eq. 30, Eq. 31 exact; F the flexure of model.h). Eq. 35 writes the
+// same comparison as −g·G·P = a·Aᵀ; here the model is carried to the sensor frame instead.
 struct TubeResidual {
   Eigen::RowVector3d vG;  // v·G(φ)
   Eigen::Matrix3d Pt, Pd, A0;
@@ -185,7 +187,9 @@ Eigen::VectorXd evaluate(const Blocks& blocks, const std::vector<bool>& active, 
 }
 
 // One least-squares solve from x over the active observations, with the parameters not in
-// `free` held constant; `loss` (may be null: plain least squares) on every block.
+// `free` held constant; `loss` (may be null: plain least squares) on every block. Plain least
+// squares minimises Eq. 36, χ² = Σ_k |−g·G·P_k·A − a_k|² (|·| unchanged by Aᵀ), over the exact
+// model rather than its first-order expansion, and over both sensors.
 Status solve(const Blocks& blocks, const std::vector<bool>& active, const std::vector<int>& free,
              ceres::LossFunction* loss, int max_iterations, Params* x, int* iterations) {
   if (free.empty()) return Status();
@@ -474,7 +478,7 @@ void score(const Blocks& blocks, const std::vector<int>& free, Estimate* e) {
       double chi2 = 0;
       for (int i = 0; i < 3; ++i)
         if (es.eigenvalues()(i) > 1e-9) chi2 += z(i) * z(i) / es.eigenvalues()(i);
-      e->chi2[k] = std::max(e->chi2[k], chi2 / s2);
+      if (s2 > 0) e->chi2[k] = std::max(e->chi2[k], chi2 / s2);  // s = 0: readings without noise
     }
   }
 }
@@ -496,8 +500,8 @@ Result<Estimate> estimate(const Blocks& blocks, const std::vector<int>& free,
 
   std::vector<double> chi2 = e.chi2;
   bool least_squares = true;  // whether e.x is the least-squares answer for e.active
-  if (options.loss != FitOptions::Loss::kNone) {
-    const double c = options.loss_scale * robust_noise(evaluate(blocks, e.active, e.x, nullptr), p);
+  const double c = options.loss_scale * robust_noise(e.r, p);
+  if (options.loss != FitOptions::Loss::kNone && c > 0) {
     std::unique_ptr<ceres::LossFunction> loss;
     if (options.loss == FitOptions::Loss::kHuber)
       loss = std::make_unique<ceres::HuberLoss>(c);
