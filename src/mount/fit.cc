@@ -43,9 +43,12 @@ using Row3 = Eigen::Matrix<T, 1, 3>;
 
 // v·exp([w]×) for a row vector v: the rotation exp_so3 (core/rotation.h) of w = (w1, w2, w3)
 // applied without forming its matrix. v·[w]× = v × w, so v·exp([w]×) = v + s1·(v × w) +
-// s2·(v × w) × w (Rodrigues), with exp_so3's Taylor branch below |w| = 1e-4. The branch matters
-// more here than in the double version: every term starts at exactly 0, where |w| = √(w·w) has
-// no derivative; the series in |w|² does. V is double or T.
+// s2·(v × w) × w (Rodrigues). Below |w| = 0.1 rad, which holds every misalignment term and
+// attitude increment in practice, s1 and s2 are their Taylor series in |w|² to |w|⁸: exact to
+// double precision there (the next terms are below 3e-18), and for Jets only products and sums,
+// where the closed form needs a square root, a sine, a cosine and two divisions. The series
+// also matters at w = 0, where every term starts: |w| = √(w·w) has no derivative there. V is
+// double or T.
 template <typename T, typename V>
 Row3<T> turn(const Row3<V>& v, const T& w1, const T& w2, const T& w3) {
   using std::cos;
@@ -53,9 +56,9 @@ Row3<T> turn(const Row3<V>& v, const T& w1, const T& w2, const T& w3) {
   using std::sqrt;
   const T t2 = w1 * w1 + w2 * w2 + w3 * w3;
   T s1, s2;  // sin t / t and (1 − cos t) / t²
-  if (t2 < 1e-8) {
-    s1 = 1.0 - t2 / 6.0 + t2 * t2 / 120.0;
-    s2 = 0.5 - t2 / 24.0 + t2 * t2 / 720.0;
+  if (t2 < 1e-2) {
+    s1 = 1.0 - t2 / 6.0 * (1.0 - t2 / 20.0 * (1.0 - t2 / 42.0 * (1.0 - t2 / 72.0)));
+    s2 = 0.5 * (1.0 - t2 / 12.0 * (1.0 - t2 / 30.0 * (1.0 - t2 / 56.0 * (1.0 - t2 / 90.0))));
   } else {
     const T t = sqrt(t2);
     s1 = sin(t) / t;
@@ -77,7 +80,9 @@ Row3<T> times(const Row3<T>& v, const Eigen::Matrix3d& M) {
 
 // The parameter blocks, each a slice of Params: H (a, b, c), X (d, e, f), T (g, h, i), tf,
 // θ, θ1. The residuals see only the blocks they depend on, so that automatic differentiation
-// carries 13 derivatives for the tube and 6 for the hour axis, not 16.
+// carries fewer derivatives than 16: the hour axis 6; the tube 13 for the gauge, and 10 in the
+// fit, which never frees both T and θ (with A estimated, T·A is seen only as a product and the
+// gauge fixes T at I; with A given, θ is 0).
 constexpr int kBlockH = kTermA, kBlockX = kTermD, kBlockT = kTermG;
 static_assert(kTermB == kTermA + 1 && kTermC == kTermA + 2 && kTermD == kTermA + 3 &&
               kTermG == kTermA + 6 && kTermTF == kTermA + 9 && kTermCount == 10);
@@ -92,15 +97,31 @@ struct TubeResidual {
   Eigen::RowVector3d measured_g;
   bool flexure = false;  // tf is a candidate (else it is 0 and F = I)
 
+  // t or theta null: that rotation is the identity.
   template <typename T>
   bool operator()(const T* h, const T* x, const T* t, const T* tf, const T* theta, T* r) const {
     Row3<T> u = turn<T>(vG, h[0], h[1], h[2]);
     u = turn(times(u, Pt), x[0], x[1], x[2]);
-    u = turn(times(u, Pd), t[0], t[1], t[2]);
+    u = times(u, Pd);
+    if (t) u = turn(u, t[0], t[1], t[2]);
     if (flexure) u = turn(u, T(0.0), -tf[0] * u(2), tf[0] * u(1));  // exp(tf · ex × u)
-    const Row3<T> a = times(turn(u, theta[0], theta[1], theta[2]), A0);
+    if (theta) u = turn(u, theta[0], theta[1], theta[2]);
+    const Row3<T> a = times(u, A0);
     for (int k = 0; k < 3; ++k) r[k] = measured_g(k) - a(k);
     return true;
+  }
+};
+
+// The tube residual in the fit: one of T and θ is a parameter block (`side`), the other is
+// the identity.
+struct TubeSideResidual {
+  TubeResidual full;
+  bool side_is_T = false;
+
+  template <typename T>
+  bool operator()(const T* h, const T* x, const T* side, const T* tf, T* r) const {
+    const T* none = nullptr;
+    return side_is_T ? full(h, x, side, tf, none, r) : full(h, x, none, tf, side, r);
   }
 };
 
@@ -134,18 +155,31 @@ struct Blocks {
   }
 };
 
-Blocks make_blocks(const std::vector<Observation>& obs, const MountModel& base, bool flexure) {
+// Which tube blocks the residuals take: all five (for the gauge, which must see every
+// candidate), or H, X, tf and one of T and θ (for the fit).
+enum class TubeSide { kAll, kT, kTheta };
+
+Blocks make_blocks(const std::vector<Observation>& obs, const MountModel& base, bool flexure,
+                   TubeSide side) {
   Blocks blocks;
   const Eigen::RowVector3d vG = kUp * latitude_matrix(base.latitude_rad);
   for (size_t k = 0; k < obs.size(); ++k) {
     const Observation& o = obs[k];
     const int ko = static_cast<int>(k);
-    blocks.block.push_back(
-        {std::make_unique<ceres::AutoDiffCostFunction<TubeResidual, 3, 3, 3, 3, 1, 3>>(
-             new TubeResidual{vG, hour_matrix(o.tau_rad), dec_matrix(o.delta_rad),
-                              base.tube_attitude, o.tube_g, flexure}),
-         ko,
-         {kBlockH, kBlockX, kBlockT, kTermTF, kTubeTheta}});
+    const TubeResidual tube{
+        vG, hour_matrix(o.tau_rad), dec_matrix(o.delta_rad), base.tube_attitude, o.tube_g, flexure};
+    if (side == TubeSide::kAll)
+      blocks.block.push_back(
+          {std::make_unique<ceres::AutoDiffCostFunction<TubeResidual, 3, 3, 3, 3, 1, 3>>(
+               new TubeResidual(tube)),
+           ko,
+           {kBlockH, kBlockX, kBlockT, kTermTF, kTubeTheta}});
+    else
+      blocks.block.push_back(
+          {std::make_unique<ceres::AutoDiffCostFunction<TubeSideResidual, 3, 3, 3, 3, 1>>(
+               new TubeSideResidual{tube, side == TubeSide::kT}),
+           ko,
+           {kBlockH, kBlockX, side == TubeSide::kT ? kBlockT : kTubeTheta, kTermTF}});
     if (o.has_hour)
       blocks.block.push_back(
           {std::make_unique<ceres::AutoDiffCostFunction<HourResidual, 3, 3, 3>>(
@@ -577,16 +611,21 @@ Result<FitResult> fit_pointing(const std::vector<Observation>& obs, const FitOpt
   if (!start.ok()) return start.status();
   MountModel base = start.value();
   const bool flexure = options.candidate[kTermTF];
-  Blocks blocks = make_blocks(obs, base, flexure);
 
   // 2. Gauge: candidates in priority order, kept if they add a direction.
   FitResult out;
   std::vector<int> free;
   {
     Eigen::MatrixXd Jall;
-    evaluate(blocks, std::vector<bool>(obs.size(), true), Params{}, &Jall);
+    evaluate(make_blocks(obs, base, flexure, TubeSide::kAll), std::vector<bool>(obs.size(), true),
+             Params{}, &Jall);
     free = choose_gauge(Jall, options, any_hour, &out);
   }
+  const TubeSide side = options.fixed_tube_attitude ? TubeSide::kT : TubeSide::kTheta;
+  for (int k : free)  // the other side is never free (see kBlockT)
+    PLUMB_CHECK(side == TubeSide::kT ? k < kTubeTheta || k >= kHourTheta
+                                     : k < kBlockT || k >= kBlockT + 3);
+  const Blocks blocks = make_blocks(obs, base, flexure, side);
   const int p = static_cast<int>(free.size());
   const int n_all = blocks.channels_of(std::vector<bool>(obs.size(), true));
   if (n_all <= p)
@@ -621,10 +660,13 @@ Result<FitResult> fit_pointing(const std::vector<Observation>& obs, const FitOpt
     for (int j = 0; j < p; ++j) J.block<3, 1>(row, j) = Jfull.block<3, 1>(from, free[j]);
     row += 3;
   }
+  const Eigen::MatrixXd JtJ = J.transpose() * J;
   {
-    Eigen::JacobiSVD<Eigen::MatrixXd> svd(J);
-    const Eigen::VectorXd sv = svd.singularValues();
-    if (p > 0 && sv(p - 1) < options.rank_tolerance * sv(0))
+    // The gauge made J full rank on all references; without the outliers it may not be. The
+    // singular values of J are the square roots of JᵀJ's eigenvalues (resolved far below
+    // rank_tolerance²: their rounding is ≈ 1e-16 of the largest).
+    const Eigen::VectorXd ev = Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(JtJ).eigenvalues();
+    if (p > 0 && ev(0) < options.rank_tolerance * options.rank_tolerance * ev(p - 1))
       return Status(StatusCode::kInsufficientData,
                     "without the " +
                         std::to_string(std::count(e.active.begin(), e.active.end(), false)) +
@@ -637,7 +679,7 @@ Result<FitResult> fit_pointing(const std::vector<Observation>& obs, const FitOpt
   out.noise_g = std::sqrt(cost / (n - p));
   out.bic = n * std::log(cost / n) + p * std::log(static_cast<double>(n));
   const Eigen::MatrixXd cov =
-      out.noise_g * out.noise_g * (J.transpose() * J).ldlt().solve(Eigen::MatrixXd::Identity(p, p));
+      out.noise_g * out.noise_g * JtJ.ldlt().solve(Eigen::MatrixXd::Identity(p, p));
   out.correlation.resize(p, p);
   for (int a = 0; a < p; ++a)
     for (int b = 0; b < p; ++b)
