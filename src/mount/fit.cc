@@ -18,9 +18,9 @@ namespace plumb::mount {
 namespace {
 
 constexpr double kArcsec = std::numbers::pi / 180.0 / 3600.0;
-// Full parameter space, one Ceres parameter block: the terms, then the tube attitude θ (3),
-// then the hour attitude θ1 (3). Parameters the fit does not estimate are held constant in it
-// (ceres::SubsetManifold).
+// Full parameter space: the terms, then the tube attitude θ (3), then the hour attitude θ1
+// (3), in one array that the Ceres parameter blocks slice (kBlockH below). Parameters the fit
+// does not estimate are held constant (ceres::SubsetManifold, or a constant block).
 constexpr int kTubeTheta = kTermCount;
 constexpr int kHourTheta = kTermCount + 3;
 constexpr int kFullCount = kTermCount + 6;

@@ -17,13 +17,14 @@
 //      reported with the combination of the others that it equals and why (e.g. c: a rotation
 //      of the polar axis about the local vertical, which no accelerometer can see).
 //   3. Least squares on the exact model (model.h) of the free parameters, by Ceres Solver
-//      (Levenberg-Marquardt, dense QR, derivatives by automatic differentiation), residuals of
-//      all channels with equal weight; attitudes are updated multiplicatively, A = exp(θ)·A0.
+//      (Levenberg-Marquardt, derivatives by automatic differentiation), residuals of all
+//      channels with equal weight; attitudes are updated multiplicatively, A = exp(θ)·A0.
 //   4. Outliers (FitOptions::reject_outliers, on by default): a robust fit (`loss`, its scale
 //      tied to the residuals' own robust noise estimate) finds them; an observation whose χ²
-//      in either sensor is above `outlier_chi2` is left out and the fit is redone by plain
-//      least squares on the others, until the set left out no longer changes. The parameters,
-//      their uncertainties, the noise and the BIC are those of that final fit.
+//      (of its studentized residual, the larger of its sensors') is above `outlier_chi2` is
+//      left out and the fit is redone by plain least squares on the others, until the set left
+//      out no longer changes. The parameters, their uncertainties, the noise and the BIC are
+//      those of that final fit.
 //   5. Uncertainties from s²(JᵀJ)⁻¹ with s² = RSS/(n − p) over the observations kept;
 //      correlations; per-observation residuals of every observation against the final model
 //      (those left out are flagged `outlier`); BIC.
@@ -61,7 +62,9 @@ struct FitOptions {
   // (e′, g, i) when A is estimated: T_equiv = T·A·A_refᵀ.
   std::optional<Eigen::Matrix3d> reference_attitude;
   double rank_tolerance = 1e-6;  // relative singular value of an unobservable direction
-  double outlier_chi2 = 16.27;   // per observation and sensor (3 dof, 1e-3 false alarm)
+  // Per observation and sensor, on the studentized residual r·V⁻¹·r/s² (V its covariance
+  // over σ², in the fit or as a prediction when left out): χ²₃ at 1e-3 false alarm.
+  double outlier_chi2 = 16.27;
   // Leave the observations flagged as outliers out and refit without them (step 4 above).
   // false: one least-squares fit of all observations; outliers are only flagged.
   bool reject_outliers = true;
@@ -71,7 +74,9 @@ struct FitOptions {
   // least-squares fit (a robust noise estimate: an outlier does not inflate it, and the answer
   // does not change when all readings' noise is scaled). kCauchy: ρ(s) = c² ln(1 + s/c²);
   // kHuber: ρ(s) = s up to s = c², then 2c√s − c²; kNone: least squares, the outliers are
-  // then peeled off by refitting until none is left (σ-clipping).
+  // then peeled off by refitting until none is left (σ-clipping). Cauchy by default: with a
+  // few outliers all three leave out the same references, but when many are wrong least
+  // squares hides them and Cauchy finds the most (docs/pointing.md §3 has the figures).
   enum class Loss { kNone, kHuber, kCauchy };
   Loss loss = Loss::kCauchy;
   // √χ²₃(0.95) = 2.80: 95 % of good 3-channel residuals lie inside the loss's quadratic core.

@@ -9,9 +9,9 @@
 //      over independent noise: how often each term is within 2σ of the truth, the residual
 //      against the noise, and the fit time (wall clock, and CPU time of the thread, which a
 //      machine shared with builds does not inflate).
-//   3. The same with 3 of the 23 references spoiled (a direction error of 5′-30′, 6-35σ), for
-//      each robust loss and without rejection: the terms against the truth, outliers found and
-//      good references left out.
+//   3. The same with 3, 7 or 9 of the 23 references spoiled (a direction error of 5′-30′,
+//      6-35σ: a knock; or of 1-3°: a wrong reference), for each robust loss and without
+//      rejection: the terms against the truth, outliers found and good references left out.
 //   4. Solve throughput on one core.
 #include <Eigen/LU>
 #include <algorithm>
@@ -294,8 +294,8 @@ int main() {
 
   // --- 3. outliers, by loss
   std::printf(
-      "outliers: the same fit, clean and with 3 of 23 references spoiled by 5'-30' (6-35 "
-      "sigma) or by 1-3 deg (a wrong reference), %d trials each\n",
+      "outliers: the same fit, clean and with 3, 7 or 9 of 23 references spoiled by 5'-30' "
+      "(6-35 sigma) or by 1-3 deg (a wrong reference), %d trials each\n",
       trials);
   std::printf("  %-20s %-8s %-35s %6s %8s %7s %9s %7s\n", "rejection", "refs",
               "within 2 sigma: a b d e' g i [%]", "noise", "found", "missed", "good out", "CPU ms");
@@ -311,7 +311,8 @@ int main() {
     const char* name;
     int count;
     double min_arcmin, max_arcmin;
-  } spoils[] = {{"clean", 0, 0, 0}, {"3 x 5-30'", 3, 5, 30}, {"3 x 1-3d", 3, 60, 180}};
+  } spoils[] = {{"clean", 0, 0, 0},       {"3 x 5-30'", 3, 5, 30}, {"3 x 1-3d", 3, 60, 180},
+                {"7 x 1-3d", 7, 60, 180}, {"9 x 5-30'", 9, 5, 30}, {"9 x 1-3d", 9, 60, 180}};
   for (const Mode& m : modes)
     for (const Spoil& sp : spoils) {
       mount::FitOptions opt;
