@@ -621,10 +621,15 @@ Result<FitResult> fit_pointing(const std::vector<Observation>& obs, const FitOpt
              Params{}, &Jall);
     free = choose_gauge(Jall, options, any_hour, &out);
   }
-  const TubeSide side = options.fixed_tube_attitude ? TubeSide::kT : TubeSide::kTheta;
-  for (int k : free)  // the other side is never free (see kBlockT)
-    PLUMB_CHECK(side == TubeSide::kT ? k < kTubeTheta || k >= kHourTheta
-                                     : k < kBlockT || k >= kBlockT + 3);
+  // One of T and θ is free (see kBlockT); all five blocks only if a rank tolerance of 0 kept
+  // both.
+  const auto any_free = [&](int start) {
+    return std::any_of(free.begin(), free.end(),
+                       [&](int k) { return k >= start && k < start + 3; });
+  };
+  const TubeSide side = !any_free(kBlockT)      ? TubeSide::kTheta
+                        : !any_free(kTubeTheta) ? TubeSide::kT
+                                                : TubeSide::kAll;
   const Blocks blocks = make_blocks(obs, base, flexure, side);
   const int p = static_cast<int>(free.size());
   const int n_all = blocks.channels_of(std::vector<bool>(obs.size(), true));
