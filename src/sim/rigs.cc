@@ -34,6 +34,7 @@ TwoAxisRig::TwoAxisRig(const TwoAxisRigParams& params, uint64_t seed)
   mount_ = small_rotation(gaussian_vector(rng_, params_.mount_sigma_rad));
 }
 
+// The specific force at rest is gravity in physical units, |f| = γ (Eq. 1), here γ = gravity.
 Eigen::RowVector3d TwoAxisRig::specific_force(const rig::GearAngles& a, double gravity) const {
   const rig::TiltRoll d = rig::tilt_roll(a);
   const Eigen::RowVector3d up(0.0, 0.0, gravity);
@@ -83,6 +84,7 @@ Eigen::RowVector3d SingleAxisRig::normal(int run) const {
   return Eigen::RowVector3d::UnitY() * attitude_[run - 1];
 }
 
+// |f| = γ at rest (Eq. 1), as for the two-axis rig.
 Eigen::RowVector3d SingleAxisRig::specific_force(int run, double shaft_rad, double gravity,
                                                  bool shifted) const {
   PLUMB_CHECK(run >= 1 && run <= 4);
