@@ -1241,6 +1241,9 @@ double reml_weight(Problem* prob, bool rougher_only) {
 // three rounds).
 Status settle_noise(Problem* prob, std::vector<Point>& pts, const Setup& su, const FitOptions& opt,
                     double* ratio) {
+  // The paper's sequence leaves the normal matrix of its last stage (planar rows only): the
+  // effective parameters need the one of every row.
+  if (opt.sequential) prob->linearize();
   const double params = prob->effective_parameters();
   for (int round = 0; round < 3; ++round) {
     const NoiseModel nm = estimate_noise(*prob, pts, params, su.have_sigma, ratio);
