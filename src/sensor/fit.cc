@@ -1661,6 +1661,8 @@ Result<FitReport> fit_calibration(const FitInput& input, const FitOptions& opt) 
   }
   if (!(opt.smoothness < 0 || opt.smoothness > 0))
     return Status(StatusCode::kInvalidInput, "the smoothness must be positive, or -1 for auto");
+  if (opt.max_n_inter < 1)
+    return Status(StatusCode::kInvalidInput, "max_n_inter must be at least 1");
   std::vector<double> q;
   const std::vector<bool> moving = find_moving(input, opt, &stats, &report.messages, &q);
 
