@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numbers>
 
 #include "mount/rotation.h"
@@ -23,6 +24,24 @@ const ParameterEstimate* find(const FitResult& f, const std::string& name) {
   for (const ParameterEstimate& e : f.free)
     if (e.name == name) return &e;
   return nullptr;
+}
+
+// The paper's terms (Eqs. 39-44) within 3 predicted σ of the fit, each σ below `max_sigma`.
+void expect_paper_terms(const FitResult& f, double max_sigma) {
+  const struct {
+    const char* name;
+    double truth;
+  } terms[] = {{"a", -0.00091}, {"b", 0.00019}, {"d", -0.00011}};
+  for (const auto& t : terms) {
+    const ParameterEstimate* e = find(f, t.name);
+    ASSERT_TRUE(e) << t.name;
+    EXPECT_LT(std::abs(e->value - t.truth), 3 * e->sigma) << t.name << " " << e->value;
+    EXPECT_LT(e->sigma, max_sigma) << t.name;
+  }
+  ASSERT_TRUE(f.has_reference_view);
+  EXPECT_LT(std::abs(f.e_prime - 0.00975), 3 * f.e_prime_sigma) << f.e_prime;
+  EXPECT_LT(std::abs(f.g - 0.00082), 3 * f.g_sigma) << f.g;
+  EXPECT_LT(std::abs(f.i + 0.00070), 3 * f.i_sigma) << f.i;
 }
 
 Eigen::Matrix3d eq34() {
@@ -50,19 +69,7 @@ TEST(Fit, PaperGoldenCheckTubeOnly) {
   // Free: A (3), b, a, d.
   ASSERT_EQ(f.free.size(), 6u);
   for (const char* name : {"A.x", "A.y", "A.z", "a", "b", "d"}) EXPECT_TRUE(find(f, name)) << name;
-  const struct {
-    const char* name;
-    double truth;
-  } terms[] = {{"a", -0.00091}, {"b", 0.00019}, {"d", -0.00011}};
-  for (const auto& t : terms) {
-    const ParameterEstimate* e = find(f, t.name);
-    EXPECT_LT(std::abs(e->value - t.truth), 3 * e->sigma) << t.name << " " << e->value;
-    EXPECT_LT(e->sigma, 5e-4) << t.name;
-  }
-  ASSERT_TRUE(f.has_reference_view);
-  EXPECT_LT(std::abs(f.e_prime - 0.00975), 3 * f.e_prime_sigma) << f.e_prime;
-  EXPECT_LT(std::abs(f.g - 0.00082), 3 * f.g_sigma) << f.g;
-  EXPECT_LT(std::abs(f.i + 0.00070), 3 * f.i_sigma) << f.i;
+  expect_paper_terms(f, 5e-4);
   // The model found reproduces the truth's readings anywhere to the noise level.
   for (double tau : {-1.0, 0.2, 1.4})
     for (double delta : {-0.2, 0.6, 2.0})
@@ -198,19 +205,7 @@ TEST(Fit, GrossOutliersAreLeftOutAndTheRefitRecoversTheTerms) {
     EXPECT_NEAR(f.bic, g->bic, 1e-6);
 
     // The truth, Eqs. 39-44, within 3 predicted σ.
-    const struct {
-      const char* name;
-      double truth;
-    } terms[] = {{"a", -0.00091}, {"b", 0.00019}, {"d", -0.00011}};
-    for (const auto& t : terms) {
-      const ParameterEstimate* e = find(f, t.name);
-      ASSERT_TRUE(e) << t.name;
-      EXPECT_LT(std::abs(e->value - t.truth), 3 * e->sigma) << t.name << " " << e->value;
-    }
-    ASSERT_TRUE(f.has_reference_view);
-    EXPECT_LT(std::abs(f.e_prime - 0.00975), 3 * f.e_prime_sigma) << f.e_prime;
-    EXPECT_LT(std::abs(f.g - 0.00082), 3 * f.g_sigma) << f.g;
-    EXPECT_LT(std::abs(f.i + 0.00070), 3 * f.i_sigma) << f.i;
+    expect_paper_terms(f, std::numeric_limits<double>::infinity());
   }
 
   // Without rejection the three spoil the fit: the noise estimate is several times the truth
