@@ -11,6 +11,7 @@
 #include "indi/driver_core.h"
 #include "mount/model.h"
 #include "mount/optical_axis.h"
+#include "protocol/bin_test_support.h"
 #include "sim/telescope.h"
 
 namespace plumb::indi {
@@ -19,29 +20,10 @@ namespace {
 constexpr double kPi = std::numbers::pi;
 constexpr double kDeg = kPi / 180;
 
-// A bin of `n` 10-bit samples (±2 g range, 256 counts/g) whose mean is `g`: each sample is
-// round(g·256 + dither) with a deterministic dither spread over one count, as a converter with
-// ~1 LSB of noise would produce.
+// A bin of `n` samples with mean `g` and both thermometers (protocol::make_dithered_bin).
 protocol::Bin make_bin(const Eigen::RowVector3d& g, double temp_lo_c, double temp_hi_c,
                        uint16_t seq, int n = 400) {
-  protocol::Bin b{};
-  b.seq = seq;
-  b.n = static_cast<uint16_t>(n);
-  for (int a = 0; a < 3; ++a) {
-    int64_t sum = 0, sumsq = 0;
-    for (int i = 0; i < n; ++i) {
-      const double dither = (i + 0.5) / n - 0.5 + 0.37 * std::sin(1.7 * i + a);
-      const int c = static_cast<int>(std::lround(g[a] * 256 + dither));
-      sum += c;
-      sumsq += int64_t(c) * c;
-    }
-    b.sum[a] = static_cast<int32_t>(sum);
-    b.sumsq[a] = static_cast<uint32_t>(sumsq);
-  }
-  b.temp_lo = static_cast<int16_t>(std::lround(temp_lo_c * 128));
-  b.temp_hi = static_cast<int16_t>(std::lround(temp_hi_c * 128));
-  b.status = protocol::bin_status_with_config(0, protocol::kRange2g, protocol::kOdr800Hz);
-  return b;
+  return protocol::make_dithered_bin(g, seq, n, temp_lo_c, temp_hi_c);
 }
 
 class FakeReader : public NodeReader {

@@ -13,6 +13,7 @@
 
 #include <Eigen/Dense>
 
+#include "protocol/bin_test_support.h"
 #include "protocol/master.h"
 #include "sim/telescope.h"
 
@@ -525,27 +526,9 @@ TEST(LiveReading, CalibratesAtTheChipTemperature) {
   EXPECT_EQ(calibrate(b, cal).temp_c, cal.t0_c());  // neither: the calibration's own
 }
 
-// A bin of `n` 10-bit samples (±2 g range, 256 counts/g) whose mean is `g`, with a
-// deterministic dither over one count as a converter with ~1 LSB of noise would produce.
+// A bin of `n` samples with mean `g`, the low thermometer at 12.25 °C, the high one absent.
 protocol::Bin make_bin(const Eigen::RowVector3d& g, uint16_t seq, int n) {
-  protocol::Bin b{};
-  b.seq = seq;
-  b.n = static_cast<uint16_t>(n);
-  for (int a = 0; a < 3; ++a) {
-    int64_t sum = 0, sumsq = 0;
-    for (int i = 0; i < n; ++i) {
-      const double dither = (i + 0.5) / n - 0.5 + 0.37 * std::sin(1.7 * i + a);
-      const int c = static_cast<int>(std::lround(g[a] * 256 + dither));
-      sum += c;
-      sumsq += int64_t(c) * c;
-    }
-    b.sum[a] = static_cast<int32_t>(sum);
-    b.sumsq[a] = static_cast<uint32_t>(sumsq);
-  }
-  b.temp_lo = static_cast<int16_t>(std::lround(12.25 * 128));
-  b.temp_hi = protocol::kTempInvalid;
-  b.status = protocol::bin_status_with_config(0, protocol::kRange2g, protocol::kOdr800Hz);
-  return b;
+  return protocol::make_dithered_bin(g, seq, n, 12.25, std::nullopt);
 }
 
 TEST(LiveReading, FromTheWireBin) {
