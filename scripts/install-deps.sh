@@ -12,6 +12,8 @@ packages=(
   # libraries
   libeigen3-dev liberfa-dev nlohmann-json3-dev libcli11-dev libasio-dev
   libsqlite3-dev sqlite3 libceres-dev
+  # FITS images with WCS (plate-solved references)
+  libcfitsio-dev wcslib-dev
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev
   # firmware and firmware-in-the-loop
