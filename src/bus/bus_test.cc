@@ -433,5 +433,34 @@ TEST(SimBus, VanishedNodeComesBack) {
   EXPECT_GT(rb.bus.counters().words_missed_while_vanished, 0u);
 }
 
+// Master-paced time: while the master is silent, simulated time runs pace_lead_s past its last
+// word and then stands still; the next word sets it going again. The same run in real time
+// runs on: 300 ms of silence at speed 10 are 3 simulated seconds.
+TEST(SimBus, MasterPacedTimeStandsStillWhileTheMasterIsSilent) {
+  for (const double lead_s : {0.2, 0.0}) {
+    SCOPED_TRACE(lead_s > 0 ? "master-paced" : "real time");
+    SimBusConfig config = bus_config(115200, 10.0);
+    config.pace_lead_s = lead_s;
+    RunningBus rb(config, {1}, lead_s > 0 ? "paced" : "unpaced");
+    auto t = SimTransport::connect(rb.path);
+    ASSERT_TRUE(t.ok());
+    ASSERT_EQ(transact(*t.value(), 1, {1, 2}, 2, 500ms).size(), 2u);
+    const double after_reply = rb.bus.now_s();
+    std::this_thread::sleep_for(300ms);
+    const double later = rb.bus.now_s();
+    if (lead_s > 0) {
+      EXPECT_LE(later, after_reply + lead_s + 1e-6);
+      EXPECT_GT(rb.bus.counters().paused_s, 0.2);
+      // The master speaks: the reply comes and time moves on.
+      ASSERT_EQ(transact(*t.value(), 1, {3, 4}, 2, 500ms).size(), 2u);
+      std::this_thread::sleep_for(5ms);
+      EXPECT_GT(rb.bus.now_s(), later);
+    } else {
+      EXPECT_GT(later, after_reply + 2.5);
+      EXPECT_EQ(rb.bus.counters().paused_s, 0.0);
+    }
+  }
+}
+
 }  // namespace
 }  // namespace plumb::bus

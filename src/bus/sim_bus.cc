@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <cerrno>
 #include <chrono>
+#include <cmath>
 #include <cstring>
 #include <deque>
 
@@ -69,15 +70,36 @@ void SimBus::stop() {
   [[maybe_unused]] ssize_t n = ::write(stop_pipe_[1], &c, 1);
 }
 
-double SimBus::now_s() const {
+double SimBus::unheld_s() const {
   int64_t start = start_ns_.load();
   if (start == 0) return 0;
-  return static_cast<double>(timing::steady_ns() - start) * 1e-9 * config_.speed;
+  return static_cast<double>(timing::steady_ns() - start - paused_ns_.load()) * 1e-9 *
+         config_.speed;
+}
+
+double SimBus::now_s() const {
+  // In master-paced time another thread may look between two of the bus thread's steps.
+  return config_.pace_lead_s > 0 ? std::min(unheld_s(), limit_s_.load()) : unheld_s();
+}
+
+double SimBus::clock_s() {
+  double t = unheld_s();
+  if (config_.pace_lead_s > 0) {
+    const double cap = pace_limit_s();
+    limit_s_ = cap;
+    if (t > cap) {
+      paused_ns_ += static_cast<int64_t>(std::ceil((t - cap) / config_.speed * 1e9));
+      t = std::min(unheld_s(), cap);
+    }
+  }
+  return t;
 }
 
 SimBusCounters SimBus::counters() const {
   std::lock_guard<std::mutex> lock(counters_mutex_);
-  return counters_;
+  SimBusCounters c = counters_;
+  c.paused_s = static_cast<double>(paused_ns_.load()) * 1e-9;
+  return c;
 }
 
 bool SimBus::vanished(uint8_t address, double t_s) const {
@@ -124,8 +146,10 @@ Status SimBus::serve(const std::string& socket_path) {
   start_ns_ = timing::steady_ns();
   const auto step_ns = static_cast<int64_t>(config_.node_step_s / config_.speed * 1e9);
   while (!stop_) {
-    step_nodes(now_s());
-    wait_any(lfd, stop_pipe_[0], -1, step_ns);
+    const double t = clock_s();
+    step_nodes(t);
+    // Held master-paced time has nothing to step: wait for a master (5 ms at a time).
+    wait_any(lfd, stop_pipe_[0], -1, held(t) ? 5'000'000 : step_ns);
     int fd = ::accept4(lfd, nullptr, nullptr, SOCK_CLOEXEC | SOCK_NONBLOCK);
     if (fd < 0) continue;
     {
@@ -163,7 +187,7 @@ void SimBus::run_connection(int fd, int listen_fd) {
   // skipped read or accept is a system call saved per character time while the bus is busy.
   unsigned ready = 3;
   for (;;) {
-    double t = now_s();
+    double t = clock_s();
     // Words from the master: they take the wire in arrival order.
     for (; ready & 1;) {
       ssize_t n = ::read(fd, buf, sizeof buf);
@@ -179,6 +203,7 @@ void SimBus::run_connection(int fd, int listen_fd) {
         }
         Word w = static_cast<Word>((odd | (buf[i] << 8)) & kWordMask);
         odd = -1;
+        last_master_s_ = t;
         double start = std::max(t, wire_free_s_);
         wire_free_s_ = start + word_s;
         to_nodes.push_back({maybe_corrupt(w), wire_free_s_});
@@ -270,7 +295,11 @@ void SimBus::run_connection(int fd, int listen_fd) {
     double next = t + (busy ? word_s : config_.node_step_s);
     if (!to_nodes.empty()) next = std::min(next, to_nodes.front().end_s);
     if (!to_master.empty()) next = std::min(next, to_master.front().end_s);
-    auto wait_ns = static_cast<int64_t>((next - now_s()) / config_.speed * 1e9);
+    // Held master-paced time moves again only with the master's next word: wait for it (5 ms
+    // at a time, to see the listening socket and stop()).
+    if (held(t) && next > t) next = t;
+    auto wait_ns = held(t) ? int64_t{5'000'000}
+                           : static_cast<int64_t>((next - unheld_s()) / config_.speed * 1e9);
     ready = wait_ns > 0 ? wait_any(fd, listen_fd, stop_pipe_[0], wait_ns) : 3u;
   }
 }

@@ -8,6 +8,14 @@
 // waits for the reply or its timeout). Simulated time runs at `speed` times real time, so tests can
 // run faster than real time; timings seen by the master scale by 1/speed.
 //
+// Master-paced time (SimBusConfig::pace_lead_s > 0), for tests: simulated time never runs more
+// than pace_lead_s simulated seconds past the master's last word (or the end of the last word
+// on the wire, so a reply in flight always arrives). A master that a loaded
+// machine starves, or a bus thread that was not scheduled for a while, then stops the simulated
+// world (the nodes keep their queues) instead of letting the nodes' queues overflow, so what a
+// test sees does not depend on the machine's load. While the master keeps talking, as a polling
+// DAQ does, the clock is the real-time one above. 0 (the default) is real time, as on hardware.
+//
 // Faults, drawn from a seeded generator so runs repeat:
 //   corrupt_word_rate  each word on the wire, in either direction, has one of its 9 bits
 //                      flipped with this probability;
@@ -19,6 +27,7 @@
 //   std::thread t([&] { bus.serve("/tmp/sim.sock"); });   // until bus.stop()
 #pragma once
 
+#include <algorithm>
 #include <atomic>
 #include <cstdint>
 #include <memory>
@@ -77,6 +86,7 @@ struct SimBusConfig {
   int baud = 115200;
   double speed = 1.0;         // simulated seconds per real second (> 0)
   double node_step_s = 1e-3;  // nodes are advanced at least this often (simulated time)
+  double pace_lead_s = 0;     // > 0: master-paced time (above), simulated seconds; 0: real time
   SimFaults faults;
 };
 
@@ -87,6 +97,7 @@ struct SimBusCounters {
   uint64_t dropped_replies = 0;
   uint64_t words_missed_while_vanished = 0;
   uint64_t master_connections = 0;
+  double paused_s = 0;  // real seconds master-paced time has stood still (0 in real time)
 };
 
 class SimBus {
@@ -99,7 +110,8 @@ class SimBus {
   Status serve(const std::string& socket_path);
   // Makes serve() return soon. Thread-safe.
   void stop();
-  // Simulated time now, seconds since serve() started (0 before).
+  // Simulated time now, seconds since serve() started (0 before); master-paced time may stand
+  // still at the bus thread's last step. Thread-safe.
   double now_s() const;
   // True once serve() listens: a master's connect succeeds from then on (the socket file
   // appears at bind(), a moment earlier, when a connect is still refused). Thread-safe.
@@ -114,9 +126,19 @@ class SimBus {
     double end_s;  // simulated time its last bit leaves the wire
   };
   void step_nodes(double t_s);
+  // Simulated time from the steady clock, less the time held so far.
+  double unheld_s() const;
+  // The bus thread's clock: now_s(), held (in master-paced time) at pace_lead_s past the
+  // master's last word or the wire's last word, the excess added to paused_ns_.
+  double clock_s();
+  double pace_limit_s() const {
+    return std::max(last_master_s_, wire_free_s_) + config_.pace_lead_s;
+  }
+  // Whether master-paced time stands still now (the master has been silent for pace_lead_s).
+  bool held(double t_s) const { return config_.pace_lead_s > 0 && t_s >= pace_limit_s(); }
   // Steady-clock nanoseconds of simulated time t_s (for timing marks).
   int64_t to_steady_ns(double t_s) const {
-    return start_ns_.load() + static_cast<int64_t>(t_s / config_.speed * 1e9);
+    return start_ns_.load() + paused_ns_.load() + static_cast<int64_t>(t_s / config_.speed * 1e9);
   }
   Word maybe_corrupt(Word w);
   void run_connection(int fd, int listen_fd);
@@ -126,6 +148,9 @@ class SimBus {
   std::mt19937_64 rng_;
   std::atomic<bool> stop_{false};
   std::atomic<int64_t> start_ns_{0};
+  std::atomic<int64_t> paused_ns_{0};  // real time master-paced time stood still
+  std::atomic<double> limit_s_{0};     // pace_limit_s() at the bus thread's last clock_s()
+  double last_master_s_ = 0;           // simulated time of the master's last word (bus thread)
   mutable std::mutex counters_mutex_;
   SimBusCounters counters_;
   double wire_free_s_ = 0;
