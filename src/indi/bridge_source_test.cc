@@ -8,6 +8,7 @@
 #include <numbers>
 #include <vector>
 
+#include "core/units.h"
 #include "indi/driver_core.h"
 #include "mount/model.h"
 #include "mount/optical_axis.h"
@@ -17,8 +18,8 @@
 namespace plumb::indi {
 namespace {
 
-constexpr double kPi = std::numbers::pi;
-constexpr double kDeg = kPi / 180;
+using plumb::units::kDeg;
+using plumb::units::kPi;
 
 // A bin of `n` samples with mean `g` and both thermometers (protocol::make_dithered_bin).
 protocol::Bin make_bin(const Eigen::RowVector3d& g, double temp_lo_c, double temp_hi_c,

@@ -7,6 +7,7 @@
 #include <numbers>
 #include <vector>
 
+#include "core/units.h"
 #include "indi/driver_core.h"
 #include "indi/sim_source.h"
 #include "mount/model.h"
@@ -15,9 +16,9 @@
 namespace plumb::indi {
 namespace {
 
-constexpr double kPi = std::numbers::pi;
-constexpr double kDeg = kPi / 180;
-constexpr double kArcsec = kDeg / 3600;
+using plumb::units::kArcsec;
+using plumb::units::kDeg;
+using plumb::units::kPi;
 constexpr double kT0 = 1797109200.0;  // 2026-12-12T21:00:00Z
 constexpr double kBin = 0.1;          // s: one bin per update, as a node's 0.1 s bins
 

@@ -1,16 +1,18 @@
 #include "indi/driver_core.h"
 
 #include <cmath>
+#include <cstdio>
 #include <numbers>
 #include <utility>
 
+#include "core/units.h"
 #include "mount/horizon.h"
 #include "mount/optical_axis.h"
 
 namespace plumb::indi {
 namespace {
 
-constexpr double kArcsecPerRad = 206264.80624709636;
+using units::kArcsec;
 
 bool finite(double v) { return std::isfinite(v); }
 
@@ -81,6 +83,27 @@ const char* solution_flag_name(SolutionFlag flag) {
   return "no-data";
 }
 
+const char* solution_flag_advice(SolutionFlag flag) {
+  switch (flag) {
+    case SolutionFlag::kOk:
+      return "";
+    case SolutionFlag::kAmbiguous:
+      return "the tube sensor alone fits two positions of the mount (the two branches of Eq. 46): "
+             "add the hour-axis sensor (PLUMB_NODES.HOUR_NODE) and a mount model fitted with it";
+    case SolutionFlag::kOffStripe:
+      return "the tube reading is off the band of directions the mount model allows: check the "
+             "calibration and the model (PLUMB_FILES)";
+    case SolutionFlag::kInconsistent:
+      return "the readings do not fit the mount model (chi-square too high): a sensor fault, a "
+             "knock, or a wrong calibration or model";
+    case SolutionFlag::kNearPole:
+      return "the tube points next to the pole, where the hour angle is undefined";
+    case SolutionFlag::kNoData:
+      break;
+  }
+  return "no reading";
+}
+
 const char* horizon_state_name(HorizonState state) {
   switch (state) {
     case HorizonState::kAbove:
@@ -129,7 +152,7 @@ Status DriverCore::set_config(const DriverConfig& c) {
   config_ = c;
   if (limit_moved) {
     pipeline_.set_horizon(horizon_options(c));
-    horizon_ = HorizonState::kUnknown;  // re-decided on the next reading
+    horizon_ = reported_horizon_ = HorizonState::kUnknown;  // re-decided on the next reading
   }
   if (window_changed) pipeline_.set_average_window(c.average_window_s);
   return Status::Ok();
@@ -168,10 +191,26 @@ LiveSample DriverCore::to_sample(const live::Output& out) const {
   return l;
 }
 
-void DriverCore::sample(double system_now_unix_s) {
-  if (config_.average_window_s <= 0 || !sampling_ok_) return;
-  std::string error;
-  sampling_ok_ = read(system_now_unix_s, &error);
+HorizonState DriverCore::horizon_state(const live::Output& out) const {
+  // An inconsistent reading may be a sensor that fails: its altitude is not trusted.
+  if (out.solution.flag == mount::Flag::kInconsistent) return HorizonState::kUnknown;
+  return out.below ? HorizonState::kBelow : HorizonState::kAbove;
+}
+
+DriverCore::HorizonReading DriverCore::sample(double system_now_unix_s) {
+  HorizonReading r;
+  if (sampling_ok_) {
+    std::string error;
+    sampling_ok_ = read(system_now_unix_s, &error);
+    horizon_ = sampling_ok_ ? horizon_state(*pipeline_.latest()) : HorizonState::kUnknown;
+    r.read = true;
+  }
+  r.state = horizon_;
+  if (sampling_ok_) {
+    r.alt_rad = pipeline_.latest()->alt_rad;
+    r.trip_alt_rad = pipeline_.latest()->trip_alt_rad;
+  }
+  return r;
 }
 
 void DriverCore::set_mount_position(double ra_rad, double dec_rad) {
@@ -180,16 +219,32 @@ void DriverCore::set_mount_position(double ra_rad, double dec_rad) {
 
 void DriverCore::clear_mount_position() { mount_radec_.reset(); }
 
+std::string DriverCore::site_alert() const {
+  const double model_lat = pipeline_.model().latitude_rad;
+  const double d = config_.site.latitude_rad - model_lat;
+  if (!(std::abs(d) > kSiteLatitudeToleranceRad)) return "";
+  char text[300];
+  std::snprintf(text, sizeof text,
+                "the site latitude (GEOGRAPHIC_COORD.LAT %.4f°) is %.2f° from the mount model's "
+                "(%.4f°): set the site where the model was fitted, or refit the model here",
+                config_.site.latitude_rad / units::kDeg, std::abs(d) / units::kDeg,
+                model_lat / units::kDeg);
+  return text;
+}
+
 Snapshot DriverCore::update(double system_now_unix_s) {
   Snapshot s;
   s.utc_unix_s = system_now_unix_s + config_.clock_offset_s;
-  const HorizonState before = horizon_;
+  const HorizonState before = reported_horizon_;
   sampling_ok_ = read(system_now_unix_s, &s.error);
   if (!sampling_ok_) {
     pipeline_.reset();  // the bins after an outage start afresh (a new average window)
-    horizon_ = HorizonState::kUnknown;
+    horizon_ = reported_horizon_ = HorizonState::kUnknown;
     s.horizon = horizon_;
     s.horizon_changed = before != horizon_;
+    s.sky_alert = s.bin_alert = "no solution: " + s.error;
+    motion_refs_.clear();
+    moving_ = false;
     return s;
   }
   const live::Output& out = *pipeline_.latest();
@@ -200,7 +255,7 @@ Snapshot DriverCore::update(double system_now_unix_s) {
                      config_.site, s.utc_unix_s, config_.atmosphere);
   s.sky = s.bin_sky;
 
-  horizon_ = out.below ? HorizonState::kBelow : HorizonState::kAbove;
+  horizon_ = reported_horizon_ = horizon_state(out);
   s.horizon_trip_rad = out.trip_alt_rad;
   s.horizon_margin_rad = out.alt_rad - out.trip_alt_rad;
   s.horizon = horizon_;
@@ -227,15 +282,43 @@ Snapshot DriverCore::update(double system_now_unix_s) {
     s.average = std::move(a);
   }
 
+  // Motion, decided once per new bin (a poll that finds the same bin keeps the last verdict).
+  if (motion_refs_.empty() || s.sample.time_unix_s != motion_refs_.back().t_s) {
+    const MotionRef now{s.sample.time_unix_s, s.sample.pointing, s.sample.sigma_rad};
+    if (!motion_refs_.empty()) {
+      const MotionRef* ref = &motion_refs_.front();
+      for (const MotionRef& r : motion_refs_)
+        if (now.t_s - r.t_s >= kMotionBaselineS) ref = &r;
+      const double sep = separation_rad(ref->pointing.ha_rad, ref->pointing.dec_rad,
+                                        now.pointing.ha_rad, now.pointing.dec_rad);
+      moving_ = sep > kMotionSigmas * std::hypot(ref->sigma_rad, now.sigma_rad);
+    }
+    motion_refs_.push_back(now);
+    while (motion_refs_.size() > 1 && now.t_s - motion_refs_[1].t_s >= kMotionBaselineS)
+      motion_refs_.pop_front();
+  }
+  s.moving = moving_;
+
+  const std::string site = site_alert();
+  auto flag_alert = [&](SolutionFlag flag) -> std::string {
+    std::string why;
+    if (flag != SolutionFlag::kOk)
+      why = std::string("the solution is ") + solution_flag_name(flag) + ": " +
+            solution_flag_advice(flag);
+    if (!site.empty()) why += (why.empty() ? "" : "; ") + site;
+    return why;
+  };
+  s.bin_alert = flag_alert(s.sample.flag);
+  s.sky_alert = flag_alert(s.average && s.average->used ? s.average->solution.flag : s.sample.flag);
+
   if (mount_radec_) {
     MountDifference d;
     d.mount_ra_rad = mount_radec_->ha_rad;
     d.mount_dec_rad = mount_radec_->dec_rad;
-    d.dra_arcsec = wrap_pi(s.sky.ra_rad - d.mount_ra_rad) * std::cos(s.sky.dec_rad) * kArcsecPerRad;
-    d.ddec_arcsec = (s.sky.dec_rad - d.mount_dec_rad) * kArcsecPerRad;
+    d.dra_arcsec = wrap_pi(s.sky.ra_rad - d.mount_ra_rad) * std::cos(s.sky.dec_rad) / kArcsec;
+    d.ddec_arcsec = (s.sky.dec_rad - d.mount_dec_rad) / kArcsec;
     d.separation_arcsec =
-        separation_rad(s.sky.ra_rad, s.sky.dec_rad, d.mount_ra_rad, d.mount_dec_rad) *
-        kArcsecPerRad;
+        separation_rad(s.sky.ra_rad, s.sky.dec_rad, d.mount_ra_rad, d.mount_dec_rad) / kArcsec;
     s.mount = d;
   }
   return s;

@@ -34,6 +34,7 @@
 #pragma once
 
 #include <cstddef>
+#include <deque>
 #include <memory>
 #include <optional>
 #include <string>
@@ -41,6 +42,7 @@
 
 #include <Eigen/Core>
 
+#include "core/units.h"
 #include "indi/sky.h"
 #include "indi/source.h"
 #include "live/pipeline.h"
@@ -88,20 +90,22 @@ struct LiveSample {
 struct DriverConfig {
   Site site;
   Atmosphere atmosphere;
-  double horizon_limit_rad = 0;  // altitude below which the alarm is raised
-  double horizon_hysteresis_rad = 0.5 * 0.0174532925199432958;  // must be ≥ 0
+  double horizon_limit_rad = 0;                       // altitude below which the alarm is raised
+  double horizon_hysteresis_rad = 0.5 * units::kDeg;  // must be ≥ 0
   // The slew the margin is made for (mount::slew_error_rad): fastest axis rate, rad/s; its
   // acceleration, rad/s²; the sensor's distance from that axis, m. Zero: no margin.
   double slew_rate_rad_s = 0;
   double slew_accel_rad_s2 = 0;
   double lever_arm_m = 0;
   double clock_offset_s = 0;  // UTC set by the client minus the system clock, seconds
-  double pier_unknown_band_rad = 0.0174532925199432958;  // see to_sky_axes
+  double pier_unknown_band_rad = units::kDeg;  // see to_sky_axes
   // Seconds of bins averaged for the published coordinates, 0 (off: every poll's bin alone)
   // to 10 (the driver's clock: the same seconds its sidereal time runs on).
   double average_window_s = 1.0;
 };
 
+// kUnknown (no reading, or one the solver calls inconsistent: the altitude cannot be trusted)
+// is to be treated as kBelow by anything that acts on the limit.
 enum class HorizonState { kUnknown, kAbove, kBelow };
 const char* horizon_state_name(HorizonState state);
 
@@ -140,7 +144,29 @@ struct Snapshot {
   double horizon_margin_rad = 0;  // sensor altitude − trip altitude (negative: tripped)
   double horizon_trip_rad = 0;    // the altitude below which the alarm is raised
   std::optional<MountDifference> mount;
+  // The sensors see the tube turn: the newest bin's pointing differs from a reference bin by
+  // more than kMotionSigmas × sqrt(σ_ref² + σ_new²) (each bin's own sigma_rad). The reference
+  // is the newest polled bin at least kMotionBaselineS older (the oldest one at first), so the
+  // rate that reads as motion does not depend on the polling period: with 50″ bins, about
+  // 0.1°/s; a stop reads as such within kMotionBaselineS plus a poll.
+  bool moving = false;
+  // Why the published coordinates may not be trusted (empty: they may). `sky_alert` is about
+  // `sky` (EQUATORIAL_EOD_COORD), `bin_alert` about `bin_sky` (HORIZONTAL_COORD): no solution,
+  // a solution that is not ok (its flag), or a site that disagrees with the mount model.
+  std::string sky_alert;
+  std::string bin_alert;
 };
+
+// The motion test: a false alarm of 6e-5 per update at rest when the separation is all along one
+// axis (χ² with 1 degree of freedom above 16), less when it is spread over both.
+inline constexpr double kMotionSigmas = 4;
+inline constexpr double kMotionBaselineS = 1.0;
+// How far the site's latitude may be from the mount model's before the coordinates turn Alert:
+// 0.1° is 7σ of one bin's altitude (≈ 50″) and above the rounding of a site typed to 0.1°.
+inline constexpr double kSiteLatitudeToleranceRad = 0.1 * units::kDeg;
+
+// What a flag means for the user, and what to do about it ("" for ok).
+const char* solution_flag_advice(SolutionFlag flag);
 
 class DriverCore {
  public:
@@ -155,10 +181,18 @@ class DriverCore {
   // the client's clock offset.
   Snapshot update(double system_now_unix_s);
   // Between updates: reads the source once more and gives its bins to the pipeline (the
-  // average and the horizon switch), so that the average holds every bin, not only the polls'
-  // (the driver calls it every 100 ms). Does nothing while averaging is off, or when the last
-  // update or sample failed (a bridge that is down is retried by update() alone).
-  void sample(double system_now_unix_s);
+  // average and the horizon switch), so that the average and the switch see every bin, not
+  // only the polls' (the driver calls it every 100 ms, a node's bin). Does nothing when the
+  // last update or sample failed (a bridge that is down is retried by update() alone). Returns
+  // the horizon state after it (kUnknown when this read failed) with the newest bin's altitude
+  // and trip altitude: what the driver's limit action acts on at once.
+  struct HorizonReading {
+    bool read = false;  // the source was read (false: nothing to act on)
+    HorizonState state = HorizonState::kUnknown;
+    double alt_rad = 0;
+    double trip_alt_rad = 0;
+  };
+  HorizonReading sample(double system_now_unix_s);
 
   // The snooped mount driver's JNow position, radians; cleared when the mount is disconnected.
   void set_mount_position(double ra_rad, double dec_rad);
@@ -174,9 +208,22 @@ class DriverCore {
   std::unique_ptr<PositionSource> source_;
   DriverConfig config_;
   live::Pipeline pipeline_;
-  HorizonState horizon_ = HorizonState::kUnknown;
+  HorizonState horizon_state(const live::Output& out) const;
+
+  HorizonState horizon_ = HorizonState::kUnknown;           // after the last read
+  HorizonState reported_horizon_ = HorizonState::kUnknown;  // in the last Snapshot
+  std::string site_alert() const;
+
   std::optional<HaDec> mount_radec_;  // ra in ha_rad, dec in dec_rad
   bool sampling_ok_ = false;          // the last read succeeded
+  // The polled bins of the last kMotionBaselineS and the one before, for the motion test.
+  struct MotionRef {
+    double t_s;
+    HaDec pointing;
+    double sigma_rad;
+  };
+  std::deque<MotionRef> motion_refs_;
+  bool moving_ = false;
 };
 
 }  // namespace plumb::indi

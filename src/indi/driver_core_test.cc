@@ -7,11 +7,14 @@
 #include <numbers>
 #include <vector>
 
+#include "core/units.h"
+#include "indi/sim_source.h"
+
 namespace plumb::indi {
 namespace {
 
-constexpr double kPi = std::numbers::pi;
-constexpr double kDeg = kPi / 180;
+using plumb::units::kDeg;
+using plumb::units::kPi;
 constexpr double kT0 = 1797109200.0;  // 2026-12-12T21:00:00Z
 
 // An ideal mount without an hour-axis sensor whose tube sensor reads gravity along its x axis
@@ -173,6 +176,119 @@ TEST(DriverCore, MountDifferenceAgainstAKnownOffset) {
   EXPECT_NEAR(s.mount->separation_arcsec, std::hypot(60, 100), 0.05);
   f.core.clear_mount_position();
   EXPECT_FALSE(f.core.update(kT0).mount.has_value());
+}
+
+// The simulated telescope (white noise 2e-4 g per bin) at rest, then slewing: at rest no update
+// reads as motion, during a slew every one does (the simulator's truth says which is which).
+TEST(DriverCore, MotionIsDecidedAgainstTheSolutionsOwnSigma) {
+  SimulatedSource::Options o;
+  o.seed = 5;
+  o.slew_rate_rad_s = 1000;
+  auto sim_owned = std::make_unique<SimulatedSource>(o);
+  SimulatedSource* sim = sim_owned.get();
+  DriverCore core(std::move(sim_owned));
+  DriverConfig c;
+  c.site = {47.9 * kDeg, 19 * kDeg, 0};
+  c.average_window_s = 0;
+  ASSERT_TRUE(core.set_config(c).ok());
+  sim->truth(kT0);
+  ASSERT_TRUE(sim->set_target({0.7, 0.4}, false, kT0).ok());
+  double t = kT0 + 1;
+  int moving = 0, slow = 0;
+  const int polls = 300;
+  HaDec last{};
+  for (int i = 0; i < polls; ++i, t += 0.2) {
+    const Snapshot s = core.update(t);
+    ASSERT_TRUE(s.ok) << s.error;
+    ASSERT_EQ(s.sample.flag, SolutionFlag::kOk);
+    if (i == 0) continue;
+    moving += s.moving;
+    // What the former fixed threshold, 0.05°/s between two polls' bins, would have said.
+    if (i > 1) {
+      const double sep = separation_rad(last.ha_rad, last.dec_rad, s.sample.pointing.ha_rad,
+                                        s.sample.pointing.dec_rad);
+      slow += sep / 0.2 > 0.05 * kDeg;
+    }
+    last = s.sample.pointing;
+  }
+  EXPECT_EQ(moving, 0) << "of " << polls - 1 << " updates at rest";
+  EXPECT_GT(slow, 0) << "the fixed threshold, for comparison, flags some at rest";
+
+  // A slew at 0.5°/s: 0.5° over the 1 s baseline, far above 4 × √2 × ≈ 60″ = 0.09°.
+  sim->set_slew_rate(0.5 * kDeg);
+  ASSERT_TRUE(sim->set_target({0.7, 0.4 - 20 * kDeg}, false, t).ok());
+  int slewing = 0, during = 0;
+  for (; sim->moving(t + 0.2); t += 0.2) {
+    slewing += core.update(t + 0.2).moving;
+    ++during;
+  }
+  EXPECT_GT(during, 150);
+  EXPECT_GE(slewing, during - 1);  // the first poll sees 0.1° of it
+  // At rest again: still once the baseline (1 s) has passed the stop.
+  for (double dt = 0.4; dt < 1.5; dt += 0.2) core.update(t + dt);
+  EXPECT_FALSE(core.update(t + 1.6).moving);
+}
+
+TEST(DriverCore, ATubeOnlySolutionIsAnAlertWithItsReason) {
+  SimulatedSource::Options o;
+  o.hour_node = 0;  // the model has an hour-axis sensor, its node is not read
+  o.slew_rate_rad_s = 1000;
+  auto sim_owned = std::make_unique<SimulatedSource>(o);
+  SimulatedSource* sim = sim_owned.get();
+  DriverCore core(std::move(sim_owned));
+  DriverConfig c;
+  c.site = {47.9 * kDeg, 19 * kDeg, 0};
+  ASSERT_TRUE(core.set_config(c).ok());
+  sim->truth(kT0);
+  ASSERT_TRUE(sim->set_target({2 * 15 * kDeg, 40 * kDeg}, false, kT0).ok());
+  const Snapshot s = core.update(kT0 + 1);
+  ASSERT_TRUE(s.ok);
+  EXPECT_EQ(s.sample.flag, SolutionFlag::kAmbiguous);
+  EXPECT_NE(s.sky_alert.find("ambiguous"), std::string::npos) << s.sky_alert;
+  EXPECT_NE(s.sky_alert.find("HOUR_NODE"), std::string::npos) << s.sky_alert;
+  EXPECT_NE(s.bin_alert.find("ambiguous"), std::string::npos);
+  // The altitude needs the tube alone: the horizon state is still known.
+  EXPECT_EQ(s.horizon, HorizonState::kAbove);
+}
+
+TEST(DriverCore, AnInconsistentReadingMakesTheHorizonUnknown) {
+  Fixture f;
+  f.source->script = {at_altitude(30)};
+  ASSERT_EQ(f.core.update(kT0).horizon, HorizonState::kAbove);
+  live::Bin broken = at_altitude(30);
+  broken.raw_g *= 1.3;  // |a| = 1.3 g at rest: no attitude reads that
+  f.source->script = {broken};
+  const Snapshot s = f.core.update(kT0 + 1);
+  ASSERT_TRUE(s.ok);
+  EXPECT_EQ(s.sample.flag, SolutionFlag::kInconsistent);
+  EXPECT_EQ(s.horizon, HorizonState::kUnknown);
+  EXPECT_TRUE(s.horizon_changed);
+  EXPECT_NE(s.sky_alert.find("inconsistent"), std::string::npos);
+}
+
+TEST(DriverCore, NoSolutionIsAnAlertOnBothCoordinates) {
+  Fixture f;
+  f.source->script = {Status(StatusCode::kUnavailable, "node 1 did not answer")};
+  const Snapshot s = f.core.update(kT0);
+  EXPECT_EQ(s.sky_alert, "no solution: node 1 did not answer");
+  EXPECT_EQ(s.bin_alert, s.sky_alert);
+}
+
+TEST(DriverCore, ASiteLatitudeThatDisagreesWithTheModelIsAnAlert) {
+  Fixture f;  // the model is at 47.9°
+  f.source->script = {at_altitude(40)};
+  DriverConfig c;
+  c.site = {47.95 * kDeg, 19 * kDeg, 0};
+  ASSERT_TRUE(f.core.set_config(c).ok());
+  Snapshot s = f.core.update(kT0);
+  EXPECT_EQ(s.sky_alert.find("site"), std::string::npos) << s.sky_alert;
+  EXPECT_EQ(s.bin_alert.find("site"), std::string::npos);
+  c.site.latitude_rad = 30 * kDeg;
+  ASSERT_TRUE(f.core.set_config(c).ok());
+  s = f.core.update(kT0 + 1);
+  EXPECT_NE(s.sky_alert.find("site latitude"), std::string::npos) << s.sky_alert;
+  EXPECT_NE(s.sky_alert.find("47.9000"), std::string::npos) << s.sky_alert;
+  EXPECT_EQ(s.bin_alert, s.sky_alert);
 }
 
 TEST(DriverCore, FlagNamesMatchThePointingSolveColumn) {

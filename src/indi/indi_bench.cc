@@ -15,6 +15,7 @@
 #include <numbers>
 #include <vector>
 
+#include "core/units.h"
 #include "indi/driver_core.h"
 #include "indi/sim_source.h"
 #include "mount/optical_axis.h"
@@ -24,8 +25,8 @@ using namespace plumb;
 using namespace plumb::indi;
 
 int main() {
-  constexpr double kDeg = std::numbers::pi / 180;
-  constexpr double kArcsec = kDeg / 3600;
+  using plumb::units::kArcsec;
+  using plumb::units::kDeg;
   const double t0 = 1797109200.0;  // 2026-12-12T21:00:00Z
   const int n = 3000;
 

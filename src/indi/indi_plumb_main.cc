@@ -1,16 +1,20 @@
 // indi_plumb: plumb's live pointing as an INDI telescope device.
 //
 // A position sensor, like INDI's digital-setting-circles driver: it reports where the tube
-// points and claims no motion it cannot perform (no goto, sync, park, tracking or abort).
-// Everything numerical happens in DriverCore (driver_core.h) and the PositionSource behind
-// it; this file only maps their values onto INDI properties. The property layout is in
-// docs/indi.md.
+// points and claims no motion it cannot perform (no goto, sync, park, tracking or abort of its
+// own). Its one action is on another device: a horizon trip aborts the snooped mount
+// (LimitGuard, limit_guard.h), through a client connection to the INDI server (MountClient
+// below), as indi_watchdog acts on the devices it watches. Everything numerical happens in
+// DriverCore (driver_core.h) and the PositionSource behind it; this file only maps their
+// values onto INDI properties. The property layout is in docs/indi.md.
+#include <libindi/baseclient.h>
 #include <libindi/indicom.h>
 #include <libindi/indidriver.h>
 #include <libindi/inditelescope.h>
 #include <libindi/lilxml.h>
 #include <libnova/julian_day.h>
 
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstring>
@@ -19,8 +23,10 @@
 #include <optional>
 #include <string>
 
+#include "core/units.h"
 #include "indi/bridge_source.h"
 #include "indi/driver_core.h"
+#include "indi/limit_guard.h"
 #include "indi/sim_source.h"
 #include "io/csv.h"
 #include "mount/model.h"
@@ -31,16 +37,17 @@ namespace {
 using plumb::indi::DriverConfig;
 using plumb::indi::DriverCore;
 using plumb::indi::HorizonState;
+using plumb::indi::LimitGuard;
 using plumb::indi::PierSide;
 using plumb::indi::SensorSample;
 using plumb::indi::SimulatedSource;
 using plumb::indi::Snapshot;
 using plumb::indi::SolutionFlag;
 
-constexpr double kDeg = std::numbers::pi / 180.0;
-constexpr double kHour = std::numbers::pi / 12.0;
+using plumb::units::kArcsec;
+using plumb::units::kDeg;
+using plumb::units::kHourAngle;
 constexpr double kUnixEpochJd = 2440587.5;
-constexpr double kArcsecPerRad = 206264.80624709636;
 // Between polls the averaging reads the source at the nodes' bin rate (0.1 s bins), so that
 // the average holds every bin whatever POLLING_PERIOD is.
 constexpr int kSamplePeriodMs = 100;
@@ -72,6 +79,52 @@ const char* const kSensorMembers[][2] = {
 };
 constexpr int kSensorMemberCount = sizeof(kSensorMembers) / sizeof(kSensorMembers[0]);
 
+// A client connection to the INDI server, watching only the mount, used to send it
+// TELESCOPE_ABORT_MOTION (a driver cannot send another driver a new value through its own
+// connection). The switch vector is built here, so an abort needs no property cache; the
+// server routes it to whichever driver defines that device. BaseClient reads on its own
+// thread: only `connected_` is shared with the driver's event loop.
+class MountClient : public INDI::BaseClient {
+ public:
+  explicit MountClient(const std::string& device) : device_(device) {
+    watchDevice(device_.c_str());  // the server then sends this client that device's traffic only
+  }
+  ~MountClient() override {
+    if (connected_) disconnectServer();
+  }
+
+  // Connects if not connected; blocking, at most 1 s.
+  plumb::Status connect(const std::string& host, int port) {
+    if (connected_) return plumb::Status::Ok();
+    setServer(host.c_str(), static_cast<unsigned int>(port));
+    setConnectionTimeout(1, 0);
+    if (!connectServer())
+      return plumb::Status(plumb::StatusCode::kUnavailable,
+                           "cannot reach the INDI server at " + host + ":" + std::to_string(port) +
+                               " (set it in Snoop → INDI server, PLUMB_INDI_SERVER)");
+    return plumb::Status::Ok();
+  }
+
+  void abort() {
+    INDI::PropertySwitch sw{1};
+    sw[0].fill("ABORT", "Abort", ISS_ON);
+    sw.fill(device_.c_str(), "TELESCOPE_ABORT_MOTION", "Abort Motion", "", IP_RW, ISR_ATMOST1, 60,
+            IPS_IDLE);
+    sendNewSwitch(sw);
+  }
+
+  bool connected() const { return connected_; }
+  const std::string& device() const { return device_; }
+
+ protected:
+  void serverConnected() override { connected_ = true; }
+  void serverDisconnected(int) override { connected_ = false; }
+
+ private:
+  std::string device_;
+  std::atomic<bool> connected_{false};
+};
+
 class PlumbTelescope : public INDI::Telescope {
  public:
   PlumbTelescope() {
@@ -87,6 +140,9 @@ class PlumbTelescope : public INDI::Telescope {
     INDI::Telescope::initProperties();
     // A position sensor: clients read the coordinates, they cannot command a move.
     EqNP.p = IP_RO;
+    // TELESCOPE_INFO: 0 means "not given" here (INDI's minimum of 10 mm makes a saved 0 an
+    // Alert, "Invalid range for Aperture", when the config is loaded).
+    for (int i = 0; i < 4; ++i) ScopeParametersN[i].min = 0;
 
     HorizontalNP[0].fill("AZ", "Az (dd:mm:ss)", "%010.6m", 0, 360, 0, 0);
     HorizontalNP[1].fill("ALT", "Alt (dd:mm:ss)", "%010.6m", -90, 90, 0, 0);
@@ -162,6 +218,16 @@ class PlumbTelescope : public INDI::Telescope {
     SnoopTP[0].fill("MOUNT_DEVICE", "Mount driver to compare", "");
     SnoopTP.fill(getDeviceName(), "PLUMB_SNOOP", "Compare with", kSnoopTab, IP_RW, 60, IPS_IDLE);
 
+    LimitActionSP[0].fill("REPORT", "Report only", ISS_OFF);
+    LimitActionSP[1].fill("ABORT", "Abort the snooped mount", ISS_ON);
+    LimitActionSP.fill(getDeviceName(), "PLUMB_LIMIT_ACTION", "At the horizon limit",
+                       MAIN_CONTROL_TAB, IP_RW, ISR_1OFMANY, 60, IPS_IDLE);
+
+    ServerTP[0].fill("HOST", "INDI server host", "localhost");
+    ServerTP[1].fill("PORT", "INDI server port", "7624");
+    ServerTP.fill(getDeviceName(), "PLUMB_INDI_SERVER", "INDI server (to abort)", kSnoopTab, IP_RW,
+                  60, IPS_IDLE);
+
     MountDiffNP[0].fill("MOUNT_RA", "Mount RA (hh:mm:ss)", "%010.6m", 0, 24, 0, 0);
     MountDiffNP[1].fill("MOUNT_DEC", "Mount Dec (dd:mm:ss)", "%010.6m", -90, 90, 0, 0);
     MountDiffNP[2].fill("DRA_ARCSEC", "Sensors − mount, RA·cos δ (″)", "%.1f", -1e7, 1e7, 0, 0);
@@ -196,19 +262,28 @@ class PlumbTelescope : public INDI::Telescope {
     load_saved(AtmosphereNP);
     load_saved(AveragingNP);
     load_saved(SnoopTP);
+    load_saved(ServerTP);
+    load_saved(LimitActionSP);
     start_snoop();
     return true;
   }
 
+  // Every property is defined once per getProperties. After the first call, INDI::Telescope's
+  // would define TELESCOPE_INFO and SCOPE_CONFIG_NAME a second time (DefaultDevice defines
+  // every registered property, then Telescope its own again) and reload their config; and the
+  // properties defined here are registered by then, so DefaultDevice defines them.
   void ISGetProperties(const char* dev) override {
+    if (properties_defined_) {
+      INDI::DefaultDevice::ISGetProperties(dev);
+      return;
+    }
     INDI::Telescope::ISGetProperties(dev);
-    defineProperty(&BridgeTP);
-    defineProperty(&NodesNP);
-    defineProperty(&FilesTP);
-    defineProperty(&LimitNP);
-    defineProperty(&AtmosphereNP);
-    defineProperty(&AveragingNP);
-    defineProperty(&SnoopTP);
+    for (INDI::Property p :
+         {INDI::Property(BridgeTP), INDI::Property(NodesNP), INDI::Property(FilesTP),
+          INDI::Property(LimitNP), INDI::Property(AtmosphereNP), INDI::Property(AveragingNP),
+          INDI::Property(LimitActionSP), INDI::Property(SnoopTP), INDI::Property(ServerTP)})
+      defineProperty(p);
+    properties_defined_ = true;
   }
 
   bool updateProperties() override {
@@ -242,7 +317,7 @@ class PlumbTelescope : public INDI::Telescope {
     for (INDI::Property p :
          {INDI::Property(BridgeTP), INDI::Property(NodesNP), INDI::Property(FilesTP),
           INDI::Property(LimitNP), INDI::Property(AtmosphereNP), INDI::Property(AveragingNP),
-          INDI::Property(SnoopTP)})
+          INDI::Property(SnoopTP), INDI::Property(ServerTP), INDI::Property(LimitActionSP)})
       p.save(fp);
     return true;
   }
@@ -277,10 +352,11 @@ class PlumbTelescope : public INDI::Telescope {
         if (isConnected()) LOG_INFO("Reconnect for the new setting to take effect.");
         return true;
       }
-      if (SnoopTP.isNameMatch(name)) {
-        SnoopTP.update(texts, names, n);
-        SnoopTP.setState(IPS_OK);
-        SnoopTP.apply();
+      if (SnoopTP.isNameMatch(name) || ServerTP.isNameMatch(name)) {
+        INDI::PropertyText& p = SnoopTP.isNameMatch(name) ? SnoopTP : ServerTP;
+        p.update(texts, names, n);
+        p.setState(IPS_OK);
+        p.apply();
         start_snoop();
         return true;
       }
@@ -288,13 +364,44 @@ class PlumbTelescope : public INDI::Telescope {
     return INDI::Telescope::ISNewText(dev, name, texts, names, n);
   }
 
+  bool ISNewSwitch(const char* dev, const char* name, ISState* states, char* names[],
+                   int n) override {
+    if (dev != nullptr && std::strcmp(dev, getDeviceName()) == 0 &&
+        LimitActionSP.isNameMatch(name)) {
+      LimitActionSP.update(states, names, n);
+      LimitActionSP.setState(IPS_OK);
+      LimitActionSP.apply();
+      LOGF_INFO("At the horizon limit: %s.",
+                abort_selected() ? "abort the snooped mount" : "report only");
+      start_snoop();
+      return true;
+    }
+    return INDI::Telescope::ISNewSwitch(dev, name, states, names, n);
+  }
+
   bool ISSnoopDevice(XMLEle* root) override {
     const char* device = findXMLAttValu(root, "device");
     const char* property = findXMLAttValu(root, "name");
     const char* mount = SnoopTP[0].getText();
-    if (mount != nullptr && mount[0] != '\0' && std::strcmp(device, mount) == 0 &&
-        std::strcmp(property, "EQUATORIAL_EOD_COORD") == 0) {
+    if (mount == nullptr || mount[0] == '\0' || std::strcmp(device, mount) != 0)
+      return INDI::Telescope::ISSnoopDevice(root);
+    if (std::strcmp(tagXMLEle(root), "delProperty") == 0) {
+      // The mount disconnected (or was removed): nothing is known of it any more.
+      guard_.forget_mount();
+      mount_known_ = false;
+      if (core_) core_->clear_mount_position();
+      return true;
+    }
+    if (std::strcmp(property, "EQUATORIAL_EOD_COORD") == 0) {
       snooped_mount(root);
+      return true;
+    }
+    if (std::strcmp(property, "TARGET_EOD_COORD") == 0) {
+      snooped_target(root);
+      return true;
+    }
+    if (std::strcmp(property, "TELESCOPE_PIER_SIDE") == 0) {
+      snooped_pier_side(root);
       return true;
     }
     return INDI::Telescope::ISSnoopDevice(root);
@@ -321,6 +428,7 @@ class PlumbTelescope : public INDI::Telescope {
     apply_config();
     SetTimer(getCurrentPollingPeriod());
     sample_timer_ = IEAddPeriodicTimer(kSamplePeriodMs, &PlumbTelescope::sample_tick, this);
+    start_snoop();
     return true;
   }
 
@@ -329,6 +437,10 @@ class PlumbTelescope : public INDI::Telescope {
     sample_timer_ = -1;
     core_.reset();
     sim_ = nullptr;
+    client_.reset();
+    guard_.set_enabled(false);
+    following_ = false;
+    sim_start_.reset();
     return true;
   }
 
@@ -336,9 +448,13 @@ class PlumbTelescope : public INDI::Telescope {
 
   bool updateLocation(double latitude, double longitude, double elevation) override {
     if (std::abs(latitude) > 90) return false;
+    const bool moved = latitude != m_Location.latitude;
     m_Location.latitude = latitude;
     m_Location.longitude = longitude;
     m_Location.elevation = elevation;
+    // The simulated telescope stands at the site: a new latitude is a new simulated mount,
+    // pointing where the old one did (its mechanical angles).
+    if (moved && sim_ != nullptr) rebuild_simulation();
     apply_config();
     return true;
   }
@@ -363,26 +479,34 @@ class PlumbTelescope : public INDI::Telescope {
       FlagTP[0].setText(plumb::indi::solution_flag_name(s.sample.flag));
       FlagTP.setState(IPS_ALERT);
       FlagTP.apply();
-      HorizonNP.setState(IPS_IDLE);
-      HorizonNP.apply();
-      return false;
+      publish_eq(EqN[AXIS_RA].value, EqN[AXIS_DE].value, s.sky_alert, eq_alert_);
+      publish_alert(HorizontalNP, s.bin_alert, horizontal_alert_);
+      publish_horizon(s);
+      act_on_limit(s, now);
+      return true;  // the coordinates are Alert already, with the reason
     }
     last_error_.clear();
 
     // Motion, Az/Alt and pier side follow every bin; RA/Dec is the averaged position.
-    update_motion_state(s);
-    NewRaDec(s.sky.ra_rad / kHour, s.sky.dec_rad / kDeg);
+    TrackState = s.moving ? SCOPE_SLEWING : SCOPE_IDLE;
+    publish_eq(s.sky.ra_rad / kHourAngle, s.sky.dec_rad / kDeg, s.sky_alert, eq_alert_);
 
     HorizontalNP[0].setValue(s.bin_sky.az_rad / kDeg);
     HorizontalNP[1].setValue(s.bin_sky.alt_rad / kDeg);
-    HorizontalNP.setState(IPS_OK);
-    HorizontalNP.apply();
+    if (s.bin_alert.empty()) {
+      HorizontalNP.setState(IPS_OK);
+      HorizontalNP.apply();
+      horizontal_alert_.clear();
+    } else {
+      publish_alert(HorizontalNP, s.bin_alert, horizontal_alert_);
+    }
 
     setPierSide(s.bin_sky.pier == PierSide::kEast   ? PIER_EAST
                 : s.bin_sky.pier == PierSide::kWest ? PIER_WEST
                                                     : PIER_UNKNOWN);
 
     publish_horizon(s);
+    act_on_limit(s, now);
     publish_solution(s);
     publish_average(s);
     for (const SensorSample& sensor : s.sample.sensors)
@@ -397,6 +521,14 @@ class PlumbTelescope : public INDI::Telescope {
     for (size_t i = 0; i < p.size(); ++i)
       if (IUGetConfigText(getDeviceName(), p.getName(), p[i].getName(), text, sizeof text) == 0)
         p[i].setText(text);
+  }
+
+  void load_saved(INDI::PropertySwitch& p) {
+    for (size_t i = 0; i < p.size(); ++i) {
+      ISState v = ISS_OFF;
+      if (IUGetConfigSwitch(getDeviceName(), p.getName(), p[i].getName(), &v) == 0)
+        p[i].setState(v);
+    }
   }
 
   void load_saved(INDI::PropertyNumber& p) {
@@ -419,6 +551,11 @@ class PlumbTelescope : public INDI::Telescope {
 
   plumb::Result<plumb::mount::MountModel> load_model() {
     const char* path = FilesTP[0].getText();
+    if (path == nullptr || path[0] == '\0')
+      return plumb::Status(plumb::StatusCode::kInvalidInput,
+                           "no mount model: set Plumb → Files → Mount model (PLUMB_FILES.MODEL) "
+                           "to the model.json that `plumb pointing fit` wrote, or turn on "
+                           "simulation mode");
     plumb::Result<std::string> text = read_file("mount model", path);
     if (!text.ok()) return text.status();
     plumb::Result<plumb::mount::MountModel> m = plumb::mount::parse_model_json(text.value());
@@ -451,14 +588,18 @@ class PlumbTelescope : public INDI::Telescope {
   plumb::Result<std::unique_ptr<plumb::indi::PositionSource>> make_simulated_source() {
     SimulatedSource::Options options;
     options.bin_period_s = 0.1;  // a node's bins: the driver reads each once or more
-    if (m_Location.latitude != 0) options.latitude_rad = m_Location.latitude * kDeg;
+    // At the site, whatever the site is (INDI's default is 0°, 0°): the simulated mount follows
+    // GEOGRAPHIC_COORD (updateLocation rebuilds it).
+    options.latitude_rad = m_Location.latitude * kDeg;
     options.tube_node = int(NodesNP[0].getValue());
     options.hour_node = int(NodesNP[1].getValue());
     if (FilesTP[0].getText() != nullptr && FilesTP[0].getText()[0] != '\0') {
       plumb::Result<plumb::mount::MountModel> model = load_model();
       if (!model.ok()) return model.status();
       options.model = model.value();
+      options.model->latitude_rad = options.latitude_rad;
     }
+    if (sim_start_) options.start = *sim_start_;
     auto sim = std::make_unique<SimulatedSource>(options);
     sim_ = sim.get();
     return std::unique_ptr<plumb::indi::PositionSource>(std::move(sim));
@@ -514,27 +655,219 @@ class PlumbTelescope : public INDI::Telescope {
       LOGF_ERROR("Configuration not applied: %s", st.message().c_str());
   }
 
+  bool abort_selected() const { return LimitActionSP[1].getState() == ISS_ON; }
+
+  std::string mount_device() const {
+    const char* mount = SnoopTP[0].getText();
+    return mount == nullptr ? "" : mount;
+  }
+
+  // (Re)starts snooping the mount named in PLUMB_SNOOP and, when connected with the abort
+  // action, its client connection (made now, so that an abort does not wait for it).
   void start_snoop() {
     if (core_) core_->clear_mount_position();
     MountDiffNP.setState(IPS_IDLE);
-    const char* mount = SnoopTP[0].getText();
-    if (mount != nullptr && mount[0] != '\0') {
-      IDSnoopDevice(mount, "EQUATORIAL_EOD_COORD");
-      LOGF_INFO("Comparing with mount driver '%s'.", mount);
+    guard_.forget_mount();
+    mount_known_ = false;
+    mount_pier_east_.reset();
+    const std::string mount = mount_device();
+    if (!mount.empty()) {
+      for (const char* p : {"EQUATORIAL_EOD_COORD", "TARGET_EOD_COORD", "TELESCOPE_PIER_SIDE"})
+        IDSnoopDevice(mount.c_str(), p);
+      LOGF_INFO("Comparing with mount driver '%s'.", mount.c_str());
+    }
+    const bool acting = core_ != nullptr && abort_selected() && !mount.empty();
+    guard_.set_enabled(acting);
+    if (!acting || (client_ && client_->device() != mount)) client_.reset();
+    if (!acting) {
+      LimitActionSP.setState(IPS_IDLE);
+      LimitActionSP.apply();
+      if (core_ && abort_selected())
+        LOG_WARN(
+            "The horizon limit cannot stop a mount: name its driver in Snoop → Compare "
+            "with (PLUMB_SNOOP.MOUNT_DEVICE).");
+      return;
+    }
+    if (!client_) client_ = std::make_unique<MountClient>(mount);
+    const plumb::Status st = client_->connect(ServerTP[0].getText(), server_port());
+    if (!st.ok()) {
+      LOGF_WARN("Horizon limit: %s; tried again when an abort is due.", st.message().c_str());
+      LimitActionSP.setState(IPS_ALERT);
+    } else {
+      LOGF_INFO("Horizon limit: a trip aborts mount '%s' (client connection to %s:%d).",
+                mount.c_str(), ServerTP[0].getText(), server_port());
+      LimitActionSP.setState(IPS_OK);
+    }
+    LimitActionSP.apply();
+  }
+
+  int server_port() const {
+    const char* p = ServerTP[1].getText();
+    return p == nullptr ? 0 : std::atoi(p);
+  }
+
+  // Carries out (and logs) what the guard decided.
+  void carry_out(const LimitGuard::Decision& d, double alt_rad, double trip_rad) {
+    if (d.kind == LimitGuard::Decision::kNone) return;
+    const std::string mount = mount_device();
+    const char* why = plumb::indi::limit_reason_text(d.reason);
+    if (d.kind == LimitGuard::Decision::kAllow) {
+      LOGF_INFO("Horizon limit: the slew of '%s' is let through: %s.", mount.c_str(), why);
+      return;
+    }
+    if (!client_) client_ = std::make_unique<MountClient>(mount);
+    const plumb::Status st = client_->connect(ServerTP[0].getText(), server_port());
+    if (!st.ok()) {
+      LOGF_ERROR("Horizon limit: could NOT abort mount '%s' (%s): %s", mount.c_str(), why,
+                 st.message().c_str());
+      LimitActionSP.setState(IPS_ALERT);
+      LimitActionSP.apply();
+      return;
+    }
+    client_->abort();
+    LOGF_WARN(
+        "Horizon limit: TELESCOPE_ABORT_MOTION sent to '%s': %s (tube at %.3f°, trip "
+        "altitude %.3f°).",
+        mount.c_str(), why, alt_rad / kDeg, trip_rad / kDeg);
+    LimitActionSP.setState(IPS_BUSY);
+    LimitActionSP.apply();
+  }
+
+  // The limit action on each reading: `stop` is below the limit or unknown.
+  void act_on_horizon(HorizonState state, double alt_rad, double trip_rad, double now) {
+    if (!core_) return;
+    if (state != HorizonState::kUnknown)
+      guard_.set_clear_altitude(trip_rad + core_->config().horizon_hysteresis_rad);
+    const bool stop = state != HorizonState::kAbove;
+    carry_out(guard_.on_horizon(stop, now), alt_rad, trip_rad);
+    if (!stop && LimitActionSP.getState() == IPS_BUSY) {
+      LimitActionSP.setState(IPS_OK);
+      LimitActionSP.apply();
     }
   }
 
-  void snooped_mount(XMLEle* root) {
-    double ra_h = NAN, dec_deg = NAN;
+  void act_on_limit(const Snapshot& s, double now) {
+    act_on_horizon(s.horizon, s.sample.alt_rad, s.horizon_trip_rad, now);
+  }
+
+  // Turns a coordinate property Alert with `reason` as its message, sent when it changes.
+  void publish_alert(INDI::PropertyNumber& p, const std::string& reason, std::string& last) {
+    p.setState(IPS_ALERT);
+    if (reason != last) {
+      LOGF_WARN("%s not valid: %s.", p.getName(), reason.c_str());
+      p.apply("%s not valid: %s", p.getName(), reason.c_str());
+    } else {
+      p.apply();
+    }
+    last = reason;
+  }
+
+  // The same for EQUATORIAL_EOD_COORD (INDI::Telescope's, an old-style vector), whose state is
+  // otherwise Busy while the sensors see motion and Idle at rest. Sent at every poll (not with
+  // NewRaDec's change threshold, which would keep an Alert up once the position is valid).
+  void publish_eq(double ra_h, double dec_deg, const std::string& reason, std::string& last) {
+    EqN[AXIS_RA].value = ra_h;
+    EqN[AXIS_DE].value = dec_deg;
+    if (reason.empty()) {
+      EqNP.s = TrackState == SCOPE_SLEWING ? IPS_BUSY : IPS_IDLE;
+      IDSetNumber(&EqNP, nullptr);
+    } else if (reason != last) {
+      EqNP.s = IPS_ALERT;
+      LOGF_WARN("%s not valid: %s.", EqNP.name, reason.c_str());
+      IDSetNumber(&EqNP, "%s not valid: %s", EqNP.name, reason.c_str());
+    } else {
+      EqNP.s = IPS_ALERT;
+      IDSetNumber(&EqNP, nullptr);
+    }
+    last = reason;
+  }
+
+  // The observed place of a JNow position now, with the driver's site, clock and atmosphere.
+  plumb::indi::HaDec observed_now(double ra_rad, double dec_rad, double now) const {
+    const DriverConfig& c = core_->config();
+    return plumb::indi::jnow_to_observed(ra_rad, dec_rad, c.site, now + c.clock_offset_s,
+                                         c.atmosphere);
+  }
+
+  static double altitude_of(const plumb::indi::HaDec& p, double latitude_rad) {
+    return std::asin(std::sin(latitude_rad) * std::sin(p.dec_rad) +
+                     std::cos(latitude_rad) * std::cos(p.dec_rad) * std::cos(p.ha_rad));
+  }
+
+  // RA (h) and Dec (°) of a snooped coordinate vector; false when either is missing.
+  static bool ra_dec_of(XMLEle* root, double* ra_h, double* dec_deg) {
+    *ra_h = *dec_deg = NAN;
     for (XMLEle* ep = nextXMLEle(root, 1); ep != nullptr; ep = nextXMLEle(root, 0)) {
       const char* member = findXMLAttValu(ep, "name");
       double v = 0;
       if (f_scansexa(pcdataXMLEle(ep), &v) != 0) continue;
-      if (std::strcmp(member, "RA") == 0) ra_h = v;
-      if (std::strcmp(member, "DEC") == 0) dec_deg = v;
+      if (std::strcmp(member, "RA") == 0) *ra_h = v;
+      if (std::strcmp(member, "DEC") == 0) *dec_deg = v;
     }
-    if (!core_ || std::isnan(ra_h) || std::isnan(dec_deg)) return;
-    core_->set_mount_position(ra_h * kHour, dec_deg * kDeg);
+    return !std::isnan(*ra_h) && !std::isnan(*dec_deg);
+  }
+
+  void snooped_mount(XMLEle* root) {
+    double ra_h = NAN, dec_deg = NAN;
+    if (!core_ || !ra_dec_of(root, &ra_h, &dec_deg)) return;
+    const double now = system_now_unix_s();
+    core_->set_mount_position(ra_h * kHourAngle, dec_deg * kDeg);
+    mount_known_ = true;
+    follow_in_simulation(ra_h * kHourAngle, dec_deg * kDeg, now);
+    const char* state = findXMLAttValu(root, "state");
+    const bool slewing = state != nullptr && std::strcmp(state, "Busy") == 0;
+    carry_out(guard_.on_motion(slewing, now), last_alt_rad_, last_trip_rad_);
+  }
+
+  void snooped_target(XMLEle* root) {
+    double ra_h = NAN, dec_deg = NAN;
+    if (!core_ || !ra_dec_of(root, &ra_h, &dec_deg)) return;
+    const double now = system_now_unix_s();
+    const double alt = altitude_of(observed_now(ra_h * kHourAngle, dec_deg * kDeg, now),
+                                   core_->config().site.latitude_rad);
+    carry_out(guard_.on_target(alt, now), last_alt_rad_, last_trip_rad_);
+  }
+
+  void snooped_pier_side(XMLEle* root) {
+    for (XMLEle* ep = nextXMLEle(root, 1); ep != nullptr; ep = nextXMLEle(root, 0)) {
+      const char* member = findXMLAttValu(ep, "name");
+      const bool on = std::strncmp(pcdataXMLEle(ep), "On", 2) == 0;
+      if (on && std::strcmp(member, "PIER_EAST") == 0) mount_pier_east_ = true;
+      if (on && std::strcmp(member, "PIER_WEST") == 0) mount_pier_east_ = false;
+    }
+  }
+
+  // Simulation mode with a snooped mount: the simulated tube is put where the mount reports
+  // it points (its JNow position made observed with this driver's site, clock and
+  // atmosphere), on the side of the pier the mount reports (in this driver's convention,
+  // pier_side() in sky.h); so the simulated sensors follow the mount driver, one step per
+  // report of its coordinates.
+  void follow_in_simulation(double ra_rad, double dec_rad, double now) {
+    if (sim_ == nullptr) return;
+    const plumb::indi::HaDec observed = observed_now(ra_rad, dec_rad, now);
+    const bool normal_east = std::sin(observed.ha_rad) > 0;
+    const bool flipped = mount_pier_east_.has_value() && *mount_pier_east_ != normal_east;
+    const plumb::Result<plumb::indi::MechanicalAngles> m = sim_->place(observed, flipped, now);
+    if (!m.ok() && following_error_ != m.status().message())
+      LOGF_WARN("The simulated mount cannot follow '%s' there: %s", mount_device().c_str(),
+                m.status().message().c_str());
+    following_error_ = m.ok() ? "" : m.status().message();
+    if (!following_) LOGF_INFO("The simulated mount follows mount '%s'.", mount_device().c_str());
+    following_ = true;
+  }
+
+  // Simulation mode: a new site means a new simulated mount (at the new latitude), pointing
+  // where the old one did.
+  void rebuild_simulation() {
+    const double now = system_now_unix_s();
+    sim_start_ = sim_->truth(now);
+    plumb::Result<std::unique_ptr<plumb::indi::PositionSource>> source = make_simulated_source();
+    if (!source.ok()) {
+      LOGF_ERROR("The simulated mount stays where it was: %s", source.status().message().c_str());
+      return;
+    }
+    core_ = std::make_unique<DriverCore>(std::move(source).value());
+    LOGF_INFO("The simulated mount now stands at latitude %.4f°.", m_Location.latitude);
   }
 
   bool start_sim_move() {
@@ -543,10 +876,16 @@ class PlumbTelescope : public INDI::Telescope {
       SimTargetNP.apply("The simulated mount exists only in simulation mode, when connected.");
       return false;
     }
+    if (following_) {
+      SimTargetNP.setState(IPS_ALERT);
+      SimTargetNP.apply("The simulated mount follows mount '%s': move that one.",
+                        mount_device().c_str());
+      return false;
+    }
     const double now = system_now_unix_s();
     sim_->set_slew_rate(SimTargetNP[3].getValue() * kDeg);
     const plumb::Result<plumb::indi::MechanicalAngles> target =
-        sim_->set_target({SimTargetNP[0].getValue() * kHour, SimTargetNP[1].getValue() * kDeg},
+        sim_->set_target({SimTargetNP[0].getValue() * kHourAngle, SimTargetNP[1].getValue() * kDeg},
                          SimTargetNP[2].getValue() >= 0.5, now);
     if (!target.ok()) {
       SimTargetNP.setState(IPS_ALERT);
@@ -564,7 +903,7 @@ class PlumbTelescope : public INDI::Telescope {
     SimTruthNP[0].setValue(truth.ha_rad / kDeg);
     SimTruthNP[1].setValue(truth.dec_rad / kDeg);
     const plumb::indi::HaDec pointing = sim_->true_pointing(now);
-    SimTruthNP[2].setValue(pointing.ha_rad / kHour);
+    SimTruthNP[2].setValue(pointing.ha_rad / kHourAngle);
     SimTruthNP[3].setValue(pointing.dec_rad / kDeg);
     SimTruthNP.setState(IPS_OK);
     SimTruthNP.apply();
@@ -574,42 +913,34 @@ class PlumbTelescope : public INDI::Telescope {
     }
   }
 
-  // The sensors see motion: Busy while the tube turns faster than a slew threshold.
-  void update_motion_state(const Snapshot& s) {
-    constexpr double kSlewingRadPerS = 0.05 * kDeg;
-    if (have_last_ && s.utc_unix_s > last_time_s_) {
-      const double sep = plumb::indi::separation_rad(last_ha_rad_, last_dec_rad_, s.bin_sky.ha_rad,
-                                                     s.bin_sky.dec_rad);
-      TrackState =
-          sep / (s.utc_unix_s - last_time_s_) > kSlewingRadPerS ? SCOPE_SLEWING : SCOPE_IDLE;
-    }
-    have_last_ = true;
-    last_time_s_ = s.utc_unix_s;
-    last_ha_rad_ = s.bin_sky.ha_rad;
-    last_dec_rad_ = s.bin_sky.dec_rad;
-  }
-
+  // Alert below the limit and when the state is unknown (no reading, or an inconsistent one):
+  // what cannot be known to be above is treated as below.
   void publish_horizon(const Snapshot& s) {
-    HorizonNP[0].setValue(s.sample.alt_rad / kDeg);
-    HorizonNP[1].setValue(s.horizon_trip_rad / kDeg);
-    HorizonNP[2].setValue(s.horizon_margin_rad / kDeg);
-    HorizonNP.setState(s.horizon == HorizonState::kBelow   ? IPS_ALERT
-                       : s.horizon == HorizonState::kAbove ? IPS_OK
-                                                           : IPS_IDLE);
+    if (s.ok) {
+      HorizonNP[0].setValue(s.sample.alt_rad / kDeg);
+      HorizonNP[1].setValue(s.horizon_trip_rad / kDeg);
+      HorizonNP[2].setValue(s.horizon_margin_rad / kDeg);
+      last_alt_rad_ = s.sample.alt_rad;
+      last_trip_rad_ = s.horizon_trip_rad;
+    }
+    HorizonNP.setState(s.horizon == HorizonState::kAbove ? IPS_OK : IPS_ALERT);
     if (s.horizon_changed && s.horizon == HorizonState::kBelow)
       LOGF_WARN("Horizon limit crossed: the tube is at %.2f° altitude, the limit is %.2f°.",
                 s.sample.alt_rad / kDeg, core_->config().horizon_limit_rad / kDeg);
     else if (s.horizon_changed && s.horizon == HorizonState::kAbove)
       LOGF_INFO("Tube above the horizon limit (%.2f° altitude).", s.sample.alt_rad / kDeg);
+    else if (s.horizon_changed)
+      LOGF_WARN("Horizon state unknown (%s): treated as below the limit.",
+                s.ok ? "the reading is inconsistent" : s.error.c_str());
     HorizonNP.apply();
   }
 
   void publish_solution(const Snapshot& s) {
-    SolutionNP[0].setValue(s.bin_sky.ha_rad / kHour);
-    SolutionNP[1].setValue(s.bin_sky.lst_rad / kHour);
+    SolutionNP[0].setValue(s.bin_sky.ha_rad / kHourAngle);
+    SolutionNP[1].setValue(s.bin_sky.lst_rad / kHourAngle);
     SolutionNP[2].setValue(s.sample.mech.ha_rad / kDeg);
     SolutionNP[3].setValue(s.sample.mech.dec_rad / kDeg);
-    SolutionNP[4].setValue(s.sample.sigma_rad * kArcsecPerRad);
+    SolutionNP[4].setValue(s.sample.sigma_rad / kArcsec);
     SolutionNP[5].setValue(s.sample.residual_g);
     SolutionNP[6].setValue(s.sample.model_fit_rms_g);
     const bool good = s.sample.flag == SolutionFlag::kOk;
@@ -631,16 +962,25 @@ class PlumbTelescope : public INDI::Telescope {
       AverageNP.setState(IPS_IDLE);
     } else {
       AverageNP[0].setValue(double(s.average->bins));
-      AverageNP[1].setValue(s.average->solution.sigma_rad * kArcsecPerRad);
+      AverageNP[1].setValue(s.average->solution.sigma_rad / kArcsec);
       AverageNP[2].setValue(s.utc_unix_s - s.average->utc_unix_s);
       AverageNP.setState(s.average->solution.flag == SolutionFlag::kOk ? IPS_OK : IPS_ALERT);
     }
     AverageNP.apply();
   }
 
+  // Every bin: the average and the horizon switch see it, and the limit action acts on it.
   static void sample_tick(void* self) {
     auto* t = static_cast<PlumbTelescope*>(self);
-    if (t->core_) t->core_->sample(system_now_unix_s());
+    if (!t->core_) return;
+    const double now = system_now_unix_s();
+    const DriverCore::HorizonReading h = t->core_->sample(now);
+    if (!h.read) return;
+    if (h.state != HorizonState::kUnknown) {
+      t->last_alt_rad_ = h.alt_rad;
+      t->last_trip_rad_ = h.trip_alt_rad;
+    }
+    t->act_on_horizon(h.state, t->last_alt_rad_, t->last_trip_rad_, now);
   }
 
   void publish_sensor(INDI::PropertyNumber& p, const SensorSample& sensor) {
@@ -656,7 +996,7 @@ class PlumbTelescope : public INDI::Telescope {
 
   void publish_mount_difference(const Snapshot& s) {
     if (!s.mount) return;
-    MountDiffNP[0].setValue(s.mount->mount_ra_rad / kHour);
+    MountDiffNP[0].setValue(s.mount->mount_ra_rad / kHourAngle);
     MountDiffNP[1].setValue(s.mount->mount_dec_rad / kDeg);
     MountDiffNP[2].setValue(s.mount->dra_arcsec);
     MountDiffNP[3].setValue(s.mount->ddec_arcsec);
@@ -669,9 +1009,20 @@ class PlumbTelescope : public INDI::Telescope {
   SimulatedSource* sim_ = nullptr;  // owned by core_, when in simulation mode
   double clock_offset_s_ = 0;
   std::string last_error_;
-  bool have_last_ = false;
-  double last_time_s_ = 0, last_ha_rad_ = 0, last_dec_rad_ = 0;
   int sample_timer_ = -1;
+  bool properties_defined_ = false;          // ISGetProperties has run once
+  std::string eq_alert_, horizontal_alert_;  // the reasons last sent with an Alert
+
+  // The horizon limit's action on the snooped mount.
+  LimitGuard guard_;
+  std::unique_ptr<MountClient> client_;
+  double last_alt_rad_ = 0, last_trip_rad_ = 0;  // the newest bin's, for the log
+  bool mount_known_ = false;                     // its coordinates have been received
+  std::optional<bool> mount_pier_east_;          // its TELESCOPE_PIER_SIDE, if known
+  // Simulation mode.
+  bool following_ = false;  // the simulated mount follows the snooped one
+  std::string following_error_;
+  std::optional<plumb::indi::MechanicalAngles> sim_start_;  // where a rebuilt one starts
 
   INDI::PropertyNumber HorizontalNP{2};
   INDI::PropertyNumber HorizonNP{3};
@@ -687,6 +1038,8 @@ class PlumbTelescope : public INDI::Telescope {
   INDI::PropertyNumber AtmosphereNP{2};
   INDI::PropertyNumber AveragingNP{1};
   INDI::PropertyText SnoopTP{1};
+  INDI::PropertyText ServerTP{2};
+  INDI::PropertySwitch LimitActionSP{2};
   INDI::PropertyNumber MountDiffNP{5};
   INDI::PropertyNumber SimTargetNP{4};
   INDI::PropertyNumber SimTruthNP{4};

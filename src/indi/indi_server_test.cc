@@ -29,6 +29,7 @@
 #include <vector>
 
 #include "core/status.h"
+#include "core/units.h"
 #include "io/csv.h"
 #include "mount/model.h"
 #include "sim/telescope.h"
@@ -36,8 +37,8 @@
 namespace {
 
 namespace fs = std::filesystem;
-constexpr double kPi = std::numbers::pi;
-constexpr double kDeg = kPi / 180;
+using plumb::units::kDeg;
+using plumb::units::kPi;
 constexpr double kLatitudeDeg = 47.9;
 constexpr double kLongitudeDeg = 19.0;
 

@@ -4,12 +4,13 @@
 #include <cmath>
 #include <numbers>
 
+#include "core/units.h"
 #include "mount/optical_axis.h"
 
 namespace plumb::indi {
 namespace {
 
-constexpr double kPi = std::numbers::pi;
+using plumb::units::kPi;
 
 // Moves `from` towards `to` by at most `step` (both wrapped angles, the short way round).
 double approach(double from, double to, double step, bool wraps) {
@@ -73,6 +74,13 @@ Result<MechanicalAngles> SimulatedSource::set_target(const HaDec& sky, bool flip
   advance(now_unix_s);
   Result<MechanicalAngles> m = mount::mechanical_for(true_model(), sky, flipped);
   if (m.ok()) target_ = m.value();
+  return m;
+}
+
+Result<MechanicalAngles> SimulatedSource::place(const HaDec& sky, bool flipped, double now_unix_s) {
+  advance(now_unix_s);
+  Result<MechanicalAngles> m = mount::mechanical_for(true_model(), sky, flipped);
+  if (m.ok()) position_ = target_ = m.value();
   return m;
 }
 

@@ -25,6 +25,7 @@
 #include <optional>
 #include <string>
 
+#include "core/units.h"
 #include "indi/sky.h"
 #include "indi/source.h"
 #include "mount/model.h"
@@ -37,10 +38,10 @@ class SimulatedSource : public PositionSource {
   struct Options {
     // The true mount; nullopt takes sim::paper_telescope() at `latitude_rad`.
     std::optional<mount::MountModel> model;
-    double latitude_rad = 47.9 * 0.0174532925199432958;
+    double latitude_rad = 47.9 * units::kDeg;
     double noise_g = 2e-4;  // per-axis 1σ of one binned calibrated reading, g
     double ambient_c = 10;  // what both thermometers of both sensors read, °C
-    double slew_rate_rad_s = 5.0 * 0.0174532925199432958;
+    double slew_rate_rad_s = 5.0 * units::kDeg;
     MechanicalAngles start{0.0, 0.0};  // mechanical angles at start
     uint64_t seed = 1;
     int tube_node = 1;  // node ids shown with the readings
@@ -58,6 +59,10 @@ class SimulatedSource : public PositionSource {
   // the flipped one. Returns the mechanical target, or kNotConverged next to the pole (then
   // nothing moves).
   Result<MechanicalAngles> set_target(const HaDec& sky, bool flipped, double now_unix_s);
+  // Puts the mount where the optical axis points at `sky` at once (no slew): how the simulated
+  // telescope follows another mount driver's reported position (docs/indi.md, "Simulation
+  // mode"). Returns the mechanical angles, or kNotConverged next to the pole (nothing moves).
+  Result<MechanicalAngles> place(const HaDec& sky, bool flipped, double now_unix_s);
   // Stops at the current position.
   void stop(double now_unix_s);
   // Degrees per second of each axis; must be > 0.

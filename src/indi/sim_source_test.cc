@@ -6,14 +6,15 @@
 #include <numbers>
 #include <vector>
 
+#include "core/units.h"
 #include "mount/optical_axis.h"
 
 namespace plumb::indi {
 namespace {
 
-constexpr double kPi = std::numbers::pi;
-constexpr double kDeg = kPi / 180;
-constexpr double kArcsec = kDeg / 3600;
+using plumb::units::kArcsec;
+using plumb::units::kDeg;
+using plumb::units::kPi;
 constexpr double kT0 = 1797109200.0;
 
 // A perfectly aligned mount: mechanical angles are sky angles.
@@ -68,6 +69,21 @@ TEST(SimulatedSource, TheMisalignedMountPointsWhereItWasSent) {
     // Pointing east: west of the pier normally, east of it when flipped.
     EXPECT_EQ(pier_side(sim.truth(t)), flip ? PierSide::kEast : PierSide::kWest);
     EXPECT_EQ(std::abs(sim.truth(t).dec_rad) > kPi / 2, flip);
+  }
+}
+
+TEST(SimulatedSource, PlaceMovesAtOnceAndStaysThere) {
+  SimulatedSource::Options o;  // the paper's telescope, misaligned
+  SimulatedSource sim(o);
+  sim.truth(kT0);
+  for (bool flip : {false, true}) {
+    const Result<MechanicalAngles> m = sim.place({2.5 * 15 * kDeg, -20 * kDeg}, flip, kT0 + 1);
+    ASSERT_TRUE(m.ok());
+    EXPECT_FALSE(sim.moving(kT0 + 1));
+    const HaDec p = sim.true_pointing(kT0 + 30);  // no drift: the mount does not track
+    EXPECT_NEAR(p.ha_rad, 2.5 * 15 * kDeg, 1e-9);
+    EXPECT_NEAR(p.dec_rad, -20 * kDeg, 1e-9);
+    EXPECT_EQ(std::abs(sim.truth(kT0 + 30).dec_rad) > kPi / 2, flip);
   }
 }
 

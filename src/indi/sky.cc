@@ -1,4 +1,5 @@
 #include "indi/sky.h"
+#include "core/units.h"
 
 #include <erfa.h>
 
@@ -8,7 +9,7 @@
 namespace plumb::indi {
 namespace {
 
-constexpr double kPi = std::numbers::pi;
+using plumb::units::kPi;
 constexpr double kUnixEpochJd = 2440587.5;
 
 struct JulianDates {

@@ -1,4 +1,5 @@
 #include "indi/sky.h"
+#include "core/units.h"
 
 #include <gtest/gtest.h>
 
@@ -8,9 +9,9 @@
 namespace plumb::indi {
 namespace {
 
-constexpr double kPi = std::numbers::pi;
-constexpr double kDeg = kPi / 180;
-constexpr double kArcsec = kDeg / 3600;
+using plumb::units::kArcsec;
+using plumb::units::kDeg;
+using plumb::units::kPi;
 
 // 2026-12-12T21:00:00Z as Unix seconds.
 constexpr double kT0 = 1797109200.0;
