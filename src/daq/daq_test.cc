@@ -25,12 +25,16 @@ namespace {
 using namespace std::chrono_literals;
 using testing::SimRig;
 
-// Faster than real time, with room for a loaded machine: a node's queue (8 bins, 0.8 s)
-// lasts 0.2 s of real time at speed 4.
-bus::SimBusConfig fast_bus(double speed = 4.0) {
+// Faster than real time, in master-paced time (sim_bus.h) so that what the tests see does not
+// depend on the machine's load: a node's queue (8 bins, 0.8 s) lasts 0.2 s of real time at
+// speed 4, which a DAQ held up on a loaded machine can miss; in master-paced time the nodes
+// wait for it once it has been silent for 0.3 simulated seconds. A test that compares the DAQ's
+// wall-clock bin times with the truth needs real time (paced = false).
+bus::SimBusConfig fast_bus(double speed = 4.0, bool paced = true) {
   bus::SimBusConfig c;
   c.baud = 115200;
   c.speed = speed;
+  c.pace_lead_s = paced ? 0.3 : 0;
   return c;
 }
 
@@ -658,7 +662,9 @@ struct AcquisitionRun {
   size_t mismatched = 0;
   size_t missing_without_gap = 0;
   size_t gap_bins = 0;
-  double max_time_error_s = 0;  // |estimated bin end - true bin end|, stored bins
+  // |estimated bin end - true bin end|, stored bins: meaningful in real time only (held
+  // master-paced time shifts the simulated clock against the wall clock the DAQ stamps with).
+  double max_time_error_s = 0;
   double p95_time_error_s = 0;
 };
 
@@ -736,7 +742,7 @@ AcquisitionRun run_acquisition(SimRig& rig, std::vector<uint8_t> nodes, double s
 }
 
 TEST(Acquisition, StoresEveryBinOfTwoNodesExactly) {
-  SimRig rig({1, 2}, fast_bus(2.0));
+  SimRig rig({1, 2}, fast_bus(2.0, /*paced=*/false));
   AcquisitionRun r = run_acquisition(rig, {1, 2}, 6.0, testing::temp_path("acq") + ".db");
   RecordProperty("max_time_error_ms", std::to_string(r.max_time_error_s * 1e3));
   RecordProperty("p95_time_error_ms", std::to_string(r.p95_time_error_s * 1e3));
