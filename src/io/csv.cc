@@ -141,13 +141,19 @@ double CsvTable::number(size_t row, size_t col) const {
   return v;
 }
 
-std::string read_text_file(const std::string& path) {
+Result<std::string> try_read_text_file(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
-  if (!in) throw InputError(path + ": cannot open: " + std::strerror(errno));
+  if (!in) return Status(StatusCode::kUnavailable, path + ": cannot open: " + std::strerror(errno));
   std::ostringstream ss;
   ss << in.rdbuf();
-  if (in.bad()) throw InputError(path + ": read error");
+  if (in.bad()) return Status(StatusCode::kUnavailable, path + ": read error");
   return ss.str();
+}
+
+std::string read_text_file(const std::string& path) {
+  Result<std::string> text = try_read_text_file(path);
+  if (!text.ok()) throw InputError(text.status().message());
+  return std::move(text).value();
 }
 
 CsvTable read_csv(const std::string& path) {
@@ -157,23 +163,47 @@ CsvTable read_csv(const std::string& path) {
                          path == "-" ? "<stdin>" : path);
 }
 
-void write_file_atomic(const std::string& path, std::string_view text) {
+Result<CsvTable> try_read_csv(const std::string& path) {
+  if (path != "-") {
+    Result<std::string> text = try_read_text_file(path);
+    if (!text.ok()) return text.status();
+    try {
+      return CsvTable::parse(text.value(), path);
+    } catch (const InputError& e) {
+      return Status(StatusCode::kInvalidInput, e.what());
+    }
+  }
+  try {
+    return read_csv(path);
+  } catch (const InputError& e) {
+    return Status(StatusCode::kInvalidInput, e.what());
+  }
+}
+
+Status try_write_file_atomic(const std::string& path, std::string_view text) {
   if (path == "-") {
     std::fwrite(text.data(), 1, text.size(), stdout);
     std::fflush(stdout);
-    return;
+    return Status::Ok();
   }
   std::string tmp = path + ".tmp." + std::to_string(::getpid());
   FILE* f = std::fopen(tmp.c_str(), "wb");
-  if (!f) throw InputError(path + ": cannot write: " + std::strerror(errno));
+  if (!f) return Status(StatusCode::kUnavailable, path + ": cannot write: " + std::strerror(errno));
   bool ok = std::fwrite(text.data(), 1, text.size(), f) == text.size();
   ok = (std::fflush(f) == 0) && ok;
   ok = (::fsync(::fileno(f)) == 0) && ok;
   ok = (std::fclose(f) == 0) && ok;
   if (!ok || std::rename(tmp.c_str(), path.c_str()) != 0) {
+    const std::string why = std::strerror(errno);
     std::remove(tmp.c_str());
-    throw InputError(path + ": cannot write: " + std::strerror(errno));
+    return Status(StatusCode::kUnavailable, path + ": cannot write: " + why);
   }
+  return Status::Ok();
+}
+
+void write_file_atomic(const std::string& path, std::string_view text) {
+  Status s = try_write_file_atomic(path, text);
+  if (!s.ok()) throw InputError(s.message());
 }
 
 std::string format_number(double value) {

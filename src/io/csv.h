@@ -20,6 +20,12 @@
 //   CsvWriter w("out.csv", {"x", "y"}, {"made by plumb apply --cal cal.json"});
 //   w.row({"1", "2"});
 //   w.commit();                                   // InputError if it could not be written
+//
+// Errors: this is the programs' file layer, and its table API throws InputError (a Result per
+// cell would bury the code that reads a table). Only the programs (src/cli, indi_plumb's main)
+// may let it escape. A library that reads or writes files (campaign, plot) returns Status
+// (docs/architecture.md): it uses the try_ functions below, or catches InputError at its
+// public functions.
 #pragma once
 
 #include <cstdio>
@@ -28,6 +34,8 @@
 #include <string>
 #include <string_view>
 #include <vector>
+
+#include "core/status.h"
 
 namespace plumb::io {
 
@@ -73,6 +81,12 @@ std::string read_text_file(const std::string& path);
 
 // Writes `text` to `path` through a temporary file and a rename.
 void write_file_atomic(const std::string& path, std::string_view text);
+
+// The same three, for libraries: the message of InputError in a kInvalidInput (a malformed
+// table) or kUnavailable (a file that cannot be opened, read or written) status.
+Result<std::string> try_read_text_file(const std::string& path);
+Result<CsvTable> try_read_csv(const std::string& path);
+Status try_write_file_atomic(const std::string& path, std::string_view text);
 
 // Shortest text that reads back to the same double (%.17g trimmed by round trip).
 std::string format_number(double value);

@@ -57,6 +57,42 @@ TEST(Csv, RequireNamesTheHeader) {
   }
 }
 
+// The library forms return the messages the throwing forms throw, as statuses, and never throw.
+TEST(Csv, TryFormsReturnStatusesWithTheSameMessages) {
+  const auto dir =
+      std::filesystem::temp_directory_path() / ("plumb-csv-try-" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  const std::string good = (dir / "good.csv").string(), bad = (dir / "bad.csv").string();
+  ASSERT_TRUE(try_write_file_atomic(good, "x,y\n1,2\n").ok());
+  ASSERT_TRUE(try_write_file_atomic(bad, "x,y\n1,2,3\n").ok());
+  Result<CsvTable> t = try_read_csv(good);
+  ASSERT_TRUE(t.ok()) << t.status().message();
+  EXPECT_DOUBLE_EQ(t.value().number(0, t.value().require("y")), 2.0);
+
+  Result<CsvTable> malformed = try_read_csv(bad);
+  ASSERT_FALSE(malformed.ok());
+  EXPECT_EQ(malformed.status().code(), StatusCode::kInvalidInput);
+  EXPECT_EQ(malformed.status().message(), bad + ":2: 3 fields, but the header has 2 (x,y)");
+
+  const std::string missing = (dir / "missing.csv").string();
+  Result<CsvTable> absent = try_read_csv(missing);
+  ASSERT_FALSE(absent.ok());
+  EXPECT_EQ(absent.status().code(), StatusCode::kUnavailable);
+  try {
+    read_csv(missing);
+    FAIL() << "read_csv of a missing file did not throw";
+  } catch (const InputError& e) {
+    EXPECT_EQ(absent.status().message(), e.what());
+  }
+
+  // A directory that does not exist: nothing written, the path in the message.
+  Status s = try_write_file_atomic((dir / "no" / "such.csv").string(), "x\n");
+  ASSERT_FALSE(s.ok());
+  EXPECT_EQ(s.code(), StatusCode::kUnavailable);
+  EXPECT_NE(s.message().find("no/such.csv: cannot write"), std::string::npos) << s.message();
+  std::filesystem::remove_all(dir);
+}
+
 TEST(Csv, WriterRoundTripAndNothingWithoutCommit) {
   auto dir = std::filesystem::temp_directory_path() / ("plumb_csv_" + std::to_string(getpid()));
   std::filesystem::create_directories(dir);

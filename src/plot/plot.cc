@@ -41,7 +41,7 @@ std::string write_blocks(std::ostream& dat, const std::string& file,
 
 Result<std::string> run(const std::string& dir, const std::string& name,
                         const std::string& script) {
-  io::write_file_atomic(dir + "/" + name + ".gp", script);
+  if (Status s = io::try_write_file_atomic(dir + "/" + name + ".gp", script); !s.ok()) return s;
   const std::string cmd =
       "cd '" + dir + "' && gnuplot '" + name + ".gp' >/dev/null 2>'" + name + ".gp.log'";
   if (std::system(cmd.c_str()) != 0) {
@@ -79,7 +79,7 @@ Result<std::string> panels(const std::string& dir, const std::string& name,
     gp << "plot " << (clause.empty() ? "0 notitle" : clause) << "\n";
   }
   if (curves.size() > 1) gp << "unset multiplot\n";
-  io::write_file_atomic(dir + "/" + name + ".dat", dat.str());
+  if (Status s = io::try_write_file_atomic(dir + "/" + name + ".dat", dat.str()); !s.ok()) return s;
   return run(dir, name, gp.str());
 }
 
@@ -92,7 +92,7 @@ Result<std::string> sphere_points(const std::string& dir, const std::string& nam
     dat << io::format_number(x[i]) << " " << io::format_number(y[i]) << " "
         << io::format_number(z[i]) << " " << io::format_number(value[i]) << "\n";
   }
-  io::write_file_atomic(dir + "/" + name + ".dat", dat.str());
+  if (Status s = io::try_write_file_atomic(dir + "/" + name + ".dat", dat.str()); !s.ok()) return s;
   std::ostringstream gp;
   gp << kTerminal << "set output '" << name << ".png'\n";
   gp << "set title " << quote(title) << "\nset view equal xyz\nset view 60,30\n";
