@@ -1,249 +1,25 @@
 // indi_plumb under a real indiserver, read and driven with indi_getprop / indi_setprop as any
 // INDI client would. Each test runs its own server on a free loopback port with a private
 // HOME and INDICONFIG, bounded in time, and kills the process group it started.
-#include <arpa/inet.h>
-#include <fcntl.h>
-#include <libnova/julian_day.h>
-#include <libnova/sidereal_time.h>
-#include <netinet/in.h>
-#include <signal.h>
-#include <sys/socket.h>
-#include <sys/wait.h>
-#include <unistd.h>
-
 #include <gtest/gtest.h>
 
-#include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <cstdlib>
-#include <ctime>
-#include <filesystem>
-#include <fstream>
-#include <functional>
 #include <map>
-#include <numbers>
-#include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
 
-#include "core/status.h"
 #include "core/units.h"
+#include "indi/indi_server_support.h"
 #include "io/csv.h"
 #include "mount/model.h"
 #include "sim/telescope.h"
 
 namespace {
 
-namespace fs = std::filesystem;
+using namespace plumb::indi::test;
 using plumb::units::kDeg;
-using plumb::units::kPi;
-constexpr double kLatitudeDeg = 47.9;
-constexpr double kLongitudeDeg = 19.0;
-
-int free_port() {
-  const int s = socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  a.sin_port = 0;
-  socklen_t len = sizeof(a);
-  if (bind(s, reinterpret_cast<sockaddr*>(&a), sizeof(a)) != 0 ||
-      getsockname(s, reinterpret_cast<sockaddr*>(&a), &len) != 0) {
-    close(s);
-    return -1;
-  }
-  close(s);
-  return ntohs(a.sin_port);
-}
-
-bool port_open(int port) {
-  const int s = socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  a.sin_port = htons(port);
-  const bool ok = connect(s, reinterpret_cast<sockaddr*>(&a), sizeof(a)) == 0;
-  close(s);
-  return ok;
-}
-
-// Runs a command line, returns its standard output; the exit status goes to *status.
-std::string run(const std::string& command, int* status) {
-  std::string out;
-  FILE* p = popen(command.c_str(), "r");
-  if (p == nullptr) {
-    *status = -1;
-    return out;
-  }
-  char buf[4096];
-  size_t n = 0;
-  while ((n = fread(buf, 1, sizeof(buf), p)) > 0) out.append(buf, n);
-  *status = pclose(p);
-  return out;
-}
-
-std::string quote(const std::string& s) { return "'" + s + "'"; }
-
-// One indiserver with indi_plumb (and optionally other drivers), in its own process group.
-class IndiServer {
- public:
-  explicit IndiServer(const fs::path& home, std::vector<std::string> extra_drivers = {})
-      : home_(home) {
-    fs::create_directories(home_);
-    port_ = free_port();
-    const std::string log = (home_ / "indiserver.log").string();
-    pid_ = fork();
-    if (pid_ == 0) {
-      setpgid(0, 0);
-      setenv("HOME", home_.c_str(), 1);
-      setenv("INDICONFIG", (home_ / "Plumb_config.xml").c_str(), 1);
-      const int fd = open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
-      dup2(fd, 1);
-      dup2(fd, 2);
-      const std::string port = std::to_string(port_);
-      // -u: a private local socket; the default /tmp/indiserver is shared by every server.
-      const std::string local_socket = (home_ / "indiserver.sock").string();
-      std::vector<std::string> args = {"indiserver", "-p",         port,
-                                       "-u",         local_socket, INDI_PLUMB_EXE};
-      for (auto& d : extra_drivers) args.push_back(d);
-      std::vector<char*> argv;
-      for (auto& a : args) argv.push_back(a.data());
-      argv.push_back(nullptr);
-      execvp("indiserver", argv.data());
-      _exit(127);
-    }
-    setpgid(pid_, pid_);
-    for (int i = 0; i < 100 && !port_open(port_); ++i)
-      std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  }
-
-  ~IndiServer() {
-    if (pid_ <= 0) return;
-    kill(-pid_, SIGTERM);
-    for (int i = 0; i < 40; ++i) {
-      if (waitpid(pid_, nullptr, WNOHANG) == pid_) {
-        kill(-pid_, SIGKILL);  // the drivers, if any outlived the server
-        return;
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    }
-    kill(-pid_, SIGKILL);
-    waitpid(pid_, nullptr, 0);
-  }
-
-  bool up() const { return pid_ > 0 && port_open(port_); }
-  std::string log() const {
-    std::ifstream f(home_ / "indiserver.log");
-    std::stringstream ss;
-    ss << f.rdbuf();
-    return ss.str();
-  }
-
-  // "device.property.element" → value for each query that answered.
-  std::map<std::string, std::string> get(const std::vector<std::string>& queries,
-                                         double timeout_s = 3) {
-    std::string cmd = "indi_getprop -p " + std::to_string(port_) + " -t " +
-                      std::to_string(int(std::ceil(timeout_s)));
-    for (auto& q : queries) cmd += " " + quote(q);
-    int status = 0;
-    std::istringstream out(run(cmd + " 2>/dev/null", &status));
-    std::map<std::string, std::string> values;
-    for (std::string line; std::getline(out, line);) {
-      const size_t eq = line.find('=');
-      if (eq != std::string::npos) values[line.substr(0, eq)] = line.substr(eq + 1);
-    }
-    return values;
-  }
-  std::string get1(const std::string& query) {
-    auto v = get({query});
-    return v.count(query) ? v[query] : "";
-  }
-  double number(const std::string& query) {
-    const std::string s = get1(query);
-    return s.empty() ? NAN : std::strtod(s.c_str(), nullptr);
-  }
-
-  bool set(const std::string& spec) {
-    int status = 0;
-    run("indi_setprop -p " + std::to_string(port_) + " " + quote(spec) + " 2>&1", &status);
-    return status == 0;
-  }
-
-  // Polls `pred` every 100 ms until it holds or `timeout_s` passes.
-  static bool wait_for(const std::function<bool()>& pred, double timeout_s) {
-    const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
-    while (std::chrono::steady_clock::now() < end) {
-      if (pred()) return true;
-      std::this_thread::sleep_for(std::chrono::milliseconds(100));
-    }
-    return pred();
-  }
-
-  int port() const { return port_; }
-
- private:
-  fs::path home_;
-  int port_ = -1;
-  pid_t pid_ = -1;
-};
-
-// A private HOME in /tmp (short paths: it holds Unix sockets, limited to 107 bytes), removed
-// when the test passed (kept for a look when it failed: the logs and the driver's config).
-class TestHome {
- public:
-  explicit TestHome(const std::string& name) {
-    std::string pattern = "/tmp/plumb_indi_" + name + "_XXXXXX";
-    PLUMB_CHECK(mkdtemp(pattern.data()) != nullptr);
-    path_ = pattern;
-  }
-  ~TestHome() {
-    if (!::testing::Test::HasFailure()) fs::remove_all(path_);
-  }
-  operator const fs::path&() const { return path_; }
-  fs::path operator/(const char* leaf) const { return path_ / leaf; }
-
- private:
-  fs::path path_;
-};
-
-// Brings the driver up in simulation mode at the test site, connected.
-void connect_simulated(IndiServer& server) {
-  ASSERT_TRUE(server.up()) << server.log();
-  ASSERT_TRUE(server.set("Plumb.SIMULATION.ENABLE=On"));
-  ASSERT_TRUE(server.set("Plumb.POLLING_PERIOD.PERIOD_MS=200"));  // keeps the tests short
-  ASSERT_TRUE(server.set("Plumb.CONNECTION.CONNECT=On"));
-  ASSERT_TRUE(
-      IndiServer::wait_for([&] { return server.get1("Plumb.CONNECTION.CONNECT") == "On"; }, 5))
-      << server.log();
-  ASSERT_TRUE(server.set("Plumb.GEOGRAPHIC_COORD.LAT;LONG;ELEV=" + std::to_string(kLatitudeDeg) +
-                         ";" + std::to_string(kLongitudeDeg) + ";300"));
-}
-
-// Moves the simulated mount and waits for the move to end (PLUMB_SIM_TARGET back to Ok).
-void move_to(IndiServer& server, double ha_h, double dec_deg, bool flip = false) {
-  char spec[200];
-  std::snprintf(spec, sizeof spec, "Plumb.PLUMB_SIM_TARGET.HA;DEC;FLIP;RATE=%.6f;%.6f;%d;60", ha_h,
-                dec_deg, flip ? 1 : 0);
-  ASSERT_TRUE(server.set(spec));
-  ASSERT_TRUE(IndiServer::wait_for(
-      [&] { return server.get1("Plumb.PLUMB_SIM_TARGET._STATE") == "Ok"; }, 10));
-  // Two more poll periods so every property carries the final position.
-  std::this_thread::sleep_for(std::chrono::milliseconds(500));
-}
-
-double unix_from_indi_timestamp(const std::string& ts) {
-  std::tm tm{};
-  if (strptime(ts.c_str(), "%Y-%m-%dT%H:%M:%S", &tm) == nullptr) return NAN;
-  return double(timegm(&tm));
-}
-
-// Local apparent sidereal time by libnova (a second implementation beside the driver's ERFA).
-double lst_hours_libnova(double unix_s) {
-  const double jd = 2440587.5 + unix_s / 86400.0;
-  return std::fmod(ln_get_apparent_sidereal_time(jd) + kLongitudeDeg / 15.0 + 48.0, 24.0);
-}
 
 struct Pointing {
   double ha_h, dec_deg;
@@ -426,28 +202,46 @@ TEST(IndiServer, ClaimsNoMotionItCannotPerform) {
   EXPECT_TRUE(v.empty());
 }
 
-TEST(IndiServer, ReportsTheDifferenceFromASnoopedMount) {
+// A mount driver to snoop: the simulated telescope then follows it (PLUMB_SIM_TARGET is
+// refused), so the sensors see the position the mount reports, and the difference shown is
+// the sensors' noise alone.
+TEST(IndiServer, TheSimulatedTelescopeFollowsASnoopedMount) {
   TestHome home("snoop");
   IndiServer server(home, {"indi_simulator_telescope"});
   connect_simulated(server);
   ASSERT_TRUE(server.set("Telescope Simulator.CONNECTION.CONNECT=On"));
+  ASSERT_TRUE(server.set(
+      "Telescope Simulator.GEOGRAPHIC_COORD.LAT;LONG;ELEV=" + std::to_string(kLatitudeDeg) + ";" +
+      std::to_string(kLongitudeDeg) + ";300"));
+  ASSERT_TRUE(server.set("Plumb.PLUMB_LIMIT_ACTION.REPORT=On"));
   ASSERT_TRUE(server.set("Plumb.PLUMB_SNOOP.MOUNT_DEVICE=Telescope Simulator"));
-  move_to(server, 1.0, 40.0);
-  ASSERT_TRUE(
-      IndiServer::wait_for([&] { return server.get1("Plumb.PLUMB_MOUNT_DIFF._STATE") == "Ok"; }, 5))
+  // Put the mount at HA 1 h, Dec 40° at once (a sync).
+  const double ra_h = std::fmod(lst_hours_libnova(double(std::time(nullptr))) - 1.0 + 24, 24);
+  ASSERT_TRUE(server.set("Telescope Simulator.ON_COORD_SET.SYNC=On"));
+  char spec[160];
+  std::snprintf(spec, sizeof spec, "Telescope Simulator.EQUATORIAL_EOD_COORD.RA;DEC=%.6f;40", ra_h);
+  ASSERT_TRUE(server.set(spec));
+  ASSERT_TRUE(IndiServer::wait_for(
+      [&] {
+        return std::abs(server.number("Plumb.PLUMB_MOUNT_DIFF.MOUNT_DEC") - 40) < 1e-3 &&
+               std::abs(server.number("Plumb.EQUATORIAL_EOD_COORD.DEC") - 40) < 0.1;
+      },
+      10))
       << server.log();
+  std::this_thread::sleep_for(std::chrono::milliseconds(1200));  // a full average at rest
   auto v =
       server.get({"Telescope Simulator.EQUATORIAL_EOD_COORD.RA",
                   "Telescope Simulator.EQUATORIAL_EOD_COORD.DEC", "Plumb.EQUATORIAL_EOD_COORD.RA",
                   "Plumb.EQUATORIAL_EOD_COORD.DEC", "Plumb.PLUMB_MOUNT_DIFF.MOUNT_RA",
-                  "Plumb.PLUMB_MOUNT_DIFF.MOUNT_DEC", "Plumb.PLUMB_MOUNT_DIFF.SEPARATION_ARCSEC"});
-  ASSERT_EQ(v.size(), 7u);
+                  "Plumb.PLUMB_MOUNT_DIFF.MOUNT_DEC", "Plumb.PLUMB_MOUNT_DIFF.SEPARATION_ARCSEC",
+                  "Plumb.PLUMB_AVERAGE.SIGMA_ARCSEC"});
+  ASSERT_EQ(v.size(), 8u);
   const double mra = std::stod(v["Telescope Simulator.EQUATORIAL_EOD_COORD.RA"]);
   const double mdec = std::stod(v["Telescope Simulator.EQUATORIAL_EOD_COORD.DEC"]);
   EXPECT_NEAR(std::stod(v["Plumb.PLUMB_MOUNT_DIFF.MOUNT_DEC"]), mdec, 1.0 / 3600);
   EXPECT_NEAR(std::remainder(std::stod(v["Plumb.PLUMB_MOUNT_DIFF.MOUNT_RA"]) - mra, 24.0) * 15 *
                   std::cos(mdec * kDeg),
-              0, 1.0 / 3600 * 60);  // the simulator may have tracked a little between reads
+              0, 1.0 / 3600 * 60);  // the simulator may have moved a little between reads
   // Separation recomputed here from the two devices' own coordinates (spherical cosines).
   const double r1 = std::stod(v["Plumb.EQUATORIAL_EOD_COORD.RA"]) * 15 * kDeg;
   const double d1 = std::stod(v["Plumb.EQUATORIAL_EOD_COORD.DEC"]) * kDeg;
@@ -455,61 +249,21 @@ TEST(IndiServer, ReportsTheDifferenceFromASnoopedMount) {
       std::acos(std::sin(d1) * std::sin(mdec * kDeg) +
                 std::cos(d1) * std::cos(mdec * kDeg) * std::cos(r1 - mra * 15 * kDeg)) /
       kDeg * 3600;
-  // Our RA moves 15″/s (the simulated mount does not track): allow two polls of drift.
+  // The mount does not track after a sync, so its RA moves 15″/s: allow two polls of drift.
   EXPECT_NEAR(std::stod(v["Plumb.PLUMB_MOUNT_DIFF.SEPARATION_ARCSEC"]), sep, 30);
+  // The sensors see where the mount says it is: the averaged σ is ≈ 20″; 4σ of it, the
+  // RA drift between the mount's reports (0.25 s at 15″/s) and the 1 s timestamp resolution.
+  EXPECT_LT(sep, 4 * std::stod(v["Plumb.PLUMB_AVERAGE.SIGMA_ARCSEC"]) + 4 + 15) << server.log();
+
+  // The simulated mount follows the snooped one: it cannot be sent elsewhere.
+  ASSERT_TRUE(server.set("Plumb.PLUMB_SIM_TARGET.HA;DEC;FLIP;RATE=0;10;0;60"));
+  EXPECT_TRUE(IndiServer::wait_for(
+      [&] { return server.get1("Plumb.PLUMB_SIM_TARGET._STATE") == "Alert"; }, 5));
 }
 
 }  // namespace
 
 namespace {
-
-// A process of ours in its own process group, stopped (SIGTERM, then SIGKILL) on destruction.
-class Child {
- public:
-  Child(std::vector<std::string> args, const fs::path& log) {
-    pid_ = fork();
-    if (pid_ == 0) {
-      setpgid(0, 0);
-      const int fd = open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
-      dup2(fd, 1);
-      dup2(fd, 2);
-      std::vector<char*> argv;
-      for (auto& a : args) argv.push_back(a.data());
-      argv.push_back(nullptr);
-      execv(argv[0], argv.data());
-      _exit(127);
-    }
-    setpgid(pid_, pid_);
-  }
-  ~Child() { stop(); }
-  // SIGTERM and wait (up to 3 s, then SIGKILL). True if it exited by itself with status 0.
-  bool stop() {
-    if (pid_ <= 0) return false;
-    kill(-pid_, SIGTERM);
-    int status = 0;
-    for (int i = 0; i < 60; ++i) {
-      if (waitpid(pid_, &status, WNOHANG) == pid_) {
-        pid_ = -1;
-        return WIFEXITED(status) && WEXITSTATUS(status) == 0;
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    }
-    kill(-pid_, SIGKILL);
-    waitpid(pid_, nullptr, 0);
-    pid_ = -1;
-    return false;
-  }
-
- private:
-  pid_t pid_ = -1;
-};
-
-std::string read_all(const fs::path& p) {
-  std::ifstream f(p);
-  std::stringstream ss;
-  ss << f.rdbuf();
-  return ss.str();
-}
 
 // The real chain: `plumb sim` (firmware nodes on the sensor physics) → `plumb bridge` → the
 // driver in bridge mode. The nodes sit at random attitudes, not on a telescope, so this checks
@@ -543,6 +297,8 @@ TEST(IndiServer, BridgeModeShowsTheNodesLatestBins) {
     IndiServer server(home);
     ASSERT_TRUE(server.up());
     ASSERT_TRUE(server.set("Plumb.PLUMB_BRIDGE.ADDRESS=127.0.0.1:" + std::to_string(bridge_port)));
+    XmlListener listener(server.port());  // from before the connection: every message
+    ASSERT_TRUE(listener.ok());
     ASSERT_TRUE(server.set("Plumb.PLUMB_NODES.TUBE_NODE;HOUR_NODE=1;2"));
     ASSERT_TRUE(server.set("Plumb.PLUMB_FILES.MODEL=" + model.string()));
     ASSERT_TRUE(server.set("Plumb.CONNECTION.CONNECT=On"));
@@ -550,20 +306,30 @@ TEST(IndiServer, BridgeModeShowsTheNodesLatestBins) {
         [&] { return server.get1("Plumb.PLUMB_SENSOR_TUBE._STATE") == "Ok"; }, 10))
         << server.log() << read_all(home / "bridge.log");
 
-    // The bridge goes away: the coordinates turn Alert. It comes back on the same address: the
-    // driver reconnects by itself and the readings flow again.
+    // The coordinates are Alert with the reasons: these nodes are not on a telescope (the
+    // solution is not ok), and INDI's default site (0°) is not the model's (47.9°).
+    EXPECT_TRUE(listener.wait_for(
+        [](const std::vector<XmlEvent>& events) {
+          for (const XmlEvent& e : events)
+            if (e.is("Plumb", "EQUATORIAL_EOD_COORD") && e.state == "Alert" &&
+                e.message.find("site latitude") != std::string::npos)
+              return true;
+          return false;
+        },
+        5))
+        << "no Alert naming the site latitude";
+    // The bridge goes away: no data. It comes back on the same address: the driver
+    // reconnects by itself and the readings flow again.
     ASSERT_TRUE(bridge->stop());
     EXPECT_TRUE(IndiServer::wait_for(
-        [&] { return server.get1("Plumb.EQUATORIAL_EOD_COORD._STATE") == "Alert"; }, 10));
+        [&] { return server.get1("Plumb.PLUMB_STATUS.FLAG") == "no-data"; }, 10));
+    EXPECT_EQ(server.get1("Plumb.EQUATORIAL_EOD_COORD._STATE"), "Alert");
+    EXPECT_EQ(server.get1("Plumb.PLUMB_HORIZON._STATE"), "Alert");  // unknown is stop
     fs::remove(port_file);
     bridge = std::make_unique<Child>(bridge_args, home / "bridge.log");
     ASSERT_TRUE(IndiServer::wait_for([&] { return fs::exists(port_file); }, 10));
     EXPECT_TRUE(IndiServer::wait_for(
-        [&] {
-          const std::string state = server.get1("Plumb.EQUATORIAL_EOD_COORD._STATE");
-          return state == "Idle" || state == "Ok" || state == "Busy";
-        },
-        10))
+        [&] { return server.get1("Plumb.PLUMB_STATUS.FLAG") != "no-data"; }, 10))
         << server.log();
 
     v = server.get({"Plumb.PLUMB_SENSOR_TUBE.NODE", "Plumb.PLUMB_SENSOR_TUBE.RAW_X",
