@@ -1,10 +1,14 @@
 # The node firmware's AVR images, their size and stack checks, and the frame-parser fuzzer.
-#   make firmware         build/firmware/{node,boot}-{atmega8535,atmega8}.elf (+ .hex), and
-#                         node-atmega8-v2.elf (patch version 1, for the upgrade tests)
-#   make firmware-check   fails when flash (application + bootloader) exceeds 8 KiB, the
-#                         application reaches the boot section, or static RAM plus the
-#                         worst-case stack (static analysis, src/firmware/tools/avr_stack.py)
-#                         exceeds 512 bytes; run by `make test`
+#   make firmware         build/firmware/{node,boot}-{atmega8535,atmega8,atmega328p}.elf (+ .hex),
+#                         and node-{atmega8,atmega328p}-v2.elf (patch version 1, for the upgrade
+#                         tests)
+#   make firmware-check   fails when an image exceeds its target's budget: the application
+#                         reaches the boot section, the bootloader exceeds it, or static RAM plus
+#                         the worst-case stack (static analysis, src/firmware/tools/avr_stack.py)
+#                         exceeds 512 B (ATmega8535) or 2 KiB (ATmega328P); run by `make test`
+# The ATmega328P image's RS485 direction pin: FW_328P_DE_PORT (a port letter) and FW_328P_DE_BIT,
+# default PD2 (Arduino D2), e.g. `make firmware FW_328P_DE_PORT=B FW_328P_DE_BIT=0` for D8; its
+# clock FW_328P_F_CPU (default 16 MHz, the Nano and the 5 V Pro Mini).
 #   make fuzz-frames      libFuzzer on the frame receiver and reply parser (short run); `make test`
 
 # Every rule that runs a tool (avr-g++, avr-objcopy, clang++) has `deps` as an order-only
@@ -13,7 +17,17 @@
 FW_OUT ?= $(BUILD)/firmware
 AVR_CXX ?= avr-g++
 AVR_CXXFLAGS := -std=gnu++14 -Os -flto -Wall -Wextra -Werror -fno-exceptions -fno-rtti \
-  -fno-threadsafe-statics -ffunction-sections -fdata-sections -DF_CPU=7372800UL -Isrc
+  -fno-threadsafe-statics -ffunction-sections -fdata-sections -Isrc
+FW_328P_DE_PORT ?= D
+FW_328P_DE_BIT ?= 2
+FW_328P_F_CPU ?= 16000000UL
+# Per target: the clock, and where the boot section starts (also kBootStart in build_config.h):
+# BOOTSZ = 00 on the 8 KiB parts (1024 words at 0x1800), BOOTSZ = 01 on the ATmega328P (1024
+# words at 0x7800).
+# -mrelax: the linker turns calls and jumps within reach into their 2-byte forms.
+fw_mcu_flags = $(if $(filter atmega328p,$(1)),-mrelax -DF_CPU=$(FW_328P_F_CPU) \
+  -DPLUMB_DE_PORT=$(FW_328P_DE_PORT) -DPLUMB_DE_BIT=$(FW_328P_DE_BIT),-DF_CPU=7372800UL)
+fw_boot_start = $(if $(filter atmega328p,$(1)),0x7800,0x1800)
 FW_PROTOCOL_SRC := src/protocol/crc16.cc src/protocol/wire.cc src/protocol/frame.cc
 FW_APP_SRC := $(FW_PROTOCOL_SRC) src/firmware/app/binning.cc src/firmware/app/bin_queue.cc \
   src/firmware/app/eeprom_layout.cc src/firmware/app/node.cc src/firmware/hal/avr/avr_eeprom.cc \
@@ -21,37 +35,36 @@ FW_APP_SRC := $(FW_PROTOCOL_SRC) src/firmware/app/binning.cc src/firmware/app/bi
 FW_BOOT_SRC := $(FW_PROTOCOL_SRC) src/firmware/app/eeprom_layout.cc \
   src/firmware/hal/avr/avr_eeprom.cc src/firmware/boot/boot.cc
 FW_HEADERS := $(wildcard src/protocol/*.h src/firmware/app/*.h src/firmware/hal/avr/*.h)
-# The boot section: BOOTSZ = 00, 1024 words at byte 0x1800 (also kBootStart in build_config.h).
-FW_BOOT_START := 0x1800
-FW_MCUS := atmega8535 atmega8
+FW_MCUS := atmega8535 atmega8 atmega328p
 FW_IMAGES := $(foreach m,$(FW_MCUS),$(FW_OUT)/node-$(m).elf $(FW_OUT)/boot-$(m).elf) \
-  $(FW_OUT)/node-atmega8-v2.elf
+  $(FW_OUT)/node-atmega8-v2.elf $(FW_OUT)/node-atmega328p-v2.elf
 
 .PHONY: firmware firmware-check fuzz-frames
 
 firmware: $(FW_IMAGES) $(FW_IMAGES:.elf=.hex)
 
+$(FW_OUT)/node-%-v2.elf: $(FW_APP_SRC) $(FW_HEADERS) mk/firmware.mk | deps
+	@mkdir -p $(FW_OUT)
+	@echo "avr-g++ $@"
+	@$(AVR_CXX) -mmcu=$* $(AVR_CXXFLAGS) $(call fw_mcu_flags,$*) -DPLUMB_FW_PATCH=1 $(FW_APP_SRC) \
+	  -Wl,--gc-sections -o $@
+
 $(FW_OUT)/node-%.elf: $(FW_APP_SRC) $(FW_HEADERS) mk/firmware.mk | deps
 	@mkdir -p $(FW_OUT)
 	@echo "avr-g++ $@"
-	@$(AVR_CXX) -mmcu=$* $(AVR_CXXFLAGS) $(FW_APP_SRC) -Wl,--gc-sections -o $@
-
-$(FW_OUT)/node-atmega8-v2.elf: $(FW_APP_SRC) $(FW_HEADERS) mk/firmware.mk | deps
-	@mkdir -p $(FW_OUT)
-	@echo "avr-g++ $@"
-	@$(AVR_CXX) -mmcu=atmega8 $(AVR_CXXFLAGS) -DPLUMB_FW_PATCH=1 $(FW_APP_SRC) -Wl,--gc-sections -o $@
+	@$(AVR_CXX) -mmcu=$* $(AVR_CXXFLAGS) $(call fw_mcu_flags,$*) $(FW_APP_SRC) -Wl,--gc-sections -o $@
 
 $(FW_OUT)/boot-%.elf: $(FW_BOOT_SRC) $(FW_HEADERS) mk/firmware.mk | deps
 	@mkdir -p $(FW_OUT)
 	@echo "avr-g++ $@"
-	@$(AVR_CXX) -mmcu=$* $(AVR_CXXFLAGS) $(FW_BOOT_SRC) -nostartfiles -Wl,--gc-sections \
-	  -Wl,--section-start=.text=$(FW_BOOT_START) -o $@
+	@$(AVR_CXX) -mmcu=$* $(AVR_CXXFLAGS) $(call fw_mcu_flags,$*) $(FW_BOOT_SRC) -nostartfiles \
+	  -Wl,--gc-sections -Wl,--section-start=.text=$(call fw_boot_start,$*) -o $@
 
 $(FW_OUT)/%.hex: $(FW_OUT)/%.elf | deps
 	@avr-objcopy -O ihex -R .eeprom $< $@
 
 firmware-check: firmware
-	@bash src/firmware/tools/size_check.sh $(FW_OUT) $(FW_BOOT_START)
+	@bash src/firmware/tools/size_check.sh $(FW_OUT)
 
 FUZZ_OUT := $(BUILD)/fuzz
 $(FUZZ_OUT)/frame_fuzz: src/protocol/frame_fuzz_main.cc src/protocol/frame.cc src/protocol/crc16.cc \

@@ -6,7 +6,7 @@
 // runs the device clock faster than the CPU's: with 2.0 an 800 Hz accelerometer delivers
 // 1600 samples per CPU second, which is how the maximum sustained sample rate is measured.
 //
-//   firmware::VirtualMma8453q accel(source);
+//   firmware::VirtualMma845x accel(source);
 //   FirmwareDevice accel_on_bus(*node, accel);
 //   node->attach(&accel_on_bus);
 //

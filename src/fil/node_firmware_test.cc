@@ -1,6 +1,8 @@
-// The real node firmware (the atmega8 build of src/firmware, made by `make firmware`) under
-// simavr: identify, configure, bins against the virtual sensor's input, queue overflow
-// accounting, corrupted frames, and firmware upgrades through the bootloader, whole and cut off.
+// The real node firmware (src/firmware, made by `make firmware`) under simavr, once for each
+// target: the atmega8 build (proxy of the paper's ATmega8535) and the atmega328p build, on
+// simavr's native core at 16 MHz. Identify, configure, bins against the virtual sensor's input,
+// queue overflow accounting, corrupted frames, firmware upgrades through the bootloader, whole
+// and cut off, and the stack against the target's SRAM.
 //
 // The images are looked for in $PLUMB_FIRMWARE_DIR, then <build>/firmware, then
 // <source>/build/firmware (find_firmware_images). Missing images fail every test with a message
@@ -22,9 +24,11 @@
 #include "fil/simavr_node.h"
 #include "firmware/app/build_config.h"
 #include "firmware/app/eeprom_layout.h"
+#include "firmware/app/node.h"
 #include "firmware/hal/host/virtual_devices.h"
 #include "protocol/crc16.h"
 #include "protocol/master.h"
+#include "sim/mma8451q.h"
 #include "sim/sensor.h"
 
 namespace plumb::fil {
@@ -42,12 +46,15 @@ constexpr double kBootUs = 150000;
 
 // A node on a bench: the real application and bootloader, a virtual MMA8453Q fed by the
 // sensor physics simulator (ideal unit, noise on) and two virtual TMP117s.
-class NodeFirmware : public ::testing::Test {
+class NodeFirmware : public ::testing::TestWithParam<FilTarget> {
  protected:
+  const fw::Target& target() const { return GetParam().target; }
+
   void SetUp() override {
     Result<FirmwareImages> images =
         find_firmware_images({std::string(PLUMB_BINARY_DIR) + "/firmware",
-                              std::string(PLUMB_SOURCE_DIR) + "/build/firmware"});
+                              std::string(PLUMB_SOURCE_DIR) + "/build/firmware"},
+                             GetParam());
     ASSERT_TRUE(images.ok()) << images.status().message();
     images_ = images.value();
     SimavrSensorNodeOptions o;
@@ -115,17 +122,19 @@ class NodeFirmware : public ::testing::Test {
   // Upgrades the application through the bootloader with `pages` of the image (all of them
   // when -1) and returns the image.
   SimavrNode::FlashImage upgrade(const fs::path& image_path, int pages) {
-    Result<SimavrNode::FlashImage> image = SimavrNode::read_image(image_path.string());
+    Result<SimavrNode::FlashImage> image =
+        SimavrNode::read_image(image_path.string(), GetParam().mcu);
     EXPECT_TRUE(image.ok()) << image.status().message();
     if (!image.ok()) return {};
     EXPECT_EQ(image->base, 0u);
     std::vector<uint8_t> bytes = image->bytes;
-    bytes.resize((bytes.size() + fw::kPageSize - 1) / fw::kPageSize * fw::kPageSize, 0xFF);
-    int total = static_cast<int>(bytes.size() / fw::kPageSize);
+    const size_t page_size = target().page_size;
+    bytes.resize((bytes.size() + page_size - 1) / page_size * page_size, 0xFF);
+    int total = static_cast<int>(bytes.size() / page_size);
     int n = pages < 0 ? total : std::min(pages, total);
     for (int p = 0; p < n; ++p) {
-      std::span<const uint8_t> page(bytes.data() + p * fw::kPageSize, fw::kPageSize);
-      ok(pr::make_boot_write_page(kNode, seq(), static_cast<uint16_t>(p * fw::kPageSize), page));
+      std::span<const uint8_t> page(bytes.data() + p * page_size, page_size);
+      ok(pr::make_boot_write_page(kNode, seq(), static_cast<uint16_t>(p * page_size), page));
     }
     return image.value();
   }
@@ -135,11 +144,11 @@ class NodeFirmware : public ::testing::Test {
   Eigen::RowVector3d force_g_{0.31, -0.52, 0.79};
   std::unique_ptr<SimavrSensorNode> sensor_;
   SimavrNode* node_ = nullptr;
-  fw::VirtualMma8453q* accel_ = nullptr;
+  fw::VirtualMma845x* accel_ = nullptr;
   std::unique_ptr<SimavrMaster> master_;
 };
 
-TEST_F(NodeFirmware, IdentifyWithinTheProtocolTiming) {
+TEST_P(NodeFirmware, IdentifyWithinTheProtocolTiming) {
   ReplyTiming timing;
   Result<pr::IdentifyReply> id = pr::parse_identify(ok(pr::make_identify(kNode, seq()), &timing));
   ASSERT_TRUE(id.ok()) << id.status().message();
@@ -151,9 +160,9 @@ TEST_F(NodeFirmware, IdentifyWithinTheProtocolTiming) {
   uint16_t expected_caps = pr::kCapAccelOk | pr::kCapTempLoOk | pr::kCapTempHiOk |
                            pr::kCapConfigFromEeprom | pr::kCapBootloader;
   EXPECT_EQ(id->capabilities & expected_caps, expected_caps);
-  EXPECT_EQ(id->queue_capacity, fw::kQueueBins);
-  EXPECT_EQ(id->page_size, fw::kPageSize);
-  EXPECT_EQ(id->app_flash_size, fw::kBootStart);
+  EXPECT_EQ(id->queue_capacity, target().queue_bins);
+  EXPECT_EQ(id->page_size, target().page_size);
+  EXPECT_EQ(id->app_flash_size, target().boot_start);
   // The promise of docs/protocol.md: the reply starts after the 2-character commit gap and
   // within 5 ms, and its words follow without gaps longer than one character.
   double char_us = 11e6 / 115200;
@@ -165,7 +174,7 @@ TEST_F(NodeFirmware, IdentifyWithinTheProtocolTiming) {
   EXPECT_FALSE(node_->crashed());
 }
 
-TEST_F(NodeFirmware, ConfigureTakesEffect) {
+TEST_P(NodeFirmware, ConfigureTakesEffect) {
   configure({pr::kOdr400Hz, pr::kRange4g, 40});
   Result<pr::Config> now = pr::parse_config(ok(pr::make_get_config(kNode, seq())));
   ASSERT_TRUE(now.ok());
@@ -195,7 +204,7 @@ TEST_F(NodeFirmware, ConfigureTakesEffect) {
 
 // Each bin's integer sums equal the sums of exactly the samples the virtual MMA8453Q
 // delivered, consecutively, bin after bin.
-TEST_F(NodeFirmware, BinsMatchTheSamplesDeliveredExactly) {
+TEST_P(NodeFirmware, BinsMatchTheSamplesDeliveredExactly) {
   configure({pr::kOdr800Hz, pr::kRange2g, 20});
   download(queue_status().next_seq, 0);  // release the bins of the old configuration
   ASSERT_TRUE(master_->multicast(pr::make_sync_start(seq())).ok());
@@ -254,15 +263,17 @@ TEST_F(NodeFirmware, BinsMatchTheSamplesDeliveredExactly) {
 
 // A full queue drops new bins, never queued ones (docs/protocol.md), counts each loss, and
 // flags the next bin queued; its seq shows how many were lost.
-TEST_F(NodeFirmware, QueueOverflowIsAccountedAndDownloadsNeverDoubleCount) {
+TEST_P(NodeFirmware, QueueOverflowIsAccountedAndDownloadsNeverDoubleCount) {
   configure({pr::kOdr800Hz, pr::kRange2g, 1});  // 800 bins per second
   pr::QueueStatus q0 = queue_status();
   download(q0.next_seq, 0);  // release everything queued so far
   q0 = queue_status();
-  master_->wait_us(60000);  // ~48 bins into a queue of kQueueBins
+  // Three queues' worth of bins at 800 per second, and some.
+  master_->wait_us(1e6 * (3 * target().queue_bins + 24) / 800.0);
   pr::QueueStatus q1 = queue_status();
   uint16_t completed = static_cast<uint16_t>(q1.next_seq - q0.next_seq);
-  EXPECT_GT(completed, 2 * fw::kQueueBins);
+  EXPECT_GT(completed, 2 * target().queue_bins);
+  EXPECT_EQ(q1.capacity, target().queue_bins);
   EXPECT_EQ(q1.fill, q1.capacity);
   EXPECT_EQ(q1.oldest_seq, q0.oldest_seq);  // nothing queued was overwritten
   // Every bin completed since q0 is either queued or counted as lost.
@@ -293,7 +304,7 @@ TEST_F(NodeFirmware, QueueOverflowIsAccountedAndDownloadsNeverDoubleCount) {
   for (size_t i = 1; i < fresh.size(); ++i) EXPECT_EQ(fresh[i].status & pr::kBinOverflow, 0);
 }
 
-TEST_F(NodeFirmware, CorruptedAndTruncatedFramesAreIgnoredAndCounted) {
+TEST_P(NodeFirmware, CorruptedAndTruncatedFramesAreIgnoredAndCounted) {
   pr::Counters c0 = counters();
   std::vector<uint16_t> words = pr::make_identify(kNode, seq()).words();
   std::vector<uint16_t> corrupted = words;
@@ -308,9 +319,9 @@ TEST_F(NodeFirmware, CorruptedAndTruncatedFramesAreIgnoredAndCounted) {
   EXPECT_EQ(identify().uid, kUid);
 }
 
-TEST_F(NodeFirmware, UpgradeThroughTheBootloaderRunsTheNewImage) {
+TEST_P(NodeFirmware, UpgradeThroughTheBootloaderRunsTheNewImage) {
   ASSERT_FALSE(images_.app_second.empty())
-      << "no second application image (node-atmega8-patch1.elf) beside " << images_.app
+      << "no second application image (node-" << GetParam().mcu << "-v2.elf) beside " << images_.app
       << "; run `make firmware`";
   fs::path second = images_.app_second;
   enter_bootloader();
@@ -338,14 +349,15 @@ TEST_F(NodeFirmware, UpgradeThroughTheBootloaderRunsTheNewImage) {
   EXPECT_EQ(identify().fw_patch, 1);
 }
 
-TEST_F(NodeFirmware, UpgradeCutOffHalfwayStillBootsIntoTheBootloader) {
-  ASSERT_FALSE(images_.app_second.empty())
-      << "no second application image (node-atmega8-patch1.elf) beside " << images_.app;
+TEST_P(NodeFirmware, UpgradeCutOffHalfwayStillBootsIntoTheBootloader) {
+  ASSERT_FALSE(images_.app_second.empty()) << "no second application image (node-" << GetParam().mcu
+                                           << "-v2.elf) beside " << images_.app;
   fs::path second = images_.app_second;
   enter_bootloader();
-  Result<SimavrNode::FlashImage> image = SimavrNode::read_image(second.string());
+  Result<SimavrNode::FlashImage> image = SimavrNode::read_image(second.string(), GetParam().mcu);
   ASSERT_TRUE(image.ok());
-  int pages = static_cast<int>((image->bytes.size() + fw::kPageSize - 1) / fw::kPageSize);
+  const size_t page_size = target().page_size;
+  int pages = static_cast<int>((image->bytes.size() + page_size - 1) / page_size);
   upgrade(second, pages / 2);
   node_->power_on();  // power lost in the middle of the upgrade
   master_->wait_us(kBootUs);
@@ -365,7 +377,7 @@ TEST_F(NodeFirmware, UpgradeCutOffHalfwayStillBootsIntoTheBootloader) {
 
 // The HostNode-shaped calls a bus simulator uses: words handed over with their wire times,
 // the reply taken with its times.
-TEST_F(NodeFirmware, HostNodeShapedCallsCarryARequestAndItsReply) {
+TEST_P(NodeFirmware, HostNodeShapedCallsCarryARequestAndItsReply) {
   pr::Request request = pr::make_identify(kNode, seq());
   double t = sensor_->now() + 0.001;
   double char_s = 11.0 / 115200;
@@ -376,11 +388,14 @@ TEST_F(NodeFirmware, HostNodeShapedCallsCarryARequestAndItsReply) {
   sensor_->advance_to(t + 0.01);
   std::vector<SimavrSensorNode::TxWord> out = sensor_->take_output();
   ASSERT_FALSE(out.empty());
+  // The node's own character time: 115200 baud at 7.3728 MHz, 117647 at 16 MHz (UBRR = 16).
+  const double node_char_s = static_cast<double>(node_->word_cycles()) / node_->frequency_hz();
+  EXPECT_NEAR(node_char_s, char_s, 0.025 * char_s);
   std::vector<uint8_t> bytes;
   for (size_t i = 0; i < out.size(); ++i) {
     bytes.push_back(static_cast<uint8_t>(out[i].word));
     if (i > 0) {
-      EXPECT_GE(out[i].t_s - out[i - 1].t_s, char_s * 0.999);
+      EXPECT_GE(out[i].t_s - out[i - 1].t_s, node_char_s * 0.999);
     }
   }
   EXPECT_GT(out.front().t_s, t);
@@ -395,9 +410,9 @@ TEST_F(NodeFirmware, HostNodeShapedCallsCarryARequestAndItsReply) {
 
 // docs/protocol.md promises the first reply byte within max_reply_delay_us(cmd) of the
 // request (5 ms; 150 ms for the bootloader's flash commands), from the bootloader too.
-TEST_F(NodeFirmware, BootloaderRepliesWithinTheProtocolTiming) {
+TEST_P(NodeFirmware, BootloaderRepliesWithinTheProtocolTiming) {
   enter_bootloader();
-  Result<SimavrNode::FlashImage> image = SimavrNode::read_image(images_.app);
+  Result<SimavrNode::FlashImage> image = SimavrNode::read_image(images_.app, GetParam().mcu);
   ASSERT_TRUE(image.ok());
   uint16_t length = static_cast<uint16_t>(image->bytes.size());
   master_->set_reply_timeout_us(1e6);  // measure beyond the promise
@@ -415,8 +430,8 @@ TEST_F(NodeFirmware, BootloaderRepliesWithinTheProtocolTiming) {
 
 // The worst-case stack while sampling at 800 Hz with 1-sample bins (a bin close, two
 // thermometer reads and a queue push per sample) and back-to-back downloads: the static data
-// plus that stack must fit the ATmega8535's 512 bytes of SRAM.
-TEST_F(NodeFirmware, StackFitsTheAtmega8535) {
+// plus that stack must fit the target's SRAM (512 B on the ATmega8535, 2 KiB on the 328P).
+TEST_P(NodeFirmware, StackFitsTheTargetsSram) {
   configure({pr::kOdr800Hz, pr::kRange2g, 1});
   uint16_t cursor = queue_status().oldest_seq;
   for (int i = 0; i < 20; ++i) {
@@ -428,11 +443,77 @@ TEST_F(NodeFirmware, StackFitsTheAtmega8535) {
   int by_sp = node_->stack_depth_by_sp();
   EXPECT_LE(by_paint, by_sp);
   EXPECT_GT(by_sp, 0);
-  int static_bytes = node_->static_end() - 0x60;
+  int static_bytes = node_->static_end() - node_->ram_start();
   RecordProperty("stack_depth_by_sp", by_sp);
   RecordProperty("static_bytes", static_bytes);
-  EXPECT_LE(static_bytes + by_sp, 512) << "static " << static_bytes << " + stack " << by_sp;
+  EXPECT_LE(static_bytes + by_sp, target().sram_bytes)
+      << "static " << static_bytes << " + stack " << by_sp;
 }
+
+// The atmega328p image with an MMA8451Q: found by WHO_AM_I and reported as sensor type 1, and
+// its 14-bit samples binned on the wire's 10-bit scale (mean / 16, variance / 256) within the
+// rounding of firmware/app/binning.h, as the real image computes it (64-bit arithmetic on the
+// AVR).
+TEST(NodeFirmwareMma8451q, Atmega328pBinsFourteenBitSamplesOnTheTenBitScale) {
+  Result<FirmwareImages> images =
+      find_firmware_images({std::string(PLUMB_BINARY_DIR) + "/firmware",
+                            std::string(PLUMB_SOURCE_DIR) + "/build/firmware"},
+                           kFilAtmega328p);
+  ASSERT_TRUE(images.ok()) << images.status().message();
+  sim::SensorSimulator physics(sim::mma8451q_profile(4), 9);
+  const Eigen::RowVector3d force_g(0.31, -0.52, 0.79);
+  SimavrSensorNodeOptions o;
+  o.images = images.value();
+  o.address = kNode;
+  o.uid = kUid;
+  o.config = {pr::kOdr800Hz, pr::kRange2g, 40};
+  o.accel_model = fw::AccelModel::kMma8451q;
+  o.accel = [&](double) { return physics.sample(force_g, 21.0).counts; };
+  auto created = SimavrSensorNode::create(o);
+  ASSERT_TRUE(created.ok()) << created.status().message();
+  SimavrSensorNode& node = *created.value();
+  SimavrMaster master(node.mcu());
+  master.wait_us(kBootUs);
+  Result<pr::ReplyFrame> id_reply = master.transact(pr::make_identify(kNode, master.seq()));
+  ASSERT_TRUE(id_reply.ok()) << id_reply.status().message();
+  Result<pr::IdentifyReply> id = pr::parse_identify(id_reply.value());
+  ASSERT_TRUE(id.ok());
+  EXPECT_EQ((id->capabilities & fw::kCapSensorMask) >> fw::kCapSensorShift, fw::kSensorMma8451q);
+  EXPECT_TRUE(id->capabilities & pr::kCapAccelOk);
+  master.wait_us(200000);
+  Result<pr::ReplyFrame> dl = master.transact(pr::make_download(kNode, master.seq(), 0, 7));
+  ASSERT_TRUE(dl.ok()) << dl.status().message();
+  Result<std::vector<pr::Bin>> bins = pr::parse_download(dl.value());
+  ASSERT_TRUE(bins.ok());
+  ASSERT_GE(bins->size(), 3u);
+  const auto& samples = node.accel().delivered();
+  size_t at = node.accel().activations().back();
+  for (const pr::Bin& b : bins.value()) {
+    ASSERT_EQ(b.n, 40);
+    ASSERT_LE(at + b.n, samples.size());
+    const pr::BinStats st = pr::bin_stats(b);
+    for (int axis = 0; axis < 3; ++axis) {
+      double mean = 0, m2 = 0;
+      for (size_t i = at; i < at + b.n; ++i) mean += samples[i][axis] / 40.0;
+      for (size_t i = at; i < at + b.n; ++i) m2 += std::pow(samples[i][axis] - mean, 2);
+      EXPECT_NEAR(st.mean_counts[axis], mean / 16, 0.5 / 40 + 1e-12) << "seq " << b.seq;
+      EXPECT_NEAR(st.stddev_counts[axis] * st.stddev_counts[axis], m2 / 39 / 256, 1.0 / 39 + 1e-9)
+          << "seq " << b.seq;
+    }
+    at += b.n;
+  }
+  // The mean is the physics' within the bin's noise (1.98 mg per sample, over sqrt(40)).
+  const Eigen::RowVector3d expected = physics.expected_g(force_g, 21.0);
+  const pr::BinStats last = pr::bin_stats(bins->back());
+  for (int axis = 0; axis < 3; ++axis) {
+    EXPECT_NEAR(last.mean_g[axis], expected[axis], 5 * 1.98e-3 / std::sqrt(40.0));
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Targets, NodeFirmware, ::testing::Values(kFilAtmega8, kFilAtmega328p),
+                         [](const ::testing::TestParamInfo<FilTarget>& info) {
+                           return std::string(info.param.mcu);
+                         });
 
 }  // namespace
 }  // namespace plumb::fil

@@ -12,7 +12,10 @@ namespace plumb::fil {
 
 namespace fs = std::filesystem;
 
-Result<FirmwareImages> find_firmware_images(const std::vector<std::string>& dirs) {
+Result<FirmwareImages> find_firmware_images(const std::vector<std::string>& dirs,
+                                            const FilTarget& target) {
+  const std::string mcu = target.mcu;
+  const std::string app = "node-" + mcu + ".elf", boot = "boot-" + mcu + ".elf";
   std::vector<std::string> candidates;
   if (const char* env = std::getenv("PLUMB_FIRMWARE_DIR")) candidates.emplace_back(env);
   candidates.insert(candidates.end(), dirs.begin(), dirs.end());
@@ -20,20 +23,18 @@ Result<FirmwareImages> find_firmware_images(const std::vector<std::string>& dirs
   for (const std::string& d : candidates) {
     fs::path dir(d);
     looked += (looked.empty() ? "" : ", ") + d;
-    if (!fs::exists(dir / "node-atmega8.elf") || !fs::exists(dir / "boot-atmega8.elf")) continue;
+    if (!fs::exists(dir / app) || !fs::exists(dir / boot)) continue;
     FirmwareImages images;
-    images.app = (dir / "node-atmega8.elf").string();
-    images.boot = (dir / "boot-atmega8.elf").string();
-    for (const char* name : {"node-atmega8-patch1.elf", "node-atmega8-v2.elf"}) {
-      if (fs::exists(dir / name)) {
-        images.app_second = (dir / name).string();
-        break;
-      }
+    images.app = (dir / app).string();
+    images.boot = (dir / boot).string();
+    images.target = target;
+    if (fs::exists(dir / ("node-" + mcu + "-v2.elf"))) {
+      images.app_second = (dir / ("node-" + mcu + "-v2.elf")).string();
     }
     return images;
   }
   return Status(StatusCode::kUnavailable,
-                "the atmega8 firmware images (node-atmega8.elf, boot-atmega8.elf) are not in " +
+                "the " + mcu + " firmware images (" + app + ", " + boot + ") are not in " +
                     (looked.empty() ? std::string("any directory given") : looked) +
                     "; run `make firmware` (or set PLUMB_FIRMWARE_DIR)");
 }
@@ -41,6 +42,8 @@ Result<FirmwareImages> find_firmware_images(const std::vector<std::string>& dirs
 Result<std::unique_ptr<SimavrSensorNode>> SimavrSensorNode::create(
     SimavrSensorNodeOptions options) {
   PLUMB_CHECK(options.accel != nullptr);
+  options.simavr.mcu = options.images.target.mcu;
+  options.simavr.frequency_hz = options.images.target.frequency_hz;
   Result<std::unique_ptr<SimavrNode>> mcu = SimavrNode::create(options.simavr);
   if (!mcu.ok()) return mcu.status();
   std::unique_ptr<SimavrSensorNode> n(new SimavrSensorNode());
@@ -48,7 +51,8 @@ Result<std::unique_ptr<SimavrSensorNode>> SimavrSensorNode::create(
   n->mcu_ = std::move(mcu).value();
   const SimavrSensorNodeOptions& o = n->options_;
   auto constant = [](double) { return 20.0; };
-  n->accel_ = std::make_unique<firmware::VirtualMma8453q>(o.accel, firmware::kAccelAddress);
+  n->accel_ =
+      std::make_unique<firmware::VirtualMma845x>(o.accel, firmware::kAccelAddress, o.accel_model);
   n->temp_lo_ = std::make_unique<firmware::VirtualTmp117>(o.temp_lo ? o.temp_lo : constant,
                                                           firmware::kTempLoAddress);
   n->temp_hi_ = std::make_unique<firmware::VirtualTmp117>(o.temp_hi ? o.temp_hi : constant,
@@ -78,7 +82,7 @@ Result<std::unique_ptr<SimavrSensorNode>> SimavrSensorNode::create(
     Status s = n->mcu_->load_elf(path);
     if (!s.ok()) return s;
   }
-  n->mcu_->set_reset_vector(o.boot_reset ? firmware::kBootStart : 0);
+  n->mcu_->set_reset_vector(o.boot_reset ? o.images.target.target.boot_start : 0);
   n->mcu_->power_on();
   return n;
 }

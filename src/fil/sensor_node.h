@@ -1,6 +1,7 @@
-// A complete sensor node in the loop: the real application and bootloader images (atmega8
-// builds) under simavr, with the firmware module's virtual MMA8453Q and two TMP117s on the TWI
-// bus, and the EEPROM programmed as at manufacture.
+// A complete sensor node in the loop: the real application and bootloader images (the atmega8
+// builds, proxy of the paper's ATmega8535, or the atmega328p builds) under simavr, with the
+// firmware module's virtual MMA8453Q and two TMP117s on the TWI bus, and the EEPROM programmed as
+// at manufacture.
 //
 // Tests, benchmarks and the bus simulator (`plumb sim`, as an alternative to HostNode) use it:
 //
@@ -33,19 +34,35 @@
 
 namespace plumb::fil {
 
-// The atmega8 images `make firmware` writes.
+// A target as simavr runs it: its core, the crystal the images are built for, and the
+// firmware's facts about it (boot section, page size, queue, SRAM budget).
+struct FilTarget {
+  const char* mcu;
+  uint32_t frequency_hz;
+  firmware::Target target;
+};
+// The paper's ATmega8535, run on simavr's atmega8 core (same USART, TWI and vectors).
+constexpr FilTarget kFilAtmega8 = {"atmega8", 7372800, firmware::kAtmega8535};
+// The ATmega328P (Arduino Nano, Pro Mini) at 16 MHz, on simavr's native core.
+constexpr FilTarget kFilAtmega328p = {"atmega328p", 16000000, firmware::kAtmega328p};
+
+// The images `make firmware` writes for one target.
 struct FirmwareImages {
-  std::string app;         // node-atmega8.elf
-  std::string boot;        // boot-atmega8.elf
+  std::string app;         // node-<mcu>.elf
+  std::string boot;        // boot-<mcu>.elf
   std::string app_second;  // a second application image (another patch number), if built
+  FilTarget target = kFilAtmega8;
 };
 
-// Looks in $PLUMB_FIRMWARE_DIR first, then in each of `dirs`. kUnavailable, naming every
-// place looked in and saying to run `make firmware`, when no directory holds both images.
-Result<FirmwareImages> find_firmware_images(const std::vector<std::string>& dirs);
+// Looks in $PLUMB_FIRMWARE_DIR first, then in each of `dirs`, for the images of `target`.
+// kUnavailable, naming every place looked in and saying to run `make firmware`, when no
+// directory holds both images.
+Result<FirmwareImages> find_firmware_images(const std::vector<std::string>& dirs,
+                                            const FilTarget& target = kFilAtmega8);
 
 struct SimavrSensorNodeOptions {
   FirmwareImages images;
+  // The core and crystal are the images' target's (create() sets simavr.mcu and frequency_hz).
   SimavrNodeOptions simavr;
   bool boot_reset = true;  // BOOTRST programmed: reset enters the bootloader, which starts the app
   uint8_t address = 1;     // programmed into EEPROM with `config` unless blank_eeprom
@@ -55,7 +72,10 @@ struct SimavrSensorNodeOptions {
   // Also write the EEPROM boot record (length and CRC of the application image) that marks
   // the application valid; without it the bootloader stays in control.
   bool app_record = true;
-  firmware::AccelSource accel;   // required: counts at the ±2 g scale for time t (s)
+  firmware::AccelSource accel;  // required: counts at the ±2 g scale for time t (s)
+  // The accelerometer: MMA8453Q (10-bit counts from `accel`) or MMA8451Q (14-bit counts;
+  // the atmega328p images only, the 8 KiB ones have no room for its driver).
+  firmware::AccelModel accel_model = firmware::AccelModel::kMma8453q;
   firmware::TempSource temp_lo;  // default: 20 °C
   firmware::TempSource temp_hi;  // default: 20 °C
   // Device clock / CPU clock: above 1 the sensors run faster than real time (rate tests).
@@ -67,7 +87,7 @@ class SimavrSensorNode {
   static Result<std::unique_ptr<SimavrSensorNode>> create(SimavrSensorNodeOptions options);
 
   SimavrNode& mcu() { return *mcu_; }
-  firmware::VirtualMma8453q& accel() { return *accel_; }
+  firmware::VirtualMma845x& accel() { return *accel_; }
   firmware::VirtualTmp117& temp_lo() { return *temp_lo_; }
   firmware::VirtualTmp117& temp_hi() { return *temp_hi_; }
 
@@ -89,7 +109,7 @@ class SimavrSensorNode {
 
   SimavrSensorNodeOptions options_;
   std::unique_ptr<SimavrNode> mcu_;
-  std::unique_ptr<firmware::VirtualMma8453q> accel_;
+  std::unique_ptr<firmware::VirtualMma845x> accel_;
   std::unique_ptr<firmware::VirtualTmp117> temp_lo_, temp_hi_;
   std::vector<std::unique_ptr<FirmwareDevice>> on_bus_;
 };

@@ -246,7 +246,7 @@ Status SimavrNode::load_elf(const std::string& path) {
         break;
       }
     }
-    if (end == 0) end = 0x60 + fw.datasize + fw.bsssize;
+    if (end == 0) end = ram_start() + fw.datasize + fw.bsssize;
     // Application and bootloader share the SRAM: paint above the larger static area.
     static_end_ = std::max(static_end_, static_cast<uint16_t>(end));
   }
@@ -553,6 +553,8 @@ uint64_t SimavrNode::cycle() const { return avr_->cycle; }
 uint32_t SimavrNode::pc() const { return avr_->pc; }
 bool SimavrNode::crashed() const { return avr_->state == cpu_Crashed; }
 uint16_t SimavrNode::ram_end() const { return avr_->ramend; }
+
+uint16_t SimavrNode::ram_start() const { return static_cast<uint16_t>(avr_->ioend + 1); }
 
 int SimavrNode::stack_depth_by_sp() const { return avr_->ramend - min_sp_; }
 

@@ -175,6 +175,8 @@ class SimavrNode {
   void restart_stack_measurement();
   // First SRAM address above the static data (.data, .bss, .noinit) of every image loaded.
   uint16_t static_end() const { return static_end_; }
+  // First SRAM address (0x60 on the atmega8, 0x100 on the atmega328p).
+  uint16_t ram_start() const;
   uint16_t ram_end() const;
 
   // Receive words lost because two unread words already filled the receive buffer.

@@ -10,8 +10,10 @@ HostNode::HostNode(HostNodeOptions options) : options_(std::move(options)) {
   if (!options_.temp_lo) options_.temp_lo = [](double) { return 20.0; };
   if (!options_.temp_hi) options_.temp_hi = [](double) { return 20.0; };
   PLUMB_CHECK(!options_.with_accel || options_.accel);
+  PLUMB_CHECK(options_.queue_bins >= 1 && options_.queue_bins <= kQueueBinsMax);
+  hal_.queue_bins = options_.queue_bins;
   if (options_.with_accel)
-    accel_ = std::make_unique<VirtualMma8453q>(options_.accel, kAccelAddress);
+    accel_ = std::make_unique<VirtualMma845x>(options_.accel, kAccelAddress, options_.accel_model);
   if (options_.with_temp_lo) {
     temp_lo_ = std::make_unique<VirtualTmp117>(options_.temp_lo, kTempLoAddress);
   }

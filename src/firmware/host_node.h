@@ -1,6 +1,7 @@
 // HostNode: one sensor node (the same application code as the AVR image) running on the host
-// in simulated time, with a virtual MMA8453Q and two virtual TMP117 thermometers on its I2C
-// bus. The bus simulator of `plumb sim` creates any number of them; tests drive one directly.
+// in simulated time, with a virtual MMA8453Q (or MMA8451Q) and two virtual TMP117 thermometers
+// on its I2C bus; its queue as deep as the modelled target's (HostNodeOptions::queue_bins). The bus
+// simulator of `plumb sim` creates any number of them; tests drive one directly.
 //
 //   HostNodeOptions o;
 //   o.address = 3;
@@ -40,12 +41,18 @@ struct HostNodeOptions {
   protocol::Config config = kDefaultConfig;
   bool blank_eeprom = false;  // start from erased EEPROM (defaults, address 0xF0)
   double baud = 115200;
-  AccelSource accel;       // required unless !with_accel; counts at the +-2 g scale
+  AccelSource accel;  // required unless !with_accel; counts at the +-2 g scale
+  // The accelerometer on the node's I2C bus: the paper's MMA8453Q (AccelSource in 10-bit
+  // counts, 256 per g) or the MMA8451Q (14-bit counts, 4096 per g).
+  AccelModel accel_model = AccelModel::kMma8453q;
   TempSource temp_lo;      // defaults to a constant 20 degC
   TempSource temp_hi;      // defaults to a constant 20 degC
   bool with_accel = true;  // false: no device answers at the accelerometer's address
   bool with_temp_lo = true;
   bool with_temp_hi = true;
+  // Bins the node's queue holds: kQueueBins models the paper's node (ATmega8535);
+  // kAtmega328p.queue_bins the ATmega328P node. 1..kQueueBinsMax.
+  uint8_t queue_bins = kQueueBins;
   // Called after each main-loop pass that closed a bin (a pass closes at most one), with the
   // bin as the firmware encoded it and the node's clock: every bin, queued or dropped.
   std::function<void(const uint8_t* encoded_bin, double t_s)> on_bin_closed;
@@ -80,7 +87,7 @@ class HostNode {
 
   const Node& node() const { return *node_; }
   HostHal& hal() { return hal_; }
-  VirtualMma8453q* accel() { return accel_.get(); }
+  VirtualMma845x* accel() { return accel_.get(); }
   uint64_t loop_passes() const { return passes_; }
 
  private:
@@ -90,7 +97,7 @@ class HostNode {
   HostNodeOptions options_;
   HostHal hal_;
   std::unique_ptr<Node> node_;
-  std::unique_ptr<VirtualMma8453q> accel_;
+  std::unique_ptr<VirtualMma845x> accel_;
   std::unique_ptr<VirtualTmp117> temp_lo_, temp_hi_;
   std::vector<TxWord> out_;
   std::deque<TxWord> rx_pending_;  // words from the future, in time order

@@ -1,5 +1,6 @@
 // The node application through the host HAL: identify, configure, bins whose statistics match
-// the virtual sensor input exactly, the queue with its overflow accounting and cursor
+// the virtual sensor input exactly (the MMA8451Q's on the 10-bit scale within its rounding),
+// the ATmega328P's deeper queue, the queue with its overflow accounting and cursor
 // downloads, malformed frames, multicast, address assignment and the reply timing.
 #include "firmware/host_node.h"
 
@@ -122,7 +123,7 @@ TEST(HostNode, BinsMatchTheVirtualSensorExactly) {
   uint8_t seq = 1;
   const std::vector<Bin> bins = download_all(node, cursor, seq);
   ASSERT_GE(bins.size(), 7u);
-  const VirtualMma8453q& acc = *node.accel();
+  const VirtualMma845x& acc = *node.accel();
   EXPECT_EQ(acc.samples_overwritten(), 0u) << "the loop keeps up with 800 Hz";
   ASSERT_EQ(acc.activations().size(), 1u);
   size_t i = acc.activations().back();
@@ -160,6 +161,107 @@ TEST(HostNode, BinsMatchTheVirtualSensorExactly) {
   }
   EXPECT_TRUE(bins[0].status & kBinSync);
   EXPECT_FALSE(bins[1].status & kBinSync);
+}
+
+// 14-bit counts near 1 g on each axis, with a deterministic spread of a few counts.
+std::array<int16_t, 3> pattern14(double t) {
+  const std::array<int16_t, 3> p = pattern(t);
+  return {static_cast<int16_t>(16 * p[0] + p[1] % 5), static_cast<int16_t>(16 * p[1] - p[2] % 7),
+          static_cast<int16_t>(16 * p[2] + p[0] % 3)};
+}
+
+// The driver finds the MMA8451Q by WHO_AM_I (0x1A), reports it in its capabilities
+// (kCapSensorMask), and configures it: no high-pass filter, low-noise mode, high-resolution
+// oversampling, the range and rate asked for.
+TEST(HostNode, IdentifiesAndConfiguresTheMma8451q) {
+  HostNodeOptions o = options();
+  o.accel = pattern14;
+  o.accel_model = AccelModel::kMma8451q;
+  HostNode node(o);
+  node.advance_to(0.05);
+  Result<IdentifyReply> id = parse_identify(call(node, make_identify(3, 1)));
+  ASSERT_TRUE(id.ok()) << id.status().message();
+  EXPECT_TRUE(id.value().capabilities & kCapAccelOk);
+  EXPECT_EQ((id.value().capabilities & kCapSensorMask) >> kCapSensorShift, kSensorMma8451q);
+  const VirtualMma845x& acc = *node.accel();
+  EXPECT_TRUE(acc.active());
+  EXPECT_EQ(acc.reg(kMmaXyzDataCfg), kRange2g);  // FS = ±2 g, HPF_OUT clear
+  EXPECT_EQ(acc.reg(kMmaCtrlReg2) & 3, kMmaModsHighRes);
+  EXPECT_EQ(acc.reg(kMmaCtrlReg1), (kOdr800Hz << 3) | kMmaLnoise | kMmaActive);
+  // ±8 g: the low-noise mode (±4 g at most) is left off.
+  ASSERT_TRUE(
+      parse_config(call(node, make_configure(3, 2, {kOdr400Hz, kRange8g, 40}, false))).ok());
+  EXPECT_EQ(acc.reg(kMmaXyzDataCfg), kRange8g);
+  EXPECT_EQ(acc.reg(kMmaCtrlReg1), (kOdr400Hz << 3) | kMmaActive);
+  // The paper's part reports sensor type 0 and keeps its normal mode.
+  HostNode paper(options());
+  paper.advance_to(0.05);
+  Result<IdentifyReply> id0 = parse_identify(call(paper, make_identify(3, 1)));
+  ASSERT_TRUE(id0.ok());
+  EXPECT_EQ(id0.value().capabilities & kCapSensorMask, 0);
+  EXPECT_EQ(paper.accel()->reg(kMmaCtrlReg1), (kOdr800Hz << 3) | kMmaActive);
+  EXPECT_EQ(paper.accel()->reg(kMmaCtrlReg2), 0);
+}
+
+// The MMA8451Q's bins are on the wire's 10-bit scale: the host's mean is the 14-bit samples'
+// mean / 16 and its variance theirs / 256, within the rounding of binning.h.
+TEST(HostNode, Mma8451qBinsCarryFourteenBitMeansOnTheTenBitScale) {
+  HostNodeOptions o = options();
+  o.accel = pattern14;
+  o.accel_model = AccelModel::kMma8451q;
+  HostNode node(o);
+  node.advance_to(0.75);
+  uint16_t cursor = 0;
+  uint8_t seq = 1;
+  const std::vector<Bin> bins = download_all(node, cursor, seq);
+  ASSERT_GE(bins.size(), 5u);
+  const VirtualMma845x& acc = *node.accel();
+  size_t i = acc.activations().back();
+  for (const Bin& b : bins) {
+    const int n = b.n;
+    ASSERT_LE(i + n, acc.delivered().size());
+    std::array<double, 3> mean{}, m2{};
+    for (int k = 0; k < n; ++k) {
+      for (int a = 0; a < 3; ++a) mean[a] += acc.delivered()[i + k][a] / double(n);
+    }
+    for (int k = 0; k < n; ++k) {
+      for (int a = 0; a < 3; ++a) m2[a] += std::pow(acc.delivered()[i + k][a] - mean[a], 2);
+    }
+    i += n;
+    const BinStats s = bin_stats(b);
+    for (int a = 0; a < 3; ++a) {
+      EXPECT_NEAR(s.mean_counts[a], mean[a] / 16, 0.5 / n + 1e-12);
+      const double var = s.stddev_counts[a] * s.stddev_counts[a];
+      EXPECT_NEAR(var, m2[a] / (n - 1) / 256, 1.0 / (n - 1) + 1e-9);
+    }
+    EXPECT_EQ(b.status & (kBinI2cError | kBinSampleOverrun | kBinSaturated), 0);
+  }
+  // About 1 g on z: 16 x 250 counts of 4096 per g, i.e. 250 of the wire's 256 per g.
+  EXPECT_NEAR(bin_stats(bins.back()).mean_g[2], 250.0 / 256.0, 0.02);
+}
+
+// The ATmega328P's queue (kAtmega328p.queue_bins, 48): identify and queue-status report it,
+// and it fills and overflows with the same accounting as the paper's 8 bins.
+TEST(HostNode, Atmega328pQueueHoldsItsDepth) {
+  HostNodeOptions o = options();
+  o.queue_bins = kAtmega328p.queue_bins;
+  o.config.bin_samples = 8;  // 100 bins per second
+  HostNode node(o);
+  node.advance_to(0.7);  // 70 bins into 48
+  Result<IdentifyReply> id = parse_identify(call(node, make_identify(3, 1)));
+  ASSERT_TRUE(id.ok());
+  EXPECT_EQ(id.value().queue_capacity, 48);
+  Result<QueueStatus> q = parse_queue_status(call(node, make_queue_status(3, 2)));
+  ASSERT_TRUE(q.ok());
+  EXPECT_EQ(q.value().capacity, 48);
+  EXPECT_EQ(q.value().fill, 48);
+  EXPECT_EQ(q.value().oldest_seq, 0);
+  EXPECT_EQ(q.value().overflow_count, q.value().next_seq - 48);
+  uint16_t cursor = 0;
+  uint8_t seq = 3;
+  std::vector<Bin> bins = download_all(node, cursor, seq);
+  ASSERT_GE(bins.size(), 48u);
+  for (uint16_t k = 0; k < 48; ++k) EXPECT_EQ(bins[k].seq, k);
 }
 
 TEST(HostNode, ConfigureChangesRateRangeAndBinLength) {

@@ -3,7 +3,8 @@
 namespace plumb {
 namespace firmware {
 
-void queue_reset(BinQueue* q) {
+void queue_reset(BinQueue* q, uint8_t capacity) {
+  q->capacity = capacity;
   q->head = 0;
   q->count = 0;
   q->overflow_count = 0;
@@ -11,7 +12,7 @@ void queue_reset(BinQueue* q) {
 }
 
 bool queue_push(BinQueue* q, uint8_t* encoded) {
-  if (q->count == kQueueBins) {
+  if (q->count == q->capacity) {
     ++q->overflow_count;
     q->overflow_pending = true;
     return false;
@@ -21,7 +22,7 @@ bool queue_push(BinQueue* q, uint8_t* encoded) {
     q->overflow_pending = false;
   }
   uint8_t slot = static_cast<uint8_t>(q->head + q->count);
-  if (slot >= kQueueBins) slot = static_cast<uint8_t>(slot - kQueueBins);
+  if (slot >= q->capacity) slot = static_cast<uint8_t>(slot - q->capacity);
   for (uint8_t i = 0; i < protocol::kBinSize; ++i) q->data[slot][i] = encoded[i];
   ++q->count;
   return true;
@@ -29,7 +30,7 @@ bool queue_push(BinQueue* q, uint8_t* encoded) {
 
 const uint8_t* queue_at(const BinQueue* q, uint8_t i) {
   uint8_t slot = static_cast<uint8_t>(q->head + i);
-  if (slot >= kQueueBins) slot = static_cast<uint8_t>(slot - kQueueBins);
+  if (slot >= q->capacity) slot = static_cast<uint8_t>(slot - q->capacity);
   return q->data[slot];
 }
 
@@ -37,7 +38,7 @@ uint16_t queue_seq_at(const BinQueue* q, uint8_t i) { return protocol::get_u16(q
 
 void queue_release_before(BinQueue* q, uint16_t cursor) {
   while (q->count > 0 && protocol::seq_before(queue_seq_at(q, 0), cursor)) {
-    q->head = static_cast<uint8_t>(q->head + 1 == kQueueBins ? 0 : q->head + 1);
+    q->head = static_cast<uint8_t>(q->head + 1 == q->capacity ? 0 : q->head + 1);
     --q->count;
   }
 }

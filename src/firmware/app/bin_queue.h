@@ -16,14 +16,15 @@ namespace plumb {
 namespace firmware {
 
 struct BinQueue {
-  uint8_t data[kQueueBins][protocol::kBinSize];
-  uint8_t head;   // index of the oldest bin
-  uint8_t count;  // bins queued
+  uint8_t data[kQueueBinsMax][protocol::kBinSize];
+  uint8_t capacity;  // bins it holds, <= kQueueBinsMax (the target's kQueueBins on the AVR)
+  uint8_t head;      // index of the oldest bin
+  uint8_t count;     // bins queued
   uint16_t overflow_count;
   bool overflow_pending;  // a bin was dropped since the last one queued
 };
 
-void queue_reset(BinQueue* q);
+void queue_reset(BinQueue* q, uint8_t capacity);
 // Queues a copy of an encoded bin. Returns false (and counts the loss) when the queue is full.
 // Sets kBinOverflow in the status of `encoded` (so in the copy too) when bins were lost since
 // the last one queued.

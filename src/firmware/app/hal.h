@@ -15,9 +15,14 @@ namespace firmware {
 
 struct HalContext;
 
-// Ticks of the free-running 16-bit counter: 115200 per second (one bit time at 115200 baud;
-// 64 CPU cycles at 7.3728 MHz). Wraps every 0.569 s.
+// Ticks of the free-running 16-bit counter (Timer1 at clk/64): 115200 per second at 7.3728 MHz
+// (one bit time at 115200 baud; wraps every 0.569 s) and on the host; 250000 per second at
+// 16 MHz (the ATmega328P boards; wraps every 0.262 s).
+#if defined(__AVR__) && defined(F_CPU)
+constexpr uint32_t kTicksPerSecond = F_CPU / 64;
+#else
 constexpr uint32_t kTicksPerSecond = 115200;
+#endif
 uint16_t hal_ticks(HalContext* h);
 
 // I2C master, 7-bit addresses. True when the device acknowledged every byte.
@@ -49,6 +54,9 @@ bool hal_reset_by_watchdog(HalContext* h);
 bool hal_has_bootloader(HalContext* h);
 // Resets into the bootloader (does not return on the AVR; the host marks the node as reset).
 void hal_reset_to_bootloader(HalContext* h);
+// Bins the node's queue holds: the target's kQueueBins on the AVR (build_config.h), the
+// modelled node's on the host (1..kQueueBinsMax).
+uint8_t hal_queue_bins(HalContext* h);
 
 }  // namespace firmware
 }  // namespace plumb

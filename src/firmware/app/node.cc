@@ -48,8 +48,19 @@ void close_bin(Node* n) {
   const int16_t temp_hi = read_temp(n, kTempHiAddress, kCapTempHiOk);
   const uint16_t status = bin_status_with_config(n->acc.flags, n->settings.config.range_code,
                                                  n->settings.config.odr_code);
+#if PLUMB_WITH_MMA8451Q
+  WireSums w;
+  if (n->accel_bits == 14) {
+    bin_wire_sums_14bit(n->acc, &w);
+  } else {
+    bin_wire_sums(n->acc, &w);
+  }
+  encode_bin_fields(n->next_seq++, n->acc.n, w.sum, w.sumsq, temp_lo, temp_hi, status, n->latest);
+#else
+  // 10-bit sums are the wire's as they are (no copy: the stack is 512 B's last bytes).
   encode_bin_fields(n->next_seq++, n->acc.n, n->acc.sum, n->acc.sumsq, temp_lo, temp_hi, status,
                     n->latest);
+#endif
   queue_push(&n->queue, n->latest);  // may add kBinOverflow to latest's status
   n->have_latest = true;
   bin_reset(&n->acc, 0);
@@ -73,8 +84,13 @@ bool sample(Node* n) {
     return false;
   }
   int16_t counts[3];
-  mma8453q_decode(r + 1, counts);
-  bin_add(&n->acc, counts);
+#if PLUMB_WITH_MMA8451Q
+  const uint8_t bits = n->accel_bits;
+#else
+  const uint8_t bits = 10;
+#endif
+  mma845x_decode(r + 1, bits, counts);
+  bin_add(&n->acc, counts, bits);
   return n->acc.n >= n->settings.config.bin_samples;
 }
 
@@ -127,7 +143,7 @@ void handle_identify(Node* n) {
   id.fw_patch = kFwPatch;
   id.uid = n->uid;
   id.capabilities = n->capabilities;
-  id.queue_capacity = kQueueBins;
+  id.queue_capacity = n->queue.capacity;
   id.max_request_payload = kAppMaxPayload;
   id.page_size = kPageSize;
   id.app_flash_size = kBootStart;
@@ -161,7 +177,7 @@ void handle_read_latest(Node* n) {
 void handle_queue_status(Node* n) {
   QueueStatus q;
   q.fill = n->queue.count;
-  q.capacity = kQueueBins;
+  q.capacity = n->queue.capacity;
   q.oldest_seq = n->queue.count ? queue_seq_at(&n->queue, 0) : n->next_seq;
   q.next_seq = n->next_seq;
   q.overflow_count = n->queue.overflow_count;
@@ -304,11 +320,27 @@ void service_rx(Node* n) {
 
 bool node_start_accel(Node* n) {
   uint8_t who = 0;
-  const bool ok = hal_i2c_read(n->hal, kAccelAddress, kMmaWhoAmI, &who, 1) &&
-                  who == kMmaWhoAmIValue && mma_write(n, kMmaCtrlReg1, 0) &&
-                  mma_write(n, kMmaXyzDataCfg, n->settings.config.range_code) &&
-                  mma_write(n, kMmaCtrlReg1,
-                            static_cast<uint8_t>((n->settings.config.odr_code << 3) | kMmaActive));
+  bool ok = hal_i2c_read(n->hal, kAccelAddress, kMmaWhoAmI, &who, 1);
+  uint8_t ctrl1 = static_cast<uint8_t>((n->settings.config.odr_code << 3) | kMmaActive);
+  uint8_t sensor = kSensorMma8453q;
+#if PLUMB_WITH_MMA8451Q
+  if (ok && who == kMma8451qWhoAmIValue) {
+    sensor = kSensorMma8451q;
+    if (n->settings.config.range_code != kRange8g) ctrl1 |= kMmaLnoise;
+  } else
+#endif
+  {
+    ok = ok && who == kMmaWhoAmIValue;
+  }
+  ok = ok && mma_write(n, kMmaCtrlReg1, 0) &&
+       mma_write(n, kMmaXyzDataCfg, n->settings.config.range_code);
+#if PLUMB_WITH_MMA8451Q
+  if (sensor == kSensorMma8451q) ok = ok && mma_write(n, kMmaCtrlReg2, kMmaModsHighRes);
+  n->accel_bits = sensor == kSensorMma8451q ? 14 : 10;
+#endif
+  ok = ok && mma_write(n, kMmaCtrlReg1, ctrl1);
+  n->capabilities = static_cast<uint16_t>((n->capabilities & ~kCapSensorMask) |
+                                          (static_cast<uint16_t>(sensor) << kCapSensorShift));
   if (ok) {
     n->capabilities |= kCapAccelOk;
   } else {
@@ -332,7 +364,7 @@ void node_init(Node* n, HalContext* h) {
   hal_eeprom_write(h, kEeResets, static_cast<uint8_t>(n->resets));
   hal_eeprom_write(h, kEeResets + 1, static_cast<uint8_t>(n->resets >> 8));
   n->next_seq = 0;
-  queue_reset(&n->queue);
+  queue_reset(&n->queue, hal_queue_bins(h));
   n->have_latest = false;
   n->i2c_errors = 0;
   n->sample_overruns = 0;

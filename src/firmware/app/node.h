@@ -29,15 +29,28 @@
 namespace plumb {
 namespace firmware {
 
-// MMA8453Q registers and bits used by the driver.
-constexpr uint8_t kMmaStatus = 0x00;      // ZYXOW bit 7, ZYXDR bit 3; OUT_X_MSB follows
-constexpr uint8_t kMmaWhoAmI = 0x0D;      // reads 0x3A
-constexpr uint8_t kMmaXyzDataCfg = 0x0E;  // FS bits 1:0
-constexpr uint8_t kMmaCtrlReg1 = 0x2A;    // DR bits 5:3, ACTIVE bit 0
-constexpr uint8_t kMmaWhoAmIValue = 0x3A;
+// MMA8453Q / MMA8451Q registers and bits used by the driver (the two share the register map;
+// MMA8451Q datasheet Rev. 10.3, MMA8453Q Rev. 10, section 6).
+constexpr uint8_t kMmaStatus = 0x00;       // ZYXOW bit 7, ZYXDR bit 3; OUT_X_MSB follows
+constexpr uint8_t kMmaWhoAmI = 0x0D;       // 0x3A (MMA8453Q), 0x1A (MMA8451Q)
+constexpr uint8_t kMmaXyzDataCfg = 0x0E;   // FS bits 1:0, HPF_OUT bit 4 (left 0: no high-pass)
+constexpr uint8_t kMmaCtrlReg1 = 0x2A;     // DR bits 5:3, LNOISE bit 2, ACTIVE bit 0
+constexpr uint8_t kMmaCtrlReg2 = 0x2B;     // MODS bits 1:0 (oversampling mode when active)
+constexpr uint8_t kMmaWhoAmIValue = 0x3A;  // MMA8453Q
+constexpr uint8_t kMma8451qWhoAmIValue = 0x1A;
 constexpr uint8_t kMmaZyxdr = 0x08;
 constexpr uint8_t kMmaZyxow = 0x80;
 constexpr uint8_t kMmaActive = 0x01;
+constexpr uint8_t kMmaLnoise = 0x04;       // low-noise mode: ±4 g at most
+constexpr uint8_t kMmaModsHighRes = 0x02;  // MODS = 10, high resolution
+
+// The sensor type the node reports in bits 8..11 of its identify capabilities (docs/firmware.md,
+// "Identify: the sensor type"): 0 the MMA8453Q (also what every earlier firmware reports),
+// 1 the MMA8451Q. The bins of both are on the 10-bit scale (256 counts per g at ±2 g).
+constexpr uint16_t kCapSensorShift = 8;
+constexpr uint16_t kCapSensorMask = 0x0F00;
+constexpr uint8_t kSensorMma8453q = 0;
+constexpr uint8_t kSensorMma8451q = 1;
 // TMP117 registers.
 constexpr uint8_t kTmpTemp = 0x00;      // 1/128 degC, big-endian
 constexpr uint8_t kTmpDeviceId = 0x0F;  // 0x0117 in bits 11:0
@@ -61,7 +74,10 @@ struct Node {
   HalContext* hal;
   uint32_t uid;
   NodeSettings settings;
-  uint16_t capabilities;  // protocol::Capability
+  uint16_t capabilities;  // protocol::Capability, and the sensor type in kCapSensorMask
+#if PLUMB_WITH_MMA8451Q
+  uint8_t accel_bits;  // 10 (MMA8453Q) or 14 (MMA8451Q): the converter found at start-up
+#endif
   BinAccumulator acc;
   uint16_t next_seq;
   BinQueue queue;
@@ -82,8 +98,10 @@ void node_poll(Node* n);
 void node_rx_word(Node* n, uint16_t word);
 bool node_tx_next(Node* n, uint16_t* word);
 
-// (Re)starts the accelerometer with the node's configuration: standby, range, rate, active.
-// False when it does not answer.
+// (Re)starts the accelerometer with the node's configuration: identity (WHO_AM_I: an MMA8453Q,
+// or where its driver is built an MMA8451Q), standby, range (FS), no high-pass filter, rate
+// (DR); the MMA8451Q also low-noise mode on the ±2 g and ±4 g ranges and high-resolution
+// oversampling; then active. False when it does not answer or is neither part.
 bool node_start_accel(Node* n);
 
 }  // namespace firmware

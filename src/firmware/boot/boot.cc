@@ -1,5 +1,6 @@
-// The bootloader, in the boot section (BOOTSZ = 00: 2 KiB at 0x1800; fuse BOOTRST programmed
-// so every reset starts here).
+// The bootloader, in the boot section (2 KiB: at 0x1800 on the ATmega8535 and ATmega8, BOOTSZ
+// = 00; at 0x7800 on the ATmega328P, BOOTSZ = 01; fuse BOOTRST programmed so every reset starts
+// here).
 //
 // At reset it starts the application only when (1) no enter-bootloader request is pending in
 // EEPROM and (2) the EEPROM boot record is valid and the CRC-16 of the flash it describes
@@ -16,6 +17,7 @@
 
 #include "firmware/app/build_config.h"
 #include "firmware/app/eeprom_layout.h"
+#include "firmware/hal/avr/avr_regs.h"
 #include "protocol/crc16.h"
 #include "protocol/frame.h"
 #include "protocol/wire.h"
@@ -74,10 +76,10 @@ bool app_valid() {
 }
 
 void send(uint8_t b) {
-  while (!(UCSRA & _BV(UDRE))) {
+  while (!(PLUMB_UCSRA & _BV(PLUMB_UDRE))) {
   }
-  UCSRB &= static_cast<uint8_t>(~_BV(TXB8));
-  UDR = b;
+  PLUMB_UCSRB &= static_cast<uint8_t>(~_BV(PLUMB_TXB8));
+  PLUMB_UDR = b;
 }
 
 void reply(uint8_t status, uint8_t extra) {
@@ -88,16 +90,16 @@ void reply(uint8_t status, uint8_t extra) {
   g_reply[4] = status;
   const uint8_t body = static_cast<uint8_t>(kHeaderSize + 1 + extra);
   put_u16(g_reply + body, crc16(g_reply, body));
-  PORTD |= _BV(PD2);
-  UCSRA = _BV(TXC);
+  PLUMB_DE_PORTREG |= PLUMB_DE_MASK;
+  PLUMB_UCSRA = _BV(PLUMB_TXC) | PLUMB_UCSRA_INIT;
   for (uint8_t i = 0; i < body + kCrcSize; ++i) send(g_reply[i]);
-  while (!(UCSRA & _BV(TXC))) {
+  while (!(PLUMB_UCSRA & _BV(PLUMB_TXC))) {
   }
-  PORTD &= static_cast<uint8_t>(~_BV(PD2));
+  PLUMB_DE_PORTREG &= static_cast<uint8_t>(~PLUMB_DE_MASK);
 }
 
 [[noreturn]] void start_app() {
-  UCSRB = 0;
+  PLUMB_UCSRB = 0;
   TCCR1B = 0;
   wdt_reset();
   reinterpret_cast<void (*)()>(0)();
@@ -150,7 +152,7 @@ void handle() {
     case kCmdBootCrc: {
       if (len != kBootCrcRequestSize) return reply(kStatusBadLength, 0);
       const uint16_t addr = get_u16(p), n = get_u16(p + 2);
-      if (static_cast<uint32_t>(addr) + n > 0x2000u) return reply(kStatusBadAddress, 0);
+      if (static_cast<uint32_t>(addr) + n > kFlashBytes) return reply(kStatusBadAddress, 0);
       put_u16(g_reply + kHeaderSize + 1, flash_crc(addr, n));
       return reply(kStatusOk, 2);
     }
@@ -199,20 +201,21 @@ __attribute__((used, externally_visible)) int main() {
 
   NodeSettings s;
   ee_load_settings(nullptr, &s);
-  DDRD |= _BV(PD2);
-  UBRRH = 0;
-  UBRRL = 3;
-  UCSRC = _BV(URSEL) | _BV(UCSZ1) | _BV(UCSZ0);
-  UCSRB = _BV(RXEN) | _BV(TXEN) | _BV(UCSZ2);
+  PLUMB_DE_DDRREG |= PLUMB_DE_MASK;
+  PLUMB_UBRRH = 0;
+  PLUMB_UBRRL = PLUMB_UBRR;
+  PLUMB_UCSRA = PLUMB_UCSRA_INIT;
+  PLUMB_UCSRC = PLUMB_UCSRC_9BIT;
+  PLUMB_UCSRB = _BV(PLUMB_RXEN) | _BV(PLUMB_TXEN) | _BV(PLUMB_UCSZ2);
   TCCR1A = 0;
   TCCR1B = _BV(CS11) | _BV(CS10);
   g_rx.init(g_buf, plumb::firmware::kBootMaxPayload, s.address, kCommitGapTicks,
             kFrameTimeoutTicks);
   for (;;) {
     wdt_reset();
-    if (UCSRA & _BV(RXC)) {
-      const uint8_t high = (UCSRB & _BV(RXB8)) ? 1 : 0;  // RXB8 before UDR
-      const uint8_t low = UDR;
+    if (PLUMB_UCSRA & _BV(PLUMB_RXC)) {
+      const uint8_t high = (PLUMB_UCSRB & _BV(PLUMB_RXB8)) ? 1 : 0;  // RXB8 before UDR
+      const uint8_t low = PLUMB_UDR;
       g_rx.push(static_cast<uint16_t>((high << 8) | low), TCNT1);
     }
     if (g_rx.poll(TCNT1)) {

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Worst-case stack depth of an AVR image by static analysis of its disassembly.
 
-Usage: avr_stack.py IMAGE.elf [--objdump avr-objdump] [--icall-ok NAME_PART]...
+Usage: avr_stack.py IMAGE.elf [--objdump avr-objdump] [--flash BYTES] [--icall-ok NAME_PART]...
 
 Method: split `avr-objdump -d` into functions at their symbols; for each function count the
 bytes its prologue and body put on the stack (push, the `rcall .+0` / `push r1` frame idiom,
@@ -26,7 +26,7 @@ INS = re.compile(r"^\s*([0-9a-f]+):\t(?:[0-9a-f]{2} )+\s*\t(\S+)\s*(.*)$")
 TARGET = re.compile(r";\s*0x([0-9a-f]+)")
 ABS = re.compile(r"^0x([0-9a-f]+)")
 # rcall/rjmp wrap around the 8 KiB address space of the ATmega8535/ATmega8; objdump prints the
-# unwrapped target.
+# unwrapped target. --flash gives another part's size (32768 for the ATmega328P).
 FLASH = 8192
 
 
@@ -122,6 +122,9 @@ def main():
     if "--objdump" in sys.argv:
         objdump = sys.argv[sys.argv.index("--objdump") + 1]
     icall_ok = [sys.argv[i + 1] for i, a in enumerate(sys.argv) if a == "--icall-ok"]
+    global FLASH
+    if "--flash" in sys.argv:
+        FLASH = int(sys.argv[sys.argv.index("--flash") + 1], 0)
     own, calls, tails, problems = analyse(disassemble(elf, objdump), icall_ok)
     memo = {}
     m, mpath = worst("main", own, calls, tails, problems, memo, set())

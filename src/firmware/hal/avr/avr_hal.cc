@@ -1,12 +1,15 @@
-// The AVR HAL of the application: ATmega8535 (target) and ATmega8 (simavr), 7.3728 MHz.
+// The AVR HAL of the application: ATmega8535 (the paper's node) and ATmega8 (its simavr proxy)
+// at 7.3728 MHz, ATmega328P at 16 MHz (register names: avr_regs.h).
 //
-// - USART: 115200 baud (UBRR = 3, exact at 7.3728 MHz), 9 data bits, 1 stop bit. Receive and
-//   transmit are interrupt driven (main.cc); PD2 drives the RS485 transceiver's DE/!RE while
-//   the node transmits.
-// - Timer1, prescaler 64: the 115200 Hz tick counter.
-// - TWI master at 204.8 kHz (TWBR = 10, the datasheet's minimum for master mode), polled, each
-//   wait bounded so a stuck bus costs an error, not a hang.
+// - USART: 115200 baud, 9 data bits, 1 stop bit. Receive and transmit are interrupt driven
+//   (main.cc); the DE/!RE pin (PD2 unless configured) drives the RS485 transceiver while the
+//   node transmits.
+// - Timer1, prescaler 64: the tick counter (115200 Hz at 7.3728 MHz, 250 kHz at 16 MHz).
+// - TWI master at 204.8 kHz (TWBR = 10 at 7.3728 MHz, the datasheet's minimum for master
+//   mode; 31 at 16 MHz), polled, each wait bounded so a stuck bus costs an error, not a hang.
 #include "firmware/hal/avr/avr_hal.h"
+
+#include "firmware/hal/avr/avr_regs.h"
 
 #include <avr/interrupt.h>
 #include <avr/io.h>
@@ -60,25 +63,25 @@ void twi_stop() {
 }  // namespace
 
 void avr_hal_init() {
-  g_reset_by_watchdog = (MCUCSR & _BV(WDRF)) != 0;
-  MCUCSR = 0;
+  g_reset_by_watchdog = (PLUMB_MCUSR & _BV(WDRF)) != 0;
+  PLUMB_MCUSR = 0;
   wdt_enable(WDTO_250MS);
-  DDRD |= _BV(PD2);
-  PORTD &= static_cast<uint8_t>(~_BV(PD2));
-  UBRRH = 0;
-  UBRRL = 3;
-  UCSRA = 0;
-  UCSRC = _BV(URSEL) | _BV(UCSZ1) | _BV(UCSZ0);
-  UCSRB = _BV(RXCIE) | _BV(RXEN) | _BV(TXEN) | _BV(UCSZ2);
+  PLUMB_DE_DDRREG |= PLUMB_DE_MASK;
+  PLUMB_DE_PORTREG &= static_cast<uint8_t>(~PLUMB_DE_MASK);
+  PLUMB_UBRRH = 0;
+  PLUMB_UBRRL = PLUMB_UBRR;
+  PLUMB_UCSRA = PLUMB_UCSRA_INIT;
+  PLUMB_UCSRC = PLUMB_UCSRC_9BIT;
+  PLUMB_UCSRB = _BV(PLUMB_RXCIE) | _BV(PLUMB_RXEN) | _BV(PLUMB_TXEN) | _BV(PLUMB_UCSZ2);
   TCCR1A = 0;
   TCCR1B = _BV(CS11) | _BV(CS10);  // clk/64
-  TWBR = 10;
+  TWBR = PLUMB_TWBR;
   TWSR = 0;
 }
 
 void avr_hal_tx_done() {
-  UCSRB &= static_cast<uint8_t>(~_BV(TXCIE));
-  PORTD &= static_cast<uint8_t>(~_BV(PD2));
+  PLUMB_UCSRB &= static_cast<uint8_t>(~_BV(PLUMB_TXCIE));
+  PLUMB_DE_PORTREG &= static_cast<uint8_t>(~PLUMB_DE_MASK);
   g_tx_idle = true;
 }
 
@@ -112,8 +115,8 @@ bool hal_i2c_read(HalContext*, uint8_t addr7, uint8_t reg, uint8_t* out, uint8_t
 
 void hal_tx_start(HalContext*) {
   g_tx_idle = false;
-  PORTD |= _BV(PD2);
-  UCSRB |= _BV(UDRIE);
+  PLUMB_DE_PORTREG |= PLUMB_DE_MASK;
+  PLUMB_UCSRB |= _BV(PLUMB_UDRIE);
 }
 
 bool hal_tx_idle(HalContext*) { return g_tx_idle; }
@@ -129,6 +132,8 @@ void hal_irq_restore(HalContext*, uint8_t saved) { SREG = saved; }
 bool hal_reset_by_watchdog(HalContext*) { return g_reset_by_watchdog; }
 
 bool hal_has_bootloader(HalContext*) { return pgm_read_word(kBootStart) != 0xFFFF; }
+
+uint8_t hal_queue_bins(HalContext*) { return kQueueBins; }
 
 void hal_reset_to_bootloader(HalContext* h) {
   hal_eeprom_write(h, kEeBootRequest, kBootRequestStay);

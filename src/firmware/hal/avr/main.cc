@@ -4,8 +4,9 @@
 
 #include "firmware/app/node.h"
 #include "firmware/hal/avr/avr_hal.h"
+#include "firmware/hal/avr/avr_regs.h"
 
-// The ATmega8535 and the ATmega8 name the same USART vectors differently.
+// The ATmega8535 names the USART vectors differently from the ATmega8 and ATmega328P.
 #ifdef USART_RXC_vect
 #define PLUMB_USART_RX_VECT USART_RXC_vect
 #define PLUMB_USART_TX_VECT USART_TXC_vect
@@ -21,19 +22,20 @@ plumb::firmware::Node g_node;
 ISR(PLUMB_USART_RX_VECT) {
   // RXB8 must be read before UDR (datasheet); a framing or overrun error leaves a byte that
   // the frame CRC rejects.
-  const uint8_t high = (UCSRB & _BV(RXB8)) ? 1 : 0;
-  const uint8_t low = UDR;
+  const uint8_t high = (PLUMB_UCSRB & _BV(PLUMB_RXB8)) ? 1 : 0;
+  const uint8_t low = PLUMB_UDR;
   plumb::firmware::node_rx_word(&g_node, static_cast<uint16_t>((high << 8) | low));
 }
 
 ISR(USART_UDRE_vect) {
   uint16_t word;
   if (plumb::firmware::node_tx_next(&g_node, &word)) {
-    UCSRB &= static_cast<uint8_t>(~_BV(TXB8));  // replies never set the 9th bit
-    UCSRA = _BV(TXC);                           // clear a stale transmit-complete flag
-    UDR = static_cast<uint8_t>(word);
+    PLUMB_UCSRB &= static_cast<uint8_t>(~_BV(PLUMB_TXB8));  // replies never set the 9th bit
+    // Clear a stale transmit-complete flag (writing 1), keeping the speed bit.
+    PLUMB_UCSRA = _BV(PLUMB_TXC) | PLUMB_UCSRA_INIT;
+    PLUMB_UDR = static_cast<uint8_t>(word);
   } else {
-    UCSRB = static_cast<uint8_t>((UCSRB & ~_BV(UDRIE)) | _BV(TXCIE));
+    PLUMB_UCSRB = static_cast<uint8_t>((PLUMB_UCSRB & ~_BV(PLUMB_UDRIE)) | _BV(PLUMB_TXCIE));
   }
 }
 

@@ -58,6 +58,7 @@ void hal_irq_restore(HalContext*, uint8_t) {}
 void hal_watchdog_kick(HalContext*) {}
 bool hal_reset_by_watchdog(HalContext* h) { return h->reset_by_watchdog; }
 bool hal_has_bootloader(HalContext* h) { return h->has_bootloader; }
+uint8_t hal_queue_bins(HalContext* h) { return h->queue_bins; }
 void hal_reset_to_bootloader(HalContext* h) { h->reset_to_bootloader = true; }
 
 }  // namespace plumb::firmware

@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <functional>
 
+#include "firmware/app/build_config.h"
 #include "firmware/app/hal.h"
 #include "firmware/hal/host/virtual_devices.h"
 
@@ -34,6 +35,7 @@ struct HalContext {
   double tx_start_s = 0;    // clock when hal_tx_start was called (the UART starts then)
   bool tx_idle = true;      // maintained by HostNode
   bool has_bootloader = false;
+  uint8_t queue_bins = kQueueBins;  // the modelled node's queue, 1..kQueueBinsMax
   bool reset_by_watchdog = false;
   bool reset_to_bootloader = false;  // the application asked for it
   uint64_t i2c_transactions = 0;

@@ -10,6 +10,7 @@ constexpr uint8_t kStatus = 0x00;
 constexpr uint8_t kOutZLsb = 0x06;
 constexpr uint8_t kWhoAmI = 0x0D;
 constexpr uint8_t kXyzDataCfg = 0x0E;
+constexpr uint8_t kHpfOut = 0x10;
 constexpr uint8_t kCtrlReg1 = 0x2A;
 constexpr uint8_t kZyxdr = 0x08;
 constexpr uint8_t kZyxow = 0x80;
@@ -21,19 +22,19 @@ constexpr double kOdrHz[8] = {800, 400, 200, 100, 50, 12.5, 6.25, 1.5625};
 
 }  // namespace
 
-VirtualMma8453q::VirtualMma8453q(AccelSource source, uint8_t address)
-    : source_(std::move(source)), address_(address) {
-  regs_[kWhoAmI] = 0x3A;
+VirtualMma845x::VirtualMma845x(AccelSource source, uint8_t address, AccelModel model)
+    : source_(std::move(source)), address_(address), model_(model) {
+  regs_[kWhoAmI] = model == AccelModel::kMma8451q ? 0x1A : 0x3A;
 }
 
-double VirtualMma8453q::period_s() const { return 1.0 / kOdrHz[(regs_[kCtrlReg1] >> 3) & 7]; }
+double VirtualMma845x::period_s() const { return 1.0 / kOdrHz[(regs_[kCtrlReg1] >> 3) & 7]; }
 
-bool VirtualMma8453q::start(bool read) {
+bool VirtualMma845x::start(bool read) {
   pointer_next_ = !read;
   return true;
 }
 
-bool VirtualMma8453q::write(uint8_t byte) {
+bool VirtualMma845x::write(uint8_t byte) {
   if (pointer_next_) {
     pointer_ = byte;
     pointer_next_ = false;
@@ -59,7 +60,7 @@ bool VirtualMma8453q::write(uint8_t byte) {
   return true;
 }
 
-uint8_t VirtualMma8453q::read() {
+uint8_t VirtualMma845x::read() {
   if (pointer_ >= regs_.size()) return 0;
   const uint8_t r = pointer_;
   const uint8_t v = regs_[r];
@@ -72,16 +73,18 @@ uint8_t VirtualMma8453q::read() {
   return v;
 }
 
-void VirtualMma8453q::stop() { pointer_next_ = false; }
+void VirtualMma845x::stop() { pointer_next_ = false; }
 
-void VirtualMma8453q::take_sample() {
+void VirtualMma845x::take_sample() {
   std::array<int16_t, 3> c2 = source_(next_sample_s_);
   const int shift = regs_[kXyzDataCfg] & 3;
+  const int half = 1 << (bits() - 1);
   for (int a = 0; a < 3; ++a) {
     int v = c2[a] >> shift;  // floor division by 2^shift, as a coarser converter rounds down
-    v = std::clamp(v, -512, 511);
+    v = std::clamp(v, -half, half - 1);
+    if (regs_[kXyzDataCfg] & kHpfOut) v = 0;  // no DC through the high-pass filter
     current_[a] = static_cast<int16_t>(v);
-    const uint16_t left = static_cast<uint16_t>(static_cast<uint16_t>(v) << 6);
+    const uint16_t left = static_cast<uint16_t>(static_cast<uint16_t>(v) << (16 - bits()));
     regs_[1 + 2 * a] = static_cast<uint8_t>(left >> 8);
     regs_[2 + 2 * a] = static_cast<uint8_t>(left);
   }
@@ -93,7 +96,7 @@ void VirtualMma8453q::take_sample() {
   ++taken_;
 }
 
-void VirtualMma8453q::advance_to(double t_s) {
+void VirtualMma845x::advance_to(double t_s) {
   now_s_ = std::max(now_s_, t_s);
   if (!active()) return;
   while (next_sample_s_ <= now_s_) {

@@ -7,12 +7,17 @@
 // in through advance_to() before each transaction: the devices sample their physics at their
 // own clock, not the master's.
 //
-// - VirtualMma8453q: WHO_AM_I 0x3A; CTRL_REG1 (DR, ACTIVE), XYZ_DATA_CFG (FS) writable in
-//   standby; STATUS ZYXDR/ZYXOW; 10-bit left-justified output; register auto-increment. While
-//   active it takes a sample every 1/ODR s from an AccelSource (counts at the +-2 g scale, 256
-//   per g), scaled to the range and clipped to [-512, 511]. Every sample the master reads (the
-//   burst reaches OUT_Z_LSB while ZYXDR is set) is logged, as are activations, so a test can
-//   rebuild exactly what went into each bin.
+// - VirtualMma845x: the MMA8453Q (WHO_AM_I 0x3A, 10-bit output) or the MMA8451Q (WHO_AM_I
+//   0x1A, 14-bit output), whose register maps agree in everything the node uses: CTRL_REG1
+//   (DR, LNOISE, ACTIVE), CTRL_REG2 (MODS), XYZ_DATA_CFG (FS, HPF_OUT) and HP_FILTER_CUTOFF
+//   writable in standby; STATUS ZYXDR/ZYXOW; left-justified two's-complement output; register
+//   auto-increment. While active it takes a sample every 1/ODR s from an AccelSource (counts at
+//   the +-2 g scale: 256 per g for the MMA8453Q, 4096 for the MMA8451Q), scaled to the range and
+//   clipped to the converter's range. Every sample the master reads (the burst reaches
+//   OUT_Z_LSB while ZYXDR is set) is logged, as are activations, so a test can rebuild exactly
+//   what went into each bin. The high-pass filter is not modelled: with HPF_OUT set the
+//   output would lose its DC part, so the model reads 0 then, which a test of the driver's
+//   configuration notices.
 // - VirtualTmp117: temperature register (1/128 degC, big-endian, 0x8000 until the first
 //   conversion), configuration, DEVICE_ID 0x0117; one conversion per `conversion_s`.
 #pragma once
@@ -35,14 +40,21 @@ class I2cDevice {
   virtual void advance_to(double t_s) = 0;  // simulated seconds, never decreasing
 };
 
-// Counts at the +-2 g scale (256 per g) for the three axes at time t_s; may exceed the range.
+// Counts at the +-2 g scale (256 per g for the MMA8453Q, 4096 for the MMA8451Q) for the three
+// axes at time t_s; may exceed the range.
 using AccelSource = std::function<std::array<int16_t, 3>(double t_s)>;
 // Degrees Celsius at time t_s.
 using TempSource = std::function<double(double t_s)>;
 
-class VirtualMma8453q : public I2cDevice {
+enum class AccelModel : uint8_t {
+  kMma8453q,  // 10-bit, WHO_AM_I 0x3A (the paper's)
+  kMma8451q,  // 14-bit, WHO_AM_I 0x1A
+};
+
+class VirtualMma845x : public I2cDevice {
  public:
-  explicit VirtualMma8453q(AccelSource source, uint8_t address = 0x1C);
+  explicit VirtualMma845x(AccelSource source, uint8_t address = 0x1C,
+                          AccelModel model = AccelModel::kMma8453q);
 
   uint8_t address() const override { return address_; }
   bool start(bool read) override;
@@ -51,7 +63,11 @@ class VirtualMma8453q : public I2cDevice {
   void stop() override;
   void advance_to(double t_s) override;
 
+  AccelModel model() const { return model_; }
+  int bits() const { return model_ == AccelModel::kMma8451q ? 14 : 10; }
   bool active() const { return (regs_[0x2A] & 1) != 0; }
+  // Configuration registers as the master left them (for tests of the driver).
+  uint8_t reg(uint8_t r) const { return r < regs_.size() ? regs_[r] : 0; }
   // Every sample read by the master, in order (counts after range scaling and clipping).
   const std::vector<std::array<int16_t, 3>>& delivered() const { return delivered_; }
   // Indices into delivered() at which the device was (re)activated.
@@ -65,6 +81,7 @@ class VirtualMma8453q : public I2cDevice {
 
   AccelSource source_;
   uint8_t address_;
+  AccelModel model_;
   std::array<uint8_t, 0x32> regs_{};
   uint8_t pointer_ = 0;
   bool pointer_next_ = false;  // the next written byte sets the register pointer
