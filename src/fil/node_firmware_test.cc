@@ -500,8 +500,11 @@ TEST(NodeFirmwareMma8451q, Atmega328pBinsFourteenBitSamplesOnTheTenBitScale) {
       EXPECT_NEAR(st.stddev_counts[axis] * st.stddev_counts[axis], m2 / 39 / 256, 1.0 / 39 + 1e-9)
           << "seq " << b.seq;
     }
+    EXPECT_EQ(b.status & (pr::kBinSampleOverrun | pr::kBinI2cError | pr::kBinSaturated), 0);
     at += b.n;
   }
+  // The 64-bit arithmetic at each bin's close costs no sample at 800 Hz.
+  EXPECT_EQ(node.accel().samples_overwritten(), 0u);
   // The mean is the physics' within the bin's noise (1.98 mg per sample, over sqrt(40)).
   const Eigen::RowVector3d expected = physics.expected_g(force_g, 21.0);
   const pr::BinStats last = pr::bin_stats(bins->back());

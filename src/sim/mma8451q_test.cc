@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <string>
 
 #include "sim/mma8451q.h"
 #include "sim/sensor.h"
@@ -35,6 +36,7 @@ TEST(Mma8451q, BinNoiseFollowsTheNoiseDensity) {
   for (int i = 0; i < 3; ++i) {
     const double mean = s1[i] / bins;
     const double sd = std::sqrt(s2[i] / bins - mean * mean);
+    RecordProperty("bin_noise_g_axis" + std::to_string(i), std::to_string(sd));
     // 600 bins: the sample standard deviation is within ±3 × 2.9 % of the truth.
     EXPECT_NEAR(sd, expected_bin, 0.09 * expected_bin) << "axis " << i;
   }
