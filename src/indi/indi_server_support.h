@@ -47,7 +47,7 @@ using plumb::units::kPi;
 constexpr double kLatitudeDeg = 47.9;
 constexpr double kLongitudeDeg = 19.0;
 
-int free_port() {
+inline int free_port() {
   const int s = socket(AF_INET, SOCK_STREAM, 0);
   sockaddr_in a{};
   a.sin_family = AF_INET;
@@ -63,7 +63,7 @@ int free_port() {
   return ntohs(a.sin_port);
 }
 
-bool port_open(int port) {
+inline bool port_open(int port) {
   const int s = socket(AF_INET, SOCK_STREAM, 0);
   sockaddr_in a{};
   a.sin_family = AF_INET;
@@ -75,7 +75,7 @@ bool port_open(int port) {
 }
 
 // Runs a command line, returns its standard output; the exit status goes to *status.
-std::string run(const std::string& command, int* status) {
+inline std::string run(const std::string& command, int* status) {
   std::string out;
   FILE* p = popen(command.c_str(), "r");
   if (p == nullptr) {
@@ -89,7 +89,7 @@ std::string run(const std::string& command, int* status) {
   return out;
 }
 
-std::string quote(const std::string& s) { return "'" + s + "'"; }
+inline std::string quote(const std::string& s) { return "'" + s + "'"; }
 
 // One indiserver with indi_plumb (and optionally other drivers), in its own process group.
 class IndiServer {
@@ -214,7 +214,7 @@ class TestHome {
 };
 
 // Brings the driver up in simulation mode at the test site, connected.
-void connect_simulated(IndiServer& server) {
+inline void connect_simulated(IndiServer& server) {
   ASSERT_TRUE(server.up()) << server.log();
   ASSERT_TRUE(server.set("Plumb.SIMULATION.ENABLE=On"));
   ASSERT_TRUE(server.set("Plumb.POLLING_PERIOD.PERIOD_MS=200"));  // keeps the tests short
@@ -227,7 +227,7 @@ void connect_simulated(IndiServer& server) {
 }
 
 // Moves the simulated mount and waits for the move to end (PLUMB_SIM_TARGET back to Ok).
-void move_to(IndiServer& server, double ha_h, double dec_deg, bool flip = false) {
+inline void move_to(IndiServer& server, double ha_h, double dec_deg, bool flip = false) {
   char spec[200];
   std::snprintf(spec, sizeof spec, "Plumb.PLUMB_SIM_TARGET.HA;DEC;FLIP;RATE=%.6f;%.6f;%d;60", ha_h,
                 dec_deg, flip ? 1 : 0);
@@ -238,14 +238,14 @@ void move_to(IndiServer& server, double ha_h, double dec_deg, bool flip = false)
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
 }
 
-double unix_from_indi_timestamp(const std::string& ts) {
+inline double unix_from_indi_timestamp(const std::string& ts) {
   std::tm tm{};
   if (strptime(ts.c_str(), "%Y-%m-%dT%H:%M:%S", &tm) == nullptr) return NAN;
   return double(timegm(&tm));
 }
 
 // Local apparent sidereal time by libnova (a second implementation beside the driver's ERFA).
-double lst_hours_libnova(double unix_s) {
+inline double lst_hours_libnova(double unix_s) {
   const double jd = 2440587.5 + unix_s / 86400.0;
   return std::fmod(ln_get_apparent_sidereal_time(jd) + kLongitudeDeg / 15.0 + 48.0, 24.0);
 }
@@ -291,7 +291,7 @@ class Child {
   pid_t pid_ = -1;
 };
 
-std::string read_all(const fs::path& p) {
+inline std::string read_all(const fs::path& p) {
   std::ifstream f(p);
   std::stringstream ss;
   ss << f.rdbuf();
@@ -300,8 +300,9 @@ std::string read_all(const fs::path& p) {
 
 // One top-level element of the INDI XML stream, as it arrived.
 struct XmlEvent {
-  double t_s = 0;   // steady clock, seconds since the listener started
-  std::string tag;  // setNumberVector, defSwitchVector, message, delProperty, ...
+  double t_s = 0;     // steady clock, seconds since the listener started
+  double unix_s = 0;  // system clock at arrival, seconds since the Unix epoch
+  std::string tag;    // setNumberVector, defSwitchVector, message, delProperty, ...
   std::string device, name, state, message;
   std::map<std::string, std::string> members;  // member name → its text, trimmed
 
@@ -380,6 +381,27 @@ class XmlListener {
     }
   }
 
+  // XML's five predefined entities, as INDI escapes them.
+  static std::string unescape(const std::string& text) {
+    static const std::pair<const char*, char> entities[] = {
+        {"&apos;", '\''}, {"&quot;", '"'}, {"&lt;", '<'}, {"&gt;", '>'}, {"&amp;", '&'}};
+    std::string out;
+    for (size_t i = 0; i < text.size();) {
+      bool replaced = false;
+      for (const auto& [entity, c] : entities) {
+        const size_t n = std::char_traits<char>::length(entity);
+        if (text.compare(i, n, entity) == 0) {
+          out += c;
+          i += n;
+          replaced = true;
+          break;
+        }
+      }
+      if (!replaced) out += text[i++];
+    }
+    return out;
+  }
+
   // Takes every complete top-level element off the front of `buffer`.
   void parse(std::string& buffer) {
     static const std::regex attr(R"re((\w+)="([^"]*)")re");
@@ -404,10 +426,12 @@ class XmlListener {
       }
       XmlEvent e;
       e.t_s = now();
+      e.unix_s = std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch())
+                     .count();
       e.tag = tag;
       const std::string open = buffer.substr(lt, gt - lt);
       for (std::sregex_iterator it(open.begin(), open.end(), attr), last; it != last; ++it) {
-        const std::string key = (*it)[1], value = (*it)[2];
+        const std::string key = (*it)[1], value = unescape((*it)[2]);
         if (key == "device") e.device = value;
         if (key == "name") e.name = value;
         if (key == "state") e.state = value;
@@ -417,7 +441,7 @@ class XmlListener {
       for (std::sregex_iterator it(body.begin(), body.end(), member), last; it != last; ++it) {
         std::string text = (*it)[2];
         const size_t a = text.find_first_not_of(" \t\r\n"), b = text.find_last_not_of(" \t\r\n");
-        e.members[(*it)[1]] = a == std::string::npos ? "" : text.substr(a, b - a + 1);
+        e.members[(*it)[1]] = a == std::string::npos ? "" : unescape(text.substr(a, b - a + 1));
       }
       if (!tag.empty()) {
         std::lock_guard<std::mutex> lock(mutex_);
