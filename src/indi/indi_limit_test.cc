@@ -77,9 +77,18 @@ TEST(IndiClientView, TelescopeInfoIsNoAlertOnAFreshConfig) {
   }
   IndiServer again(home);
   ASSERT_TRUE(again.up());
-  const std::string state = again.get1("Plumb.TELESCOPE_INFO._STATE");
-  EXPECT_FALSE(state.empty());
-  EXPECT_NE(state, "Alert");
+  XmlListener listener(again.port());
+  ASSERT_TRUE(listener.ok());
+  std::this_thread::sleep_for(std::chrono::milliseconds(1000));
+  int seen = 0;
+  for (const XmlEvent& e : listener.events()) {
+    if (!e.is("Plumb", "TELESCOPE_INFO")) continue;
+    ++seen;
+    EXPECT_NE(e.state, "Alert") << e.tag << ": " << e.message;
+  }
+  EXPECT_GE(seen, 1);
+  for (const std::string& m : listener.messages("Plumb"))
+    EXPECT_EQ(m.find("Invalid range"), std::string::npos) << m;
 }
 
 // Bridge mode without a model file: the message says what to set.
