@@ -321,10 +321,12 @@ TEST(IndiLimit, ATripAbortsTheSnoopedMountAndSlewsBelowTheLimit) {
       t_idle = e.t_s;
   std::printf(
       "[ measured ] mount %.2f deg/s in altitude, reports every %.0f ms; trip altitude %.3f deg; "
-      "crossing -> abort sent %.0f ms; abort sent -> mount stopped (Idle) %.0f ms; stopped at "
-      "%.3f deg: %.3f deg past the trip altitude (%.0f ms at the slew rate)\n",
-      rate_deg_s, reaction_s * 1e3, trip_deg, (t_abort - t_cross) * 1e3, (t_idle - t_abort) * 1e3,
-      last.alt_deg, trip_deg - last.alt_deg, (trip_deg - last.alt_deg) / rate_deg_s * 1e3);
+      "crossing -> abort sent %.0f ms (the mount's first report below -> abort sent %.0f ms); "
+      "abort sent -> mount stopped (Idle) %.0f ms; stopped at %.3f deg: %.3f deg past the trip "
+      "altitude (%.0f ms at the slew rate)\n",
+      rate_deg_s, reaction_s * 1e3, trip_deg, (t_abort - t_cross) * 1e3,
+      (t_abort - r[below].t_s) * 1e3, (t_idle - t_abort) * 1e3, last.alt_deg,
+      trip_deg - last.alt_deg, (trip_deg - last.alt_deg) / rate_deg_s * 1e3);
 
   // Below the limit, a new slew further down is aborted as it starts.
   const double t_again = listener.now();

@@ -126,6 +126,8 @@ TEST(IndiServer, ConfigurationIsSavedAndLoadedWithIndisConfigMechanism) {
                    "tube.json;/obs/hour.json"));
     ASSERT_TRUE(server.set("Plumb.PLUMB_HORIZON_LIMIT.LIMIT=12.5"));
     ASSERT_TRUE(server.set("Plumb.PLUMB_AVERAGING.WINDOW=2.5"));
+    ASSERT_TRUE(server.set("Plumb.PLUMB_LIMIT_ACTION.REPORT=On"));
+    ASSERT_TRUE(server.set("Plumb.PLUMB_INDI_SERVER.HOST;PORT=obs.local;7625"));
     ASSERT_TRUE(server.set("Plumb.PLUMB_SNOOP.MOUNT_DEVICE=EQMod Mount"));
     // indi_setprop does not wait for the driver: save again until the file holds the last
     // setting made (a save may have overtaken it).
@@ -150,7 +152,8 @@ TEST(IndiServer, ConfigurationIsSavedAndLoadedWithIndisConfigMechanism) {
   auto v = again.get({"Plumb.PLUMB_BRIDGE.ADDRESS", "Plumb.PLUMB_NODES.TUBE_NODE",
                       "Plumb.PLUMB_NODES.HOUR_NODE", "Plumb.PLUMB_FILES.TUBE_CAL",
                       "Plumb.PLUMB_HORIZON_LIMIT.LIMIT", "Plumb.PLUMB_SNOOP.MOUNT_DEVICE",
-                      "Plumb.PLUMB_AVERAGING.WINDOW"});
+                      "Plumb.PLUMB_AVERAGING.WINDOW", "Plumb.PLUMB_LIMIT_ACTION.REPORT",
+                      "Plumb.PLUMB_LIMIT_ACTION.ABORT", "Plumb.PLUMB_INDI_SERVER.PORT"});
   EXPECT_EQ(v["Plumb.PLUMB_BRIDGE.ADDRESS"], "127.0.0.1:9123");
   EXPECT_EQ(std::stod(v["Plumb.PLUMB_NODES.TUBE_NODE"]), 5);
   EXPECT_EQ(std::stod(v["Plumb.PLUMB_NODES.HOUR_NODE"]), 6);
@@ -158,6 +161,9 @@ TEST(IndiServer, ConfigurationIsSavedAndLoadedWithIndisConfigMechanism) {
   EXPECT_EQ(std::stod(v["Plumb.PLUMB_HORIZON_LIMIT.LIMIT"]), 12.5);
   EXPECT_EQ(v["Plumb.PLUMB_SNOOP.MOUNT_DEVICE"], "EQMod Mount");
   EXPECT_EQ(std::stod(v["Plumb.PLUMB_AVERAGING.WINDOW"]), 2.5);
+  EXPECT_EQ(v["Plumb.PLUMB_LIMIT_ACTION.REPORT"], "On");
+  EXPECT_EQ(v["Plumb.PLUMB_LIMIT_ACTION.ABORT"], "Off");
+  EXPECT_EQ(v["Plumb.PLUMB_INDI_SERVER.PORT"], "7625");
 }
 
 // The coordinates are the mean of the last second of 0.1 s bins by default: the driver reads
