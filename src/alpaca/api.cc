@@ -527,6 +527,8 @@ HttpResponse Api::device(const HttpRequest& request, Device d, const std::string
       answer = value(Json::array({0}));
     } else if (member == "utcdate") {
       answer = value(iso_utc(now_unix_s()));
+    } else if (unimplemented_puts().count(member)) {
+      return wrong_method("PUT");
     } else {
       return text(400, call.what + ": '" + member + "' is not a Telescope member");
     }

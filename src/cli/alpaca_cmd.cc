@@ -24,6 +24,7 @@
 #include "daq/bridge_client.h"
 #include "daq/bridge_server.h"
 #include "indi/bridge_source.h"
+#include "indi/sim_source.h"
 #include "io/csv.h"
 #include "mount/model.h"
 #include "sensor/calibration.h"
@@ -37,6 +38,7 @@ volatile std::sig_atomic_t g_stop = 0;
 void on_signal(int) { g_stop = 1; }
 
 struct Options {
+  bool simulate = false;
   std::string connect;
   std::string token_file;
   int tube = -1;
@@ -105,15 +107,24 @@ sensor::Calibration load_calibration(const std::vector<std::string>& specs, int 
                      std::to_string(node) + "=FILE");
 }
 
-int run(const Options& o) {
+// The source of the bins: sensor nodes through the bridge, or with --simulate the simulated
+// telescope in-process (indi::SimulatedSource, as indi_plumb's simulation mode).
+std::unique_ptr<indi::PositionSource> make_source(const Options& o, const std::string& token,
+                                                  double* latitude_rad) {
+  if (o.simulate) {
+    indi::SimulatedSource::Options so;
+    so.bin_period_s = 0.1;
+    if (o.latitude_deg) so.latitude_rad = *o.latitude_deg * kDeg;
+    so.start = {30 * kDeg, 20 * kDeg};  // west of the meridian, well above the horizon
+    *latitude_rad = so.latitude_rad;
+    return std::make_unique<indi::SimulatedSource>(so);
+  }
+  if (o.connect.empty() || o.tube < 0 || o.cal.empty() || o.model.empty()) {
+    throw CommandError("give --connect, --tube, --cal and --model (or --simulate)");
+  }
   if (o.tube < 1 || o.tube > 239) throw CommandError("--tube must be a node address, 1..239");
   if (o.hour != 0 && (o.hour < 1 || o.hour > 239 || o.hour == o.tube)) {
     throw CommandError("--hour must be a node address 1..239 other than --tube, or 0 for none");
-  }
-  if (!(o.poll_ms >= 10 && o.poll_ms <= 10000)) throw CommandError("--poll-ms must be 10..10000");
-  if (!(o.stale_s > 0)) throw CommandError("--stale must be > 0 seconds");
-  if (o.discovery_port < -1 || o.discovery_port > 65535) {
-    throw CommandError("--discovery-port must be 0..65535, or -1 for no discovery");
   }
   auto model = mount::parse_model_json(io::read_text_file(o.model));
   if (!model.ok()) throw io::InputError(o.model + ": " + model.status().message());
@@ -128,8 +139,33 @@ int run(const Options& o) {
                     .hour_cal = std::nullopt};
   if (o.hour != 0) setup.hour_cal = load_calibration(o.cal, o.hour);
 
+  *latitude_rad = setup.model.latitude_rad;
+  auto reader = indi::BridgeNodeReader::connect(o.connect, token);
+  if (!reader.ok()) throw CommandError("--connect " + o.connect + ": " + reader.status().message());
+  return std::make_unique<indi::BridgeSource>(std::move(reader).value(), std::move(setup));
+}
+
+int run(const Options& o) {
+  if (!(o.poll_ms >= 10 && o.poll_ms <= 10000)) throw CommandError("--poll-ms must be 10..10000");
+  if (!(o.stale_s > 0)) throw CommandError("--stale must be > 0 seconds");
+  if (o.discovery_port < -1 || o.discovery_port > 65535) {
+    throw CommandError("--discovery-port must be 0..65535, or -1 for no discovery");
+  }
+
+  const std::string token = read_bridge_token(o.token_file);
+  auto hp = daq::split_host_port(o.listen);
+  if (!hp.ok()) throw CommandError("--listen: " + hp.status().message());
+  // The listening address is checked before the bridge is touched.
+  if (!daq::is_loopback_host(hp->first) && token.empty()) {
+    throw CommandError("listening on " + hp->first +
+                       " (not loopback) needs a shared token: give --token-file FILE or set "
+                       "PLUMB_BRIDGE_TOKEN");
+  }
+  double model_latitude_rad = 0;
+  std::unique_ptr<indi::PositionSource> source = make_source(o, token, &model_latitude_rad);
+
   indi::DriverConfig config;
-  config.site.latitude_rad = o.latitude_deg ? *o.latitude_deg * kDeg : model->latitude_rad;
+  config.site.latitude_rad = o.latitude_deg ? *o.latitude_deg * kDeg : model_latitude_rad;
   config.site.longitude_rad = *o.longitude_deg * kDeg;
   config.site.height_m = o.elevation_m;
   config.atmosphere.pressure_hpa = o.pressure_hpa;
@@ -141,19 +177,6 @@ int run(const Options& o) {
   config.lever_arm_m = o.lever_arm_m;
   config.average_window_s = o.average_s;
 
-  const std::string token = read_bridge_token(o.token_file);
-  auto hp = daq::split_host_port(o.listen);
-  if (!hp.ok()) throw CommandError("--listen: " + hp.status().message());
-  // The listening address is checked before the bridge is touched.
-  if (!daq::is_loopback_host(hp->first) && token.empty()) {
-    throw CommandError("listening on " + hp->first +
-                       " (not loopback) needs a shared token: give --token-file FILE or set "
-                       "PLUMB_BRIDGE_TOKEN");
-  }
-  auto reader = indi::BridgeNodeReader::connect(o.connect, token);
-  if (!reader.ok()) throw CommandError("--connect " + o.connect + ": " + reader.status().message());
-  auto source = std::make_unique<indi::BridgeSource>(std::move(reader).value(), std::move(setup));
-
   alpaca::LiveSkyOptions lo;
   lo.poll_period_s = o.poll_ms * 1e-3;
   lo.stale_s = o.stale_s;
@@ -162,9 +185,14 @@ int run(const Options& o) {
   if (Status st = sky.start(); !st.ok()) throw CommandError(st.message());
 
   std::ostringstream info;
-  info << "bridge " << o.connect << ", tube node " << o.tube;
-  if (o.hour != 0) info << ", hour-axis node " << o.hour;
-  info << ", model " << o.model << ", horizon limit " << o.horizon_deg << "°";
+  if (o.simulate) {
+    info << "simulated telescope (no bridge)";
+  } else {
+    info << "bridge " << o.connect << ", tube node " << o.tube;
+    if (o.hour != 0) info << ", hour-axis node " << o.hour;
+    info << ", model " << o.model;
+  }
+  info << ", horizon limit " << o.horizon_deg << "°";
   std::ostringstream location;
   location << "latitude " << config.site.latitude_rad / kDeg << "°, longitude "
            << config.site.longitude_rad / kDeg << "°";
@@ -213,16 +241,18 @@ const bool registered = register_command(
     "sensor nodes through a bridge",
     [](CLI::App& app) {
       auto o = std::make_shared<Options>();
-      app.add_option("--connect", o->connect, "the bridge, HOST:PORT")->required();
+      app.add_flag("--simulate", o->simulate,
+                   "serve a simulated telescope in-process (no bridge, nodes, calibration or "
+                   "model): to try a client without hardware");
+      app.add_option("--connect", o->connect, "the bridge, HOST:PORT");
       app.add_option("--token-file", o->token_file,
                      "file with the shared token (else $PLUMB_BRIDGE_TOKEN): sent to the bridge, "
                      "and required of Alpaca clients when --listen is not loopback");
-      app.add_option("--tube", o->tube, "node of the tube sensor")->required();
+      app.add_option("--tube", o->tube, "node of the tube sensor");
       app.add_option("--hour", o->hour, "node of the hour-axis sensor (0: none)")
           ->capture_default_str();
-      app.add_option("--cal", o->cal, "NODE=cal.json for the tube and hour-axis nodes (repeat)")
-          ->required();
-      app.add_option("--model", o->model, "the mount model, model.json")->required();
+      app.add_option("--cal", o->cal, "NODE=cal.json for the tube and hour-axis nodes (repeat)");
+      app.add_option("--model", o->model, "the mount model, model.json");
       app.add_option("--longitude-deg", o->longitude_deg,
                      "site longitude, degrees east (right ascension needs it)")
           ->required();
