@@ -706,11 +706,14 @@ class PlumbTelescope : public INDI::Telescope {
     return p == nullptr ? 0 : std::atoi(p);
   }
 
-  // Carries out (and logs) what the guard decided.
-  void carry_out(const LimitGuard::Decision& d, double alt_rad, double trip_rad) {
+  // Carries out (and logs) what the guard decided. `unknown`: the horizon state is unknown.
+  void carry_out(const LimitGuard::Decision& d, double alt_rad, double trip_rad,
+                 bool unknown = false) {
     if (d.kind == LimitGuard::Decision::kNone) return;
     const std::string mount = mount_device();
-    const char* why = plumb::indi::limit_reason_text(d.reason);
+    const char* why = unknown && d.reason == LimitGuard::Decision::kTrip
+                          ? "the horizon state is unknown (no reading, or an inconsistent one)"
+                          : plumb::indi::limit_reason_text(d.reason);
     if (d.kind == LimitGuard::Decision::kAllow) {
       LOGF_INFO("Horizon limit: the slew of '%s' is let through: %s.", mount.c_str(), why);
       return;
@@ -739,15 +742,16 @@ class PlumbTelescope : public INDI::Telescope {
     if (state != HorizonState::kUnknown)
       guard_.set_clear_altitude(trip_rad + core_->config().horizon_hysteresis_rad);
     const bool stop = state != HorizonState::kAbove;
-    carry_out(guard_.on_horizon(stop, now), alt_rad, trip_rad);
+    carry_out(guard_.on_horizon(stop, now), alt_rad, trip_rad, state == HorizonState::kUnknown);
     if (!stop && LimitActionSP.getState() == IPS_BUSY) {
       LimitActionSP.setState(IPS_OK);
       LimitActionSP.apply();
     }
   }
 
+  // After publish_horizon, which keeps the newest known altitude and trip altitude.
   void act_on_limit(const Snapshot& s, double now) {
-    act_on_horizon(s.horizon, s.sample.alt_rad, s.horizon_trip_rad, now);
+    act_on_horizon(s.horizon, last_alt_rad_, last_trip_rad_, now);
   }
 
   // Turns a coordinate property Alert with `reason` as its message, sent when it changes.
