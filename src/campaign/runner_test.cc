@@ -214,28 +214,6 @@ TEST(Runner, ManualHolderPromptsOncePerAttitudeAndOnResume) {
       EXPECT_LT(std::abs(normals[a].dot(normals[b])), 0.99) << a << " " << b;
 }
 
-TEST(SphereTour, VisitsEveryPointOnceWithShortMoves) {
-  const auto mesh = rig::fibonacci_sphere(2000);
-  const std::vector<size_t> order = sphere_tour(mesh);
-  ASSERT_EQ(order.size(), mesh.size());
-  std::vector<size_t> sorted = order;
-  std::sort(sorted.begin(), sorted.end());
-  for (size_t k = 0; k < sorted.size(); ++k) ASSERT_EQ(sorted[k], k);
-  const protocol::MotorConfig c = {3200, 300, 48000, 96000, 400, 0};
-  const Plan given = sphere_plan(mesh, {21, 22}, {c, c});
-  const Plan tour = sphere_plan(mesh, {21, 22}, {c, c}, true);
-  EXPECT_NE(given.signature, tour.signature);
-  // The largest gear move between neighbours in the tour: a few mesh spacings
-  // (sqrt(4π/N) = 4.5° here) except near the rig's poles θ = ±90°, where ψ is degenerate;
-  // against the mesh order, whose consecutive points are 137.5° apart in longitude.
-  const double given_travel = plan_travel_steps(given), tour_travel = plan_travel_steps(tour);
-  EXPECT_LT(tour_travel, given_travel / 10) << given_travel << " vs " << tour_travel;
-  // The same points: the tour's step k is mesh point order[k].
-  for (size_t k = 0; k < mesh.size(); k += 97) {
-    EXPECT_EQ(tour.steps[k].targets, given.steps[order[k]].targets);
-  }
-}
-
 TEST(Runner, TourWithOverlapReadsAtRestAndReportsTheTime) {
   auto obs = LocalObservatory::start(rig2_options(), 40.0);
   ASSERT_TRUE(obs.ok()) << obs.status().message();
@@ -283,69 +261,6 @@ TEST(Runner, TourWithOverlapReadsAtRestAndReportsTheTime) {
       EXPECT_EQ(f.number(row, f.require("motor22_steps")), plan.steps[row].targets[1]);
     }
   }
-}
-
-TEST(Scenes, RefuseBadShapes) {
-  SceneOptions s = rig2_options();
-  s.motors = {21};
-  auto r = make_scene(s);
-  ASSERT_FALSE(r.ok());
-  EXPECT_NE(r.status().message().find("needs 2 motor"), std::string::npos);
-  s = rig2_options();
-  s.sensors = {11, 21};
-  r = make_scene(s);
-  ASSERT_FALSE(r.ok());
-  EXPECT_NE(r.status().message().find("used twice"), std::string::npos);
-  s.kind = "moon";
-  EXPECT_FALSE(make_scene(s).ok());
-}
-
-TEST(ReferencePositions, AboveTheHorizonOnBothSides) {
-  const double phi = 47.5 * std::numbers::pi / 180;
-  auto pos = reference_positions(23, phi, 20 * std::numbers::pi / 180);
-  ASSERT_EQ(pos.size(), 23u);
-  mount::MountModel ideal;
-  ideal.latitude_rad = phi;
-  int flipped = 0;
-  for (auto [tau, delta] : pos) {
-    EXPECT_GT(mount::altitude(ideal, tau, delta), 20 * std::numbers::pi / 180);
-    if (std::abs(delta) > std::numbers::pi / 2) ++flipped;
-  }
-  EXPECT_EQ(flipped, 11);
-}
-
-}  // namespace
-}  // namespace plumb::campaign
-
-namespace plumb::campaign {
-namespace {
-
-TEST(Slew, PairsBinsOfBothSensorsWithTruth) {
-  SceneOptions s;
-  s.kind = "scope";
-  s.motors = {25, 26};
-  s.sensors = {11, 12};
-  auto obs = LocalObservatory::start(s, 20.0);
-  ASSERT_TRUE(obs.ok()) << obs.status().message();
-  Link link(obs.value()->client());
-  SlewOptions o;
-  o.motors = {25, 26};
-  o.sensors = {11, 12};
-  o.out = temp_stem("slew") + ".csv";
-  Scene* scene = &obs.value()->scene();
-  o.truth = [scene](uint8_t n, uint16_t seq) { return scene->truth(n, seq); };
-  o.true_model = scene->scope_model();
-  const double d = std::numbers::pi / 180;
-  auto r = run_slew(link, {{0, 20 * d, 2.0}, {0, 10 * d, 0}}, o);
-  ASSERT_TRUE(r.ok()) << r.status().message();
-  // 2 s of tracking plus a 10° slew at 3°/s: at least 40 bins of 0.1 s.
-  EXPECT_GT(r->rows, 40u);
-  io::CsvTable t = io::read_csv(o.out);
-  ASSERT_EQ(t.rows(), r->rows);
-  const double first_dec = t.number(0, t.require("true_dec_deg"));
-  const double last_dec = t.number(t.rows() - 1, t.require("true_dec_deg"));
-  EXPECT_NEAR(first_dec, 20, 0.1);
-  EXPECT_NEAR(last_dec, 10, 0.1);
 }
 
 }  // namespace

@@ -1,5 +1,5 @@
-// Scene truth files (write, read while being written, wrap, damage) and the scope's kinematic
-// acceleration (physical invariants of a constant-rate slew).
+// Scene truth files (write, read while being written, wrap, damage), the scope's kinematic
+// acceleration (physical invariants of a constant-rate slew), and scenes of a bad shape refused.
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -216,6 +216,24 @@ TEST(ScopeKinematics, ConstantRateDecSlewAndTangentialAcceleration) {
   EXPECT_NEAR(k.norm(), std::hypot(alpha * 0.3, w * w * 0.3) / kG0, 2e-3 * alpha * 0.3 / kG0);
   // Tangential: along the optical frame's z axis (the direction the tube turns about ey).
   EXPECT_GT(std::fabs(k.normalized()[2]), 0.999);
+}
+
+TEST(Scenes, RefuseBadShapes) {
+  SceneOptions s;
+  s.kind = "rig2";
+  s.motors = {21};
+  s.sensors = {11, 12};
+  s.bin_samples = 200;
+  auto r = make_scene(s);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("needs 2 motor"), std::string::npos);
+  s.motors = {21, 22};
+  s.sensors = {11, 21};
+  r = make_scene(s);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("used twice"), std::string::npos);
+  s.kind = "moon";
+  EXPECT_FALSE(make_scene(s).ok());
 }
 
 }  // namespace

@@ -14,6 +14,7 @@
 
 #include "campaign/local_observatory.h"
 #include "campaign/runner.h"
+#include "campaign/slew.h"
 #include "campaign/truth_file.h"
 #include "cli/campaign_cmd.h"
 #include "cli/command.h"

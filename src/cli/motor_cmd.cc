@@ -9,7 +9,7 @@
 #include <string>
 #include <vector>
 
-#include "campaign/runner.h"
+#include "campaign/link.h"
 #include "cli/bridge_token.h"
 #include "cli/command.h"
 #include "daq/acquisition.h"

@@ -4,7 +4,7 @@
 // direction in the sensor frame (the normal of the circle the readings draw, Eq. 13) is near
 //   (1, 1, 1)/√3, (1, −1, −1)/√3, (−1, 1, −1)/√3, (−1, −1, 1)/√3   (k = 1..4),
 // so that every circle crosses every coordinate plane twice. The campaign asks the operator
-// for attitude k (campaign/runner.h, circles_plan); the simulated rig (sim::SingleAxisRig)
+// for attitude k (campaign/plans.h, circles_plan); the simulated rig (sim::SingleAxisRig)
 // mounts the unit near these normals.
 #pragma once
 

@@ -11,7 +11,7 @@
 //   rig::GearAngles a = rig::gear_angles_for(dir);   // bring platform direction `dir` up
 //   motor_steps_for(a.gear1_rad, config1); ...
 //
-// This is what a real rig is commanded with (campaign/runner.h); the simulated rig
+// This is what a real rig is commanded with (campaign/plans.h); the simulated rig
 // (sim::TwoAxisRig) adds the imperfections of a real one on top of it.
 #pragma once
 
