@@ -11,6 +11,7 @@
 #include <libindi/indicom.h>
 #include <libindi/indidriver.h>
 #include <libindi/inditelescope.h>
+#include <libindi/indiweatherinterface.h>
 #include <libindi/lilxml.h>
 #include <libnova/julian_day.h>
 
@@ -56,6 +57,7 @@ const char* const kPlumbTab = "Plumb";
 const char* const kSensorsTab = "Sensors";
 const char* const kSimTab = "Simulation";
 const char* const kSnoopTab = "Snoop";
+const char* const kWeatherAboveLimit = "WEATHER_PLUMB_ABOVE_LIMIT";
 
 double system_now_unix_s() {
   using namespace std::chrono;
@@ -125,9 +127,12 @@ class MountClient : public INDI::BaseClient {
   std::atomic<bool> connected_{false};
 };
 
-class PlumbTelescope : public INDI::Telescope {
+// Also a weather device (INDI::WeatherInterface) whose one critical parameter is the horizon
+// switch, so that the Ekos Observatory module, which watches weather devices, parks the mount
+// and closes the dome on it.
+class PlumbTelescope : public INDI::Telescope, public INDI::WeatherInterface {
  public:
-  PlumbTelescope() {
+  PlumbTelescope() : INDI::WeatherInterface(this) {
     setVersion(0, 1);
     SetTelescopeCapability(TELESCOPE_HAS_TIME | TELESCOPE_HAS_LOCATION | TELESCOPE_HAS_PIER_SIDE,
                            0);
@@ -250,6 +255,13 @@ class PlumbTelescope : public INDI::Telescope {
     SimTruthNP.fill(getDeviceName(), "PLUMB_SIM_TRUTH", "Simulator truth", kSimTab, IP_RO, 60,
                     IPS_IDLE);
 
+    // The weather interface: WEATHER_STATUS is Alert while the tube is below the limit or its
+    // state is unknown (the parameter is 1 above the limit, 0 otherwise; its OK range 0.5–1.5).
+    WI::initProperties(MAIN_CONTROL_TAB, kPlumbTab);
+    addParameter(kWeatherAboveLimit, "Tube above the horizon limit (1 yes, 0 no)", 0.5, 1.5, 0);
+    setCriticalParameter(kWeatherAboveLimit);
+    setDriverInterface(getDriverInterface() | WEATHER_INTERFACE);
+
     addAuxControls();
     setDefaultPollingPeriod(500);
 
@@ -288,6 +300,7 @@ class PlumbTelescope : public INDI::Telescope {
 
   bool updateProperties() override {
     INDI::Telescope::updateProperties();
+    WI::updateProperties();
     if (isConnected()) {
       defineProperty(&HorizontalNP);
       defineProperty(&HorizonNP);
@@ -314,6 +327,7 @@ class PlumbTelescope : public INDI::Telescope {
 
   bool saveConfigItems(FILE* fp) override {
     INDI::Telescope::saveConfigItems(fp);
+    WI::saveConfigItems(fp);
     for (INDI::Property p :
          {INDI::Property(BridgeTP), INDI::Property(NodesNP), INDI::Property(FilesTP),
           INDI::Property(LimitNP), INDI::Property(AtmosphereNP), INDI::Property(AveragingNP),
@@ -338,6 +352,8 @@ class PlumbTelescope : public INDI::Telescope {
         SimTargetNP.update(values, names, n);
         return start_sim_move();
       }
+      if (std::strncmp(name, "WEATHER_", 8) == 0)
+        return WI::processNumber(dev, name, values, names, n);
     }
     return INDI::Telescope::ISNewNumber(dev, name, values, names, n);
   }
@@ -376,6 +392,9 @@ class PlumbTelescope : public INDI::Telescope {
       start_snoop();
       return true;
     }
+    if (dev != nullptr && std::strcmp(dev, getDeviceName()) == 0 &&
+        std::strncmp(name, "WEATHER_", 8) == 0)
+      return WI::processSwitch(dev, name, states, names, n);
     return INDI::Telescope::ISNewSwitch(dev, name, states, names, n);
   }
 
@@ -445,6 +464,12 @@ class PlumbTelescope : public INDI::Telescope {
   }
 
   bool Handshake() override { return true; }
+
+  // The weather interface's update: the horizon switch's state, as the limit action sees it.
+  IPState updateWeather() override {
+    setParameterValue(kWeatherAboveLimit, horizon_for_weather_ == HorizonState::kAbove ? 1 : 0);
+    return IPS_OK;
+  }
 
   bool updateLocation(double latitude, double longitude, double elevation) override {
     if (std::abs(latitude) > 90) return false;
@@ -742,6 +767,10 @@ class PlumbTelescope : public INDI::Telescope {
     if (state != HorizonState::kUnknown)
       guard_.set_clear_altitude(trip_rad + core_->config().horizon_hysteresis_rad);
     const bool stop = state != HorizonState::kAbove;
+    if (state != horizon_for_weather_) {
+      horizon_for_weather_ = state;
+      checkWeatherUpdate();  // WEATHER_STATUS follows at once, not at the next update period
+    }
     carry_out(guard_.on_horizon(stop, now), alt_rad, trip_rad, state == HorizonState::kUnknown);
     if (!stop && LimitActionSP.getState() == IPS_BUSY) {
       LimitActionSP.setState(IPS_OK);
@@ -1017,8 +1046,9 @@ class PlumbTelescope : public INDI::Telescope {
   bool properties_defined_ = false;          // ISGetProperties has run once
   std::string eq_alert_, horizontal_alert_;  // the reasons last sent with an Alert
 
-  // The horizon limit's action on the snooped mount.
+  // The horizon limit's action on the snooped mount, and its state for the weather interface.
   LimitGuard guard_;
+  HorizonState horizon_for_weather_ = HorizonState::kUnknown;
   std::unique_ptr<MountClient> client_;
   double last_alt_rad_ = 0, last_trip_rad_ = 0;  // the newest bin's, for the log
   bool mount_known_ = false;                     // its coordinates have been received

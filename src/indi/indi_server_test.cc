@@ -92,10 +92,15 @@ TEST(IndiServer, HorizonAlertFiresBelowTheLimitAndClearsAboveIt) {
   auto dec_for_alt = [](double alt_deg) { return alt_deg - 90 + kLatitudeDeg; };
   move_to(server, 0.0, dec_for_alt(30));
   EXPECT_EQ(server.get1("Plumb.PLUMB_HORIZON._STATE"), "Ok");
+  // The weather interface carries the same state, for the Ekos Observatory module.
+  EXPECT_EQ(server.get1("Plumb.WEATHER_STATUS._STATE"), "Ok");
+  EXPECT_EQ(server.number("Plumb.WEATHER_PARAMETERS.WEATHER_PLUMB_ABOVE_LIMIT"), 1);
   EXPECT_NEAR(server.number("Plumb.PLUMB_HORIZON.ALT"), 30, 0.05);
 
   move_to(server, 0.0, dec_for_alt(5));
   EXPECT_EQ(server.get1("Plumb.PLUMB_HORIZON._STATE"), "Alert");
+  EXPECT_EQ(server.get1("Plumb.WEATHER_STATUS._STATE"), "Alert");
+  EXPECT_EQ(server.number("Plumb.WEATHER_PARAMETERS.WEATHER_PLUMB_ABOVE_LIMIT"), 0);
   // The trip altitude is the limit plus 3σ of the reading (tens of arcseconds).
   auto v = server.get(
       {"Plumb.PLUMB_HORIZON.ALT", "Plumb.PLUMB_HORIZON.LIMIT", "Plumb.PLUMB_HORIZON.MARGIN"});
@@ -112,6 +117,9 @@ TEST(IndiServer, HorizonAlertFiresBelowTheLimitAndClearsAboveIt) {
   EXPECT_EQ(server.get1("Plumb.PLUMB_HORIZON._STATE"), "Alert");
   move_to(server, 0.0, dec_for_alt(12));
   EXPECT_EQ(server.get1("Plumb.PLUMB_HORIZON._STATE"), "Ok");
+  EXPECT_EQ(server.get1("Plumb.WEATHER_STATUS._STATE"), "Ok");
+  // A weather device as well as a telescope: INDI's driver interface bits 1 and 128.
+  EXPECT_EQ(server.number("Plumb.DRIVER_INFO.DRIVER_INTERFACE"), 1 + 128);
 }
 
 TEST(IndiServer, ConfigurationIsSavedAndLoadedWithIndisConfigMechanism) {
