@@ -1,5 +1,7 @@
-// plumb pointing fit | solve | horizon: the mount model from reference positions, and the
-// telescope's pointing and altitude from calibrated readings (docs/pointing.md).
+// plumb pointing fit | solve | horizon | refs: the mount model from reference positions, the
+// telescope's pointing and altitude from calibrated readings (docs/pointing.md), and the
+// reference positions from plate-solved FITS images (docs/plate-solving.md).
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <memory>
@@ -10,6 +12,8 @@
 
 #include "astro/observed.h"
 #include "cli/command.h"
+#include "core/units.h"
+#include "fits/solved_image.h"
 #include "io/csv.h"
 #include "mount/fit.h"
 #include "mount/horizon.h"
@@ -22,8 +26,8 @@
 namespace plumb::cli {
 namespace {
 
-constexpr double kDeg = std::numbers::pi / 180.0;
-constexpr double kArcsec = kDeg / 3600.0;
+using units::kArcsec;
+using units::kDeg;
 
 struct FitOpts {
   double latitude_deg = NAN;
@@ -46,6 +50,16 @@ struct HorizonOpts {
   double limit_deg = NAN;
   double hysteresis_deg = 0.5;
   double slew_rate_deg_s = 0, slew_accel_deg_s2 = 0, lever_arm_m = 0;
+};
+
+struct RefsOpts {
+  std::vector<std::string> fits;
+  std::string out;
+  double lat_deg = NAN, lon_deg = NAN, height_m = NAN;
+  std::string axis_pixel;
+  double pressure_hpa = -1;
+  double temperature_c = 10;
+  bool skip_bad = false;
 };
 
 struct SimOpts {
@@ -358,6 +372,118 @@ int run_horizon(const HorizonOpts& o) {
   return 0;
 }
 
+// One row of refs.csv: the image's centre, its epoch, and the observed (τ, δ) by the same
+// astro::observed_place that `fit` uses for J2000 references.
+std::vector<std::string> reference_row(const fits::SolvedImage& img, const astro::Site& site,
+                                       const astro::Weather& weather) {
+  astro::Star star;
+  star.ra_rad = img.centre.ra_rad;
+  star.dec_rad = img.centre.dec_rad;
+  Result<astro::ObservedPlace> p = astro::observed_place(star, img.mid_utc, site, weather);
+  if (!p.ok()) throw io::InputError(img.path + ": " + p.status().message());
+  return {img.path,
+          astro::format_utc(img.mid_utc),
+          fmt(img.centre.ra_rad / kDeg, 12),
+          fmt(img.centre.dec_rad / kDeg, 12),
+          fmt(p->ha_rad / kDeg, 12),
+          fmt(p->dec_rad / kDeg, 12),
+          fmt(90 - p->zenith_rad / kDeg, 9),
+          fmt(p->az_rad / kDeg, 9),
+          img.exposure_s < 0 ? "" : io::format_number(img.exposure_s),
+          io::format_number(img.pixel_x),
+          io::format_number(img.pixel_y),
+          fmt(img.scale_arcsec_per_px, 6),
+          fmt(site.longitude_rad / kDeg, 10),
+          fmt(site.latitude_rad / kDeg, 10),
+          fmt(site.height_m, 6),
+          img.pierside};
+}
+
+int run_refs(const RefsOpts& o) {
+  if (std::isnan(o.lat_deg) != std::isnan(o.lon_deg))
+    throw CommandError(
+        "give both --lat and --lon, or neither (the site is then read from each "
+        "image's header)");
+  if (!std::isnan(o.lat_deg) && (std::abs(o.lat_deg) > 90 || std::abs(o.lon_deg) > 360))
+    throw CommandError("--lat must be within ±90 and --lon within ±360 degrees");
+  fits::ReadOptions ro;
+  if (!o.axis_pixel.empty()) {
+    double x, y;
+    int used = 0;
+    if (std::sscanf(o.axis_pixel.c_str(), "%lf,%lf%n", &x, &y, &used) != 2 ||
+        used != static_cast<int>(o.axis_pixel.size()) || !std::isfinite(x) || !std::isfinite(y))
+      throw CommandError("--axis-pixel '" + o.axis_pixel +
+                         "': expected X,Y in FITS pixels (1-based), e.g. 2011.5,1498.0");
+    ro.axis_x = x;
+    ro.axis_y = y;
+  }
+  astro::Weather weather;
+  weather.pressure_hpa = o.pressure_hpa;
+  weather.temperature_c = o.temperature_c;
+
+  std::vector<std::vector<std::string>> rows;
+  std::vector<std::string> skipped;
+  const auto start = std::chrono::steady_clock::now();
+  for (const std::string& path : o.fits) {
+    try {
+      Result<fits::SolvedImage> img = fits::read_solved_image(path, ro);
+      if (!img.ok()) throw io::InputError(img.status().message());
+      astro::Site site;
+      if (!std::isnan(o.lat_deg)) {
+        site = {o.lon_deg * kDeg, o.lat_deg * kDeg, 0};
+        if (img->site) site.height_m = img->site->height_m;
+      } else if (img->site) {
+        site = *img->site;
+      } else {
+        throw io::InputError(path +
+                             ": no site: none of SITELAT/SITELONG, OBSGEO-B/L, OBSGEO-X/Y/Z, "
+                             "LAT-OBS/LONG-OBS is in the header; give --lat and --lon (degrees, "
+                             "east positive)");
+      }
+      if (!std::isnan(o.height_m)) site.height_m = o.height_m;
+      rows.push_back(reference_row(img.value(), site, weather));
+      std::fprintf(stderr, "%s: %s, %s, centre (%s, %s) px, %s\n", path.c_str(),
+                   rows.back()[1].c_str(), img->epoch.c_str(), rows.back()[9].c_str(),
+                   rows.back()[10].c_str(),
+                   !std::isnan(o.lat_deg) ? "site --lat/--lon" : img->site_source.c_str());
+    } catch (const io::InputError& e) {
+      if (!o.skip_bad)
+        throw io::InputError(std::string(e.what()) +
+                             " (nothing written; --skip-bad leaves out the images that fail)");
+      std::fprintf(stderr, "plumb pointing refs: skipped %s\n", e.what());
+      skipped.push_back(e.what());
+    }
+  }
+  const double ms =
+      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  if (rows.empty())
+    throw io::InputError("none of the " + std::to_string(o.fits.size()) +
+                         " images could be used; nothing written");
+  std::vector<std::string> comments = {
+      "plumb pointing refs: " + std::to_string(rows.size()) +
+          " plate-solved image(s); utc is "
+          "the middle of the exposure; ha_deg,dec_deg are the observed (refracted) hour angle and "
+          "declination of the image centre, as plumb pointing fit reads them (pier side: add a "
+          "column pier = normal|flipped)",
+      "refraction: " +
+          (o.pressure_hpa < 0 ? std::string("standard atmosphere at the site's height")
+                              : fmt(o.pressure_hpa) + " hPa") +
+          ", " + fmt(o.temperature_c) + " C; dUT1 = 0, no polar motion"};
+  for (const std::string& s : skipped) comments.push_back("skipped: " + s);
+  io::CsvWriter w(o.out,
+                  {"file", "utc", "ra_j2000_deg", "dec_j2000_deg", "ha_deg", "dec_deg", "alt_deg",
+                   "az_deg", "exptime_s", "pixel_x", "pixel_y", "scale_arcsec", "site_lon_deg",
+                   "site_lat_deg", "site_height_m", "pierside"},
+                  comments);
+  for (const auto& row : rows) w.row(row);
+  w.commit();
+  std::fprintf(stderr,
+               "plumb pointing refs: %zu reference(s) written to %s, %zu skipped; %.2f ms per "
+               "image\n",
+               rows.size(), o.out.c_str(), skipped.size(), ms / static_cast<double>(o.fits.size()));
+  return 0;
+}
+
 // Readings of the simulated telescope (sim/telescope.h: the paper's mount, Sec. 4.3) with the
 // truth, for demos and end-to-end checks.
 int run_simulate(const SimOpts& o) {
@@ -428,7 +554,9 @@ int run_simulate(const SimOpts& o) {
 }
 
 const bool registered = register_command(
-    "pointing", "fit the mount model; solve readings for pointing and altitude", [](CLI::App& app) {
+    "pointing",
+    "fit the mount model; solve readings for pointing and altitude; references from images",
+    [](CLI::App& app) {
       app.require_subcommand(1);
       auto fo = std::make_shared<FitOpts>();
       CLI::App* fit = app.add_subcommand("fit", "fit the mount model to reference positions");
@@ -462,6 +590,22 @@ const bool registered = register_command(
       hz->add_option("--slew-accel", ho->slew_accel_deg_s2, "axis acceleration, deg/s²");
       hz->add_option("--lever-arm", ho->lever_arm_m, "sensor distance from the axis, m");
       hz->add_option("--out", ho->out, "output CSV (default '-': standard output)");
+      auto ro = std::make_shared<RefsOpts>();
+      CLI::App* refs =
+          app.add_subcommand("refs", "reference positions (for fit) from plate-solved FITS images");
+      refs->add_option("--fits", ro->fits, "solved images (solve-field's .new, ASTAP, ...)")
+          ->required();
+      refs->add_option("--out", ro->out, "refs.csv to write ('-': standard output)")->required();
+      refs->add_option("--lat", ro->lat_deg, "site latitude, degrees north (overrides the header)");
+      refs->add_option("--lon", ro->lon_deg, "site longitude, degrees east (with --lat)");
+      refs->add_option("--height", ro->height_m, "site height, m (default: the header's, or 0)");
+      refs->add_option("--axis-pixel", ro->axis_pixel,
+                       "X,Y: FITS pixel on the optical axis (default: the image centre)");
+      refs->add_option("--pressure", ro->pressure_hpa,
+                       "hPa for refraction (default: standard atmosphere at the height)");
+      refs->add_option("--temperature", ro->temperature_c, "°C for refraction (default 10)");
+      refs->add_flag("--skip-bad", ro->skip_bad,
+                     "leave out images that cannot be used (default: fail, write nothing)");
       auto mo = std::make_shared<SimOpts>();
       CLI::App* sim = app.add_subcommand(
           "simulate", "readings of the simulated telescope with the truth (demo, checks)");
@@ -481,6 +625,7 @@ const bool registered = register_command(
         if (fit->parsed()) return run_fit(*fo);
         if (solve->parsed()) return run_solve(*so);
         if (hz->parsed()) return run_horizon(*ho);
+        if (refs->parsed()) return run_refs(*ro);
         return 2;
       };
     });

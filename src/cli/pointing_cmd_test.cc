@@ -11,13 +11,18 @@
 #include <sstream>
 #include <string>
 
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <vector>
+
 #include "cli/test_support.h"
+#include "core/units.h"
 #include "io/csv.h"
 
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
-constexpr double kDeg = kPi / 180;
+using plumb::units::kDeg;
+using plumb::units::kPi;
 constexpr double kLat = 47.9;
 
 using Vec = std::array<double, 3>;
@@ -363,6 +368,263 @@ TEST(PointingCmd, BadInputNamesFileAndLine) {
   EXPECT_NE(out.find("version"), std::string::npos) << out;
   // Nothing was written.
   EXPECT_EQ(slurp(dir() + "/o.csv"), "");
+}
+
+}  // namespace
+
+namespace {
+
+// ---- plumb pointing refs: references from plate-solved FITS images ----
+//
+// The FITS files are written here byte by byte (FITS Standard 4.0, Sec. 3-4: 80-character
+// header records in 2880-byte blocks, then big-endian 16-bit pixels), independently of the
+// cfitsio that plumb reads them with; their WCS is a TAN projection written from the gnomonic
+// formulas, with the image centre far from the reference pixel.
+
+namespace refs {
+
+using Cards = std::vector<std::pair<std::string, std::string>>;
+
+std::string card(const std::string& key, const std::string& value) {
+  char b[81];
+  // Fixed format: a string starts in column 11, a number ends in column 30.
+  if (!value.empty() && value[0] == '\'')
+    std::snprintf(b, sizeof b, "%-8s= %-70s", key.c_str(), value.c_str());
+  else
+    std::snprintf(b, sizeof b, "%-8s= %20s%50s", key.c_str(), value.c_str(), "");
+  return std::string(b, 80);
+}
+
+void write_fits(const std::string& path, int width, int height, const Cards& cards) {
+  std::string h = card("SIMPLE", "T") + card("BITPIX", "16") + card("NAXIS", "2") +
+                  card("NAXIS1", std::to_string(width)) + card("NAXIS2", std::to_string(height));
+  for (const auto& [k, v] : cards) h += card(k, v);
+  h += std::string("END") + std::string(77, ' ');
+  h.resize((h.size() + 2879) / 2880 * 2880, ' ');
+  std::string data(static_cast<size_t>(width) * height * 2, '\0');
+  for (size_t i = 1; i < data.size(); i += 2) data[i] = static_cast<char>(50 + (i / 2) % 13);
+  data.resize((data.size() + 2879) / 2880 * 2880, '\0');
+  std::ofstream(path, std::ios::binary) << h << data;
+}
+
+std::string num(double v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.15g", v);
+  return b;
+}
+std::string str(const std::string& s) { return "'" + s + "'"; }
+
+// A TAN WCS that puts (ra, dec) at the centre of a 96 x 64 image, the tangent point 2° away
+// in declination (gnomonic projection, Calabretta & Greisen 2002 Sec. 5.1.3), 15"/px,
+// rotated 20°, east to the left.
+Cards tan_wcs(double ra, double dec) {
+  const double dec0 = dec > 0 ? dec - 2 : dec + 2, ra0 = ra;
+  const double a = (ra - ra0) * kDeg, d = dec * kDeg, d0 = dec0 * kDeg;
+  const double cosc = std::sin(d0) * std::sin(d) + std::cos(d0) * std::cos(d) * std::cos(a);
+  const double xi = std::cos(d) * std::sin(a) / cosc / kDeg;
+  const double eta =
+      (std::cos(d0) * std::sin(d) - std::sin(d0) * std::cos(d) * std::cos(a)) / cosc / kDeg;
+  const double s = 15.0 / 3600, r = 20 * kDeg;
+  const double cd[2][2] = {{-s * std::cos(r), s * std::sin(r)}, {s * std::sin(r), s * std::cos(r)}};
+  const double det = cd[0][0] * cd[1][1] - cd[0][1] * cd[1][0];
+  const double u = (cd[1][1] * xi - cd[0][1] * eta) / det;
+  const double v = (-cd[1][0] * xi + cd[0][0] * eta) / det;
+  return {{"CTYPE1", str("RA---TAN")}, {"CTYPE2", str("DEC--TAN")}, {"CRPIX1", num(48.5 - u)},
+          {"CRPIX2", num(32.5 - v)},   {"CRVAL1", num(ra0)},        {"CRVAL2", num(dec0)},
+          {"CD1_1", num(cd[0][0])},    {"CD1_2", num(cd[0][1])},    {"CD2_1", num(cd[1][0])},
+          {"CD2_2", num(cd[1][1])},    {"RADESYS", str("ICRS")}};
+}
+
+// "2026-12-12T19:02:00.000Z" minus `s` seconds (within the day), as DATE-OBS writes it.
+std::string earlier(const std::string& utc, double s) {
+  int h, m;
+  double sec;
+  std::sscanf(utc.c_str() + 11, "%d:%d:%lf", &h, &m, &sec);
+  const double t = h * 3600 + m * 60 + sec - s;
+  char b[40];
+  std::snprintf(b, sizeof b, "%sT%02d:%02d:%06.3f", utc.substr(0, 10).c_str(),
+                static_cast<int>(t / 3600), static_cast<int>(std::fmod(t, 3600) / 60),
+                std::fmod(t, 60));
+  return b;
+}
+
+std::filesystem::path scratch(const std::string& name) {
+  return plumb::cli::test::scratch("pointing_refs", name);
+}
+
+}  // namespace refs
+
+// Round trip: simulated astrometric references (J2000 centre + UTC) become solved FITS images;
+// `refs` reads them back (centre to 1e-6", epoch to the millisecond), and its refs.csv, with
+// the same sensor readings, fits the same mount model as the J2000 references converted by
+// `fit` itself.
+TEST(PointingRefs, FitsImagesGiveTheSameReferencesAsTheirJ2000Places) {
+  const std::filesystem::path d = refs::scratch("roundtrip");
+  std::string out;
+  const std::string site = "--site 19.894,47.9,940";
+  ASSERT_EQ(plumb("pointing simulate --kind obs --count 16 --seed 9 " + site + " --out " +
+                      (d / "sim.csv").string(),
+                  &out),
+            0)
+      << out;
+  plumb::io::CsvTable sim = plumb::io::read_csv((d / "sim.csv").string());
+  const size_t c_ra = sim.require("ra_j2000_deg"), c_dec = sim.require("dec_j2000_deg"),
+               c_utc = sim.require("utc");
+  std::string files;
+  for (size_t r = 0; r < sim.rows(); ++r) {
+    refs::Cards c = refs::tan_wcs(sim.number(r, c_ra), sim.number(r, c_dec));
+    const double exptime = r % 2 ? 30 : 7.5;
+    c.push_back({"DATE-OBS", refs::str(refs::earlier(sim.text(r, c_utc), exptime / 2))});
+    c.push_back({"EXPTIME", refs::num(exptime)});
+    c.push_back({"SITELAT", refs::str("+47 54 00")});
+    c.push_back({"SITELONG", "19.894"});
+    c.push_back({"SITEELEV", "940"});
+    const std::string f = (d / ("img" + std::to_string(r) + ".fits")).string();
+    refs::write_fits(f, 96, 64, c);
+    files += " " + f;
+  }
+  ASSERT_EQ(plumb("pointing refs --fits" + files + " --out " + (d / "refs.csv").string(), &out), 0)
+      << out;
+  EXPECT_NE(out.find("DATE-OBS + EXPTIME/2"), std::string::npos) << out;
+  EXPECT_NE(out.find("ms per image"), std::string::npos) << out;
+  EXPECT_EQ(plumb::cli::test::comment_after_header((d / "refs.csv").string()), "");
+  plumb::io::CsvTable got = plumb::io::read_csv((d / "refs.csv").string());
+  ASSERT_EQ(got.rows(), sim.rows());
+  double worst = 0;
+  for (size_t r = 0; r < sim.rows(); ++r) {
+    const double dra =
+        std::remainder(got.number(r, got.require("ra_j2000_deg")) - sim.number(r, c_ra), 360.0) *
+        std::cos(sim.number(r, c_dec) * kDeg);
+    const double ddec = got.number(r, got.require("dec_j2000_deg")) - sim.number(r, c_dec);
+    worst = std::max(worst, std::hypot(dra, ddec) * 3600);
+    EXPECT_EQ(got.text(r, got.require("utc")), sim.text(r, c_utc));
+    EXPECT_NEAR(got.number(r, got.require("site_lat_deg")), 47.9, 1e-12);
+    EXPECT_NEAR(got.number(r, got.require("pixel_x")), 48.5, 0);
+    EXPECT_NEAR(got.number(r, got.require("scale_arcsec")), 15.0 * std::pow(std::cos(2 * kDeg), 2),
+                0.05);
+  }
+  std::printf("refs round trip: worst centre error %.2e arcsec over %zu images\n", worst,
+              sim.rows());
+  EXPECT_LT(worst, 1e-6);
+
+  // refs.csv + the readings (same rows) is a fit input; no --site needed.
+  std::string obs = "ha_deg,dec_deg,utc,pier,ax,ay,az,hx,hy,hz\n";
+  for (size_t r = 0; r < sim.rows(); ++r) {
+    obs += got.text(r, got.require("ha_deg")) + "," + got.text(r, got.require("dec_deg")) + "," +
+           got.text(r, got.require("utc")) + "," + sim.text(r, sim.require("pier"));
+    for (const char* c : {"ax", "ay", "az", "hx", "hy", "hz"})
+      obs += "," + sim.text(r, sim.require(c));
+    obs += "\n";
+  }
+  write((d / "obs.csv").string(), obs);
+  ASSERT_EQ(plumb("pointing fit --latitude 47.9 --obs " + (d / "obs.csv").string() + " --out " +
+                      (d / "from_refs.json").string(),
+                  &out),
+            0)
+      << out;
+  ASSERT_EQ(plumb("pointing fit --latitude 47.9 --obs " + (d / "sim.csv").string() + " " + site +
+                      " --out " + (d / "from_j2000.json").string(),
+                  &out),
+            0)
+      << out;
+  const auto a = nlohmann::json::parse(slurp((d / "from_refs.json").string()));
+  const auto b = nlohmann::json::parse(slurp((d / "from_j2000.json").string()));
+  int compared = 0;
+  for (const auto& [name, term] : b["terms"].items()) {
+    // The epochs agree to 1 ms (15 mas of hour angle): the terms to well below 0.01".
+    EXPECT_NEAR(a["terms"][name]["value_rad"].get<double>(), term["value_rad"].get<double>(),
+                0.01 * plumb::units::kArcsec)
+        << name;
+    ++compared;
+  }
+  EXPECT_GE(compared, 6);
+}
+
+TEST(PointingRefs, BadImagesFailTheRunOrAreSkippedOnRequest) {
+  const std::filesystem::path d = refs::scratch("bad");
+  refs::Cards camera = {{"DATE-OBS", refs::str("2026-12-12T21:03:04.25")},
+                        {"EXPTIME", "10"},
+                        {"SITELAT", "47.9"},
+                        {"SITELONG", "19.894"}};
+  refs::Cards good = refs::tan_wcs(83.82, 22.01);
+  good.insert(good.end(), camera.begin(), camera.end());
+  refs::write_fits((d / "good.fits").string(), 96, 64, good);
+  refs::write_fits((d / "unsolved.fits").string(), 96, 64, camera);
+  refs::Cards nodate = refs::tan_wcs(83.82, 22.01);
+  nodate.push_back({"SITELAT", "47.9"});
+  nodate.push_back({"SITELONG", "19.894"});
+  refs::write_fits((d / "nodate.fits").string(), 96, 64, nodate);
+  write((d / "corrupt.fits").string(), "SIMPLE  =                    T / but then nothing\n");
+  refs::Cards nosite = refs::tan_wcs(83.82, 22.01);
+  nosite.push_back({"DATE-OBS", refs::str("2026-12-12T21:03:04")});
+  refs::write_fits((d / "nosite.fits").string(), 96, 64, nosite);
+
+  const std::string out_csv = (d / "refs.csv").string();
+  write(out_csv, "previous,content\n");
+  struct Case {
+    std::string file;
+    std::vector<std::string> says;
+  };
+  const std::vector<Case> cases = {
+      {"unsolved.fits", {"unsolved.fits", "no celestial WCS", "not plate-solved"}},
+      {"nodate.fits", {"nodate.fits", "no DATE-OBS", "add DATE-OBS"}},
+      {"corrupt.fits", {"corrupt.fits", "cannot be read as FITS"}},
+      {"nosite.fits", {"nosite.fits", "no site", "--lat and --lon"}},
+  };
+  std::string out;
+  for (const Case& c : cases) {
+    EXPECT_EQ(plumb("pointing refs --fits " + (d / "good.fits").string() + " " +
+                        (d / c.file).string() + " --out " + out_csv,
+                    &out),
+              1)
+        << out;
+    for (const std::string& s : c.says)
+      EXPECT_NE(out.find(s), std::string::npos) << s << "\n" << out;
+    EXPECT_NE(out.find("nothing written; --skip-bad"), std::string::npos) << out;
+    EXPECT_EQ(slurp(out_csv), "previous,content\n");  // untouched: no partial refs.csv
+  }
+  // With --skip-bad the good image is written and the others are listed.
+  std::string all;
+  for (const char* f : {"unsolved.fits", "good.fits", "nodate.fits", "corrupt.fits", "nosite.fits"})
+    all += " " + (d / f).string();
+  ASSERT_EQ(plumb("pointing refs --skip-bad --fits" + all + " --out " + out_csv, &out), 0) << out;
+  EXPECT_NE(out.find("1 reference(s) written"), std::string::npos) << out;
+  EXPECT_NE(out.find("4 skipped"), std::string::npos) << out;
+  plumb::io::CsvTable t = plumb::io::read_csv(out_csv);
+  ASSERT_EQ(t.rows(), 1u);
+  EXPECT_EQ(t.text(0, t.require("file")), (d / "good.fits").string());
+  EXPECT_EQ(t.text(0, t.require("utc")), "2026-12-12T21:03:09.250Z");
+  EXPECT_NEAR(t.number(0, t.require("ra_j2000_deg")), 83.82, 1e-9);
+  EXPECT_NE(slurp(out_csv).find("# skipped: " + (d / "nodate.fits").string()), std::string::npos);
+  // Only bad images: nothing to write.
+  EXPECT_EQ(plumb("pointing refs --skip-bad --fits " + (d / "unsolved.fits").string() + " --out " +
+                      (d / "none.csv").string(),
+                  &out),
+            1);
+  EXPECT_NE(out.find("none of the 1 images could be used"), std::string::npos) << out;
+  EXPECT_FALSE(std::filesystem::exists(d / "none.csv"));
+
+  // --lat/--lon supply a missing site (and override the header's).
+  ASSERT_EQ(plumb("pointing refs --lat -30.24 --lon -70.74 --height 2200 --fits " +
+                      (d / "nosite.fits").string() + " --out " + out_csv,
+                  &out),
+            0)
+      << out;
+  t = plumb::io::read_csv(out_csv);
+  EXPECT_NEAR(t.number(0, t.require("site_lat_deg")), -30.24, 1e-12);
+  EXPECT_NEAR(t.number(0, t.require("site_lon_deg")), -70.74, 1e-12);
+  EXPECT_NEAR(t.number(0, t.require("site_height_m")), 2200, 1e-9);
+  EXPECT_EQ(t.text(0, t.require("exptime_s")), "");
+  EXPECT_EQ(
+      plumb("pointing refs --lat 10 --fits " + (d / "good.fits").string() + " --out " + out_csv,
+            &out),
+      1);
+  EXPECT_NE(out.find("give both --lat and --lon"), std::string::npos) << out;
+  EXPECT_EQ(plumb("pointing refs --axis-pixel 3 --fits " + (d / "good.fits").string() + " --out " +
+                      out_csv,
+                  &out),
+            1);
+  EXPECT_NE(out.find("--axis-pixel '3'"), std::string::npos) << out;
 }
 
 }  // namespace

@@ -59,7 +59,7 @@ Result<CelestialWcs> CelestialWcs::from_header(const Header& header) {
   if (!w || w->naxis < 2 || std::strncmp(w->ctype[0], "RA--", 4) != 0 ||
       std::strncmp(w->ctype[1], "DEC-", 4) != 0) {
     std::string found;
-    if (w && w->naxis >= 2)
+    if (w && w->naxis >= 2 && (w->ctype[0][0] != '\0' || w->ctype[1][0] != '\0'))
       found = " (CTYPE1 = '" + trimmed(w->ctype[0]) + "', CTYPE2 = '" + trimmed(w->ctype[1]) + "')";
     return bad(path, "no celestial WCS: no CTYPE1 = 'RA---xxx' and CTYPE2 = 'DEC--xxx'" + found +
                          "; " + what_to_do);
