@@ -96,9 +96,9 @@ std::vector<std::string> index_files() {
 
 int skip(const std::string& why) {
   std::printf(
-      "solve-field: SKIPPED: %s. Install the Debian packages astrometry.net (1.1 MB, and "
-      "libastrometry0, python3-astrometry) and astrometry-data-tycho2-10-19 (21.7 MB download, "
-      "36.5 MB installed; Tycho-2 index for fields of 60'-2000') to run it.\n",
+      "solve-field: SKIPPED: %s. Install the Debian packages astrometry.net and "
+      "astrometry-data-tycho2-10-19 (the Tycho-2 index for fields of 60'-2000': 21.7 MB; with "
+      "their dependencies 37 MB of archives, 122 MB installed) to run it.\n",
       why.c_str());
   return 0;
 }
@@ -123,29 +123,43 @@ int solve_field_bench() {
   w.cd[1][0] = scale * std::sin(rot);
   w.cd[1][1] = scale * std::cos(rot);
 
-  // Catalogue stars: every index's stars within 4.5° of the centre.
+  // Catalogue stars: every index's stars within 4.5° of the centre, as a FITS table (RA, DEC
+  // in degrees; query-starkd's text output has only 6 digits).
+  const fs::path dir =
+      fs::temp_directory_path() / ("plumb-plate-solve-" + std::to_string(getpid()));
+  fs::create_directories(dir);
   std::vector<t::SkyDeg> stars;
   for (const std::string& index : indexes) {
+    const std::string rdls = (dir / "stars.rdls").string();
+    fs::remove(rdls);
     int status = 0;
-    const std::string out =
-        run("query-starkd -r " + t::number(ra0) + " -d " + t::number(dec0) + " -R 4.5 " + index,
-            &status);
+    run("query-starkd -r " + t::number(ra0) + " -d " + t::number(dec0) + " -R 4.5 -o " + rdls +
+            " " + index,
+        &status);
     if (status != 0) continue;
-    size_t pos = 0;
-    while (pos < out.size()) {
-      const size_t end = out.find('\n', pos);
-      const std::string line = out.substr(pos, end - pos);
-      pos = end == std::string::npos ? out.size() : end + 1;
-      double ra, dec;
-      char extra;
-      if (std::sscanf(line.c_str(), " %lf %lf %c", &ra, &dec, &extra) == 2 ||
-          std::sscanf(line.c_str(), " %lf , %lf", &ra, &dec) == 2)
-        stars.push_back({ra, dec});
+    fitsfile* f = nullptr;
+    int fs_status = 0, hdutype = 0, ra_col = 0, dec_col = 0;
+    long rows = 0;
+    fits_open_diskfile(&f, rdls.c_str(), READONLY, &fs_status);
+    fits_movabs_hdu(f, 2, &hdutype, &fs_status);
+    fits_get_colnum(f, CASEINSEN, const_cast<char*>("RA"), &ra_col, &fs_status);
+    fits_get_colnum(f, CASEINSEN, const_cast<char*>("DEC"), &dec_col, &fs_status);
+    fits_get_num_rows(f, &rows, &fs_status);
+    std::vector<double> ra(static_cast<size_t>(rows)), dec(static_cast<size_t>(rows));
+    if (rows > 0) {
+      fits_read_col(f, TDOUBLE, ra_col, 1, 1, rows, nullptr, ra.data(), nullptr, &fs_status);
+      fits_read_col(f, TDOUBLE, dec_col, 1, 1, rows, nullptr, dec.data(), nullptr, &fs_status);
     }
+    int close_status = 0;
+    if (f) fits_close_file(f, &close_status);
+    if (fs_status) continue;
+    for (long i = 0; i < rows; ++i) stars.push_back({ra[i], dec[i]});
   }
-  if (stars.size() < 20)
+  if (stars.size() < 20) {
+    fs::remove_all(dir);
     return skip("query-starkd listed " + std::to_string(stars.size()) +
                 " stars near the field (need 20)");
+  }
 
   // Render: Gaussian stars (σ = 1.3 px) on a background with Gaussian noise.
   std::vector<float> image(static_cast<size_t>(width) * height, 0.0f);
@@ -172,9 +186,6 @@ int solve_field_bench() {
   }
   for (float& p : image) p += static_cast<float>(200.0 + noise(rng));
 
-  const fs::path dir =
-      fs::temp_directory_path() / ("plumb-plate-solve-" + std::to_string(getpid()));
-  fs::create_directories(dir);
   const std::string field = (dir / "field.fits").string();
   {
     fitsfile* f = nullptr;
