@@ -321,21 +321,18 @@ void service_rx(Node* n) {
 bool node_start_accel(Node* n) {
   uint8_t who = 0;
   bool ok = hal_i2c_read(n->hal, kAccelAddress, kMmaWhoAmI, &who, 1);
-  uint8_t ctrl1 = static_cast<uint8_t>((n->settings.config.odr_code << 3) | kMmaActive);
   uint8_t sensor = kSensorMma8453q;
 #if PLUMB_WITH_MMA8451Q
-  if (ok && who == kMma8451qWhoAmIValue) {
-    sensor = kSensorMma8451q;
-    if (n->settings.config.range_code != kRange8g) ctrl1 |= kMmaLnoise;
-  } else
+  if (who == kMma8451qWhoAmIValue) sensor = kSensorMma8451q;
 #endif
-  {
-    ok = ok && who == kMmaWhoAmIValue;
-  }
+  ok = ok && (who == kMmaWhoAmIValue || sensor == kSensorMma8451q);
+  uint8_t ctrl1 = static_cast<uint8_t>((n->settings.config.odr_code << 3) | kMmaActive);
+  // Low-noise mode (the MMA8451Q's 99 ug/rtHz) covers +-2 g and +-4 g only.
+  if (sensor == kSensorMma8451q && n->settings.config.range_code != kRange8g) ctrl1 |= kMmaLnoise;
   ok = ok && mma_write(n, kMmaCtrlReg1, 0) &&
-       mma_write(n, kMmaXyzDataCfg, n->settings.config.range_code);
-#if PLUMB_WITH_MMA8451Q
+       mma_write(n, kMmaXyzDataCfg, n->settings.config.range_code);  // HPF_OUT clear
   if (sensor == kSensorMma8451q) ok = ok && mma_write(n, kMmaCtrlReg2, kMmaModsHighRes);
+#if PLUMB_WITH_MMA8451Q
   n->accel_bits = sensor == kSensorMma8451q ? 14 : 10;
 #endif
   ok = ok && mma_write(n, kMmaCtrlReg1, ctrl1);
