@@ -407,7 +407,6 @@ class PlumbTelescope : public INDI::Telescope, public INDI::WeatherInterface {
     if (std::strcmp(tagXMLEle(root), "delProperty") == 0) {
       // The mount disconnected (or was removed): nothing is known of it any more.
       guard_.forget_mount();
-      mount_known_ = false;
       if (core_) core_->clear_mount_position();
       return true;
     }
@@ -693,8 +692,8 @@ class PlumbTelescope : public INDI::Telescope, public INDI::WeatherInterface {
     if (core_) core_->clear_mount_position();
     MountDiffNP.setState(IPS_IDLE);
     guard_.forget_mount();
-    mount_known_ = false;
     mount_pier_east_.reset();
+    following_ = false;  // until the (new) mount reports
     const std::string mount = mount_device();
     if (!mount.empty()) {
       for (const char* p : {"EQUATORIAL_EOD_COORD", "TARGET_EOD_COORD", "TELESCOPE_PIER_SIDE"})
@@ -845,7 +844,6 @@ class PlumbTelescope : public INDI::Telescope, public INDI::WeatherInterface {
     if (!core_ || !ra_dec_of(root, &ra_h, &dec_deg)) return;
     const double now = system_now_unix_s();
     core_->set_mount_position(ra_h * kHourAngle, dec_deg * kDeg);
-    mount_known_ = true;
     follow_in_simulation(ra_h * kHourAngle, dec_deg * kDeg, now);
     const char* state = findXMLAttValu(root, "state");
     const bool slewing = state != nullptr && std::strcmp(state, "Busy") == 0;
@@ -862,6 +860,7 @@ class PlumbTelescope : public INDI::Telescope, public INDI::WeatherInterface {
   }
 
   void snooped_pier_side(XMLEle* root) {
+    mount_pier_east_.reset();  // both Off: unknown
     for (XMLEle* ep = nextXMLEle(root, 1); ep != nullptr; ep = nextXMLEle(root, 0)) {
       const char* member = findXMLAttValu(ep, "name");
       const bool on = std::strncmp(pcdataXMLEle(ep), "On", 2) == 0;
@@ -1051,7 +1050,6 @@ class PlumbTelescope : public INDI::Telescope, public INDI::WeatherInterface {
   HorizonState horizon_for_weather_ = HorizonState::kUnknown;
   std::unique_ptr<MountClient> client_;
   double last_alt_rad_ = 0, last_trip_rad_ = 0;  // the newest bin's, for the log
-  bool mount_known_ = false;                     // its coordinates have been received
   std::optional<bool> mount_pier_east_;          // its TELESCOPE_PIER_SIDE, if known
   // Simulation mode.
   bool following_ = false;  // the simulated mount follows the snooped one
