@@ -9,11 +9,13 @@
 // saying to run `make firmware`: a firmware-in-the-loop test that silently skipped would prove
 // nothing.
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <memory>
 #include <optional>
 #include <string>
@@ -511,6 +513,42 @@ TEST(NodeFirmwareMma8451q, Atmega328pBinsFourteenBitSamplesOnTheTenBitScale) {
   for (int axis = 0; axis < 3; ++axis) {
     EXPECT_NEAR(last.mean_g[axis], expected[axis], 5 * 1.98e-3 / std::sqrt(40.0));
   }
+}
+
+// tools/eeprom_image.py (the .hex avrdude programs at manufacture) writes the bytes that
+// firmware::ee_make_image does, and with --app the boot record the harness writes for the image:
+// so a node programmed with it boots into that application.
+TEST_P(NodeFirmware, EepromImageToolMatchesTheFirmwaresLayout) {
+  const fs::path out = fs::temp_directory_path() / ("plumb-ee-" + std::to_string(::getpid()));
+  const std::string hex = fs::path(images_.app).replace_extension(".hex").string();
+  ASSERT_TRUE(fs::exists(hex)) << hex << ": run `make firmware`";
+  const std::string cmd = "python3 " + std::string(PLUMB_SOURCE_DIR) +
+                          "/src/firmware/tools/eeprom_image.py --uid 0x504C1234 --address 5 "
+                          "--odr 1 --range 2 --bin-samples 400 --app " +
+                          hex + " --out " + out.string();
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  std::ifstream in(out);
+  std::vector<uint8_t> got;
+  std::string line;
+  while (std::getline(in, line)) {
+    ASSERT_GE(line.size(), 11u);
+    const int count = std::stoi(line.substr(1, 2), nullptr, 16);
+    if (std::stoi(line.substr(7, 2), nullptr, 16) != 0) continue;  // not a data record
+    for (int i = 0; i < count; ++i) {
+      got.push_back(static_cast<uint8_t>(std::stoi(line.substr(9 + 2 * i, 2), nullptr, 16)));
+    }
+  }
+  fs::remove(out);
+  ASSERT_EQ(got.size(), 512u);
+  std::vector<uint8_t> want(512);
+  fw::ee_make_image(0x504C1234, {5, {pr::kOdr400Hz, pr::kRange8g, 400}}, want.data());
+  Result<SimavrNode::FlashImage> app = SimavrNode::read_image(images_.app, GetParam().mcu);
+  ASSERT_TRUE(app.ok());
+  uint8_t* r = want.data() + fw::kEeBoot;
+  pr::put_u16(r, static_cast<uint16_t>(app->bytes.size()));
+  pr::put_u16(r + 2, pr::crc16(app->bytes.data(), app->bytes.size()));
+  pr::put_u16(r + fw::kEeBootSize, pr::crc16(r, fw::kEeBootSize));
+  for (size_t i = 0; i < want.size(); ++i) ASSERT_EQ(got[i], want[i]) << "EEPROM byte " << i;
 }
 
 INSTANTIATE_TEST_SUITE_P(Targets, NodeFirmware, ::testing::Values(kFilAtmega8, kFilAtmega328p),
