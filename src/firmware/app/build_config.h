@@ -29,8 +29,9 @@ constexpr uint8_t kTempHiAddress = 0x49;
 //     budget, 64-byte SPM pages, BOOTSZ = 00: a 1024-word boot section at 0x1800, 7.3728 MHz.
 //   ATmega328P (Arduino Nano, Pro Mini): 32 KiB flash, 2 KiB SRAM, 128-byte SPM pages,
 //     BOOTSZ = 01: a 1024-word boot section at 0x7800, 16 MHz.
-// The queue takes what SRAM leaves beside the static state (about 190 B) and the measured stack
-// (about 80 B) with a margin (docs/firmware.md, "Memory"): 8 bins of 31 B in 512 B, 48 in 2 KiB.
+// The queue takes what SRAM leaves beside the rest of the static state and the stack bound
+// (docs/firmware.md, "Memory"): 8 bins of 31 B in 512 B (184 + 75 B besides, 5 B free), 48 in
+// 2 KiB (197 + 128 B besides, 235 B kept free for a wider bin format).
 struct Target {
   uint16_t sram_bytes;  // the budget the size check enforces
   uint8_t page_size;    // SPM page, bytes
