@@ -9,6 +9,15 @@ if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE RelWithDebInfo)
 endif()
 add_compile_options(-Wall -Wextra -Werror)
+# GCC 12 (Debian 12's compiler) reports some std::string concatenations that it inlines at -O2
+# as out-of-bounds copies (-Warray-bounds, -Wstringop-overflow, -Wstringop-overread,
+# -Wrestrict), depending on the lengths of the strings: a test that joins PLUMB_BINARY_DIR and a
+# literal built in /work/main and failed in a fresh clone at /tmp/busyclone. Those four stay
+# warnings, printed but not errors, so that the build does not depend on the clone's path.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_GREATER_EQUAL 12)
+  add_compile_options(-Wno-error=array-bounds -Wno-error=stringop-overflow
+                      -Wno-error=stringop-overread -Wno-error=restrict)
+endif()
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3.10 REQUIRED)
