@@ -83,6 +83,7 @@ Result<Header> read_header(const std::string& path) {
     int s = 0;
     fits_read_key(raw, TSTRING, "CTYPE1", ctype1, nullptr, &s);
     has_ctype = s == 0;
+    fits_clear_errmsg();  // an absent CTYPE1 is an answer, not an error
   }
   int hdus = 0;
   fits_get_num_hdus(raw, &hdus, &status);

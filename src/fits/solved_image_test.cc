@@ -151,6 +151,65 @@ TEST(SolvedImage, TheOpticalAxisPixelMayBeGiven) {
   EXPECT_LT(sky_error_arcsec(s.value(), {150.0, 2.2}), 1e-4);
 }
 
+// ASTAP, PinPoint and older software write CDELTi and CROTA2 (the AIPS convention): the CD
+// matrix is CDELT1·cos ρ, −CDELT2·sin ρ; CDELT1·sin ρ, CDELT2·cos ρ.
+TEST(SolvedImage, CdeltAndCrota2AreTheSameWcs) {
+  TanWcs w = tan_through(83.82, -5.39, 32.5, 24.5, 1.0);
+  const double cdelt1 = -3.0 / 3600, cdelt2 = 3.0 / 3600, rho = 17.0;
+  const double c = std::cos(rho * test::kD), sn = std::sin(rho * test::kD);
+  w.cd[0][0] = cdelt1 * c;
+  w.cd[0][1] = -cdelt2 * sn;
+  w.cd[1][0] = cdelt1 * sn;
+  w.cd[1][1] = cdelt2 * c;
+  const std::string path = scratch("crota.fits");
+  const Cards cards = {{"CTYPE1", quoted("RA---TAN")},
+                       {"CTYPE2", quoted("DEC--TAN")},
+                       {"CRPIX1", number(w.crpix1)},
+                       {"CRPIX2", number(w.crpix2)},
+                       {"CRVAL1", number(w.crval1)},
+                       {"CRVAL2", number(w.crval2)},
+                       {"CDELT1", number(cdelt1)},
+                       {"CDELT2", number(cdelt2)},
+                       {"CROTA1", number(rho)},
+                       {"CROTA2", number(rho)},
+                       {"PLTSOLVD", "T"}};
+  ASSERT_EQ(test::write_fits(path, 64, 48, with(cards, kCamera)), "");
+  Result<SolvedImage> s = read_solved_image(path, {});
+  ASSERT_TRUE(s.ok()) << s.status().message();
+  const double err = sky_error_arcsec(s.value(), test::tan_pixel_to_sky(w, s->pixel_x, s->pixel_y));
+  EXPECT_LT(err, 1e-4);
+  EXPECT_NEAR(s->scale_arcsec_per_px, 3.0, 0.01);
+}
+
+// A tile-compressed image (fpack's .fz): the data and its keywords are in the first extension.
+TEST(SolvedImage, TileCompressedImagesAreRead) {
+  const TanWcs w = tan_through(10.68, 41.27, 32.5, 24.5, 0.8);
+  const std::string path = scratch("field.fits.fz");
+  std::remove(path.c_str());
+  fitsfile* f = nullptr;
+  int status = 0;
+  fits_create_file(&f, ("!" + path + "[compress R]").c_str(), &status);
+  long axes[2] = {64, 48};
+  fits_create_img(f, SHORT_IMG, 2, axes, &status);
+  for (const auto& [key, value] : with(test::tan_cards(w), kCamera)) {
+    char card[FLEN_CARD];
+    std::snprintf(card, sizeof card, "%-8s= %s", key.c_str(), value.c_str());
+    fits_write_record(f, card, &status);
+  }
+  std::vector<short> pixels(64 * 48, 100);
+  fits_write_img(f, TSHORT, 1, static_cast<LONGLONG>(pixels.size()), pixels.data(), &status);
+  fits_close_file(f, &status);
+  ASSERT_EQ(status, 0);
+  Result<Header> h = read_header(path);
+  ASSERT_TRUE(h.ok()) << h.status().message();
+  EXPECT_EQ(h->hdu, 2);
+  Result<SolvedImage> s = read_solved_image(path, {});
+  ASSERT_TRUE(s.ok()) << s.status().message();
+  EXPECT_EQ(s->width, 64);
+  EXPECT_EQ(s->pixel_y, 24.5);
+  EXPECT_LT(sky_error_arcsec(s.value(), {10.68, 41.27}), 1e-4);
+}
+
 // Julian date by Fliegel & Van Flandern (1968), minus 2451545, in seconds.
 double seconds_since_j2000(int y, int m, int d, int hh, int mm, double ss) {
   const long jdn = (1461L * (y + 4800 + (m - 14) / 12)) / 4 +
