@@ -9,7 +9,7 @@ BUILD ?= build
 JOBS ?= $(shell nproc)
 CMAKE_BUILD_TYPE ?= RelWithDebInfo
 
-.PHONY: all deps configure cmake-build demo-build build test unit-test bench demo format format-check clean
+.PHONY: all deps bench-deps configure cmake-build demo-build build test unit-test bench demo format format-check clean
 
 all: build
 
@@ -50,7 +50,10 @@ unit-test: build
 
 test: unit-test format-check $(TEST_STEPS)
 
-bench: build $(BENCH_STEPS)
+bench-deps: deps
+	@bash scripts/install-deps.sh bench
+
+bench: build bench-deps $(BENCH_STEPS)
 	@for b in $(BUILD)/bench/*; do [ -x "$$b" ] || continue; echo "== $$(basename $$b)"; "$$b" || exit 1; done
 
 demo: demo-build $(DEMO_STEPS)

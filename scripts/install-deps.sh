@@ -24,6 +24,13 @@ packages=(
   gnuplot-nox
 )
 
+# `install-deps.sh bench` adds what only the benchmarks use: astrometry.net's solve-field and
+# its smallest Tycho-2 index (fields 60'-2000', 22 MB download; plate_solve_bench). `make bench`
+# asks for them; `make demo` and `make test` do not.
+if [[ "${1:-}" == "bench" ]]; then
+  packages+=(astrometry.net astrometry-data-tycho2-10-19)
+fi
+
 missing=()
 for p in "${packages[@]}"; do
   if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
