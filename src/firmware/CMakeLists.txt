@@ -7,6 +7,7 @@ target_sources(plumb_firmware PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/app/binning.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/app/bin_queue.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/app/eeprom_layout.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/app/interlock.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/app/node.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/hal/host/host_hal.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/hal/host/virtual_devices.cc)
