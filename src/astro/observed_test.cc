@@ -3,13 +3,21 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <numbers>
+
+#include "core/units.h"
 
 namespace plumb::astro {
 namespace {
 
-constexpr double kPi = std::numbers::pi;
-constexpr double kAs = kPi / 180 / 3600;
+using plumb::units::kArcmin;
+using plumb::units::kArcsec;
+using plumb::units::kDeg;
+using plumb::units::kPi;
+
+// Sexagesimal angles: degrees, arcminutes, arcseconds; hours, minutes and seconds of time are
+// 15 times these.
+double dms(double d, double m, double s) { return d * kDeg + m * kArcmin + s * kArcsec; }
+double hms(double h, double m, double s) { return 15 * dms(h, m, s); }
 
 // ERFA's own test of eraAtco13 (t_erfa_c.c, t_atco13). We pass the arguments through our
 // wrapper; the expected values are ERFA's, to its tolerance of 1e-12 rad (relaxed to 1e-9 rad:
@@ -46,31 +54,30 @@ TEST(Observed, ErfaTestVector) {
 TEST(Observed, SofaCookbookExample) {
   Result<UtcJd> t = parse_utc("2013-04-02T23:15:43.55Z");
   ASSERT_TRUE(t.ok());
-  const Site site{-(5 + 41.0 / 60 + 54.2 / 3600) * kPi / 180,
-                  -(15 + 57.0 / 60 + 42.8 / 3600) * kPi / 180, 625.0};
+  const Site site{-dms(5, 41, 54.2), -dms(15, 57, 42.8), 625.0};
   Weather w;
   w.pressure_hpa = 952.0;
   w.temperature_c = 18.5;
   w.relative_humidity = 0.83;
   w.wavelength_um = 0.55;
-  const EarthOrientation eop{155.0675e-3, 50.995e-3 * kAs, 376.723e-3 * kAs};
+  const EarthOrientation eop{155.0675e-3, 50.995e-3 * kArcsec, 376.723e-3 * kArcsec};
   Star s;
-  s.ra_rad = (14 + 34.0 / 60 + 16.81183 / 3600) * 15 * kPi / 180;
-  s.dec_rad = -(12 + 31.0 / 60 + 10.3965 / 3600) * kPi / 180;
-  s.pm_ra_rad_per_year = std::atan2(-354.45e-3 * kAs, std::cos(s.dec_rad));
-  s.pm_dec_rad_per_year = 595.35e-3 * kAs;
+  s.ra_rad = hms(14, 34, 16.81183);
+  s.dec_rad = -dms(12, 31, 10.3965);
+  s.pm_ra_rad_per_year = std::atan2(-354.45e-3 * kArcsec, std::cos(s.dec_rad));
+  s.pm_dec_rad_per_year = 595.35e-3 * kArcsec;
   s.parallax_arcsec = 164.99e-3;
   Result<ObservedPlace> p = observed_place(s, t.value(), site, w, eop);
   ASSERT_TRUE(p.ok());
-  const double ra_expected = (14 + 34.0 / 60 + 16.9649106 / 3600) * 15 * kPi / 180;
-  const double dec_expected = -(12 + 34.0 / 60 + 44.643094 / 3600) * kPi / 180;
-  EXPECT_NEAR(p->ra_rad, ra_expected, 1e-4 * 15 * kAs);  // printed to 1e-7 s
-  EXPECT_NEAR(p->dec_rad, dec_expected, 1e-5 * kAs);     // printed to 1e-6″
+  const double ra_expected = hms(14, 34, 16.9649106);
+  const double dec_expected = -dms(12, 34, 44.643094);
+  EXPECT_NEAR(p->ra_rad, ra_expected, 1e-4 * 15 * kArcsec);  // printed to 1e-7 s
+  EXPECT_NEAR(p->dec_rad, dec_expected, 1e-5 * kArcsec);     // printed to 1e-6″
 }
 
 TEST(Observed, HourAngleIsWestPositive) {
   // A star on the meridian has HA ≈ 0; six sidereal hours later it is ≈ +90° (west).
-  const Site site{19.0 * kPi / 180, 47.9 * kPi / 180, 940};
+  const Site site{19.0 * kDeg, 47.9 * kDeg, 940};
   Weather w;
   w.pressure_hpa = 0;  // geometry only
   Star s;
@@ -103,7 +110,7 @@ TEST(Observed, RefractionLiftsTheStarAndDefaultsToTheStandardAtmosphere) {
   const double lift = dry->zenith_rad - std_atm->zenith_rad;
   EXPECT_GT(lift, 0);
   // About 58″·tan z at sea level, scaled by pressure.
-  EXPECT_NEAR(lift / kAs, 58.3 * std::tan(dry->zenith_rad) * 955 / 1013, 5);
+  EXPECT_NEAR(lift / kArcsec, 58.3 * std::tan(dry->zenith_rad) * 955 / 1013, 5);
 }
 
 TEST(Observed, InverseRoundTrip) {
@@ -116,7 +123,7 @@ TEST(Observed, InverseRoundTrip) {
       ASSERT_TRUE(s.ok());
       Result<ObservedPlace> p = observed_place(s.value(), t.value(), site, Weather{});
       ASSERT_TRUE(p.ok());
-      if (p->zenith_rad > 80 * kPi / 180) continue;
+      if (p->zenith_rad > 80 * kDeg) continue;
       EXPECT_NEAR(std::remainder(p->ha_rad - ha, 2 * kPi), 0, 5e-7) << ha << " " << dec;
       EXPECT_NEAR(p->dec_rad, dec, 5e-7) << ha << " " << dec;
     }

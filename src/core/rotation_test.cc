@@ -4,12 +4,13 @@
 
 #include <Eigen/Dense>
 #include <cmath>
-#include <numbers>
+
+#include "core/units.h"
 
 namespace plumb {
 namespace {
 
-constexpr double kPi = std::numbers::pi;
+using plumb::units::kPi;
 
 Eigen::Matrix3d rodrigues_reference(const Eigen::Vector3d& w) {
   // Axis-angle through Eigen's own implementation: an independent second method.

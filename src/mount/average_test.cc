@@ -3,17 +3,18 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <numbers>
 #include <random>
 
+#include "core/units.h"
 #include "mount/solve.h"
 #include "sim/telescope.h"
 
 namespace plumb::mount {
 namespace {
 
-constexpr double kPi = std::numbers::pi;
-constexpr double kArcsec = kPi / 180 / 3600;
+using plumb::units::kArcsec;
+using plumb::units::kDeg;
+using plumb::units::kPi;
 constexpr double kSidereal = 2 * kPi / 86164.0905;  // rad/s
 
 double wrap_pi(double a) { return std::remainder(a, 2 * kPi); }
@@ -143,8 +144,8 @@ TEST(ReadingAverage, ASlewStartsANewWindowAtOnce) {
   }
   // 0.3° in declination is 5.2e-3 g: χ² = 5.2e-3² / (1.1 σ²) = 122 against 21.1, a new window.
   // (A step below ≈ 0.13°, χ² ≈ 21 at one bin's noise, is averaged in until it leaves.)
-  const ReadingAverage m = avg.add(
-      {.t_s = 2.0, .tube_g = tube_reading(model, 0.3, 0.2 + 0.3 * kPi / 180), .white_g = sigma});
+  const ReadingAverage m =
+      avg.add({.t_s = 2.0, .tube_g = tube_reading(model, 0.3, 0.2 + 0.3 * kDeg), .white_g = sigma});
   EXPECT_TRUE(m.restarted);
   EXPECT_EQ(m.count, 1u);
   // A change of sensors (the hour sensor's reading missing) also starts afresh.

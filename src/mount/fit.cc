@@ -10,14 +10,14 @@
 #include <cmath>
 #include <cstdio>
 #include <memory>
-#include <numbers>
 
+#include "core/units.h"
 #include "mount/rotation.h"
 
 namespace plumb::mount {
 namespace {
 
-constexpr double kArcsec = std::numbers::pi / 180.0 / 3600.0;
+using plumb::units::kArcsec;
 // Full parameter space: the terms, then the tube attitude θ (3), then the hour attitude θ1
 // (3), in one array that the Ceres parameter blocks slice (kBlockH below). Parameters the fit
 // does not estimate are held constant (ceres::SubsetManifold, or a constant block).
@@ -586,7 +586,7 @@ Result<FitResult> fit_pointing(const std::vector<Observation>& obs, const FitOpt
     return Status(
         StatusCode::kInsufficientData,
         "the pointing fit needs at least 3 reference positions, got " + std::to_string(obs.size()));
-  if (std::abs(options.latitude_rad) > 89.0 * std::numbers::pi / 180.0)
+  if (std::abs(options.latitude_rad) > 89.0 * units::kDeg)
     return Status(StatusCode::kInvalidInput,
                   "latitude within 1 degree of a pole: an equatorial mount has no stripe there");
   bool any_hour = false, all_hour = true;

@@ -5,19 +5,21 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <numbers>
 
+#include "core/units.h"
 #include "mount/rotation.h"
 #include "sim/telescope.h"
 
 namespace plumb::mount {
 namespace {
 
-constexpr double kPi = std::numbers::pi;
+using plumb::units::kArcmin;
+using plumb::units::kDeg;
+using plumb::units::kPi;
 
 std::vector<Observation> observe(sim::Telescope& scope, int count, uint64_t seed, bool hour) {
   sim::Rng rng(seed);
-  return sim::random_observations(scope, rng, count, 20 * kPi / 180, hour);
+  return sim::random_observations(scope, rng, count, 20 * kDeg, hour);
 }
 
 const ParameterEstimate* find(const FitResult& f, const std::string& name) {
@@ -166,9 +168,8 @@ TEST(Fit, GrossOutliersAreLeftOutAndTheRefitRecoversTheTerms) {
   sim::Telescope scope(cfg, 2014);
   std::vector<Observation> obs = observe(scope, 23, 7, false);
   const std::vector<Observation> clean = obs;
-  constexpr double kDeg = kPi / 180;
   obs[2].tube_g = scope.read(obs[2].tau_rad + 1.5 * kDeg, obs[2].delta_rad).tube_g;
-  obs[9].tube_g = obs[9].tube_g * exp_so3(20.0 / 60 * kDeg * Eigen::Vector3d(0.6, 0.0, 0.8));
+  obs[9].tube_g = obs[9].tube_g * exp_so3(20 * kArcmin * Eigen::Vector3d(0.6, 0.0, 0.8));
   obs[17].delta_rad += 0.8 * kDeg;
   const std::vector<int> bad = {2, 9, 17};
 
@@ -227,7 +228,7 @@ TEST(Fit, ARobustStartFindsOutliersThatLeastSquaresHides) {
   const std::vector<int> bad = {1, 4, 8, 12, 15, 18, 20};
   for (int k : bad) {
     const Eigen::Vector3d axis(rng.normal(), rng.normal(), rng.normal());
-    obs[k].tube_g = obs[k].tube_g * exp_so3(rng.uniform(1, 3) * kPi / 180 * axis.normalized());
+    obs[k].tube_g = obs[k].tube_g * exp_so3(rng.uniform(1, 3) * kDeg * axis.normalized());
   }
   FitOptions opt;
   opt.latitude_rad = cfg.truth.latitude_rad;

@@ -2,8 +2,8 @@
 #include <Eigen/LU>
 #include <cmath>
 #include <nlohmann/json.hpp>
-#include <numbers>
 
+#include "core/units.h"
 #include "mount/model.h"
 #include "mount/rotation.h"
 
@@ -11,8 +11,8 @@ namespace plumb::mount {
 namespace {
 
 using nlohmann::json;
-constexpr double kDeg = std::numbers::pi / 180.0;
-constexpr double kArcsec = kDeg / 3600.0;
+using plumb::units::kArcsec;
+using plumb::units::kDeg;
 
 json matrix_json(const Eigen::Matrix3d& m) {
   json rows = json::array();

@@ -3,14 +3,14 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <numbers>
 
+#include "core/units.h"
 #include "mount/rotation.h"
 
 namespace plumb::mount {
 namespace {
 
-constexpr double kPi = std::numbers::pi;
+using plumb::units::kPi;
 
 // Finite difference of v·G·H·Pt·X·Pd·T with respect to one term, at zero.
 Eigen::RowVector3d numeric_vector(double phi, double tau, double delta, int term) {

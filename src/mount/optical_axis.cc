@@ -3,8 +3,8 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
-#include <numbers>
 
+#include "core/units.h"
 #include "mount/rotation.h"
 
 namespace plumb::mount {
@@ -18,7 +18,7 @@ HaDec pointing_of(const MountModel& model, const MechanicalAngles& mech) {
 }
 
 Result<MechanicalAngles> mechanical_for(const MountModel& model, const HaDec& sky, bool flipped) {
-  constexpr double kPi = std::numbers::pi;
+  using units::kPi;
   MechanicalAngles m = flipped ? MechanicalAngles{wrap_pi(sky.ha_rad + kPi), kPi - sky.dec_rad}
                                : MechanicalAngles{sky.ha_rad, sky.dec_rad};
   // Residual in (hour angle × cos δ, declination): well scaled everywhere but at the pole.

@@ -3,16 +3,16 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <numbers>
 
+#include "core/units.h"
 #include "mount/rotation.h"
 #include "sim/telescope.h"
 
 namespace plumb::mount {
 namespace {
 
-constexpr double kPi = std::numbers::pi;
-constexpr double kDeg = kPi / 180;
+using plumb::units::kDeg;
+using plumb::units::kPi;
 
 TEST(PointingOf, IdealMountIsTheMechanicalAngles) {
   MountModel ideal;

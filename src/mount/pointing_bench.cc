@@ -19,9 +19,9 @@
 #include <cmath>
 #include <cstdio>
 #include <ctime>
-#include <numbers>
 #include <vector>
 
+#include "core/units.h"
 #include "mount/fit.h"
 #include "mount/rotation.h"
 #include "mount/solve.h"
@@ -30,9 +30,9 @@
 namespace {
 
 using namespace plumb;
-constexpr double kPi = std::numbers::pi;
-constexpr double kDeg = kPi / 180;
-constexpr double kArcsec = kDeg / 3600;
+using plumb::units::kArcmin;
+using plumb::units::kArcsec;
+using plumb::units::kDeg;
 
 std::vector<mount::Observation> observe(sim::Telescope& scope, sim::Rng& rng, int count,
                                         bool hour) {
@@ -181,7 +181,7 @@ PaperTrials paper_trials(const mount::FitOptions& base, int trials, int spoiled,
       const Eigen::RowVector3d a = obs[j].tube_g.normalized();
       d = (d - d.dot(a) * a).normalized();
       obs[j].tube_g =
-          (obs[j].tube_g + rng.uniform(min_arcmin, max_arcmin) / 60 * kDeg * d).normalized();
+          (obs[j].tube_g + rng.uniform(min_arcmin, max_arcmin) * kArcmin * d).normalized();
     }
     mount::FitOptions opt = base;
     opt.latitude_rad = paper.truth.latitude_rad;

@@ -4,12 +4,13 @@
 
 #include <Eigen/Dense>
 #include <cmath>
-#include <numbers>
+
+#include "core/units.h"
 
 namespace plumb::mount {
 namespace {
 
-constexpr double kPi = std::numbers::pi;
+using plumb::units::kPi;
 
 TEST(Rotation, PaperMatricesAreExponentials) {
   // Pt(τ) = exp(−τ ez) and Pd(δ) = exp(−δ ey) in the row-vector convention; G(φ) = exp((φ −

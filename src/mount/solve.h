@@ -32,6 +32,7 @@
 
 #include <initializer_list>
 
+#include "core/units.h"
 #include "mount/model.h"
 
 namespace plumb::mount {
@@ -45,10 +46,10 @@ struct SolveOptions {
   double chi2_limit_tube = 23.93;   // 1 degree of freedom, false alarm 1e-6
   double chi2_limit_joint = 33.38;  // 4 degrees of freedom, false alarm 1e-6
   double stripe_tolerance_sigma = 5;
-  double near_pole_rad = 0.5 * 3.14159265358979323846 / 180.0;
+  double near_pole_rad = 0.5 * units::kDeg;
   // How far a τ hint may be off: with a hint, the answer is ambiguous when the other branch
   // of Eq. 46 is also within this of the hint (and the branches have not merged).
-  double hint_tolerance_rad = 10 * 3.14159265358979323846 / 180.0;
+  double hint_tolerance_rad = 10 * units::kDeg;
   int max_iterations = 8;
 };
 

@@ -4,8 +4,8 @@
 
 #include <Eigen/LU>
 #include <cmath>
-#include <numbers>
 
+#include "core/units.h"
 #include "mount/horizon.h"
 #include "mount/rotation.h"
 #include "sim/telescope.h"
@@ -13,8 +13,8 @@
 namespace plumb::mount {
 namespace {
 
-constexpr double kPi = std::numbers::pi;
-constexpr double kDeg = kPi / 180;
+using plumb::units::kDeg;
+using plumb::units::kPi;
 
 MountModel misaligned_model(bool hour, double tf = 0) {
   MountModel m = sim::paper_telescope().truth;
