@@ -26,6 +26,7 @@
 #include <string>
 #include <vector>
 
+#include "core/units.h"
 #include "io/csv.h"
 #include "mount/rotation.h"
 #include "sensor/fit.h"
@@ -45,7 +46,7 @@ using plumb::sensor::HeldOutPoint;
 using plumb::sensor::Reading;
 namespace sim = plumb::sim;
 
-constexpr double kArcsec = 206264.806;
+using plumb::units::kArcsec;
 
 sim::Simulation run_sim(sim::RigKind kind, int points, double temp_c, uint64_t seed,
                         double outliers = 0, sim::Profile profile = sim::Profile::kPaper) {
@@ -89,9 +90,9 @@ Accuracy heldout_accuracy(const Calibration& cal, const sim::SensorParams& unit,
     }
   }
   std::sort(angles.begin(), angles.end());
-  a.rms_arcsec = std::sqrt(s / points.size()) * kArcsec;
-  a.near_zero_rms_arcsec = a.near_zero ? std::sqrt(s0 / a.near_zero) * kArcsec : 0;
-  a.p99_arcsec = angles[angles.size() * 99 / 100] * kArcsec;
+  a.rms_arcsec = std::sqrt(s / points.size()) / kArcsec;
+  a.near_zero_rms_arcsec = a.near_zero ? std::sqrt(s0 / a.near_zero) / kArcsec : 0;
+  a.p99_arcsec = angles[angles.size() * 99 / 100] / kArcsec;
   return a;
 }
 
@@ -103,13 +104,13 @@ void print_stats(const Calibration& cal) {
   const auto& st = cal.stats;
   for (const auto& g : st.stages)
     std::printf("    stage %-40s rms %.3e g (%6.1f\")  %d params\n", g.name.c_str(), g.rms_g,
-                g.rms_g * kArcsec, g.parameters);
+                g.rms_g / kArcsec, g.parameters);
   std::printf("    points used %d, outliers %d, moving %d, circle points %d\n", st.points_used,
               st.points_rejected_outlier, st.points_rejected_moving, st.circle_points_used);
   std::printf(
       "    noise floor %.3e g; fit residual / noise floor = %.3f; predicted angle %.1f\" "
       "RMS\n",
-      st.noise_floor_g, st.residual_rms_g / st.noise_floor_g, st.predicted_angle_rms_rad * kArcsec);
+      st.noise_floor_g, st.residual_rms_g / st.noise_floor_g, st.predicted_angle_rms_rad / kArcsec);
   std::printf("    selection: %s\n", st.selection.c_str());
   for (const auto& c : st.validation)
     std::printf("    held-out N_inter=%d s=%g: chi2 %.4f, rms %.4e g\n", c.n_inter, c.smoothness,
@@ -333,7 +334,7 @@ int run_moving_bench(bool quick, uint64_t seed) {
         "    held-out systematic error %.1f\" RMS (min(|x|,|y|,|z|)<0.05: %.1f\"); predicted "
         "%.1f\"; circle runs rejected %zu; N_inter %d\n",
         acc.rms_arcsec, acc.near_zero_rms_arcsec,
-        r->calibration.stats.predicted_angle_rms_rad * kArcsec,
+        r->calibration.stats.predicted_angle_rms_rad / kArcsec,
         r->calibration.stats.circle_runs_rejected.size(), r->calibration.n_inter());
   }
   return failed;
@@ -388,8 +389,8 @@ int run_design_bench(bool quick) {
         const double s = c.direction_sigma_rad(p.raw, p.temp_c);
         p2 += s * s;
       }
-      if (predicted) *predicted = std::sqrt(p2 / pts.size()) * kArcsec;
-      return std::sqrt(e2 / pts.size()) * kArcsec;
+      if (predicted) *predicted = std::sqrt(p2 / pts.size()) / kArcsec;
+      return std::sqrt(e2 / pts.size()) / kArcsec;
     };
     double predicted = 0;
     const double err = measure(cal, &predicted);

@@ -5,6 +5,7 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "core/units.h"
 #include "sensor/calibration.h"
 #include "sensor/gravity.h"
 
@@ -12,10 +13,12 @@ namespace plumb::sensor {
 namespace {
 
 using nlohmann::json;
+using plumb::units::kArcsec;
+using plumb::units::kDeg;
+using plumb::units::kPi;
 
 constexpr const char* kFormatName = "plumb-calibration";
 constexpr const char* kSymNames[6] = {"xx", "yy", "zz", "xy", "xz", "yz"};
-constexpr double kRadToDeg = 57.295779513082320876798;
 
 json vec3(const Eigen::RowVector3d& v) { return json::array({v(0), v(1), v(2)}); }
 
@@ -76,8 +79,8 @@ json stats_json(const FitStats& s) {
           {"planar_rms_g", s.planar_rms_g},
           {"iterations", s.iterations},
           {"reduced_chi2", s.reduced_chi2},
-          {"predicted_angle_rms_arcsec", s.predicted_angle_rms_rad * 206264.806},
-          {"predicted_angle_max_arcsec", s.predicted_angle_max_rad * 206264.806},
+          {"predicted_angle_rms_arcsec", s.predicted_angle_rms_rad / kArcsec},
+          {"predicted_angle_max_arcsec", s.predicted_angle_max_rad / kArcsec},
           {"declared_noise_ratio", s.declared_ratio},
           {"noise_scale", s.noise_scale},
           {"model_sigma_g", s.model_sigma_g},
@@ -192,7 +195,7 @@ std::string calibration_to_json(const Calibration& cal) {
   for (auto& [k, v] : blocks.items()) j[k] = v;
   if (cal.calibration_site()) {
     const Site& s = *cal.calibration_site();
-    j["site"] = {{"latitude_deg", s.latitude_rad * kRadToDeg},
+    j["site"] = {{"latitude_deg", s.latitude_rad / kDeg},
                  {"height_m", s.height_m},
                  {"normal_gravity_m_s2", normal_gravity(s.latitude_rad, s.height_m)}};
   } else {
@@ -264,9 +267,9 @@ Result<Calibration> parse_calibration_json(std::string_view text) {
     if (j.contains("site") && !j["site"].is_null()) {
       const json& s = j["site"];
       Site site;
-      site.latitude_rad = num(need(s, "latitude_deg", "site."), "site.latitude_deg") / kRadToDeg;
+      site.latitude_rad = num(need(s, "latitude_deg", "site."), "site.latitude_deg") * kDeg;
       site.height_m = num(need(s, "height_m", "site."), "site.height_m");
-      if (std::abs(site.latitude_rad) > M_PI / 2) throw Bad{"'site.latitude_deg' out of ±90"};
+      if (std::abs(site.latitude_rad) > kPi / 2) throw Bad{"'site.latitude_deg' out of ±90"};
       cal.set_calibration_site(site);
     }
     if (j.contains("uncertainty_1sigma") && !j["uncertainty_1sigma"].is_null()) {
@@ -327,10 +330,10 @@ Result<Calibration> parse_calibration_json(std::string_view text) {
         cal.stats.selection = f["selection"].get<std::string>();
       double a = 0;
       get("predicted_angle_rms_arcsec", a);
-      cal.stats.predicted_angle_rms_rad = a / 206264.806;
+      cal.stats.predicted_angle_rms_rad = a * kArcsec;
       a = 0;
       get("predicted_angle_max_arcsec", a);
-      cal.stats.predicted_angle_max_rad = a / 206264.806;
+      cal.stats.predicted_angle_max_rad = a * kArcsec;
     }
     return cal;
   } catch (const Bad& b) {

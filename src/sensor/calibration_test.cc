@@ -6,10 +6,14 @@
 #include <cmath>
 #include <random>
 
+#include "core/units.h"
 #include "sensor/gravity.h"
 
 namespace plumb::sensor {
 namespace {
+
+using plumb::units::kDeg;
+using plumb::units::kPi;
 
 // A calibration with every part switched on and non-trivial parameters.
 Calibration busy_calibration(TableOrder order, bool thermal) {
@@ -206,12 +210,12 @@ TEST(CalibrationJson, BadInputSaysWhatAndWhere) {
 // (NIMA TR8350.2 Table 3.4: γe = 9.7803253359, γp = 9.8321849378 m/s²).
 TEST(Gravity, SomiglianaGoldenValues) {
   EXPECT_NEAR(normal_gravity_on_ellipsoid(0), 9.7803253359, 1e-10);
-  EXPECT_NEAR(normal_gravity_on_ellipsoid(M_PI / 2), 9.8321849378, 1e-9);
-  EXPECT_NEAR(normal_gravity_on_ellipsoid(-M_PI / 2), 9.8321849378, 1e-9);
+  EXPECT_NEAR(normal_gravity_on_ellipsoid(kPi / 2), 9.8321849378, 1e-9);
+  EXPECT_NEAR(normal_gravity_on_ellipsoid(-kPi / 2), 9.8321849378, 1e-9);
   // A second method: the series γe·(1 + 0.0053024 sin²φ − 0.0000058 sin²2φ) (International
   // Gravity Formula 1980), good to ~1e-6 relative.
   for (double deg : {15.0, 30.0, 45.0, 60.0, 75.0}) {
-    double p = deg * M_PI / 180;
+    double p = deg * kDeg;
     double series = 9.7803253359 * (1 + 0.0053024 * std::pow(std::sin(p), 2) -
                                     0.0000058 * std::pow(std::sin(2 * p), 2));
     EXPECT_NEAR(normal_gravity_on_ellipsoid(p), series, 2e-5) << deg;
@@ -219,14 +223,14 @@ TEST(Gravity, SomiglianaGoldenValues) {
 }
 
 TEST(Gravity, FreeAirMatchesEq18ToFirstOrder) {
-  double lat = 47.9 * M_PI / 180;
+  double lat = 47.9 * kDeg;
   double g0 = normal_gravity(lat, 0), g1 = normal_gravity(lat, 100);
   // Eq. 18: Δg/g = −2Δh/R ≈ −3.1e-5 for 100 m.
   EXPECT_NEAR((g1 - g0) / g0, -2 * 100 / 6371000.0, 1.5e-7);
   // Sec. 3.3.3: going 100 km north gives ≈ +5e-5 "on average" (over latitudes 0–90°).
   double sum = 0;
   for (int d = 0; d < 90; ++d) {
-    double p = (d + 0.5) * M_PI / 180;
+    double p = (d + 0.5) * kDeg;
     sum += normal_gravity(p + 100e3 / 6371e3, 0) / normal_gravity(p, 0) - 1;
   }
   EXPECT_NEAR(sum / 90, 5e-5, 0.7e-5);
@@ -235,12 +239,12 @@ TEST(Gravity, FreeAirMatchesEq18ToFirstOrder) {
 TEST(Gravity, RelocatedScalesByTheRatioOfNormalGravity) {
   Calibration c;
   EXPECT_FALSE(c.relocated(Site{0, 0}).ok());
-  c.set_calibration_site(Site{47.9 * M_PI / 180, 0});
+  c.set_calibration_site(Site{47.9 * kDeg, 0});
   Result<Calibration> eq = c.relocated(Site{0, 0});
   ASSERT_TRUE(eq.ok());
   Eigen::RowVector3d r(0, 0, 1);
   // Gravity is weaker at the equator: the same force reads larger in local units there.
-  double expect = normal_gravity(47.9 * M_PI / 180, 0) / normal_gravity(0, 0);
+  double expect = normal_gravity(47.9 * kDeg, 0) / normal_gravity(0, 0);
   EXPECT_NEAR(eq->apply(r, 20).norm(), expect, 1e-15);
   EXPECT_GT(expect, 1.0);
 }

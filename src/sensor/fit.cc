@@ -22,6 +22,8 @@
 #include <numeric>
 #include <sstream>
 
+#include "core/units.h"
+
 namespace plumb::sensor {
 namespace {
 
@@ -1416,7 +1418,7 @@ double wander_variance(const Problem& prob, const std::vector<Point>& pts) {
     r.push_back(rs);
   }
   const size_t n = r.size();
-  const double max_c = std::cos(20 * M_PI / 180);
+  const double max_c = std::cos(20 * units::kDeg);
   double num = 0, den = 0;
   int pairs = 0;
   for (size_t i = 0; i < n; ++i)

@@ -6,17 +6,19 @@
 #include <cmath>
 #include <random>
 
+#include "core/units.h"
 #include "sensor/static_intervals.h"
 
 namespace plumb::sensor {
 namespace {
 
-constexpr double kArcsec = 206264.806;
+using plumb::units::kArcsec;
+using plumb::units::kPi;
 
 // Near-uniform unit vectors (golden-angle spiral), written here independently of the simulator.
 std::vector<Eigen::RowVector3d> spiral(int n, double twist = 0) {
   std::vector<Eigen::RowVector3d> out;
-  const double golden = M_PI * (3 - std::sqrt(5.0));
+  const double golden = kPi * (3 - std::sqrt(5.0));
   for (int i = 0; i < n; ++i) {
     double z = 1 - (2 * i + 1.0) / n;
     double r = std::sqrt(1 - z * z);
@@ -73,7 +75,7 @@ double max_angle_arcsec(const Calibration& cal, const Truth& t, double temp_c = 
     Eigen::RowVector3d a = cal.apply(t.distort(f, temp_c), temp_c);
     worst = std::max(worst, std::atan2(a.cross(f).norm(), a.dot(f)));
   }
-  return worst * kArcsec;
+  return worst / kArcsec;
 }
 
 TEST(FitEllipsoid, RecoversCentreAndShape) {
@@ -274,7 +276,7 @@ TEST(StaticIntervals, FindsThePosesOfASyntheticStream) {
     for (int i = 0; i < 100; ++i, t += 0.01) {
       double a = i / 100.0;
       Eigen::RowVector3d d = ((1 - a) * dirs[p] + a * dirs[p + 1]).normalized();
-      d(0) += 0.1 * std::sin(M_PI * a);  // hand acceleration
+      d(0) += 0.1 * std::sin(kPi * a);  // hand acceleration
       s.t_s.push_back(t), s.raw.push_back(d + Eigen::RowVector3d(n(rng), n(rng), n(rng)));
     }
   }

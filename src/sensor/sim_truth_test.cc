@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "core/units.h"
 #include "mount/rotation.h"
 #include "sensor/calibration.h"
 #include "sensor/fit.h"
@@ -17,6 +18,8 @@
 
 namespace plumb::sensor {
 namespace {
+
+using plumb::units::kArcsec;
 
 sim::Simulation simulate(sim::RigKind kind, int points, uint64_t seed, double outliers) {
   sim::SimulationRequest req;
@@ -144,8 +147,8 @@ TEST(PredictedError, MatchesTheErrorAgainstTruthOnHeldOutReadings) {
     ASSERT_TRUE(rigs.fit.ok()) << rigs.fit.status().message();
     const Check c = check(rigs.fit->calibration, rigs.sphere.unit, 3000);
     SCOPED_TRACE("seed " + std::to_string(seed) + ": measured " +
-                 std::to_string(c.rms_measured * 206264.806) + "\" RMS, predicted " +
-                 std::to_string(c.rms_predicted * 206264.806) + "\", RMS of the ratio " +
+                 std::to_string(c.rms_measured / kArcsec) + "\" RMS, predicted " +
+                 std::to_string(c.rms_predicted / kArcsec) + "\", RMS of the ratio " +
                  std::to_string(c.rms_z));
     EXPECT_GT(c.rms_z, 0.75);
     EXPECT_LT(c.rms_z, 4.0 / 3.0);
@@ -208,7 +211,6 @@ TEST(NoiseDeclaration, ScalingOrDroppingTheNoiseDoesNotChangeTheCalibration) {
     ASSERT_TRUE(r.ok()) << r.status().message();
     cals.push_back(r->calibration);
   }
-  const double arcsec = 206264.806;
   const Calibration& ref = cals[0];
   EXPECT_GT(ref.n_inter(), 0);
   EXPECT_NEAR(ref.stats.declared_ratio, 1, 0.1) << ref.stats.diagnosis;
@@ -229,7 +231,7 @@ TEST(NoiseDeclaration, ScalingOrDroppingTheNoiseDoesNotChangeTheCalibration) {
       sum += ang * ang;
       ++n;
     }
-    const double rms = std::sqrt(sum / n) * arcsec;
+    const double rms = std::sqrt(sum / n) / kArcsec;
     EXPECT_LT(rms, 1.0) << "calibrated directions moved by " << rms << "\" RMS";
   }
   // The predicted error follows the data, not the declaration: the recorded noise explains
