@@ -37,6 +37,7 @@ class SensorSimNode final : public bus::SimNode {
       s.uid = uid;
       s.config = config;
       s.accel = std::move(accel);
+      s.accel_model = options_.accel_model;
       s.temp_lo = std::move(temp_lo);
       s.temp_hi = std::move(temp_hi);
       Result<std::unique_ptr<fil::SimavrSensorNode>> node =
@@ -51,6 +52,8 @@ class SensorSimNode final : public bus::SimNode {
     h.baud = options_.baud;
     h.config = config;
     h.accel = std::move(accel);
+    h.accel_model = options_.accel_model;
+    h.queue_bins = options_.queue_bins;
     h.temp_lo = std::move(temp_lo);
     h.temp_hi = std::move(temp_hi);
     h.on_bin_closed = [this](const uint8_t* encoded, double t_s) {
@@ -142,6 +145,22 @@ Result<std::unique_ptr<bus::SimNode>> make_sensor_node(SensorNodeOptions options
     return Status(StatusCode::kInvalidInput,
                   who + ": the bins a simavr node closes are not reported (on_bin, " +
                       "on_bin_start); use the host build for ground truth");
+  }
+  const double want_counts =
+      options.accel_model == firmware::AccelModel::kMma8451q ? 4096.0 : 256.0;
+  if (options.unit.counts_per_g != want_counts) {
+    return Status(
+        StatusCode::kInvalidInput,
+        who + ": the unit counts " + std::to_string(options.unit.counts_per_g) +
+            " per g, but its accelerometer (" +
+            (options.accel_model == firmware::AccelModel::kMma8451q ? "MMA8451Q" : "MMA8453Q") +
+            ") counts " + std::to_string(want_counts) +
+            "; use sim::mma8451q_profile for an MMA8451Q");
+  }
+  if (options.queue_bins < 1 || options.queue_bins > firmware::kQueueBinsMax) {
+    return Status(StatusCode::kInvalidInput,
+                  who + ": queue_bins " + std::to_string(options.queue_bins) + " is outside 1.." +
+                      std::to_string(firmware::kQueueBinsMax));
   }
   auto node = std::make_unique<SensorSimNode>(std::move(options));
   if (Status s = node->start(); !s.ok()) return s;

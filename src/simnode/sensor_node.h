@@ -31,6 +31,8 @@
 #include "bus/sim_bus.h"
 #include "core/status.h"
 #include "fil/sensor_node.h"
+#include "firmware/app/build_config.h"
+#include "firmware/hal/host/virtual_devices.h"
 #include "protocol/wire.h"
 #include "sim/sensor.h"
 
@@ -55,7 +57,13 @@ struct SensorNodeOptions {
   // Bus time the node is powered on: nodes powered at different times close their bins at
   // different phases, as on a real bus.
   double power_on_s = 0;
-  sim::SensorParams unit;   // the simulated MMA8453Q (sim::paper_profile(seed), ...)
+  sim::SensorParams unit;  // the simulated MMA8453Q (sim::paper_profile(seed), ...)
+  // The accelerometer the firmware finds (its WHO_AM_I and resolution): the MMA8451Q's unit
+  // must count 4096 per g (sim::mma8451q_profile), the MMA8453Q's 256.
+  firmware::AccelModel accel_model = firmware::AccelModel::kMma8453q;
+  // Host build only: the queue's depth, 1..firmware::kQueueBinsMax: firmware::kAtmega8535's 8
+  // bins (the paper's node) or firmware::kAtmega328p's 48. simavr images have their own.
+  uint8_t queue_bins = firmware::kQueueBins;
   uint64_t noise_seed = 1;  // its white noise
   // The world at bus time t_s: the specific force in the sensor frame (standard g), and the
   // chip temperature (°C). Both required.
@@ -71,8 +79,9 @@ struct SensorNodeOptions {
   std::function<void(double t_s)> on_bin_start;
 };
 
-// kInvalidInput when force_g or temp_c is missing, or when on_bin or on_bin_start is asked of
-// a simavr node; the status of fil::SimavrSensorNode::create when simavr cannot start.
+// kInvalidInput when force_g or temp_c is missing, when on_bin or on_bin_start is asked of a
+// simavr node, when the unit's counts per g do not match accel_model, or queue_bins is out of
+// range; the status of fil::SimavrSensorNode::create when simavr cannot start.
 Result<std::unique_ptr<bus::SimNode>> make_sensor_node(SensorNodeOptions options);
 
 // A node at rest: a fixed attitude drawn from the seed (the specific force in the sensor frame

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "protocol/master.h"
+#include "sim/mma8451q.h"
 #include "sim/sensor.h"
 
 namespace plumb::simnode {
@@ -165,6 +166,67 @@ TEST(SensorNode, RestingNodesOfOneSeedAreOneUnitAtOneAttitude) {
   EXPECT_FALSE(a.empty());
   EXPECT_EQ(a, sums(42));
   EXPECT_NE(a, sums(43));
+}
+
+// The per-axis scatter of consecutive bin means of a node at rest, in g (bins on the wire's
+// 10-bit scale, 256 counts per g, whichever part the node carries).
+double bin_scatter_g(const sim::SensorParams& unit, firmware::AccelModel model) {
+  SensorNodeOptions o;
+  o.address = 6;
+  o.unit = unit;
+  o.accel_model = model;
+  o.noise_seed = 5;
+  o.force_g = [](double) { return Eigen::RowVector3d(0.3, -0.4, 0.866); };
+  o.temp_c = [](double) { return 20.0; };
+  std::vector<Eigen::RowVector3d> means;
+  o.on_bin = [&](const protocol::Bin& b, const BinSeen&) {
+    means.push_back(Eigen::RowVector3d(b.sum[0], b.sum[1], b.sum[2]) / (256.0 * b.n));
+  };
+  auto node = make_sensor_node(std::move(o));
+  PLUMB_CHECK(node.ok());
+  run(*node.value(), 0, 4.05);
+  PLUMB_CHECK(means.size() > 30);
+  double ss = 0;
+  int count = 0;
+  for (size_t k = 2; k < means.size(); ++k, count += 3) {
+    ss += (means[k] - means[k - 1]).squaredNorm() / 2;
+  }
+  return std::sqrt(ss / count);
+}
+
+// The MMA8451Q node's bins carry its 14-bit noise, not the 10-bit part's: the datasheet's
+// 99 ug/sqrt(Hz) over the 400 Hz bandwidth of 800 Hz sampling, averaged over 80 samples, is
+// 99e-6 * sqrt(400) / sqrt(80) = 2.2e-4 g per axis (the paper's MMA8453Q unit: about 4e-4).
+TEST(SensorNode, AnMma8451qNodeBinsItsOwnNoise) {
+  const double fine = bin_scatter_g(sim::mma8451q_profile(3), firmware::AccelModel::kMma8451q);
+  const double coarse = bin_scatter_g(sim::paper_profile(3), firmware::AccelModel::kMma8453q);
+  RecordProperty("mma8451q_bin_sigma_ug", static_cast<int>(fine * 1e6));
+  RecordProperty("mma8453q_bin_sigma_ug", static_cast<int>(coarse * 1e6));
+  EXPECT_GT(fine, 0.6 * 2.2e-4);
+  EXPECT_LT(fine, 1.4 * 2.2e-4);
+  EXPECT_GT(coarse, 1.5 * fine);
+}
+
+TEST(SensorNode, RejectsAUnitThatIsNotItsAccelerometerAndAQueueOutOfRange) {
+  SensorNodeOptions o;
+  o.address = 13;
+  o.force_g = [](double) { return Eigen::RowVector3d(0, 0, 1); };
+  o.temp_c = [](double) { return 20.0; };
+  o.unit = sim::paper_profile(1);  // 256 counts per g
+  o.accel_model = firmware::AccelModel::kMma8451q;
+  auto wrong = make_sensor_node(o);
+  ASSERT_FALSE(wrong.ok());
+  EXPECT_EQ(wrong.status().code(), StatusCode::kInvalidInput);
+  EXPECT_NE(wrong.status().message().find("use sim::mma8451q_profile"), std::string::npos)
+      << wrong.status().message();
+  o.accel_model = firmware::AccelModel::kMma8453q;
+  o.queue_bins = 0;
+  auto empty = make_sensor_node(o);
+  ASSERT_FALSE(empty.ok());
+  EXPECT_NE(empty.status().message().find("queue_bins 0 is outside 1..48"), std::string::npos)
+      << empty.status().message();
+  o.queue_bins = firmware::kAtmega328p.queue_bins;
+  EXPECT_TRUE(make_sensor_node(o).ok());
 }
 
 TEST(SensorNode, RejectsAMissingWorldAndTruthFromSimavr) {
