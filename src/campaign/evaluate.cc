@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "core/units.h"
 #include "mount/horizon.h"
 #include "mount/rotation.h"
 #include "mount/solve.h"
@@ -71,7 +72,7 @@ PointingScore score_pointing(const mount::MountModel& model,
   const double white = noise_g > 0 ? noise_g : model.noise_g;
   so.noise_g = std::sqrt(white * white / static_cast<double>(window) + floor_g * floor_g);
   const mount::Solver solver(model, so);
-  constexpr double kJump = 3.14159265358979323846 / 180;  // 1°
+  constexpr double kJump = units::kDeg;
   auto jump = [&](size_t a, size_t b) {
     return std::abs(mount::wrap_pi(true_ha_rad[a] - true_ha_rad[b])) > kJump ||
            std::abs(mount::wrap_pi(true_dec_rad[a] - true_dec_rad[b])) > kJump;

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <numbers>
 
+#include "core/units.h"
 #include "mount/model.h"
 #include "mount/rotation.h"
 #include "sim/random.h"
@@ -15,11 +16,12 @@
 namespace plumb::campaign {
 namespace {
 
-constexpr double kArcsec = std::numbers::pi / 180 / 3600;
+using plumb::units::kArcsec;
+using plumb::units::kDeg;
 
 mount::MountModel scope() {
   mount::MountModel m;
-  m.latitude_rad = 47.5 * std::numbers::pi / 180;
+  m.latitude_rad = 47.5 * kDeg;
   m.has_hour_sensor = true;
   m.tube_attitude = mount::exp_so3(Eigen::Vector3d(0.3, -0.2, 0.1));
   m.hour_attitude = mount::exp_so3(Eigen::Vector3d(-0.1, 0.4, 0.2));
@@ -129,7 +131,7 @@ TEST(ScoreCalibration, HeldOutNoiseIsRemovedInQuadrature) {
 TEST(ScoreHorizon, HysteresisAndMarginAreNotFalseAlarmsAWrongReadingIs) {
   mount::MountModel m = scope();
   m.noise_g = 1e-3;  // 3σ = 0.17°
-  const double deg = std::numbers::pi / 180, limit = 10 * deg, hyst = 0.5 * deg;
+  const double limit = 10 * kDeg, hyst = 0.5 * kDeg;
   const double tau = 0.0;
   // On the meridian the altitude is 90° − φ + δ: declinations for the wanted altitudes.
   auto reading = [&](double alt_rad) {
@@ -137,8 +139,8 @@ TEST(ScoreHorizon, HysteresisAndMarginAreNotFalseAlarmsAWrongReadingIs) {
     return mount::tube_reading(m, tau, delta);
   };
   std::vector<double> alts;
-  for (double a = 20; a >= 5; a -= 0.25) alts.push_back(a * deg);
-  for (double a = 5; a <= 20; a += 0.25) alts.push_back(a * deg);
+  for (double a = 20; a >= 5; a -= 0.25) alts.push_back(a * kDeg);
+  for (double a = 5; a <= 20; a += 0.25) alts.push_back(a * kDeg);
   std::vector<Eigen::RowVector3d> tube;
   for (double a : alts) tube.push_back(reading(a));
   for (size_t k = 0; k < alts.size(); ++k)
@@ -147,7 +149,7 @@ TEST(ScoreHorizon, HysteresisAndMarginAreNotFalseAlarmsAWrongReadingIs) {
   // On the way up, the reading at a true 10.75° errs by −0.15° (< 3σ): the switch, whose trip
   // altitude + hysteresis is 10.67°, is still tripped, which is within what the band allows.
   for (size_t k = alts.size() / 2; k < alts.size(); ++k) {
-    if (std::abs(alts[k] - 10.75 * deg) < 1e-9) tube[k] = reading(10.6 * deg);
+    if (std::abs(alts[k] - 10.75 * kDeg) < 1e-9) tube[k] = reading(10.6 * kDeg);
   }
   const double band = 3 * m.noise_g;
   HorizonScore h = score_horizon(m, tube, alts, limit, hyst, 0, band);
@@ -156,8 +158,8 @@ TEST(ScoreHorizon, HysteresisAndMarginAreNotFalseAlarmsAWrongReadingIs) {
   EXPECT_GT(h.in_band, 0u);  // tripped on the way up between 10° and 10.5° + 3σ
   EXPECT_GT(h.true_below, 0u);
   // The mount is truly at 20° but the last reading says 5°: the switch trips wrongly.
-  tube.push_back(reading(5 * deg));
-  alts.push_back(20 * deg);
+  tube.push_back(reading(5 * kDeg));
+  alts.push_back(20 * kDeg);
   h = score_horizon(m, tube, alts, limit, hyst, 0, band);
   EXPECT_EQ(h.false_alarm, 1u);
 }

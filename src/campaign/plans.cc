@@ -5,6 +5,7 @@
 #include <numbers>
 
 #include "core/status.h"
+#include "core/units.h"
 #include "io/csv.h"
 #include "mount/model.h"
 #include "mount/rotation.h"
@@ -14,6 +15,7 @@
 namespace plumb::campaign {
 
 using io::format_number;
+using plumb::units::kDeg;
 
 std::vector<size_t> sphere_tour(const std::vector<Eigen::RowVector3d>& mesh) {
   const size_t n = mesh.size();
@@ -75,8 +77,7 @@ Plan sphere_plan(const std::vector<Eigen::RowVector3d>& mesh_in, const std::vect
     s.targets = {protocol::motor_steps_for(a.gear1_rad, configs[0]),
                  protocol::motor_steps_for(a.gear2_rad, configs[1])};
     s.extra = {format_number(d.x()), format_number(d.y()), format_number(d.z()),
-               format_number(a.gear1_rad * 180 / std::numbers::pi),
-               format_number(a.gear2_rad * 180 / std::numbers::pi)};
+               format_number(a.gear1_rad / kDeg), format_number(a.gear2_rad / kDeg)};
     p.steps.push_back(std::move(s));
   }
   p.signature = "sphere points=" + std::to_string(mesh.size()) +
@@ -100,8 +101,7 @@ Plan circles_plan(int steps_per_circle, const std::vector<uint8_t>& motors,
       PlanStep s;
       s.targets = {protocol::motor_steps_for(shaft, configs[0])};
       if (!manual) s.targets.push_back(run - 1);
-      s.extra = {std::to_string(run), std::to_string(k),
-                 format_number(shaft * 180 / std::numbers::pi)};
+      s.extra = {std::to_string(run), std::to_string(k), format_number(shaft / kDeg)};
       if (manual) {
         s.operator_prompt = "turn the holder to attitude " + std::to_string(run) +
                             " of 4 (a face not used before), fix it, and keep hands off the rig";
@@ -128,8 +128,7 @@ Plan pointing_plan(const std::vector<std::pair<double, double>>& positions,
     PlanStep s;
     s.targets = {protocol::motor_steps_for(tau, configs[0]),
                  protocol::motor_steps_for(delta, configs[1])};
-    s.extra = {format_number(tau * 180 / std::numbers::pi),
-               format_number(delta * 180 / std::numbers::pi)};
+    s.extra = {format_number(tau / kDeg), format_number(delta / kDeg)};
     p.steps.push_back(std::move(s));
   }
   p.signature = "pointing positions=" + std::to_string(positions.size()) +

@@ -8,11 +8,14 @@
 #include <cmath>
 #include <numbers>
 
+#include "core/units.h"
 #include "mount/model.h"
 #include "rig/mesh.h"
 
 namespace plumb::campaign {
 namespace {
+
+using plumb::units::kDeg;
 
 TEST(SphereTour, VisitsEveryPointOnceWithShortMoves) {
   const auto mesh = rig::fibonacci_sphere(2000);
@@ -37,14 +40,14 @@ TEST(SphereTour, VisitsEveryPointOnceWithShortMoves) {
 }
 
 TEST(ReferencePositions, AboveTheHorizonOnBothSides) {
-  const double phi = 47.5 * std::numbers::pi / 180;
-  auto pos = reference_positions(23, phi, 20 * std::numbers::pi / 180);
+  const double phi = 47.5 * kDeg;
+  auto pos = reference_positions(23, phi, 20 * kDeg);
   ASSERT_EQ(pos.size(), 23u);
   mount::MountModel ideal;
   ideal.latitude_rad = phi;
   int flipped = 0;
   for (auto [tau, delta] : pos) {
-    EXPECT_GT(mount::altitude(ideal, tau, delta), 20 * std::numbers::pi / 180);
+    EXPECT_GT(mount::altitude(ideal, tau, delta), 20 * kDeg);
     if (std::abs(delta) > std::numbers::pi / 2) ++flipped;
   }
   EXPECT_EQ(flipped, 11);

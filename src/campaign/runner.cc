@@ -5,11 +5,11 @@
 #include <iterator>
 #include <map>
 #include <memory>
-#include <numbers>
 #include <set>
 #include <thread>
 
 #include "campaign/append_log.h"
+#include "core/units.h"
 #include "io/csv.h"
 
 namespace plumb::campaign {
@@ -20,6 +20,7 @@ using Clock = std::chrono::steady_clock;
 }  // namespace
 
 using io::format_number;
+using plumb::units::kDeg;
 
 std::string campaign_file(const std::string& stem, uint8_t sensor) {
   return stem + "-node" + std::to_string(sensor) + ".csv";
@@ -193,8 +194,8 @@ Result<CampaignReport> run_campaign(Link& link, const Plan& plan, const Campaign
       f.push_back(std::to_string(b.seq));
       f.insert(f.end(), motor_pos.begin(), motor_pos.end());
       if (sky) {
-        f.push_back(format_number(sky->ha_rad * 180 / std::numbers::pi));
-        f.push_back(format_number(sky->dec_rad * 180 / std::numbers::pi));
+        f.push_back(format_number(sky->ha_rad / kDeg));
+        f.push_back(format_number(sky->dec_rad / kDeg));
       }
       if (options.truth) {
         std::optional<BinTruth> t;
@@ -212,8 +213,8 @@ Result<CampaignReport> run_campaign(Link& link, const Plan& plan, const Campaign
         const Eigen::RowVector3d g = t->f_end_g;
         for (int a = 0; a < 3; ++a) f.push_back(format_number(g[a]));
         if (plan.astrometry) {
-          f.push_back(format_number(t->ha_end_rad * 180 / std::numbers::pi));
-          f.push_back(format_number(t->dec_end_rad * 180 / std::numbers::pi));
+          f.push_back(format_number(t->ha_end_rad / kDeg));
+          f.push_back(format_number(t->dec_end_rad / kDeg));
         }
       }
       if (Status s = logs[i]->append(AppendLog::join(f) + "\n"); !s.ok()) return s;

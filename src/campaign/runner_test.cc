@@ -11,7 +11,6 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
-#include <numbers>
 
 #include "campaign/local_observatory.h"
 #include "io/csv.h"

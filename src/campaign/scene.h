@@ -41,13 +41,13 @@
 #include <map>
 #include <memory>
 #include <mutex>
-#include <numbers>
 #include <optional>
 #include <string>
 #include <vector>
 
 #include "bus/sim_bus.h"
 #include "core/status.h"
+#include "core/units.h"
 #include "mount/model.h"
 
 namespace plumb::campaign {
@@ -63,10 +63,10 @@ struct SceneOptions {
   uint64_t units_seed = 7;  // the sensor units: unit of address k = f(units_seed, k)
   int baud = 115200;
   uint16_t bin_samples = 400;
-  double gravity = 1.0;                            // local gravity / standard gravity
-  double astrometry_sigma_rad = 1.0 / 206264.806;  // 1″ per coordinate
+  double gravity = 1.0;                          // local gravity / standard gravity
+  double astrometry_sigma_rad = units::kArcsec;  // 1″ per coordinate
   // Scope only. Site latitude φ, radians (north positive).
-  double latitude_rad = 47.5 * std::numbers::pi / 180;
+  double latitude_rad = 47.5 * units::kDeg;
   // Scope only: where the sensors sit, metres, from the intersection of the axes. The tube
   // sensor's in the optical frame (x = optical axis: 0.3 m up the tube), the hour-axis
   // sensor's in the frame that turns with the hour axis (z = polar axis: 0.1 m off it).

@@ -6,10 +6,10 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
-#include <numbers>
 
 #include "campaign/scene.h"
 #include "campaign/truth_file.h"
+#include "core/units.h"
 #include "io/csv.h"
 #include "mount/rotation.h"
 
@@ -17,7 +17,7 @@ namespace plumb::campaign {
 namespace {
 
 constexpr double kG0 = 9.80665;
-constexpr double kDeg = std::numbers::pi / 180;
+using plumb::units::kDeg;
 
 // A scratch directory for this process, removed when the test program exits.
 struct ScratchDir {

@@ -3,9 +3,9 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <numbers>
 #include <thread>
 
+#include "core/units.h"
 #include "io/csv.h"
 #include "protocol/wire.h"
 #include "sensor/fit.h"
@@ -18,6 +18,7 @@ void sleep_ms(int ms) { std::this_thread::sleep_for(std::chrono::milliseconds(ms
 }  // namespace
 
 using io::format_number;
+using plumb::units::kDeg;
 
 Result<SlewReport> run_slew(Link& link, const std::vector<SlewLeg>& legs, const SlewOptions& o) {
   PLUMB_CHECK(o.motors.size() == 2 && o.sensors.size() == 2);
@@ -153,7 +154,6 @@ Result<SlewReport> run_slew(Link& link, const std::vector<SlewLeg>& legs, const 
                       "); are the sensors sampling?");
   }
   const double bin_s = o.bin_samples / 800.0;
-  constexpr double kDeg = 180 / std::numbers::pi;
   for (size_t j = 0; j < n; ++j) {
     const protocol::BinStats a = protocol::bin_stats(bins[0][j]);
     const protocol::BinStats h = protocol::bin_stats(bins[1][j]);
@@ -177,9 +177,9 @@ Result<SlewReport> run_slew(Link& link, const std::vector<SlewLeg>& legs, const 
       }
       const double ha = 0.5 * (t->ha_start_rad + t->ha_end_rad);
       const double dec = 0.5 * (t->dec_start_rad + t->dec_end_rad);
-      f.push_back(format_number(ha * kDeg));
-      f.push_back(format_number(dec * kDeg));
-      if (o.true_model) f.push_back(format_number(mount::altitude(*o.true_model, ha, dec) * kDeg));
+      f.push_back(format_number(ha / kDeg));
+      f.push_back(format_number(dec / kDeg));
+      if (o.true_model) f.push_back(format_number(mount::altitude(*o.true_model, ha, dec) / kDeg));
     }
     w.row(f);
     ++report.rows;

@@ -6,14 +6,16 @@
 #include <unistd.h>
 
 #include <filesystem>
-#include <numbers>
 #include <string>
 
 #include "campaign/local_observatory.h"
+#include "core/units.h"
 #include "io/csv.h"
 
 namespace plumb::campaign {
 namespace {
+
+using plumb::units::kDeg;
 
 TEST(Slew, PairsBinsOfBothSensorsWithTruth) {
   SceneOptions s;
@@ -32,8 +34,7 @@ TEST(Slew, PairsBinsOfBothSensorsWithTruth) {
   Scene* scene = &obs.value()->scene();
   o.truth = [scene](uint8_t n, uint16_t seq) { return scene->truth(n, seq); };
   o.true_model = scene->scope_model();
-  const double d = std::numbers::pi / 180;
-  auto r = run_slew(link, {{0, 20 * d, 2.0}, {0, 10 * d, 0}}, o);
+  auto r = run_slew(link, {{0, 20 * kDeg, 2.0}, {0, 10 * kDeg, 0}}, o);
   ASSERT_TRUE(r.ok()) << r.status().message();
   // 2 s of tracking plus a 10° slew at 3°/s: at least 40 bins of 0.1 s.
   EXPECT_GT(r->rows, 40u);

@@ -4,15 +4,16 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
-#include <numbers>
 #include <vector>
 
+#include "core/units.h"
 #include "io/csv.h"
 
 namespace plumb::campaign {
 namespace {
 
-constexpr double kDeg = 180 / std::numbers::pi;
+using plumb::units::kDeg;
+
 const char* const kColumns[] = {"node",       "seq",         "t_end_s",       "temp_c",
                                 "fx_start",   "fy_start",    "fz_start",      "fx_end",
                                 "fy_end",     "fz_end",      "ha_start_deg",  "dec_start_deg",
@@ -81,11 +82,11 @@ void TruthWriter::write(uint8_t address, uint16_t seq, const BinTruth& t) {
   for (int a = 0; a < 3; ++a) line += "," + num(t.f_start_g[a]);
   for (int a = 0; a < 3; ++a) line += "," + num(t.f_end_g[a]);
   if (t.has_pose) {
-    line += "," + num(t.ha_start_rad * kDeg) + "," + num(t.dec_start_rad * kDeg) + "," +
-            num(t.ha_end_rad * kDeg) + "," + num(t.dec_end_rad * kDeg);
+    line += "," + num(t.ha_start_rad / kDeg) + "," + num(t.dec_start_rad / kDeg) + "," +
+            num(t.ha_end_rad / kDeg) + "," + num(t.dec_end_rad / kDeg);
     if (model_) {
-      line += "," + num(mount::altitude(*model_, t.ha_start_rad, t.dec_start_rad) * kDeg) + "," +
-              num(mount::altitude(*model_, t.ha_end_rad, t.dec_end_rad) * kDeg);
+      line += "," + num(mount::altitude(*model_, t.ha_start_rad, t.dec_start_rad) / kDeg) + "," +
+              num(mount::altitude(*model_, t.ha_end_rad, t.dec_end_rad) / kDeg);
     } else {
       line += ",,";
     }
@@ -169,10 +170,10 @@ void TruthReader::parse_line(const std::string& line, int line_no) {
   t.f_end_g = {number("fx_end"), number("fy_end"), number("fz_end")};
   if (!field("ha_start_deg").empty()) {
     t.has_pose = true;
-    t.ha_start_rad = number("ha_start_deg") / kDeg;
-    t.dec_start_rad = number("dec_start_deg") / kDeg;
-    t.ha_end_rad = number("ha_end_deg") / kDeg;
-    t.dec_end_rad = number("dec_end_deg") / kDeg;
+    t.ha_start_rad = number("ha_start_deg") * kDeg;
+    t.dec_start_rad = number("dec_start_deg") * kDeg;
+    t.ha_end_rad = number("ha_end_deg") * kDeg;
+    t.dec_end_rad = number("dec_end_deg") * kDeg;
   }
   rows_[{static_cast<uint8_t>(node), static_cast<uint16_t>(seq)}] = t;
   ++rows_read_;

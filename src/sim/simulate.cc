@@ -4,6 +4,8 @@
 #include <cstring>
 #include <numbers>
 
+#include "core/units.h"
+
 namespace plumb::sim {
 namespace {
 
@@ -174,10 +176,9 @@ Simulation sphere(const SimulationRequest& r, SensorSimulator& node, uint64_t se
     std::vector<double> row = {static_cast<double>(k)};
     append_bin(row, b);
     s.data.rows.push_back(std::move(row));
-    constexpr double deg = 180.0 / std::numbers::pi;
     s.truth.rows.push_back({static_cast<double>(k), p.f_sensor_g[0], p.f_sensor_g[1],
-                            p.f_sensor_g[2], temp, p.commanded_angles.gear1_rad * deg,
-                            p.commanded_angles.gear2_rad * deg, outlier ? 1.0 : 0.0});
+                            p.f_sensor_g[2], temp, p.commanded_angles.gear1_rad / units::kDeg,
+                            p.commanded_angles.gear2_rad / units::kDeg, outlier ? 1.0 : 0.0});
   }
   return s;
 }
@@ -213,7 +214,7 @@ Simulation circles(const SimulationRequest& r, SensorSimulator& node, uint64_t s
       s.data.rows.push_back(std::move(row));
       s.truth.rows.push_back({static_cast<double>(run), static_cast<double>(p.step),
                               p.f_sensor_g[0], p.f_sensor_g[1], p.f_sensor_g[2], temp,
-                              p.shaft_rad * 180.0 / std::numbers::pi, p.shifted ? 1.0 : 0.0,
+                              p.shaft_rad / units::kDeg, p.shifted ? 1.0 : 0.0,
                               outlier ? 1.0 : 0.0});
     }
   }

@@ -3,10 +3,10 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
-#include <numbers>
 
 #include "core/rotation.h"
 #include "core/status.h"
+#include "core/units.h"
 
 namespace plumb::sim {
 
@@ -60,7 +60,7 @@ TelescopeFrames telescope_frames(const mount::MountModel& m, double tau_rad, dou
 TelescopeConfig paper_telescope() {
   TelescopeConfig c;
   mount::MountModel& m = c.truth;
-  m.latitude_rad = 47.9 * std::numbers::pi / 180.0;
+  m.latitude_rad = 47.9 * units::kDeg;
   Eigen::Matrix3d A;
   A << 0.6307, -0.7759, -0.0135, -0.3365, -0.2577, -0.9057, 0.6993, 0.5758, -0.4237;  // Eq. 34
   m.tube_attitude = nearest_rotation(A);
@@ -122,17 +122,16 @@ TelescopeReading Telescope::read_mean(double tau_rad, double delta_rad, int n) {
 
 void random_position(const Telescope& scope, Rng& rng, double min_alt_rad, double* tau_rad,
                      double* delta_rad) {
-  constexpr double pi = std::numbers::pi;
   for (;;) {
-    const double tau = rng.uniform(-pi, pi);
+    const double tau = rng.uniform(-units::kPi, units::kPi);
     const double delta = std::asin(rng.uniform(-1.0, 1.0));
     if (scope.true_altitude(tau, delta) < min_alt_rad) continue;
     if (rng.uniform() < 0.5) {
       *tau_rad = tau;
       *delta_rad = delta;
     } else {
-      *tau_rad = wrap_pi(tau + pi);
-      *delta_rad = wrap_pi(pi - delta);
+      *tau_rad = wrap_pi(tau + units::kPi);
+      *delta_rad = wrap_pi(units::kPi - delta);
     }
     return;
   }

@@ -5,14 +5,14 @@
 #include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
-#include <numbers>
 
+#include "core/units.h"
 #include "mount/model.h"
 
 namespace plumb::sim {
 namespace {
 
-constexpr double kPi = std::numbers::pi;
+using plumb::units::kPi;
 
 TEST(Telescope, IdealMountMatchesSphericalTrigonometry) {
   // The optical axis of an ideal mount at (τ, δ) has sin h = sin φ sin δ + cos φ cos δ cos τ,
