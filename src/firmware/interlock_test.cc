@@ -71,7 +71,7 @@ TEST(Interlock, RecordTestVectorIsByteExact) {
       0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00,  // Ṁ row 0
       0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00,  // Ṁ row 1
       0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00,  // Ṁ row 2
-      0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00,  // ȯ
+      0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00,  // ḋ
       0x00, 0x0A,                                                              // T0 = 2560 (20 °C)
       0x00, 0x00, 0x00, 0x40, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00,  // ô = (1, 0, 0)
       0x3F, 0x0D, 0x1D, 0x0B,  // sin 10° · 2^30 = 186453311
@@ -197,8 +197,8 @@ TEST(Interlock, FailSafeStates) {
 TEST(Interlock, ThermalTermNeedsAThermometer) {
   InterlockConfig c = ideal_config();
   c.thermal = true;
-  // A thermal offset of +1 count/K on x (ȯ Q16 counts per 2^-16 · 1/256 K: 2^24 per count/K).
-  c.offset_dot[0] = 1 << 24;
+  // A thermal offset of a_x of +1/256 g per K (ḋ in 2^-22 g per 2^-16 · 1/256 K: 2^30 per g/K).
+  c.offset_dot[0] = 1 << 22;
   Node node(c);
   InterlockBin b = bin_at(12.5);
   b.temp_lo = b.temp_hi = 20 * 128;  // at T0 the thermal term is zero
@@ -208,12 +208,12 @@ TEST(Interlock, ThermalTermNeedsAThermometer) {
   EXPECT_EQ(node.s.reason, kIlNoTemp);
   b.temp_lo = 20 * 128;  // one thermometer is enough
   EXPECT_TRUE(node.feed(b));
-  // At T0 + 2 K the offset is 2 counts: x = 256·sin 12.5° − 2 counts.
+  // At T0 + 2 K the offset is 2/256 g: a_x = (256·sin 12.5° + 2) / 256 g.
   b.temp_lo = b.temp_hi = 22 * 128;
   InterlockReading m;
   interlock_measure(node.r(), b, false, &m);
   EXPECT_EQ(m.reason, kIlBelow);
-  EXPECT_NEAR(m.a[0] / 4194304.0 * 256, 256 * std::sin(12.5 * kPi / 180) - 2, 0.01);
+  EXPECT_NEAR(m.a[0] / 4194304.0 * 256, 256 * std::sin(12.5 * kPi / 180) + 2, 0.01);
 }
 
 TEST(Interlock, ArithmeticMatchesDoublePrecision) {
@@ -226,10 +226,10 @@ TEST(Interlock, ArithmeticMatchesDoublePrecision) {
   const double o[3] = {3.3, -7.25, 12.5};  // counts
   const double M[9] = {1.02, 0.01, -0.004, 0.01, 0.985, 0.003, -0.004, 0.003, 1.011};
   const double Md[9] = {2e-4, 1e-5, 0, 1e-5, -1e-4, 3e-5, 0, 3e-5, 5e-5};  // per K
-  const double od[3] = {0.02, -0.01, 0.03};                                // counts per K
+  const double dd[3] = {8e-5, -4e-5, 1.2e-4};                              // g per K
   for (int k = 0; k < 3; ++k) {
     c.offset[k] = static_cast<int32_t>(std::lround(o[k] * 65536));
-    c.offset_dot[k] = static_cast<int32_t>(std::lround(od[k] * 16777216.0));
+    c.offset_dot[k] = static_cast<int32_t>(std::lround(dd[k] * 1073741824.0));
   }
   for (int e = 0; e < 9; ++e) {
     c.matrix[e] = static_cast<int32_t>(std::lround(M[e] * 268435456.0));
@@ -262,9 +262,9 @@ TEST(Interlock, ArithmeticMatchesDoublePrecision) {
     ASSERT_EQ(m.reason, kIlBelow);
     const double tau = b.temp_lo / 128.0 - 20;
     double x[3], a[3], p = 0, n2 = 0;
-    for (int j = 0; j < 3; ++j) x[j] = b.sum[j] / 400.0 - o[j] - tau * od[j];
+    for (int j = 0; j < 3; ++j) x[j] = b.sum[j] / 400.0 - o[j];
     for (int k = 0; k < 3; ++k) {
-      a[k] = 0;
+      a[k] = tau * dd[k];
       for (int j = 0; j < 3; ++j) a[k] += x[j] * (M[3 * j + k] + tau * Md[3 * j + k]) / 256;
       p += a[k] * ax[k];
       n2 += a[k] * a[k];

@@ -32,14 +32,41 @@ Eigen::RowVector3d optical_axis_in_sensor(const mount::MountModel& model) {
   return model.tube_attitude.row(0);
 }
 
+TableLine table_line(const sensor::Calibration& cal, int axis) {
+  TableLine l;
+  const int n = cal.n_inter();
+  if (n == 0) return l;
+  const std::vector<double>& t = cal.tables()[axis];
+  // Least squares over t uniform in [−1, 1] (a component of directions uniform on the sphere
+  // is uniform in [−1, 1]), sampled densely: the table is piecewise linear with nodes at m/N.
+  constexpr int kSamples = 4001;
+  double st = 0, sy = 0, stt = 0, sty = 0;
+  for (int i = 0; i < kSamples; ++i) {
+    const double x = -1 + 2.0 * i / (kSamples - 1);
+    const double pos = std::min(std::max((x + 1) * n, 0.0), 2.0 * n);
+    const int left = std::min(static_cast<int>(pos), 2 * n - 1);
+    const double f = pos - left;
+    const double y = (1 - f) * t[left] + f * t[left + 1];
+    st += x;
+    sy += y;
+    stt += x * x;
+    sty += x * y;
+  }
+  l.slope = (kSamples * sty - st * sy) / (kSamples * stt - st * st);
+  l.offset = (sy - l.slope * st) / kSamples;
+  return l;
+}
+
 sensor::Calibration affine_subset(const sensor::Calibration& cal) {
   sensor::Calibration out = cal;
-  const Eigen::VectorXd p = cal.parameters();
-  out.set_tables(0, cal.order());
-  Eigen::VectorXd q(out.parameter_count());
-  q.head(9) = p.head(9);
-  if (cal.thermal()) q.tail(9) = p.segment(cal.thermal_offset(), 9);
-  out.set_parameters(q);
+  Eigen::VectorXd p = cal.parameters();
+  const int n = cal.n_inter();
+  for (int k = 0; k < 3 && n > 0; ++k) {
+    const TableLine l = table_line(cal, k);
+    for (int m = -n; m <= n; ++m)
+      p(cal.table_offset() + k * cal.table_size() + m + n) = l.offset + l.slope * m / n;
+  }
+  out.set_parameters(p);
   out.sigma.resize(0);
   out.covariance.resize(0, 0);
   return out;
@@ -85,41 +112,56 @@ Result<Conversion> make_interlock_config(const sensor::Calibration& cal,
   const double cpu = c.counts_per_raw_unit;
 
   // u = (c − cpu·ro)·D, v = u·(I + A) + d = (c − o0)·K with K = D·(I + A), o0 = cpu·ro − d·K⁻¹
-  // (Eq. 3); out = gs·[v·(I + τ·Ȧ) + τ·ḋ] (Eq. 17, 18) = gs·(c − o0 − τ·ȯ)·(K + τ·K·Ȧ) to first
-  // order in τ, with ȯ = −ḋ·K⁻¹ (the τ² term, gs·τ²·ḋ·Ȧ, is dropped).
-  Eigen::Matrix3d D = Eigen::Matrix3d::Zero();
-  for (int k = 0; k < 3; ++k) D(k, k) = 1 / (cpu * cal.raw_scale()(k));
-  const Eigen::Matrix3d K = D * (Eigen::Matrix3d::Identity() + cal.affine_matrix());
+  // (Eq. 3); out = gs·[v·(I + τ·Ȧ) + τ·ḋ] = gs·(c − o0)·(K + τ·K·Ȧ) + gs·τ·ḋ (Eq. 17, 18):
+  // exactly the node's form.
+  // The tables' straight-line part C_k(t) ≈ c0_k + c1_k·t (table_line), G = diag(1 + c1):
+  // after the affine step w = v·G + c0, so K = D·(I + A)·G and d' = d·G + c0; before it
+  // v = u·G + c0, so K = D·G·(I + A) and d' = c0·(I + A) + d.
+  Eigen::Matrix3d D = Eigen::Matrix3d::Zero(), G = Eigen::Matrix3d::Identity();
+  Eigen::RowVector3d c0 = Eigen::RowVector3d::Zero();
+  for (int k = 0; k < 3; ++k) {
+    D(k, k) = 1 / (cpu * cal.raw_scale()(k));
+    const TableLine l = table_line(cal, k);
+    G(k, k) += l.slope;
+    c0(k) = l.offset;
+  }
+  const Eigen::Matrix3d IA = Eigen::Matrix3d::Identity() + cal.affine_matrix();
+  const bool after = cal.order() == sensor::TableOrder::kAfterAffine;
+  const Eigen::Matrix3d K = after ? Eigen::Matrix3d(D * IA * G) : Eigen::Matrix3d(D * G * IA);
+  const Eigen::RowVector3d d1 = after ? Eigen::RowVector3d(cal.affine_offset() * G + c0)
+                                      : Eigen::RowVector3d(c0 * IA + cal.affine_offset());
   const Eigen::Matrix3d Kinv = K.inverse();
-  const Eigen::RowVector3d o0 = cpu * cal.raw_offset() - cal.affine_offset() * Kinv;
+  const Eigen::RowVector3d o0 = cpu * cal.raw_offset() - d1 * Kinv;
   const double gs = cal.gravity_scale();
   Eigen::Matrix3d Kdot = Eigen::Matrix3d::Zero();
-  Eigen::RowVector3d odot = Eigen::RowVector3d::Zero();
+  Eigen::RowVector3d ddot = Eigen::RowVector3d::Zero();
   if (cal.thermal()) {
     Kdot = K * cal.thermal_matrix();
     if (opt.per_axis_thermal) {
       Kdot = Eigen::Matrix3d(Kdot.diagonal().asDiagonal());
       c.notes.push_back("thermal cross terms dropped (per-axis thermal gain only)");
     }
-    odot = -cal.thermal_offset_per_k() * Kinv;
+    ddot = gs * cal.thermal_offset_per_k();
   }
   if (cal.n_inter() > 0)
-    c.notes.push_back("per-axis tables dropped (N_inter = " + std::to_string(cal.n_inter()) + ")");
+    c.notes.push_back("per-axis tables (N_inter = " + std::to_string(cal.n_inter()) +
+                      ") replaced by their straight-line part");
 
   firmware::InterlockConfig& f = c.config;
   f.range_code = opt.range_code;
   f.thermal = cal.thermal();
   // Field scalings (interlock.h): o Q16 counts; M = gs·K·2^36 (a in 2^-22 g from x in Q16
-  // counts through >> 30); Ṁ = gs·K·Ȧ·2^44 (per 1/256 K, >> 16); ȯ = ȯ[counts/K]·2^24.
+  // counts through >> 30); Ṁ = gs·K·Ȧ·2^44 (per 1/256 K, >> 16); ḋ = gs·ḋ[g/K]·2^30 (a in
+  // 2^-22 g, per 1/256 K, >> 16).
   // Bounds keep every intermediate in its integer over |counts| ≤ 512 and −40…125 °C
-  // (|τ| ≤ 165·256 < 2^16): |o| < 2^26, |ȯ| < 2^26, |M| + |Ṁ|·165·256/2^16 < 2^31 − 1.
+  // (|τ| ≤ 165·256 < 2^16): |o| < 2^26, |ḋ| < 2^26, |M| + |Ṁ|·165·256/2^16 < 2^31 − 1.
   constexpr double k2_26 = 67108864.0, k2_31 = 2147483647.0;
   for (int k = 0; k < 3; ++k) {
     if (!to_int(o0(k) * 65536, k2_26, &f.offset[k]))
       return invalid(fmt("interlock: offset of axis %g is %.6g counts (at most 1024)", k, o0(k)));
-    if (!to_int(odot(k) * 16777216.0, k2_26, &f.offset_dot[k]))
+    if (!to_int(ddot(k) * 1073741824.0, k2_26, &f.offset_dot[k]))
       return invalid(
-          fmt("interlock: thermal offset of axis %g is %.6g counts/K (at most 4)", k, odot(k)));
+          fmt("interlock: thermal offset of axis %g is %.6g g/K (at most 0.06)", k, ddot(k)));
   }
   for (int j = 0; j < 3; ++j)
     for (int k = 0; k < 3; ++k) {

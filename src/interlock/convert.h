@@ -5,9 +5,9 @@
 // firmware/app/interlock.h. This module builds the InterlockConfig it applies: the affine
 // part of a sensor::Calibration (pre-scaling, Eq. 3's A and d) and its linear thermal term
 // (Eq. 17) folded into count offsets o, a matrix M and their temperature slopes ȯ, Ṁ, with
-// the per-axis tables of Eqs. 8–12 dropped (the node has neither the flash nor the RAM for
-// them: their cost is measured by interlock_bench), plus the optical axis in the sensor frame
-// and the limit with hysteresis.
+// the per-axis tables of Eqs. 8–12 reduced to their straight-line part (table_line; the node
+// has neither the flash nor the RAM for the tables: their cost is measured by interlock_bench),
+// plus the optical axis in the sensor frame and the limit with hysteresis.
 //
 //   Result<sensor::Calibration> cal = sensor::parse_calibration_json(text);
 //   InterlockOptions opt;  opt.limit_rad = 10 * units::kDeg;  opt.hysteresis_rad = ...;
@@ -67,9 +67,18 @@ Result<Conversion> make_interlock_config(const sensor::Calibration& cal,
                                          const Eigen::RowVector3d& optical_axis_sensor,
                                          const InterlockOptions& options);
 
-// The calibration the node applies, in floating point: `cal` without its per-axis tables (the
-// same pre-scaling, affine step, thermal term and gravity scale; no uncertainties). What the
-// node's integer arithmetic must reproduce to well under 1″ (interlock_test).
+// The straight line c0 + c1·t nearest (least squares, t uniform in [−1, 1]) to the per-axis
+// table of `axis` (Eqs. 8–12); zero without tables. The node keeps this part of the tables: it
+// folds into its matrix and offsets (the rest, the fine structure, is what it loses).
+struct TableLine {
+  double offset = 0;  // c0, in the table's output units (≈ g)
+  double slope = 0;   // c1, per unit of t
+};
+TableLine table_line(const sensor::Calibration& cal, int axis);
+
+// The calibration the node applies, in floating point: `cal` with each table replaced by its
+// straight-line part (the same pre-scaling, affine step, thermal term and gravity scale; no
+// uncertainties). What the node's integer arithmetic must reproduce to well under 1″.
 sensor::Calibration affine_subset(const sensor::Calibration& cal);
 
 // The bin the node would close for a static reading: n samples whose mean is `counts` (wire

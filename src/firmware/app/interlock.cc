@@ -79,19 +79,18 @@ void interlock_measure(const InterlockRecord& r, const InterlockBin& bin, bool f
           2 * static_cast<int32_t>(static_cast<int16_t>(rd8(r, kIlT0) | (rd8(r, kIlT0 + 1) << 8)));
   }
 
-  // x = sum / n − o − τ·ȯ, counts Q16. |sum| < 2^23 and n < 2^14: |q| ≤ 2^9, |rem·2^16| < 2^30.
+  // x = sum / n − o, counts Q16. |sum| < 2^23 and n < 2^14: |q| ≤ 2^9, |rem·2^16| < 2^30.
   int32_t x[3];
   for (uint8_t j = 0; j < 3; ++j) {
     const int32_t q = bin.sum[j] / bin.n;
     const int32_t rem = bin.sum[j] - q * bin.n;
-    x[j] = q * 65536 + rem * 65536 / bin.n - rds32(r, static_cast<uint8_t>(kIlOffset + 4 * j)) -
-           mul_shift(tau, rds32(r, static_cast<uint8_t>(kIlOffsetDot + 4 * j)), 16);
+    x[j] = q * 65536 + rem * 65536 / bin.n - rds32(r, static_cast<uint8_t>(kIlOffset + 4 * j));
   }
-  // a = x·(M + τ·Ṁ), 2^-22 g (|a| < 2^23 within ±2 g); p = a·ô, 2^-22 g; |a|², g² Q28.
+  // a = x·(M + τ·Ṁ) + τ·ḋ, 2^-22 g (|a| < 2^23 within ±2 g); p = a·ô, 2^-22 g; |a|², g² Q28.
   int32_t p = 0;
   uint32_t norm = 0;
   for (uint8_t k = 0; k < 3; ++k) {
-    int32_t a = 0;
+    int32_t a = mul_shift(tau, rds32(r, static_cast<uint8_t>(kIlOffsetDot + 4 * k)), 16);
     for (uint8_t j = 0; j < 3; ++j) {
       const uint8_t e = static_cast<uint8_t>(4 * (3 * j + k));
       const int32_t m = rds32(r, static_cast<uint8_t>(kIlMatrix + e)) +

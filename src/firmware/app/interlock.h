@@ -7,8 +7,8 @@
 //
 //   m  = sum / n                                  bin mean, counts, Q16 (two divisions per axis)
 //   τ  = t_lo + t_hi − 2·T0                       temperature − T0, 1/256 °C
-//   x  = m − o − τ·ȯ                              counts, Q16 (offsets, thermal offsets)
-//   a  = x·(M + τ·Ṁ)                              specific force, units of 2^-22 g (Eq. 2, 3, 17)
+//   x  = m − o                                    counts, Q16
+//   a  = x·(M + τ·Ṁ) + τ·ḋ                        specific force, units of 2^-22 g (Eq. 2, 3, 17)
 //   p  = a·ô  (ô: the optical axis in the sensor frame, Q30)   so sin h = p / |a| (Eq. 50)
 //   above the limit h0  ⇔  p·|p| > s0·|s0|·|a|²   (s0 = sin h0; sin is monotonic on [−90°, 90°])
 //
@@ -41,7 +41,7 @@ constexpr uint8_t kIlOffset = 2;   // i32[3] o, counts Q16
 constexpr uint8_t kIlMatrix =
     14;  // i32[9] M row-major (M[j][k]: input j, output k), g per count · 2^36
 constexpr uint8_t kIlMatrixDot = 50;  // i32[9] Ṁ, M's units per 2^-16 · (1/256 °C): M + τ·Ṁ/2^16
-constexpr uint8_t kIlOffsetDot = 86;  // i32[3] ȯ, counts Q16 per 2^-16 · (1/256 °C)
+constexpr uint8_t kIlOffsetDot = 86;  // i32[3] ḋ, 2^-22 g per 2^-16 · (1/256 °C): + τ·ḋ/2^16
 constexpr uint8_t kIlT0 = 98;         // i16 T0, 1/128 °C (the TMP117's LSB)
 constexpr uint8_t kIlAxis = 100;      // i32[3] ô, unit vector, Q30
 constexpr uint8_t kIlSinTrip = 112;   // i32 sin(trip altitude), Q30
@@ -73,7 +73,7 @@ struct InterlockConfig {
   int32_t offset[3];      // o
   int32_t matrix[9];      // M
   int32_t matrix_dot[9];  // Ṁ
-  int32_t offset_dot[3];  // ȯ
+  int32_t offset_dot[3];  // ḋ
   int16_t t0;             // T0
   int32_t axis[3];        // ô
   int32_t sin_trip;
