@@ -21,6 +21,7 @@
 #include "interlock/convert.h"
 #include "interlock/sim_accuracy.h"
 #include "protocol/wire.h"
+#include "sensor/calibration.h"
 #include "sim/sensor.h"
 
 namespace {
@@ -32,7 +33,31 @@ using plumb::units::kArcsec;
 using plumb::units::kDeg;
 
 // The margin docs/interlock.md states for the paper's unit and the default 80-sample bins.
-constexpr double kDocMarginArcmin = 6.0;
+constexpr double kDocMarginArcmin = 45.0;
+
+// `cal` with its tables resampled on a coarser grid of n_inter intervals (what a node with a
+// small table per axis would apply; double precision).
+plumb::sensor::Calibration coarse_tables(const plumb::sensor::Calibration& cal, int n_inter) {
+  plumb::sensor::Calibration out = cal;
+  out.set_tables(n_inter, cal.order());
+  const Eigen::VectorXd p = cal.parameters();
+  Eigen::VectorXd q = Eigen::VectorXd::Zero(out.parameter_count());
+  q.head(9) = p.head(9);
+  const int n = cal.n_inter();
+  for (int k = 0; k < 3 && n > 0; ++k)
+    for (int m = -n_inter; m <= n_inter; ++m) {
+      const double pos = (1.0 * m / n_inter + 1) * n;
+      const int left = std::min(static_cast<int>(pos), 2 * n - 1);
+      const double f = pos - left;
+      const auto& t = cal.tables()[k];
+      q(9 + k * out.table_size() + m + n_inter) = (1 - f) * t[left] + f * t[left + 1];
+    }
+  if (cal.thermal()) q.tail(9) = p.segment(cal.thermal_offset(), 9);
+  out.set_parameters(q);
+  out.sigma.resize(0);
+  out.covariance.resize(0, 0);
+  return out;
+}
 
 struct Stat {
   double rms = 0, max = 0;
@@ -136,6 +161,14 @@ int main(int argc, char** argv) {
       std::vector<double> near;
       for (size_t i = 0; i < e.h_true.size(); ++i)
         if (std::fabs(e.h_true[i] - opt.limit_rad) < 5 * kDeg) near.push_back(e.node_truth[i]);
+      for (int nc : {4, 8, 16, 32}) {
+        const il::UnitFit coarse{fit->unit, coarse_tables(fit->cal, nc)};
+        const il::AltitudeErrors ec = il::altitude_errors(coarse, opt, temps, n_dirs, 60 * kDeg);
+        std::printf(
+            "    the tables resampled at N_inter = %2d (%2d values per axis, double): vs truth "
+            "%s\n",
+            nc, 2 * nc + 1, fmt(stat(ec.full_truth)).c_str());
+      }
       std::printf("    within 5° of the 10° limit: node-truth %s (%zu points)\n",
                   fmt(stat(near)).c_str(), near.size());
     }
