@@ -108,10 +108,22 @@ double LiveSky::now() const {
   return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
 }
 
+void LiveSky::check_latitude(const indi::DriverConfig& c) {
+  const double model_rad = core_.source().setup().model.latitude_rad;
+  const double diff_deg = std::abs(c.site.latitude_rad - model_rad) / kDeg;
+  if (diff_deg > kLatitudeWarningDeg && options_.log) {
+    options_.log("warning: the site latitude " + fixed(c.site.latitude_rad / kDeg, 3) +
+                 "° differs from the mount model's fitted latitude " + fixed(model_rad / kDeg, 3) +
+                 "° by " + fixed(diff_deg, 2) +
+                 "°; RA/Dec use the site's, the solution and the horizon switch the model's");
+  }
+}
+
 Status LiveSky::configure() {
   std::lock_guard<std::mutex> lock(core_mutex_);
   Status st = core_.set_config(requested_);
   if (!st.ok()) return st;
+  check_latitude(requested_);
   std::lock_guard<std::mutex> state_lock(state_mutex_);
   config_ = core_.config();
   return Status::Ok();
@@ -182,6 +194,7 @@ Status LiveSky::set_site(const SiteDeg& site) {
   c.site = {site.latitude_deg * kDeg, site.longitude_deg * kDeg, site.elevation_m};
   Status st = core_.set_config(c);
   if (!st.ok()) return st;
+  check_latitude(c);
   requested_ = c;
   std::lock_guard<std::mutex> state_lock(state_mutex_);
   config_ = c;

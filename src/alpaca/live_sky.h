@@ -35,6 +35,10 @@
 
 namespace plumb::alpaca {
 
+// A site latitude this far from the mount model's fitted one is logged (degrees): a wrong
+// site moves RA/Dec, and a model fitted elsewhere does not fit this site.
+inline constexpr double kLatitudeWarningDeg = 0.1;
+
 struct LiveSkyOptions {
   double poll_period_s = 0.1;  // how often the source is read (DriverCore::update)
   double stale_s = 2.0;        // a tube bin older than this is not shown and is unsafe
@@ -73,6 +77,8 @@ class LiveSky : public Sky {
 
  private:
   double now() const;
+  // Logs a site latitude that disagrees with the model's (core_mutex_ held).
+  void check_latitude(const indi::DriverConfig& config);
 
   LiveSkyOptions options_;
   std::mutex core_mutex_;  // DriverCore: the poll thread and set_site

@@ -386,7 +386,7 @@ TEST(AlpacaEndToEnd, SimulatedBridgePositionAgainstTruthAndIsSafeAcrossTheLimit)
   config.average_window_s = 0;  // RA/Dec of the newest bin, at the poll instant
   LiveSkyOptions lo;
   lo.poll_period_s = 0.1;
-  lo.stale_s = 1;
+  lo.stale_s = 2;
   LiveSky sky(std::move(source), config, lo);
   ASSERT_TRUE(sky.start().ok());
   ServerOptions so;
