@@ -1,6 +1,7 @@
 #include "interlock/convert.h"
 
 #include <Eigen/LU>
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 

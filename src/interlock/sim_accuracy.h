@@ -19,6 +19,7 @@
 #include <cstdlib>
 #include <vector>
 
+#include "core/units.h"
 #include "interlock/convert.h"
 #include "mount/rotation.h"
 #include "protocol/wire.h"
