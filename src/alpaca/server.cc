@@ -52,16 +52,6 @@ std::optional<std::string> base64_decode(std::string_view in) {
   return out;
 }
 
-// Compares in a time that does not depend on where the texts differ (the length is no secret).
-bool same_secret(std::string_view a, std::string_view b) {
-  if (a.size() != b.size()) return false;
-  unsigned diff = 0;
-  for (size_t i = 0; i < a.size(); ++i) {
-    diff |= static_cast<unsigned char>(a[i]) ^ static_cast<unsigned char>(b[i]);
-  }
-  return diff == 0;
-}
-
 }  // namespace
 
 bool authorized(const HttpRequest& request, const std::string& token) {
@@ -74,13 +64,13 @@ bool authorized(const HttpRequest& request, const std::string& token) {
   const std::string_view scheme = v.substr(0, space);
   std::string_view credentials = v.substr(space + 1);
   while (!credentials.empty() && credentials.front() == ' ') credentials.remove_prefix(1);
-  if (iequals(scheme, "Bearer")) return same_secret(credentials, token);
+  if (iequals(scheme, "Bearer")) return daq::same_token(credentials, token);
   if (iequals(scheme, "Basic")) {
     std::optional<std::string> decoded = base64_decode(credentials);
     if (!decoded) return false;
     const size_t colon = decoded->find(':');
     if (colon == std::string::npos) return false;
-    return same_secret(std::string_view(*decoded).substr(colon + 1), token);
+    return daq::same_token(std::string_view(*decoded).substr(colon + 1), token);
   }
   return false;
 }

@@ -22,10 +22,7 @@ bool is_loopback_host(const std::string& host) {
   return !ec && a.is_loopback();
 }
 
-namespace {
-
-// Compares tokens in a time that does not depend on where they differ.
-bool same_token(const std::string& given, const std::string& expected) {
+bool same_token(std::string_view given, std::string_view expected) {
   if (given.size() != expected.size()) return false;
   unsigned diff = 0;
   for (size_t i = 0; i < given.size(); ++i) {
@@ -33,6 +30,8 @@ bool same_token(const std::string& given, const std::string& expected) {
   }
   return diff == 0;
 }
+
+namespace {
 
 BridgeAnswer text_answer(BridgeStatus status, uint32_t id, const std::string& text) {
   BridgeAnswer a;

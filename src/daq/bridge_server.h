@@ -21,6 +21,7 @@
 #include <functional>
 #include <memory>
 #include <string>
+#include <string_view>
 
 #include "bus/transport.h"
 #include "core/status.h"
@@ -42,6 +43,10 @@ struct BridgeOptions {
 
 // True for 127.0.0.0/8, ::1 and "localhost".
 bool is_loopback_host(const std::string& host);
+// Whether a token a client gave equals the expected one, compared in a time that does not
+// depend on where they differ (the length is no secret). Used by every server that takes the
+// shared token (the bridge, plumb alpaca).
+bool same_token(std::string_view given, std::string_view expected);
 
 class BridgeServer {
  public:
