@@ -6,13 +6,15 @@
 #include <vector>
 
 #include "cli/command.h"
+#include "core/units.h"
 #include "io/csv.h"
 #include "sensor/calibration.h"
 
 namespace plumb::cli {
 namespace {
 
-constexpr double kArcsecPerRad = 206264.806;
+using plumb::units::kArcsec;
+using plumb::units::kDeg;
 
 struct Options {
   std::string cal;
@@ -29,7 +31,7 @@ int run(const Options& o) {
   if (std::isnan(o.site_lat_deg) != std::isnan(o.site_height_m))
     throw CommandError("give both --site-lat-deg and --site-height-m, or neither");
   if (!std::isnan(o.site_lat_deg)) {
-    auto moved = cal.relocated({o.site_lat_deg * M_PI / 180, o.site_height_m});
+    auto moved = cal.relocated({o.site_lat_deg * kDeg, o.site_height_m});
     if (!moved.ok()) throw CommandError(o.cal + ": " + moved.status().message());
     cal = std::move(moved).value();
   }
@@ -79,7 +81,7 @@ int run(const Options& o) {
     }
     if (with_sigma) {
       const double cal_rad = cal.direction_sigma_rad(raw, temp);
-      fields.push_back(io::format_number(cal_rad * kArcsecPerRad, 4));
+      fields.push_back(io::format_number(cal_rad / kArcsec, 4));
       if (with_noise) {
         const double n = cn ? t.number(r, *cn) : 1.0;
         if (!(n >= 1)) throw io::InputError(t.where(r) + ": column 'n' must be at least 1");
@@ -87,7 +89,7 @@ int run(const Options& o) {
         if (s.minCoeff() < 0)
           throw io::InputError(t.where(r) + ": a spread (sx, sy, sz) is negative");
         const double noise_rad = cal.reading_noise_rad(raw, temp, s / std::sqrt(n));
-        fields.push_back(io::format_number(std::hypot(cal_rad, noise_rad) * kArcsecPerRad, 4));
+        fields.push_back(io::format_number(std::hypot(cal_rad, noise_rad) / kArcsec, 4));
       }
     }
     rows.push_back(std::move(fields));

@@ -9,11 +9,14 @@
 #include <string>
 
 #include "cli/test_support.h"
+#include "core/units.h"
 #include "io/csv.h"
 
 namespace {
 
 namespace fs = std::filesystem;
+using plumb::units::kArcsec;
+using plumb::units::kPi;
 
 using plumb::cli::test::run_plumb;
 
@@ -23,7 +26,7 @@ void write_points(const fs::path& path, int n) {
   std::ofstream f(path);
   f.precision(17);
   f << "x,y,z,temp,label\n";
-  const double golden = M_PI * (3 - std::sqrt(5.0));
+  const double golden = kPi * (3 - std::sqrt(5.0));
   for (int i = 0; i < n; ++i) {
     double z = 1 - (2 * i + 1.0) / n, r = std::sqrt(1 - z * z), ph = golden * i;
     double x = r * std::cos(ph), y = r * std::sin(ph);
@@ -113,7 +116,7 @@ TEST(ApplyCmd, PerReadingErrorsFromTheCalibrationAndTheReadingsNoise) {
       var += std::pow(t.number(r, sx + k), 2) / t.number(r, n) * (1 - a * a);
     }
     const double noise_part = std::sqrt(all * all - c * c);
-    EXPECT_NEAR(noise_part / (std::sqrt(var) * 206264.8), 1, 0.05) << r;
+    EXPECT_NEAR(noise_part / (std::sqrt(var) / kArcsec), 1, 0.05) << r;
   }
 
   // A version-1 file (no correlations): the same output without the error columns.

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "cli/command.h"
+#include "core/units.h"
 #include "io/csv.h"
 #include "sensor/calibration.h"
 #include "sensor/fit.h"
@@ -14,7 +15,8 @@
 namespace plumb::cli {
 namespace {
 
-constexpr double kArcsecPerRad = 206264.806;
+using plumb::units::kArcsec;
+using plumb::units::kDeg;
 
 struct Options {
   std::vector<std::string> sphere;
@@ -121,7 +123,7 @@ int run(const Options& o) {
     throw CommandError("give both --site-lat-deg and --site-height-m, or neither");
   if (!std::isnan(o.site_lat_deg)) {
     if (std::abs(o.site_lat_deg) > 90) throw CommandError("--site-lat-deg must be within ±90");
-    in.site = sensor::Site{o.site_lat_deg * M_PI / 180, o.site_height_m};
+    in.site = sensor::Site{o.site_lat_deg * kDeg, o.site_height_m};
   }
   sensor::FitOptions fo;
   fo.n_inter = o.n_inter;
@@ -161,20 +163,18 @@ int run(const Options& o) {
                 c.n_inter, c.smoothness, c.heldout_chi2, c.heldout_rms_g);
   std::printf("residual RMS of |a| - 1 by stage:\n");
   for (const auto& g : st.stages)
-    std::printf("  %-44s %.3e g  %8.1f arcsec\n", g.name.c_str(), g.rms_g, g.rms_g * kArcsecPerRad);
+    std::printf("  %-44s %.3e g  %8.1f arcsec\n", g.name.c_str(), g.rms_g, g.rms_g / kArcsec);
   if (st.planar_rms_g > 0) std::printf("planar residual RMS: %.3e g\n", st.planar_rms_g);
   if (st.noise_floor_g > 0)
     std::printf("noise floor: %.3e g (%.1f arcsec); residual / noise floor = %.3f\n",
-                st.noise_floor_g, st.noise_floor_g * kArcsecPerRad,
-                st.residual_rms_g / st.noise_floor_g);
+                st.noise_floor_g, st.noise_floor_g / kArcsec, st.residual_rms_g / st.noise_floor_g);
   else
     std::printf("noise floor: unknown (no sx, sy, sz columns)\n");
   std::printf("noise model: declared noise x %.3g, model error %.3e g per axis\n", st.noise_scale,
               st.model_sigma_g);
   std::printf("diagnosis: %s\n", st.diagnosis.c_str());
   std::printf("predicted calibration error of a direction: %.1f arcsec RMS, %.1f max (1 sigma)\n",
-              st.predicted_angle_rms_rad * kArcsecPerRad,
-              st.predicted_angle_max_rad * kArcsecPerRad);
+              st.predicted_angle_rms_rad / kArcsec, st.predicted_angle_max_rad / kArcsec);
   io::write_file_atomic(o.out, sensor::calibration_to_json(cal));
   std::printf("wrote %s\n", o.out.c_str());
   return 0;

@@ -9,10 +9,12 @@
 #include <string>
 
 #include "cli/test_support.h"
+#include "core/units.h"
 
 namespace {
 
 namespace fs = std::filesystem;
+using plumb::units::kPi;
 
 struct CmdResult {
   int rc;
@@ -33,7 +35,7 @@ void write_sphere(const fs::path& path, int n, bool upper_only = false) {
   std::ofstream f(path);
   f.precision(17);
   f << "# synthetic sphere\nx,y,z,sx,sy,sz,n,temp,label\n";
-  const double golden = M_PI * (3 - std::sqrt(5.0));
+  const double golden = kPi * (3 - std::sqrt(5.0));
   for (int i = 0; i < n; ++i) {
     double z = 1 - (2 * i + 1.0) / n, r = std::sqrt(1 - z * z), ph = golden * i;
     double x = r * std::cos(ph), y = r * std::sin(ph);
@@ -166,7 +168,7 @@ TEST(CalibrateCmd, StreamIsCutIntoStaticIntervals) {
   {
     std::ofstream f(d / "st.csv");
     f << "t,x,y,z\n";
-    const double golden = M_PI * (3 - std::sqrt(5.0));
+    const double golden = kPi * (3 - std::sqrt(5.0));
     double t = 0;
     for (int p = 0; p < 40; ++p) {
       double z = 1 - (2 * p + 1.0) / 40, r = std::sqrt(1 - z * z), ph = golden * p;

@@ -9,7 +9,6 @@
 #include <cstdio>
 #include <iostream>
 #include <memory>
-#include <numbers>
 #include <string>
 
 #include "campaign/local_observatory.h"
@@ -18,6 +17,7 @@
 #include "campaign/truth_file.h"
 #include "cli/campaign_cmd.h"
 #include "cli/command.h"
+#include "core/units.h"
 #include "daq/acquisition.h"
 #include "io/csv.h"
 #include "rig/mesh.h"
@@ -128,11 +128,11 @@ int run_impl(const Options& o) {
   if (o.kind == "slew") {
     if (sensors.size() != 2)
       throw CommandError("--sensors: give the tube, then the hour-axis sensor");
-    constexpr double d = std::numbers::pi / 180;
+    using units::kDeg;
     // Track, dive below the horizon on the meridian side, come back up and track again.
-    const std::vector<campaign::SlewLeg> legs = {{-20 * d, 30 * d, o.track_s},
-                                                 {-20 * d, -75 * d, 0.3 * o.track_s},
-                                                 {30 * d, 10 * d, o.track_s}};
+    const std::vector<campaign::SlewLeg> legs = {{-20 * kDeg, 30 * kDeg, o.track_s},
+                                                 {-20 * kDeg, -75 * kDeg, 0.3 * o.track_s},
+                                                 {30 * kDeg, 10 * kDeg, o.track_s}};
     campaign::SlewOptions so;
     so.motors = motors;
     so.sensors = sensors;
@@ -170,9 +170,8 @@ int run_impl(const Options& o) {
     if (o.steps < 3) throw CommandError("--steps: at least 3 shaft positions per circle");
     plan = campaign::circles_plan(o.steps, motors, configs);
   } else {
-    const double phi = o.latitude_deg * std::numbers::pi / 180;
-    auto pos =
-        campaign::reference_positions(o.positions, phi, o.min_alt_deg * std::numbers::pi / 180);
+    const double phi = o.latitude_deg * units::kDeg;
+    auto pos = campaign::reference_positions(o.positions, phi, o.min_alt_deg * units::kDeg);
     if (static_cast<int>(pos.size()) < o.positions) {
       throw CommandError("only " + std::to_string(pos.size()) + " positions above --min-alt");
     }

@@ -9,13 +9,13 @@
 #include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
-#include <numbers>
 #include <optional>
 #include <string>
 #include <vector>
 
 #include "cli/bridge_token.h"
 #include "cli/command.h"
+#include "core/units.h"
 #include "daq/acquisition.h"
 #include "daq/bridge_client.h"
 #include "daq/storage.h"
@@ -31,7 +31,8 @@ namespace {
 volatile std::sig_atomic_t g_stop = 0;
 void on_signal(int) { g_stop = 1; }
 
-constexpr double kDeg = 180.0 / std::numbers::pi;
+using plumb::units::kArcsec;
+using plumb::units::kDeg;
 
 struct Options {
   std::string connect;
@@ -168,7 +169,7 @@ int run(const Options& o) {
   std::optional<live::Pipeline> pipeline;
   if (setup) {
     pipeline.emplace(*setup, live::Options{.average_window_s = o.average_s,
-                                           .horizon = {.limit_rad = o.horizon_deg / kDeg}});
+                                           .horizon = {.limit_rad = o.horizon_deg * kDeg}});
   }
   // Tube rows wait for the pipeline to pair their bin with an hour-axis bin; by seq.
   std::map<int64_t, std::vector<std::string>> tube_rows;
@@ -183,9 +184,9 @@ int run(const Options& o) {
       if (it == tube_rows.end()) continue;
       std::vector<std::string>& row = it->second;
       const mount::Solution& sol = out.solution;
-      row.insert(row.end(), {num(sol.ha_rad * kDeg, 7), num(sol.dec_rad * kDeg, 7),
-                             num(out.alt_rad * kDeg, 7), out.below ? "below" : "ok",
-                             mount::flag_name(sol.flag), num(sol.sigma_rad * kDeg * 3600, 4),
+      row.insert(row.end(), {num(sol.ha_rad / kDeg, 7), num(sol.dec_rad / kDeg, 7),
+                             num(out.alt_rad / kDeg, 7), out.below ? "below" : "ok",
+                             mount::flag_name(sol.flag), num(sol.sigma_rad / kArcsec, 4),
                              out.hour ? std::to_string(out.hour->bin.seq) : ""});
       if (out.average) {
         // The mean of the last --average seconds of node time, restarted when the mount moves;
@@ -193,8 +194,8 @@ int run(const Options& o) {
         const live::Average& a = *out.average;
         row.insert(row.end(),
                    {std::to_string(a.mean.count), iso_time(a.mean.t_mid_s / time_scale),
-                    num(a.solution.ha_rad * kDeg, 7), num(a.solution.dec_rad * kDeg, 7),
-                    mount::flag_name(a.solution.flag), num(a.solution.sigma_rad * kDeg * 3600, 4)});
+                    num(a.solution.ha_rad / kDeg, 7), num(a.solution.dec_rad / kDeg, 7),
+                    mount::flag_name(a.solution.flag), num(a.solution.sigma_rad / kArcsec, 4)});
       }
       write(row);
       tube_rows.erase(it);

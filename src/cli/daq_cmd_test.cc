@@ -22,6 +22,7 @@
 #include <vector>
 
 #include "cli/process_test_support.h"
+#include "core/units.h"
 #include "io/csv.h"
 
 namespace {
@@ -286,8 +287,9 @@ TEST(DaqEndToEnd, CommitsLostToAPowerCutBecomeAGap) {
 using Vec = std::array<double, 3>;
 using Mat = std::array<Vec, 3>;  // rows
 
-constexpr double kPi = 3.14159265358979323846;
-constexpr double kDeg = kPi / 180;
+using plumb::units::kArcsec;
+using plumb::units::kDeg;
+using plumb::units::kPi;
 
 Vec scaled(const Vec& a, double k) { return {a[0] * k, a[1] * k, a[2] * k}; }
 Vec sum(const Vec& a, const Vec& b) { return {a[0] + b[0], a[1] + b[1], a[2] + b[2]}; }
@@ -476,8 +478,8 @@ TEST(DaqEndToEnd, CalibratedAndPointingColumns) {
     std::printf(
         "[ measured ] plumb daq --model, %zu tube bins: error RMS %.1f\" (bound on the RMS "
         "%.1f\", on one bin %.1f\")\n",
-        tube_rows, std::sqrt(err2 / double(tube_rows)) / kDeg * 3600,
-        (per_bin + reference) / kDeg * 3600, (5 * per_bin + reference) / kDeg * 3600);
+        tube_rows, std::sqrt(err2 / double(tube_rows)) / kArcsec, (per_bin + reference) / kArcsec,
+        (5 * per_bin + reference) / kArcsec);
   }
 }
 

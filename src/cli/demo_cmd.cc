@@ -15,6 +15,7 @@
 
 #include "campaign/evaluate.h"
 #include "cli/command.h"
+#include "core/units.h"
 #include "io/csv.h"
 #include "mount/horizon.h"
 #include "mount/model.h"
@@ -27,8 +28,9 @@
 namespace plumb::cli {
 namespace {
 
-constexpr double kDeg = std::numbers::pi / 180;
-constexpr double kArcsec = kDeg / 3600;
+using plumb::units::kArcsec;
+using plumb::units::kDeg;
+using plumb::units::kHourAngle;
 
 struct Options {
   std::string dir = "demo-out";
@@ -209,7 +211,7 @@ std::string fig9(const Options& o, const mount::MountModel& m) {
       trace(dec_lines, 360, [&](int k) { return std::pair((-180 + k) * kDeg, dd * kDeg); });
     }
     for (int hh = -12; hh < 12; hh += 2) {
-      trace(ha_lines, 180, [&](int k) { return std::pair(hh * 15 * kDeg, (-90 + k) * kDeg); });
+      trace(ha_lines, 180, [&](int k) { return std::pair(hh * kHourAngle, (-90 + k) * kDeg); });
     }
     plot::Curve horizon{"horizon", {}, {}, "lines lw 3 lc rgb 'black'"};
     plot::Curve limit{"limit " + io::format_number(o.limit_deg, 3) + " deg",

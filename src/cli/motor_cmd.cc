@@ -5,13 +5,13 @@
 #include <cmath>
 #include <cstdio>
 #include <memory>
-#include <numbers>
 #include <string>
 #include <vector>
 
 #include "campaign/link.h"
 #include "cli/bridge_token.h"
 #include "cli/command.h"
+#include "core/units.h"
 #include "daq/acquisition.h"
 #include "daq/bridge_client.h"
 
@@ -42,7 +42,7 @@ int run(const Options& o) {
     auto c = link.motor_config(motors.value()[k]);
     if (!c.ok()) throw CommandError(c.status().message());
     configs.push_back(c.value());
-    targets.push_back(protocol::motor_steps_for(o.to_deg[k] * std::numbers::pi / 180, c.value()));
+    targets.push_back(protocol::motor_steps_for(o.to_deg[k] * units::kDeg, c.value()));
   }
   if (Status s = link.home_all(motors.value()); !s.ok()) throw CommandError(s.message());
   auto configure = [&](bool slow) {

@@ -19,7 +19,6 @@
 #include <map>
 #include <memory>
 #include <mutex>
-#include <numbers>
 #include <string>
 #include <thread>
 #include <vector>
@@ -28,6 +27,7 @@
 #include "campaign/scene.h"
 #include "campaign/truth_file.h"
 #include "cli/command.h"
+#include "core/units.h"
 #include "daq/acquisition.h"
 #include "fil/sensor_node.h"
 #include "io/csv.h"
@@ -160,7 +160,7 @@ int run(const Options& o) {
     so.baud = o.baud;
     so.bin_samples = static_cast<uint16_t>(o.bin_samples);
     if (!(std::fabs(o.latitude_deg) < 90)) throw CommandError("--latitude: -90 < deg < 90");
-    so.latitude_rad = o.latitude_deg * std::numbers::pi / 180;
+    so.latitude_rad = o.latitude_deg * units::kDeg;
     so.tube_lever_m = lever(o.tube_lever_m, "--tube-lever");
     so.hour_lever_m = lever(o.hour_lever_m, "--hour-lever");
     so.kinematics = !o.no_kinematics;

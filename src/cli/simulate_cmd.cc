@@ -2,12 +2,12 @@
 #include <cmath>
 #include <cstdio>
 #include <memory>
-#include <numbers>
 #include <string>
 #include <utility>
 #include <vector>
 
 #include "cli/command.h"
+#include "core/units.h"
 #include "io/csv.h"
 #include "sim/simulate.h"
 
@@ -74,7 +74,7 @@ int run(const Options& o) {
   req.gravity = o.gravity;
   req.bin_samples = o.bin;
   req.stream_rate_hz = o.rate_hz;
-  req.shaft_shift_rad = o.shaft_shift_deg * std::numbers::pi / 180.0;
+  req.shaft_shift_rad = o.shaft_shift_deg * units::kDeg;
   req.shaft_shift_run = o.shaft_shift_run;
   req.outlier_fraction = o.outliers;
   if (o.mesh != "fibonacci" && o.mesh != "geodesic")
