@@ -5,6 +5,7 @@
 #include <numbers>
 
 #include "core/units.h"
+#include "sim/mma8451q.h"
 
 namespace plumb::sim {
 namespace {
@@ -284,6 +285,8 @@ SensorParams unit_for(const SimulationRequest& request) {
       return sign_scale_profile(request.seed);
     case Profile::kColored:
       return colored_profile(request.seed);
+    case Profile::kMma8451q:
+      return mma8451q_profile(request.seed);
   }
   PLUMB_CHECK(false && "unknown profile");
   return {};

@@ -31,7 +31,9 @@ namespace plumb::sim {
 enum class RigKind { kSphere, kCircles, kStream };
 // The unit's design (sim/sensor.h): the paper's MMA8453Q, a perfect one, or one of the four
 // other designs (docs/simulator.md, "Other sensor designs").
-enum class Profile { kPaper, kIdeal, kFineRipple, kCrossAxis, kSignScale, kColored };
+// The unit's physics: the paper's MMA8453Q (paper_profile), an ideal one, the other sensor
+// designs of sensor.h, and the MMA8451Q (mma8451q.h, the 14-bit part).
+enum class Profile { kPaper, kIdeal, kFineRipple, kCrossAxis, kSignScale, kColored, kMma8451q };
 // The two-axis rig's mesh: the Fibonacci lattice (exactly `points` points) or the icosahedral
 // geodesic dome with the frequency ν whose 10ν² + 2 vertices are nearest to `points`.
 enum class Mesh { kFibonacci, kGeodesic };

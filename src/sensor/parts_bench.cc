@@ -1,0 +1,167 @@
+// The accelerometer parts a node can carry (issue 16), one table: for each part, its noise per
+// 0.1 s bin, the error of one live bin's calibrated direction and of a 1 s average, split into
+// the part the bin's noise contributes (measured: the calibrated bin against the same
+// calibration applied to the unit's noise-free expectation) and the calibration's own error
+// against the truth (measured on noise-free held-out directions, sensor::heldout_errors); the
+// total is their quadrature sum (the two are independent). Each part is calibrated by the
+// default fit from its own simulated rigs (10,000 sphere + 4 × 720 circle bins of 400 samples).
+//
+// The threshold it exits non-zero on: each part's measured noise per bin within 30 % of what
+// its datasheet noise density predicts (MMA8451Q: 99 µg/√Hz over 400 Hz, 80 samples), and the
+// MMA8451Q's noise part below the MMA8453Q's.
+//
+//   parts_bench [--quick]
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <vector>
+
+#include "core/units.h"
+#include "sensor/calibration.h"
+#include "sensor/fit.h"
+#include "sensor/sim_readings.h"
+#include "sim/mma8451q.h"
+#include "sim/rigs.h"
+#include "sim/sensor.h"
+#include "sim/simulate.h"
+
+namespace {
+
+namespace sim = plumb::sim;
+using plumb::sensor::Calibration;
+using plumb::sensor::FitInput;
+using plumb::sensor::FitOptions;
+using plumb::units::kArcsec;
+
+constexpr int kBinSamples = 80;  // 0.1 s at 800 Hz, the node's default bin
+constexpr int kBinsPerSecond = 10;
+
+struct Part {
+  const char* name;
+  sim::Profile profile;
+  // The datasheet's white noise of one bin mean per axis, g (0: quantisation-limited, no
+  // datasheet figure to hold it to).
+  double datasheet_bin_sigma_g;
+};
+
+sim::Simulation run_sim(sim::RigKind kind, int points, sim::Profile profile) {
+  sim::SimulationRequest req;
+  req.kind = kind;
+  req.profile = profile;
+  req.points = points;
+  req.seed = 7;
+  req.temp_c = 20;
+  auto s = sim::simulate(req);
+  if (!s.ok()) {
+    std::fprintf(stderr, "simulate: %s\n", s.status().message().c_str());
+    std::exit(1);
+  }
+  return std::move(s).value();
+}
+
+double angle(const Eigen::RowVector3d& a, const Eigen::RowVector3d& b) {
+  return std::atan2(a.cross(b).norm(), a.dot(b));
+}
+
+struct Live {
+  double bin_sigma_g = 0;    // per-axis scatter of a bin mean about its expectation, g
+  double bin_noise_rad = 0;  // RMS direction error one bin's noise causes
+  double second_noise_rad = 0;
+};
+
+// Live bins at `attitudes` held-out directions, 1 s (10 bins) at each, through the calibration.
+Live live_noise(const Calibration& cal, const sim::SensorParams& unit, int attitudes) {
+  sim::SensorSimulator node(unit, 99);
+  const Eigen::Matrix3d twist = sim::rotation(Eigen::Vector3d(3, 1, 2).normalized(), 0.61);
+  double s2 = 0, b2 = 0, m2 = 0;
+  int axes = 0, bins = 0, seconds = 0;
+  for (const auto& d : sim::fibonacci_sphere(attitudes)) {
+    const Eigen::RowVector3d f = d * twist.transpose();
+    const Eigen::RowVector3d expected = node.expected_g(f, 20.0);
+    const Eigen::RowVector3d a0 = cal.apply(expected, 20.0);
+    Eigen::RowVector3d second = Eigen::RowVector3d::Zero();
+    for (int k = 0; k < kBinsPerSecond; ++k) {
+      sim::BinAccumulator acc(unit.counts_per_g);
+      for (int i = 0; i < kBinSamples; ++i) {
+        const sim::RawSample s = node.sample(f, 20.0);
+        acc.add_counts(s.counts);
+        acc.add_temps(s.temp_lo_c, s.temp_hi_c);
+      }
+      const sim::Bin bin = acc.finish();
+      s2 += (bin.mean_g - expected).squaredNorm();
+      axes += 3;
+      const double e = angle(cal.apply(bin.mean_g, 20.0), a0);
+      b2 += e * e;
+      ++bins;
+      second += bin.mean_g / kBinsPerSecond;
+    }
+    const double e = angle(cal.apply(second, 20.0), a0);
+    m2 += e * e;
+    ++seconds;
+  }
+  return {std::sqrt(s2 / axes), std::sqrt(b2 / bins), std::sqrt(m2 / seconds)};
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const bool quick = argc > 1 && std::strcmp(argv[1], "--quick") == 0;
+  const int n_sphere = quick ? 3000 : 10000;
+  const int n_circle = quick ? 360 : 720;
+  const int attitudes = quick ? 200 : 1000;
+  const Part parts[] = {
+      {"MMA8453Q (paper unit)", sim::Profile::kPaper, 0},
+      {"MMA8451Q", sim::Profile::kMma8451q,
+       sim::mma8451q_sample_noise_g(800) / std::sqrt(double{kBinSamples})},
+  };
+  std::printf(
+      "== accelerometer parts: calibrated from %d sphere + 4 x %d circle bins (seed 7, 20 C); "
+      "live bins of %d samples at %d held-out attitudes, 1 s each\n",
+      n_sphere, n_circle, kBinSamples, attitudes);
+  std::printf(
+      "| sensor | noise per 0.1 s bin | live error per bin | live error, 1 s average | "
+      "calibration error against truth |\n|---|---|---|---|---|\n");
+  int missed = 0;
+  double noise_rad[2] = {0, 0};
+  for (size_t p = 0; p < std::size(parts); ++p) {
+    const Part& part = parts[p];
+    sim::Simulation sphere = run_sim(sim::RigKind::kSphere, n_sphere, part.profile);
+    sim::Simulation circles = run_sim(sim::RigKind::kCircles, n_circle, part.profile);
+    FitInput in;
+    in.sphere = plumb::sensor::sim_readings(sphere.data, false);
+    in.circles = plumb::sensor::sim_readings(circles.data, true);
+    auto r = plumb::sensor::fit_calibration(in, FitOptions{});
+    if (!r.ok()) {
+      std::printf("| %s | fit FAILED: %s |\n", part.name, r.status().message().c_str());
+      ++missed;
+      continue;
+    }
+    const Calibration& cal = r->calibration;
+    double c2 = 0;
+    const auto held = plumb::sensor::heldout_errors(cal, sphere.unit, {20}, quick ? 2000 : 6000);
+    for (const auto& h : held) c2 += h.error_rad * h.error_rad;
+    const double cal_rad = std::sqrt(c2 / held.size());
+    const Live live = live_noise(cal, sphere.unit, attitudes);
+    noise_rad[p] = live.bin_noise_rad;
+    auto total = [&](double noise) { return std::hypot(noise, cal_rad) / kArcsec; };
+    std::printf(
+        "| %s | %.2e g per axis | %.1f\" (noise %.1f\") | %.1f\" (noise %.1f\") | %.1f\" |\n",
+        part.name, live.bin_sigma_g, total(live.bin_noise_rad), live.bin_noise_rad / kArcsec,
+        total(live.second_noise_rad), live.second_noise_rad / kArcsec, cal_rad / kArcsec);
+    if (part.datasheet_bin_sigma_g > 0) {
+      const double ratio = live.bin_sigma_g / part.datasheet_bin_sigma_g;
+      std::printf("    %s: bin noise %.2e g against the datasheet's %.2e g (ratio %.2f)%s\n",
+                  part.name, live.bin_sigma_g, part.datasheet_bin_sigma_g, ratio,
+                  std::abs(ratio - 1) > 0.3 ? "  MISSED (within 30 %)" : "");
+      if (std::abs(ratio - 1) > 0.3) ++missed;
+    }
+  }
+  if (!(noise_rad[1] < noise_rad[0])) {
+    std::printf("MISSED: the MMA8451Q's noise part is not below the MMA8453Q's\n");
+    ++missed;
+  }
+  std::printf(missed ? "parts_bench: %d check(s) missed\n" : "parts_bench: all checks met\n",
+              missed);
+  return missed ? 1 : 0;
+}
