@@ -427,7 +427,7 @@ TEST(DaqEndToEnd, CalibratedAndPointingColumns) {
         dir / "daq.log");
     ASSERT_EQ(daq.wait(20s), 0) << slurp(dir / "daq.log");
     plumb::io::CsvTable t = plumb::io::read_csv(out);
-    size_t tube_rows = 0, full = 0;
+    size_t tube_rows = 0, full = 0, unpaired = 0;
     long first_seq = -1;
     double err2 = 0;
     for (size_t r = 0; r < t.rows(); ++r) {
@@ -443,6 +443,14 @@ TEST(DaqEndToEnd, CalibratedAndPointingColumns) {
         continue;
       }
       ++tube_rows;
+      // A tube bin that no hour bin pairs with (the DAQ's wall-clock bin times, on a machine so
+      // loaded that their uncertainty outgrows half a period) is solved from the tube alone:
+      // ambiguous, and said so, never a quiet wrong position. Such rows must stay rare.
+      if (t.text(r, t.require("hour_seq")).empty()) {
+        ++unpaired;
+        EXPECT_NE(t.text(r, t.require("flag")), "ok") << "row " << r;
+        continue;
+      }
       EXPECT_EQ(t.text(r, t.require("flag")), "ok");
       EXPECT_EQ(t.text(r, t.require("horizon")), limit_deg > true_alt_deg ? "below" : "ok");
       // The nodes were powered together: bin k of one ends with bin k of the other. The first
@@ -472,14 +480,15 @@ TEST(DaqEndToEnd, CalibratedAndPointingColumns) {
       full += bins >= 10;
     }
     EXPECT_GT(tube_rows, 20u);
+    EXPECT_LE(unpaired * 10, tube_rows) << unpaired << " of " << tube_rows << " tube bins unpaired";
     EXPECT_GT(full, 3u);
     // And as a whole: the RMS within one σ of the geometry's bound (and the reference's error).
-    EXPECT_LT(std::sqrt(err2 / double(tube_rows)), per_bin + reference);
+    EXPECT_LT(std::sqrt(err2 / double(tube_rows - unpaired)), per_bin + reference);
     std::printf(
-        "[ measured ] plumb daq --model, %zu tube bins: error RMS %.1f\" (bound on the RMS "
-        "%.1f\", on one bin %.1f\")\n",
-        tube_rows, std::sqrt(err2 / double(tube_rows)) / kArcsec, (per_bin + reference) / kArcsec,
-        (5 * per_bin + reference) / kArcsec);
+        "[ measured ] plumb daq --model, %zu tube bins (%zu unpaired): error RMS %.1f\" (bound "
+        "on the RMS %.1f\", on one bin %.1f\")\n",
+        tube_rows, unpaired, std::sqrt(err2 / double(tube_rows - unpaired)) / kArcsec,
+        (per_bin + reference) / kArcsec, (5 * per_bin + reference) / kArcsec);
   }
 }
 

@@ -40,14 +40,15 @@ const std::vector<std::pair<std::string, sim::Profile>> kProfiles = {
     {"fine-ripple", sim::Profile::kFineRipple},
     {"cross-axis", sim::Profile::kCrossAxis},
     {"sign-scale", sim::Profile::kSignScale},
-    {"colored", sim::Profile::kColored}};
+    {"colored", sim::Profile::kColored},
+    {"mma8451q", sim::Profile::kMma8451q}};
 
 sim::Profile profile_named(const std::string& name) {
   for (const auto& [n, p] : kProfiles)
     if (n == name) return p;
   throw CommandError(
-      "--profile must be 'paper', 'ideal', 'fine-ripple', 'cross-axis', 'sign-scale' or "
-      "'colored', got '" +
+      "--profile must be 'paper', 'ideal', 'fine-ripple', 'cross-axis', 'sign-scale', "
+      "'colored' or 'mma8451q', got '" +
       name + "'");
 }
 
@@ -120,8 +121,9 @@ const bool registered = register_command(
       app.add_option("--profile", o->profile,
                      "the unit's design: paper (a paper-like MMA8453Q), ideal, fine-ripple "
                      "(12-bit, non-linearity finer than the paper's table), cross-axis (16-bit, "
-                     "channels mix), sign-scale (14-bit, gain differs for w<0 and w>0) or "
-                     "colored (14-bit, offsets wander with time)")
+                     "channels mix), sign-scale (14-bit, gain differs for w<0 and w>0), "
+                     "colored (14-bit, offsets wander with time) or mma8451q (the 14-bit "
+                     "MMA8451Q, its datasheet's noise)")
           ->capture_default_str();
       app.add_option("--out", o->out, "output CSV ('-' for standard output)")->required();
       app.add_option("--truth", o->truth, "truth CSV: the true specific force per row");

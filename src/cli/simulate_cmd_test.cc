@@ -104,8 +104,11 @@ TEST_F(SimulateCmd, CirclesAndStream) {
 // Each other design by its name; the raw stream shows its converter: counts / counts_per_g,
 // finer than the MMA8453Q's 1/256 g.
 TEST_F(SimulateCmd, OtherDesignsByName) {
-  const std::pair<const char*, double> designs[] = {
-      {"fine-ripple", 1024}, {"cross-axis", 16384}, {"sign-scale", 2048}, {"colored", 4096}};
+  const std::pair<const char*, double> designs[] = {{"fine-ripple", 1024},
+                                                    {"cross-axis", 16384},
+                                                    {"sign-scale", 2048},
+                                                    {"colored", 4096},
+                                                    {"mma8451q", 4096}};
   for (const auto& [name, counts_per_g] : designs) {
     const Outcome r = run_plumb(std::string("simulate stream --points 1 --seed 2 --profile ") +
                                 name + " --out " + path("d.csv"));
@@ -141,7 +144,7 @@ TEST_F(SimulateCmd, BadArgumentsGiveClearErrorsAndTouchNothing) {
   EXPECT_EQ(r.status, 1);
   EXPECT_EQ(r.err,
             "plumb simulate: --profile must be 'paper', 'ideal', 'fine-ripple', 'cross-axis', "
-            "'sign-scale' or 'colored', got 'bogus'\n");
+            "'sign-scale', 'colored' or 'mma8451q', got 'bogus'\n");
   EXPECT_FALSE(fs::exists(path("o.csv")));
 
   r = run_plumb("simulate sphere --points 5 --seed 1 --shaft-shift-deg 1 --out " + path("o.csv"));
