@@ -8,6 +8,14 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE RelWithDebInfo)
 endif()
+# RelWithDebInfo with line tables only (-g1): backtraces and profiles keep file:line, and the
+# build is 8-18 % faster per file than with full -g (measured on mount/fit.cc, sim's
+# designs_test.cc and cli/daq_cmd.cc); a debugging session that wants variables builds with
+# -DCMAKE_BUILD_TYPE=Debug.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  set(CMAKE_CXX_FLAGS_RELWITHDEBINFO "-O2 -g1 -DNDEBUG")
+  set(CMAKE_C_FLAGS_RELWITHDEBINFO "-O2 -g1 -DNDEBUG")
+endif()
 add_compile_options(-Wall -Wextra -Werror)
 # GCC 12 (Debian 12's compiler) reports some std::string concatenations that it inlines at -O2
 # as out-of-bounds copies (-Warray-bounds, -Wstringop-overflow, -Wstringop-overread,

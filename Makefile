@@ -1,5 +1,5 @@
 # plumb: top-level entry points. Every target first installs missing Debian packages.
-#   make          build everything (build/plumb is the command line)
+#   make          build everything but the benchmarks (build/plumb is the command line)
 #   make test     build and run every test
 #   make bench    build and run the benchmarks (accuracy and speed figures)
 #   make demo     the paper's whole procedure on the built-in simulator
@@ -54,6 +54,7 @@ bench-deps: deps
 	@bash scripts/install-deps.sh bench
 
 bench: build bench-deps $(BENCH_STEPS)
+	@cmake --build $(BUILD) -j $(JOBS) --target plumb_benches
 	@for b in $(BUILD)/bench/*; do [ -x "$$b" ] || continue; echo "== $$(basename $$b)"; "$$b" || exit 1; done
 
 demo: demo-build $(DEMO_STEPS)

@@ -3,7 +3,7 @@
 # One folder, one module. In src/<name>/:
 #   *.cc            (not *_test.cc, *_bench.cc, *_main.cc) -> static library plumb_<name>
 #   *_test.cc       -> one GoogleTest executable plumb_<name>_test, registered with CTest
-#   *_bench.cc      -> one executable per file in build/bench/, run by `make bench`;
+#   *_bench.cc      -> one executable per file in build/bench/, built and run by `make bench`;
 #                      each defines its own main (Google Benchmark or a figures report)
 # Headers are included as "<name>/<file>.h" (src/ is the include root).
 # Precompiled headers: the heavy third-party headers (the standard library, Eigen, GoogleTest,
@@ -22,6 +22,10 @@ if(PLUMB_PCH)
   target_precompile_headers(plumb_pch_test PRIVATE ${CMAKE_SOURCE_DIR}/cmake/pch/test.h)
 endif()
 set(PLUMB_NO_PCH_MODULES firmware protocol)
+
+# The benchmarks are not part of the default build (`make`, `make test`): `make bench` builds
+# them through this target.
+add_custom_target(plumb_benches)
 
 function(plumb_module)
   cmake_parse_arguments(ARG "" "NAME" "DEPS;TEST_DEPS" ${ARGN})
@@ -79,6 +83,8 @@ function(plumb_module)
     endif()
     target_compile_definitions(${stem} PRIVATE
       PLUMB_SOURCE_DIR="${CMAKE_SOURCE_DIR}" PLUMB_BINARY_DIR="${CMAKE_BINARY_DIR}")
-    set_target_properties(${stem} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
+    set_target_properties(${stem} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench
+                                             EXCLUDE_FROM_ALL TRUE)
+    add_dependencies(plumb_benches ${stem})
   endforeach()
 endfunction()

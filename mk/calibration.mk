@@ -6,6 +6,7 @@
 
 .PHONY: calibration-demo
 calibration-demo: build
+	@cmake --build $(BUILD) -j $(JOBS) --target calibration_bench
 	@echo "== calibration demo: simulate, calibrate, apply, check against truth"
 	@d=$(BUILD)/demo-calibration; mkdir -p $$d && \
 	$(BUILD)/plumb simulate sphere --points 10000 --seed 7 --out $$d/sphere.csv --truth $$d/sphere_truth.csv && \

@@ -297,7 +297,6 @@ void SimBus::run_connection(int fd, int listen_fd) {
     if (!to_master.empty()) next = std::min(next, to_master.front().end_s);
     // Held master-paced time moves again only with the master's next word: wait for it (5 ms
     // at a time, to see the listening socket and stop()).
-    if (held(t) && next > t) next = t;
     auto wait_ns = held(t) ? int64_t{5'000'000}
                            : static_cast<int64_t>((next - unheld_s()) / config_.speed * 1e9);
     ready = wait_ns > 0 ? wait_any(fd, listen_fd, stop_pipe_[0], wait_ns) : 3u;
