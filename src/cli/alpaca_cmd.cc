@@ -64,16 +64,7 @@ struct Options {
   double duration_s = 0;
 };
 
-std::string timestamp() {
-  std::time_t t = std::time(nullptr);
-  char buf[32];
-  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&t));
-  return buf;
-}
-
-void log_line(const std::string& line) {
-  std::fprintf(stderr, "%s plumb alpaca: %s\n", timestamp().c_str(), line.c_str());
-}
+void log_line(const std::string& line) { cli::log_line("alpaca", line); }
 
 // What makes this installation's device IDs its own and keeps them across restarts: the
 // machine's id (else its host name), the bridge and the tube node.

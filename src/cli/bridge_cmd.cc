@@ -33,16 +33,7 @@ struct Options {
   std::string port_file;
 };
 
-std::string timestamp() {
-  std::time_t t = std::time(nullptr);
-  char buf[32];
-  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&t));
-  return buf;
-}
-
-void log_line(const std::string& line) {
-  std::fprintf(stderr, "%s plumb bridge: %s\n", timestamp().c_str(), line.c_str());
-}
+void log_line(const std::string& line) { cli::log_line("bridge", line); }
 
 void log_counters(const std::string& json_text) {
   nlohmann::json j = nlohmann::json::parse(json_text);

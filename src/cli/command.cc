@@ -1,6 +1,7 @@
 #include "cli/command.h"
 
 #include <cstdio>
+#include <ctime>
 #include <map>
 #include <memory>
 #include <vector>
@@ -9,6 +10,14 @@
 #include "io/csv.h"
 
 namespace plumb::cli {
+
+void log_line(const char* command, const std::string& line) {
+  std::time_t t = std::time(nullptr);
+  char stamp[32];
+  std::strftime(stamp, sizeof stamp, "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&t));
+  std::fprintf(stderr, "%s plumb %s: %s\n", stamp, command, line.c_str());
+}
+
 namespace {
 
 struct Entry {

@@ -39,6 +39,10 @@ class CommandError : public std::runtime_error {
 
 bool register_command(std::string name, std::string help, Setup setup);
 
+// One line of a long-running command's log on standard error: UTC timestamp, "plumb <command>:",
+// the text (plumb bridge, plumb alpaca).
+void log_line(const char* command, const std::string& line);
+
 // Builds the whole `plumb` application, parses argv, runs the chosen command.
 int run_main(int argc, char** argv);
 

@@ -42,33 +42,17 @@ struct UnitFit {
   sensor::Calibration cal;
 };
 
-inline sim::Simulation simulate_or_die(sim::RigKind kind, sim::Profile profile, int points,
-                                       double temp_c, uint64_t seed) {
-  sim::SimulationRequest req;
-  req.kind = kind;
-  req.profile = profile;
-  req.points = points;
-  req.seed = seed;
-  req.temp_c = temp_c;
-  auto s = sim::simulate(req);
-  if (!s.ok()) {
-    std::fprintf(stderr, "simulate: %s\n", s.status().message().c_str());
-    std::abort();
-  }
-  return std::move(s).value();
-}
-
 inline Result<UnitFit> fit_sim_unit(sim::Profile profile, uint64_t seed, const SimFitSize& size) {
   const sim::Simulation sphere =
-      simulate_or_die(sim::RigKind::kSphere, profile, size.sphere, 20, seed);
+      sensor::simulate_or_die(sim::RigKind::kSphere, profile, size.sphere, 20, seed);
   const sim::Simulation circles =
-      simulate_or_die(sim::RigKind::kCircles, profile, size.circle, 20, seed);
+      sensor::simulate_or_die(sim::RigKind::kCircles, profile, size.circle, 20, seed);
   sensor::FitInput in;
   in.sphere = sensor::sim_readings(sphere.data, false);
   in.circles = sensor::sim_readings(circles.data, true);
   if (size.cold > 0) {
     const sim::Simulation cold =
-        simulate_or_die(sim::RigKind::kSphere, profile, size.cold, 8, seed);
+        sensor::simulate_or_die(sim::RigKind::kSphere, profile, size.cold, 8, seed);
     const auto extra = sensor::sim_readings(cold.data, false);
     in.sphere.insert(in.sphere.end(), extra.begin(), extra.end());
   }

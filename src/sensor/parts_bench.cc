@@ -45,21 +45,6 @@ struct Part {
   double datasheet_bin_sigma_g;
 };
 
-sim::Simulation run_sim(sim::RigKind kind, int points, sim::Profile profile) {
-  sim::SimulationRequest req;
-  req.kind = kind;
-  req.profile = profile;
-  req.points = points;
-  req.seed = 7;
-  req.temp_c = 20;
-  auto s = sim::simulate(req);
-  if (!s.ok()) {
-    std::fprintf(stderr, "simulate: %s\n", s.status().message().c_str());
-    std::exit(1);
-  }
-  return std::move(s).value();
-}
-
 double angle(const Eigen::RowVector3d& a, const Eigen::RowVector3d& b) {
   return std::atan2(a.cross(b).norm(), a.dot(b));
 }
@@ -126,8 +111,10 @@ int main(int argc, char** argv) {
   double noise_rad[2] = {0, 0};
   for (size_t p = 0; p < std::size(parts); ++p) {
     const Part& part = parts[p];
-    sim::Simulation sphere = run_sim(sim::RigKind::kSphere, n_sphere, part.profile);
-    sim::Simulation circles = run_sim(sim::RigKind::kCircles, n_circle, part.profile);
+    sim::Simulation sphere =
+        plumb::sensor::simulate_or_die(sim::RigKind::kSphere, part.profile, n_sphere, 20, 7);
+    sim::Simulation circles =
+        plumb::sensor::simulate_or_die(sim::RigKind::kCircles, part.profile, n_circle, 20, 7);
     FitInput in;
     in.sphere = plumb::sensor::sim_readings(sphere.data, false);
     in.circles = plumb::sensor::sim_readings(circles.data, true);

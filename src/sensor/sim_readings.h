@@ -6,6 +6,8 @@
 #pragma once
 
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <vector>
 
 #include "mount/rotation.h"
@@ -16,6 +18,24 @@
 #include "sim/simulate.h"
 
 namespace plumb::sensor {
+
+// A rig run (sim::simulate) that must succeed, for the benches and tests: the simulator's
+// message and abort otherwise (a bad request there is a programming error).
+inline sim::Simulation simulate_or_die(sim::RigKind kind, sim::Profile profile, int points,
+                                       double temp_c, uint64_t seed) {
+  sim::SimulationRequest req;
+  req.kind = kind;
+  req.profile = profile;
+  req.points = points;
+  req.seed = seed;
+  req.temp_c = temp_c;
+  auto s = sim::simulate(req);
+  if (!s.ok()) {
+    std::fprintf(stderr, "simulate: %s\n", s.status().message().c_str());
+    std::abort();
+  }
+  return std::move(s).value();
+}
 
 // One Reading per row of a sphere or circles table (columns x,y,z, sx,sy,sz, n, temp, and run
 // for circles; docs/formats.md), through bin_reading.
