@@ -35,9 +35,9 @@ fw_mcu_flags = $(if $(filter atmega328p,$(1)),-mrelax -DF_CPU=$(FW_328P_F_CPU) \
   -DPLUMB_IL_PORT=$(FW_328P_IL_PORT) -DPLUMB_IL_BIT=$(FW_328P_IL_BIT),-DF_CPU=7372800UL)
 fw_boot_start = $(if $(filter atmega328p,$(1)),0x7800,0x1800)
 FW_PROTOCOL_SRC := src/protocol/crc16.cc src/protocol/wire.cc src/protocol/frame.cc
-FW_APP_SRC := $(FW_PROTOCOL_SRC) src/firmware/app/binning.cc src/firmware/app/bin_queue.cc \
-  src/firmware/app/eeprom_layout.cc src/firmware/app/interlock.cc src/firmware/app/node.cc \
-  src/firmware/hal/avr/avr_eeprom.cc src/firmware/hal/avr/avr_hal.cc src/firmware/hal/avr/main.cc
+# Every source in app/ and hal/avr/ goes into the node image (a new file there needs no edit here).
+FW_APP_SRC := $(FW_PROTOCOL_SRC) $(sort $(wildcard src/firmware/app/*.cc)) \
+  $(sort $(wildcard src/firmware/hal/avr/*.cc))
 FW_BOOT_SRC := $(FW_PROTOCOL_SRC) src/firmware/app/eeprom_layout.cc \
   src/firmware/hal/avr/avr_eeprom.cc src/firmware/boot/boot.cc
 FW_HEADERS := $(wildcard src/protocol/*.h src/firmware/app/*.h src/firmware/hal/avr/*.h)
