@@ -41,7 +41,7 @@ include(cmake/Plumb.cmake)
 
 # Each subsystem lives in src/<name>/ with its own CMakeLists.txt calling plumb_module().
 # The command line comes last: it links every module that exists.
-foreach(module core io protocol firmware sensor astro fits mount rig sim fil bus daq simnode live interlock campaign plot indi alpaca)
+foreach(module core io protocol firmware sensor astro fits mount rig sim fil bus daq simnode live interlock campaign selfcal plot indi alpaca)
   if(EXISTS ${CMAKE_SOURCE_DIR}/src/${module}/CMakeLists.txt)
     add_subdirectory(src/${module})
   endif()

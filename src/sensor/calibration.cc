@@ -194,7 +194,17 @@ std::vector<std::string> Calibration::parameter_names() const {
 // Eqs. 8–12: the table term C_L·(R − t/Δ) + C_R·(t/Δ − L) of Eq. 8 (Eq. 9, Eq. 10 for the y
 // and z channels), with L = floor(t/Δ) of Eq. 11, clamped so that |t| > 1 extrapolates the
 // outermost interval, and R = L + 1 of Eq. 12.
+// With a covered interval, t is first held inside it (the table is constant beyond the edge,
+// and so has no slope there).
 double Calibration::table_value(int axis, double t, double* slope, int* left, double* frac) const {
+  bool held = false;
+  if (covered_) {
+    const Interval& c = (*covered_)[axis];
+    if (t < c[0] || t > c[1]) {
+      t = std::clamp(t, c[0], c[1]);
+      held = true;
+    }
+  }
   double s = t * n_inter_;  // t / Δ
   int l = static_cast<int>(std::floor(s));
   if (l < -n_inter_) l = -n_inter_;
@@ -202,7 +212,7 @@ double Calibration::table_value(int axis, double t, double* slope, int* left, do
   double f = s - l;
   const auto& c = table_[axis];
   double cl = c[l + n_inter_], cr = c[l + 1 + n_inter_];
-  *slope = (cr - cl) * n_inter_;
+  *slope = held ? 0.0 : (cr - cl) * n_inter_;
   *left = l + n_inter_;
   *frac = f;
   return cl * (1 - f) + cr * f;
@@ -270,6 +280,26 @@ Eigen::RowVector3d Calibration::apply_sparse(const Eigen::RowVector3d& raw, doub
   }
   jac->count = c;
   return out;
+}
+
+void Calibration::set_covered(std::optional<std::array<Interval, 3>> covered) {
+  if (covered)
+    for (const Interval& c : *covered) PLUMB_CHECK(c[0] <= c[1]);
+  covered_ = covered;
+}
+
+Eigen::RowVector3d Calibration::table_input(const Eigen::RowVector3d& raw) const {
+  const Eigen::RowVector3d u = (raw - raw_offset_).cwiseQuotient(raw_scale_);
+  if (order_ == TableOrder::kAfterAffine && n_inter_ > 0) return u + u * A_ + d_;  // Eq. 3
+  return u;
+}
+
+bool Calibration::covers(const Eigen::RowVector3d& raw) const {
+  if (!covered_) return true;
+  const Eigen::RowVector3d t = table_input(raw);
+  for (int k = 0; k < 3; ++k)
+    if (!(t(k) >= (*covered_)[k][0] && t(k) <= (*covered_)[k][1])) return false;
+  return true;
 }
 
 Eigen::RowVector3d Calibration::apply(const Eigen::RowVector3d& raw, double temp_c) const {

@@ -196,6 +196,24 @@ class Calibration {
   // files: kUnknown). Not used by apply(): the programs check it against their data's.
   SensorType sensor = SensorType::kUnknown;
 
+  // --- the covered region (file key "covered"; absent in older files and rig calibrations:
+  // nullopt, everything is covered). Per axis, the interval [lo, hi] of the table input
+  // (table_input()) that the calibrating readings spanned. A calibration made where the sensor
+  // never sees the whole sphere (on an equatorial mount the tube sensor's channel along the
+  // declination axis stays within ±cos φ; docs/calibration.md, "Self-calibration on the
+  // mount") sets it: apply() then holds each table at its value at the interval's edge instead
+  // of extrapolating it, and covers() says whether a reading lies inside.
+  using Interval = std::array<double, 2>;
+  void set_covered(std::optional<std::array<Interval, 3>> covered);
+  const std::optional<std::array<Interval, 3>>& covered() const { return covered_; }
+  // The table input of a reading per axis (dimensionless, about ±1 at rest): the pre-scaled
+  // channel u = (raw − offset)/scale for TableOrder::kBeforeAffine or without tables, the
+  // affine output v = u + u·A + d (Eq. 3) for kAfterAffine.
+  Eigen::RowVector3d table_input(const Eigen::RowVector3d& raw) const;
+  // Whether every axis's table input lies inside the covered interval (true when none is
+  // recorded). Cheap: a pre-scale (and the affine step), six comparisons; allocation-free.
+  bool covers(const Eigen::RowVector3d& raw) const;
+
   // 1σ angular error of the calibrated direction of one reading that the calibration's own
   // uncertainty causes (the reading's noise is not included), radians:
   // √(tr(P·J·Cov·Jᵀ·P) + 2·model_sigma_g²), J = ∂a/∂p at this reading, P = I − âᵀâ (the part
@@ -224,6 +242,7 @@ class Calibration {
   Eigen::RowVector3d dd_;
   std::optional<Site> cal_site_;
   double gravity_scale_ = 1;
+  std::optional<std::array<Interval, 3>> covered_;
 };
 
 // The calibration file (docs/formats.md): versioned JSON text.

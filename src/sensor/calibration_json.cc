@@ -208,6 +208,11 @@ std::string calibration_to_json(const Calibration& cal) {
   else
     j["uncertainty_1sigma"] = nullptr;
   j["model_sigma_g"] = cal.model_sigma_g;
+  if (cal.covered()) {  // absent when everything is covered (rig calibrations)
+    json c = json::array();
+    for (const Calibration::Interval& i : *cal.covered()) c.push_back({i[0], i[1]});
+    j["covered"] = c;
+  }
   j["fit"] = stats_json(cal.stats);
   const int np = cal.parameter_count();
   const bool with_correlation = cal.sigma.size() == np && cal.covariance.rows() == np &&
@@ -314,6 +319,21 @@ Result<Calibration> parse_calibration_json(std::string_view text) {
     if (j.contains("model_sigma_g")) {
       cal.model_sigma_g = num(j["model_sigma_g"], "model_sigma_g");
       if (!(cal.model_sigma_g >= 0)) throw Bad{"'model_sigma_g' must be 0 or positive"};
+    }
+    if (j.contains("covered") && !j["covered"].is_null()) {  // absent: everything is covered
+      const json& c = j["covered"];
+      const char* form =
+          "'covered' must be [[LO, HI], [LO, HI], [LO, HI]] (the table input's "
+          "interval per axis, LO <= HI), or absent";
+      if (!c.is_array() || c.size() != 3) throw Bad{form};
+      std::array<Calibration::Interval, 3> cov;
+      for (size_t k = 0; k < 3; ++k) {
+        if (!c[k].is_array() || c[k].size() != 2) throw Bad{form};
+        const std::string where = "covered[" + std::to_string(k) + "]";
+        cov[k] = {num(c[k][0], where + "[0]"), num(c[k][1], where + "[1]")};
+        if (!(cov[k][0] <= cov[k][1])) throw Bad{std::string(form) + "; " + where + " is not"};
+      }
+      cal.set_covered(cov);
     }
     if (j.contains("fit") && j["fit"].is_object()) {
       const json& f = j["fit"];
