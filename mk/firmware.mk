@@ -1,17 +1,20 @@
 # The node firmware's AVR images, their size and stack checks, and the frame-parser fuzzer.
-#   make firmware         build/firmware/{node,boot}-{atmega8535,atmega8,atmega328p}.elf (+ .hex),
-#                         and node-{atmega8,atmega328p}-v2.elf (patch version 1, for the upgrade
-#                         tests)
+#   make firmware         build/firmware/{node,boot}-{atmega8535,atmega8,atmega328p,atmega16}.elf
+#                         (+ .hex), and node-{atmega8,atmega328p}-v2.elf (patch version 1, for
+#                         the upgrade tests). atmega16: the ATmega16A, the 8535's pin-compatible
+#                         successor, with the horizon interlock (the 8535 has no room for it)
 #   make firmware-check   fails when an image exceeds its target's budget: the application
 #                         reaches the boot section, the bootloader exceeds it, or static RAM plus
 #                         the worst-case stack (static analysis, src/firmware/tools/avr_stack.py)
-#                         exceeds 512 B (ATmega8535) or 2 KiB (ATmega328P); run by `make test`
+#                         exceeds 512 B (ATmega8535), 1 KiB (ATmega16A) or 2 KiB (ATmega328P);
+#                         run by `make test`
 # The ATmega328P image's RS485 direction pin: FW_328P_DE_PORT (a port letter) and FW_328P_DE_BIT,
 # default PD2 (Arduino D2), e.g. `make firmware FW_328P_DE_PORT=B FW_328P_DE_BIT=0` for D8; its
 # clock FW_328P_F_CPU (default 16 MHz, the Nano and the 5 V Pro Mini); its horizon interlock
-# output FW_328P_IL_PORT and FW_328P_IL_BIT, default PD3 (Arduino D3). The interlock
-# (src/firmware/app/interlock.cc) is built into the ATmega328P image only (build_config.h:
-# PLUMB_WITH_INTERLOCK); the 8 KiB images compile the file but link none of it.
+# output FW_328P_IL_PORT and FW_328P_IL_BIT, default PD3 (Arduino D3; PD3 on the ATmega16A
+# too). The interlock (src/firmware/app/interlock.cc) is built into the ATmega328P and ATmega16A
+# images (build_config.h: PLUMB_WITH_INTERLOCK); the 8 KiB images compile the file but link
+# none of it.
 #   make fuzz-frames      libFuzzer on the frame receiver and reply parser (short run); `make test`
 
 # Every rule that runs a tool (avr-g++, avr-objcopy, clang++) has `deps` as an order-only
@@ -27,13 +30,16 @@ FW_328P_F_CPU ?= 16000000UL
 FW_328P_IL_PORT ?= D
 FW_328P_IL_BIT ?= 3
 # Per target: the clock, and where the boot section starts (also kBootStart in build_config.h):
-# BOOTSZ = 00 on the 8 KiB parts (1024 words at 0x1800), BOOTSZ = 01 on the ATmega328P (1024
-# words at 0x7800).
-# -mrelax: the linker turns calls and jumps within reach into their 2-byte forms.
+# BOOTSZ = 00 on the 8 KiB parts (1024 words at 0x1800) and the ATmega16A (1024 words at
+# 0x3800), BOOTSZ = 01 on the ATmega328P (1024 words at 0x7800). The ATmega16A sits on the
+# 8535's board: its clock, pins and bootloader size.
+# -mrelax: the linker turns calls and jumps within reach into their 2-byte forms (the parts
+# beyond 8 KiB have 4-byte ones).
 fw_mcu_flags = $(if $(filter atmega328p,$(1)),-mrelax -DF_CPU=$(FW_328P_F_CPU) \
   -DPLUMB_DE_PORT=$(FW_328P_DE_PORT) -DPLUMB_DE_BIT=$(FW_328P_DE_BIT) \
-  -DPLUMB_IL_PORT=$(FW_328P_IL_PORT) -DPLUMB_IL_BIT=$(FW_328P_IL_BIT),-DF_CPU=7372800UL)
-fw_boot_start = $(if $(filter atmega328p,$(1)),0x7800,0x1800)
+  -DPLUMB_IL_PORT=$(FW_328P_IL_PORT) -DPLUMB_IL_BIT=$(FW_328P_IL_BIT),$(if $(filter \
+  atmega16,$(1)),-mrelax) -DF_CPU=7372800UL)
+fw_boot_start = $(if $(filter atmega328p,$(1)),0x7800,$(if $(filter atmega16,$(1)),0x3800,0x1800))
 FW_PROTOCOL_SRC := src/protocol/crc16.cc src/protocol/wire.cc src/protocol/frame.cc
 # Every source in app/ and hal/avr/ goes into the node image (a new file there needs no edit here).
 FW_APP_SRC := $(FW_PROTOCOL_SRC) $(sort $(wildcard src/firmware/app/*.cc)) \
@@ -41,7 +47,7 @@ FW_APP_SRC := $(FW_PROTOCOL_SRC) $(sort $(wildcard src/firmware/app/*.cc)) \
 FW_BOOT_SRC := $(FW_PROTOCOL_SRC) src/firmware/app/eeprom_layout.cc \
   src/firmware/hal/avr/avr_eeprom.cc src/firmware/boot/boot.cc
 FW_HEADERS := $(wildcard src/protocol/*.h src/firmware/app/*.h src/firmware/hal/avr/*.h)
-FW_MCUS := atmega8535 atmega8 atmega328p
+FW_MCUS := atmega8535 atmega8 atmega328p atmega16
 FW_IMAGES := $(foreach m,$(FW_MCUS),$(FW_OUT)/node-$(m).elf $(FW_OUT)/boot-$(m).elf) \
   $(FW_OUT)/node-atmega8-v2.elf $(FW_OUT)/node-atmega328p-v2.elf
 

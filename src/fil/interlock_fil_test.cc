@@ -1,5 +1,7 @@
-// The horizon interlock in the real ATmega328P image under simavr (docs/interlock.md,
-// docs/firmware-in-the-loop.md): the output pin (PD3) read from the simulated port, the
+// The horizon interlock in the real images under simavr (docs/interlock.md,
+// docs/firmware-in-the-loop.md), each test on the ATmega328P and on the ATmega16A (the 8535's
+// pin-compatible successor; the 8535 itself has no room for the interlock and simavr no core
+// for it): the output pin (PD3) read from the simulated port, the
 // virtual MMA8453Q driven by the sensor physics simulator (ideal unit, noise on) through
 // altitudes set by each test, faults injected between the firmware and the accelerometer.
 //   - the pin trips within one bin of the true altitude crossing limit + margin (a descent);
@@ -7,8 +9,8 @@
 //     with a corrupted one, and in the bootloader after the watchdog reset into it;
 //   - it holds its state through a silent bus and through corrupted frames;
 //   - the record is loaded, read back and verified over the bus; the ATmega8 image (the
-//     paper's node, no room for the interlock) answers with "unknown command", which the host
-//     names.
+//     simavr proxy of the paper's ATmega8535, no room for the interlock) answers with "unknown
+//     command", which the host names.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -61,10 +63,10 @@ std::vector<uint8_t> ideal_record() {
   return rec;
 }
 
-class InterlockFirmware : public ::testing::Test {
+class InterlockFirmwareRun : public ::testing::Test {
  protected:
   // Starts the node (with the record in EEPROM unless `record` is empty) and waits for boot.
-  void start(const std::vector<uint8_t>& record, const FilTarget& target = kFilAtmega328p) {
+  void start(const std::vector<uint8_t>& record, const FilTarget& target) {
     Result<FirmwareImages> images =
         find_firmware_images({std::string(PLUMB_BINARY_DIR) + "/firmware",
                               std::string(PLUMB_SOURCE_DIR) + "/build/firmware"},
@@ -124,7 +126,16 @@ class InterlockFirmware : public ::testing::Test {
   std::unique_ptr<SimavrMaster> master_;
 };
 
-TEST_F(InterlockFirmware, TripsWithinOneBinOfTheTrueCrossing) {
+// The tests of issue 15 §1, on each image that has the interlock.
+class InterlockFirmware : public InterlockFirmwareRun,
+                          public ::testing::WithParamInterface<FilTarget> {
+ protected:
+  void start(const std::vector<uint8_t>& record) {
+    InterlockFirmwareRun::start(record, GetParam());
+  }
+};
+
+TEST_P(InterlockFirmware, TripsWithinOneBinOfTheTrueCrossing) {
   // Level above the clearing altitude, then down through limit + margin at 2°/s (0.2° a bin,
   // eight times one bin's altitude noise).
   constexpr double kRateDegS = 2.0, kStartDeg = 13.0, kHoldS = 0.1;
@@ -146,9 +157,10 @@ TEST_F(InterlockFirmware, TripsWithinOneBinOfTheTrueCrossing) {
   // mean is below the trip ends 0.5–1.5 bins after the crossing; with the bin's noise and the
   // 1 ms polling, within (0.4, 1.6) bins. Never before the crossing.
   std::printf(
-      "interlock trip: %.1f ms after the true crossing of %.2f deg (%.2f bins, %.3f deg "
+      "%s interlock trip: %.1f ms after the true crossing of %.2f deg (%.2f bins, %.3f deg "
       "at %.1f deg/s)\n",
-      1e3 * latency_s, kTripDeg, latency_s / kBinS, latency_s * kRateDegS, kRateDegS);
+      GetParam().mcu, 1e3 * latency_s, kTripDeg, latency_s / kBinS, latency_s * kRateDegS,
+      kRateDegS);
   EXPECT_GT(latency_s, 0.4 * kBinS);
   EXPECT_LT(latency_s, 1.6 * kBinS) << "more than one bin after the bin of the crossing";
   // Back up at 4°/s: stop until above the clearing altitude.
@@ -158,13 +170,13 @@ TEST_F(InterlockFirmware, TripsWithinOneBinOfTheTrueCrossing) {
   const double cleared = run_until_pin_changes(2.0);
   ASSERT_GT(cleared, 0);
   const double clear_crossing = up_start + (kClearDeg - (kTripDeg - 0.3)) / kUpDegS;
-  std::printf("interlock clear: %.1f ms after the true crossing of %.2f deg\n",
+  std::printf("%s interlock clear: %.1f ms after the true crossing of %.2f deg\n", GetParam().mcu,
               1e3 * (cleared - clear_crossing), kClearDeg);
   EXPECT_GT(cleared - clear_crossing, 0.4 * kBinS);
   EXPECT_LT(cleared - clear_crossing, 1.6 * kBinS);
 }
 
-TEST_F(InterlockFirmware, StopsOnEverySensorFault) {
+TEST_P(InterlockFirmware, StopsOnEverySensorFault) {
   start(ideal_record());
   ASSERT_GT(run_until_pin_changes(3 * kBinS), 0) << "go at 20°";
   FaultyTwiDevice& bus = sensor_->accel_bus();
@@ -179,7 +191,8 @@ TEST_F(InterlockFirmware, StopsOnEverySensorFault) {
     bus.set_fault(c.fault);
     const double stopped = run_until_pin_changes(1.0);
     ASSERT_GT(stopped, 0) << c.what << ": no stop";
-    std::printf("interlock stop on %s: %.1f ms after the fault\n", c.what, 1e3 * (stopped - t0));
+    std::printf("%s interlock stop on %s: %.1f ms after the fault\n", GetParam().mcu, c.what,
+                1e3 * (stopped - t0));
     // Stuck: the first bin wholly stuck; NAK: no bin for twice the bin time.
     EXPECT_LT(stopped - t0, 3 * kBinS + 0.01) << c.what;
     Result<pr::InterlockStatus> st = link().state();
@@ -199,7 +212,7 @@ TEST_F(InterlockFirmware, StopsOnEverySensorFault) {
   EXPECT_EQ(st->reason, pr::kIlReasonSensorFault);
 }
 
-TEST_F(InterlockFirmware, StopsWithoutAValidRecordAndAfterAWatchdogReset) {
+TEST_P(InterlockFirmware, StopsWithoutAValidRecordAndAfterAWatchdogReset) {
   start({});  // erased EEPROM at the record
   EXPECT_TRUE(holds(false, 4 * kBinS)) << "erased record";
   std::vector<uint8_t> rec = ideal_record();
@@ -223,7 +236,7 @@ TEST_F(InterlockFirmware, StopsWithoutAValidRecordAndAfterAWatchdogReset) {
   EXPECT_TRUE(holds(false, 5 * kBinS)) << "stop while the bootloader runs";
 }
 
-TEST_F(InterlockFirmware, HoldsThroughASilentAndACorruptedBus) {
+TEST_P(InterlockFirmware, HoldsThroughASilentAndACorruptedBus) {
   start(ideal_record());
   ASSERT_GT(run_until_pin_changes(3 * kBinS), 0);
   EXPECT_TRUE(holds(true, 0.6)) << "silent bus";
@@ -257,7 +270,7 @@ TEST_F(InterlockFirmware, HoldsThroughASilentAndACorruptedBus) {
   EXPECT_TRUE(holds(false, 0.4));
 }
 
-TEST_F(InterlockFirmware, RecordLoadedReadBackAndVerifiedOverTheBus) {
+TEST_P(InterlockFirmware, RecordLoadedReadBackAndVerifiedOverTheBus) {
   start({});
   const std::vector<uint8_t> rec = ideal_record();
   pr::InterlockLink l = link();
@@ -271,7 +284,12 @@ TEST_F(InterlockFirmware, RecordLoadedReadBackAndVerifiedOverTheBus) {
   EXPECT_GT(run_until_pin_changes(3 * kBinS), 0) << "go at 20° once the record is in";
 }
 
-TEST_F(InterlockFirmware, TheAtmega8ImageSaysItHasNoInterlock) {
+INSTANTIATE_TEST_SUITE_P(Images, InterlockFirmware, ::testing::Values(kFilAtmega328p, kFilAtmega16),
+                         [](const ::testing::TestParamInfo<FilTarget>& info) {
+                           return std::string(info.param.mcu);
+                         });
+
+TEST_F(InterlockFirmwareRun, TheAtmega8ImageSaysItHasNoInterlock) {
   start({}, kFilAtmega8);
   Result<pr::InterlockStatus> st = link().state();
   ASSERT_FALSE(st.ok());

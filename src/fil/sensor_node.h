@@ -45,6 +45,9 @@ struct FilTarget {
 constexpr FilTarget kFilAtmega8 = {"atmega8", 7372800, firmware::kAtmega8535};
 // The ATmega328P (Arduino Nano, Pro Mini) at 16 MHz, on simavr's native core.
 constexpr FilTarget kFilAtmega328p = {"atmega328p", 16000000, firmware::kAtmega328p};
+// The ATmega16A (the 8535's pin-compatible successor, with the interlock) on simavr's atmega16
+// core, at the 8535 board's 7.3728 MHz.
+constexpr FilTarget kFilAtmega16 = {"atmega16", 7372800, firmware::kAtmega16};
 
 // The images `make firmware` writes for one target.
 struct FirmwareImages {

@@ -29,9 +29,12 @@ constexpr uint8_t kTempHiAddress = 0x49;
 //     budget, 64-byte SPM pages, BOOTSZ = 00: a 1024-word boot section at 0x1800, 7.3728 MHz.
 //   ATmega328P (Arduino Nano, Pro Mini): 32 KiB flash, 2 KiB SRAM, 128-byte SPM pages,
 //     BOOTSZ = 01: a 1024-word boot section at 0x7800, 16 MHz.
+//   ATmega16A (pin-compatible with the ATmega8535: the paper's board with the interlock):
+//     16 KiB flash, 1 KiB SRAM, 128-byte SPM pages, BOOTSZ = 00: a 1024-word boot section at
+//     0x3800, 7.3728 MHz.
 // The queue takes what SRAM leaves beside the rest of the static state and the stack bound
 // (docs/firmware.md, "Memory"): 8 bins of 31 B in 512 B (184 + 75 B besides, 5 B free), 48 in
-// 2 KiB (197 + 128 B besides, 235 B kept free for a wider bin format).
+// 2 KiB (362 + 163 B besides with the interlock, 35 B free), 16 in 1 KiB (see docs/firmware.md).
 struct Target {
   uint16_t sram_bytes;  // the budget the size check enforces
   uint8_t page_size;    // SPM page, bytes
@@ -41,8 +44,11 @@ struct Target {
 };
 constexpr Target kAtmega8535 = {512, 64, 0x1800, 8, 8192};
 constexpr Target kAtmega328p = {2048, 128, 0x7800, 48, 32768};
+constexpr Target kAtmega16 = {1024, 128, 0x3800, 16, 16384};
 #if defined(__AVR_ATmega328P__)
 constexpr Target kTarget = kAtmega328p;
+#elif defined(__AVR_ATmega16__) || defined(__AVR_ATmega16A__)
+constexpr Target kTarget = kAtmega16;
 #else
 constexpr Target kTarget = kAtmega8535;  // also the ATmega8 proxy and the host build's default
 #endif
@@ -56,13 +62,15 @@ constexpr Target kTarget = kAtmega8535;  // also the ATmega8 proxy and the host 
 #define PLUMB_WITH_MMA8451Q 0
 #endif
 
-// The horizon interlock (interlock.h; docs/interlock.md): built into the ATmega328P image and
-// the host build. The 8 KiB images have 902 B of flash free beside it and it takes about
-// 2.5 KB with its commands (docs/interlock.md, "What it costs on the node"): they answer the
-// interlock commands "unknown command" and have no interlock pin.
+// The horizon interlock (interlock.h; docs/interlock.md): built into the ATmega328P and
+// ATmega16A images and the host build. The 8 KiB images (ATmega8535, ATmega8) have 874 B of
+// flash below their bootloader and 5 B of RAM free; the interlock takes about 3.5 KB and
+// 200 B there (docs/interlock.md, "What it costs on the node"), so they answer the interlock
+// commands "unknown command" and have no interlock pin.
 // -DPLUMB_WITH_INTERLOCK=1 forces it into an 8 KiB image, to measure what it would need there.
 #ifndef PLUMB_WITH_INTERLOCK
-#if defined(__AVR_ATmega328P__) || !defined(__AVR__)
+#if defined(__AVR_ATmega328P__) || defined(__AVR_ATmega16__) || defined(__AVR_ATmega16A__) || \
+    !defined(__AVR__)
 #define PLUMB_WITH_INTERLOCK 1
 #else
 #define PLUMB_WITH_INTERLOCK 0

@@ -102,52 +102,61 @@ bool interlock_measure_step(const InterlockRecord& r, InterlockWork* w) {
           t_lo + t_hi -
           2 * static_cast<int32_t>(static_cast<int16_t>(rd8(r, kIlT0) | (rd8(r, kIlT0 + 1) << 8)));
     }
-    // x = sum / n − o, counts Q16. |sum| < 2^23 and n < 2^14: |q| ≤ 2^9, |rem·2^16| < 2^30.
-    for (uint8_t j = 0; j < 3; ++j) {
-      const int32_t q = bin.sum[j] / bin.n;
-      const int32_t rem = bin.sum[j] - q * bin.n;
-      w->x[j] = q * 65536 + rem * 65536 / bin.n - rds32(r, static_cast<uint8_t>(kIlOffset + 4 * j));
-    }
-    w->step = 1;
+  }
+  if (w->step < 3) {
+    // x_j = sum_j / n − o_j for j = step, counts Q16. |sum| < 2^23 and n < 2^14: |q| ≤ 2^9,
+    // |rem·2^16| < 2^30.
+    const uint8_t j = w->step;
+    const int32_t q = bin.sum[j] / bin.n;
+    const int32_t rem = bin.sum[j] - q * bin.n;
+    w->x[j] = q * 65536 + rem * 65536 / bin.n - rds32(r, static_cast<uint8_t>(kIlOffset + 4 * j));
+    ++w->step;
     return true;
   }
-  if (w->step <= 3) {
-    // Output axis k: a_k = Σ_j x_j·(M_jk + τ·Ṁ_jk) + τ·ḋ_k, 2^-22 g (|a| < 2^23 within ±2 g);
-    // then its share of p = a·ô (2^-22 g) and of |a|² (g², Q28).
-    const uint8_t k = static_cast<uint8_t>(w->step - 1);
-    int32_t a = mul_shift(w->tau, rds32(r, static_cast<uint8_t>(kIlOffsetDot + 4 * k)), 16);
-    for (uint8_t j = 0; j < 3; ++j) {
-      const uint8_t e = static_cast<uint8_t>(4 * (3 * j + k));
-      const int32_t m = rds32(r, static_cast<uint8_t>(kIlMatrix + e)) +
-                        mul_shift(w->tau, rds32(r, static_cast<uint8_t>(kIlMatrixDot + e)), 16);
-      a += mul_shift(w->x[j], m, 30);
-    }
+  if (w->step < 12) {
+    // Output axis k = (step − 3) / 3, input axis j = (step − 3) % 3, one term a step (each
+    // 64-bit product costs about 600 cycles): a_k = τ·ḋ_k + Σ_j x_j·(M_jk + τ·Ṁ_jk), 2^-22 g
+    // (|a| < 2^23 within ±2 g); after the last term, its share of p = a·ô (2^-22 g).
+    const uint8_t k = static_cast<uint8_t>((w->step - 3) / 3);
+    const uint8_t j = static_cast<uint8_t>((w->step - 3) % 3);
+    int32_t a =
+        j ? out->a[k] : mul_shift(w->tau, rds32(r, static_cast<uint8_t>(kIlOffsetDot + 4 * k)), 16);
+    const uint8_t e = static_cast<uint8_t>(4 * (3 * j + k));
+    const int32_t m = rds32(r, static_cast<uint8_t>(kIlMatrix + e)) +
+                      mul_shift(w->tau, rds32(r, static_cast<uint8_t>(kIlMatrixDot + e)), 16);
+    a += mul_shift(w->x[j], m, 30);
     out->a[k] = a;
+    ++w->step;
+    if (j < 2) return true;
     if (abs32(a) > (static_cast<int32_t>(1) << 23)) {  // beyond 2 g: keeps |a|² in 32 bits
       out->reason = kIlBadNorm;
       return false;
     }
     out->p += mul_shift(a, rds32(r, static_cast<uint8_t>(kIlAxis + 4 * k)), 30);
-    out->norm += static_cast<uint32_t>(mul_shift(a, a, 16));
+    return true;
+  }
+  if (w->step == 12) {  // |a|² (g², Q28) and its window
+    for (uint8_t k = 0; k < 3; ++k)
+      out->norm += static_cast<uint32_t>(mul_shift(out->a[k], out->a[k], 16));
+    if (out->norm < rd32(r, kIlNormLo) || out->norm > rd32(r, kIlNormHi)) {
+      out->reason = kIlBadNorm;
+      return false;
+    }
     ++w->step;
     return true;
   }
-  const uint32_t norm = out->norm;
-  if (norm < rd32(r, kIlNormLo) || norm > rd32(r, kIlNormHi)) {
-    out->reason = kIlBadNorm;
-    return false;
+  // Steps 13 and 14: p·|p| against s·|s|·|a|² for the trip, then the clearing altitude's s, both
+  // g² Q28 (|p| ≤ |a| and norm < 2^30 by the window, so p·|p| >> 16 < 2^30; |s·|s|| ≤ 2^30).
+  const bool clear = w->step == 14;
+  const int32_t s = rds32(r, clear ? kIlSinClear : kIlSinTrip);
+  const bool above = mul_shift(out->p, abs32(out->p), 16) >
+                     mul_shift(mul_shift(s, abs32(s), 30), static_cast<int32_t>(out->norm), 30);
+  if (!clear) {
+    out->above_trip = above;
+    ++w->step;
+    return true;
   }
-  // p·|p| against s·|s|·|a|², both g² Q28 (|p| ≤ |a| and norm < 2^30 by the window, so
-  // p·|p| >> 16 < 2^30; |s·|s|| ≤ 2^30).
-  const int32_t lhs = mul_shift(out->p, abs32(out->p), 16);
-  for (uint8_t i = 0; i < 2; ++i) {
-    const int32_t s = rds32(r, i ? kIlSinClear : kIlSinTrip);
-    const bool above = lhs > mul_shift(mul_shift(s, abs32(s), 30), static_cast<int32_t>(norm), 30);
-    if (i)
-      out->above_clear = above;
-    else
-      out->above_trip = above;
-  }
+  out->above_clear = above;
   out->reason = kIlBelow;
   return false;
 }

@@ -128,14 +128,18 @@ void interlock_measure(const InterlockRecord& r, const InterlockBin& bin, bool f
 
 // The same arithmetic in steps, for a node that must keep reading its accelerometer: the whole
 // takes about 1.5 ms on a 16 MHz ATmega328P (30 64-bit products, six 32-bit divisions), longer
-// than a sample period at 800 Hz (1.25 ms), so the node runs one step per main-loop pass
-// (each at most about a third of it: the means; one output axis; the decision).
+// than a sample period at 800 Hz (1.25 ms), and 2.2 times as long on a 7.37 MHz ATmega16A, so
+// the node runs one step per main-loop pass, 15 in all, each at most 3 64-bit products (about
+// 600 cycles each, 0.25 ms at 7.37 MHz) or two divisions: the mean of one axis (τ with the
+// first); one term of an output axis; |a|²; the comparison for the trip, then the clearing
+// altitude. Five steps (all means in one, an output axis in one) made the ATmega16A overrun
+// samples under simavr, ten steps did under a busy bus.
 //   interlock_measure_begin(&w, bin, fault);
 //   while (interlock_measure_step(r, &w)) { ... sample ... }   // then w.out as above
 struct InterlockWork {
   InterlockBin bin;
   bool fault;
-  uint8_t step;  // 0: means and τ; 1..3: output axis step - 1; 4: the decision
+  uint8_t step;  // 0..2: mean of axis step (τ with 0); 3..11: one term of a; 12: |a|²; 13, 14: s
   int32_t x[3];  // sum / n − o, counts Q16
   int32_t tau;   // temperature − T0, 1/256 °C
   InterlockReading out;

@@ -2,7 +2,8 @@
 # Flash, RAM and stack budgets of the node images (make firmware-check, run by make test).
 #   size_check.sh FW_DIR
 # For each target (ATmega8535: 8 KiB flash, 512 B SRAM, boot section at 0x1800; ATmega328P:
-# 32 KiB, 2 KiB, boot section at 0x7800) it fails when: the application reaches the boot
+# 32 KiB, 2 KiB, boot section at 0x7800; ATmega16A: 16 KiB, 1 KiB, boot section at 0x3800) it
+# fails when: the application reaches the boot
 # section; the bootloader exceeds the boot section; the bootloader has initialised data (it is
 # linked without start-up code); static RAM (.data + .bss) plus the worst-case stack
 # (avr_stack.py: static analysis of the call graph, main + deepest interrupt) exceeds the SRAM.
@@ -54,6 +55,7 @@ check_below_boot() {  # check_below_boot IMAGE BOOT_START
 
 check_target atmega8535 ATmega8535 8192 512 0x1800
 check_target atmega328p ATmega328P 32768 2048 0x7800
+check_target atmega16 ATmega16A 16384 1024 0x3800
 for m in atmega8 atmega8-v2; do check_below_boot "$dir/node-$m.elf" $((0x1800)); done
 check_below_boot "$dir/node-atmega328p-v2.elf" $((0x7800))
 exit $fail
