@@ -86,12 +86,40 @@ void MotorNode::start_leg(double target_steps, double speed) {
   at_rest_ = false;
 }
 
+double MotorNode::latch_speed() const {
+  // Braking from it at `accel` takes a quarter of a microstep: the homed axis rests on the
+  // count 0 (lround), a quarter step at most beyond the switch.
+  return std::min(params_.homing_speed, 0.5 * std::sqrt(2.0 * config_.accel));
+}
+
 void MotorNode::integrate(double dt) {
   if (at_rest_) return;
   const double a = config_.accel;
   bool leg_done = false;
-  if (homing_ != Homing::kIdle) {
-    velocity_ = homing_ == Homing::kDown ? -params_.homing_speed : params_.homing_speed;
+  // The homing's runs at a set speed (all but kReturn, a trapezoidal leg): the speed ramps to
+  // it at `accel`, reversing through zero if need be, as every move does.
+  double run_speed = 0;
+  bool run = true;
+  switch (homing_) {
+    case Homing::kClear:
+      run_speed = params_.homing_speed;
+      break;
+    case Homing::kSeek:
+      run_speed = -params_.homing_speed;
+      break;
+    case Homing::kLatch:
+      run_speed = latch_speed();
+      break;
+    case Homing::kLatchStop:
+      run_speed = 0;
+      break;
+    case Homing::kIdle:
+    case Homing::kReturn:
+      run = false;
+      break;
+  }
+  if (run) {
+    velocity_ += std::clamp(run_speed - velocity_, -a * dt, a * dt);
     pos_steps_ += velocity_ * dt;
   } else {
     const double d = target_ - pos_steps_;
@@ -104,8 +132,10 @@ void MotorNode::integrate(double dt) {
       const double want = std::copysign(std::min(leg_speed_, std::sqrt(2 * a * std::abs(d))), d);
       // Speeding up is limited by the acceleration; braking follows the exact braking curve
       // v = sqrt(2 a d), so that the move ends on its target without overshooting (which
-      // would reverse the motor and take up the backlash the other way).
-      if (std::abs(want) < std::abs(velocity_) && want * velocity_ >= 0) {
+      // would reverse the motor and take up the backlash the other way). Only towards the
+      // target: a leg that starts at or behind a moving motor (homing's return leg) brakes and
+      // reverses at `accel`, never by a step in speed.
+      if (std::abs(want) < std::abs(velocity_) && want * velocity_ > 0) {
         velocity_ = want;
       } else {
         velocity_ += std::clamp(want - velocity_, -a * dt, a * dt);
@@ -123,15 +153,42 @@ void MotorNode::integrate(double dt) {
   const double half = 0.5 * params_.backlash_rad;
   output_rad_ = motor_rad_ - std::clamp(motor_rad_ - output_rad_, -half, half);
 
-  if (homing_ == Homing::kDown && output_rad_ <= params_.home_switch_rad) homing_ = Homing::kUp;
-  if (homing_ == Homing::kUp && output_rad_ > params_.home_switch_rad) {
-    homing_ = Homing::kIdle;
-    homed_ = true;
-    zero_rad_ = motor_rad_;
-    pos_steps_ = 0;
-    target_ = final_target_ = 0;
-    velocity_ = 0;
-    leg_done = true;
+  const bool closed = output_rad_ <= params_.home_switch_rad;
+  switch (homing_) {
+    case Homing::kClear:
+      if (!closed) homing_ = Homing::kSeek;
+      break;
+    case Homing::kSeek:
+      if (closed) {
+        // Back up to where the switch closed (the motor's count knows it): the load is then
+        // still on the switch by the backlash, which the latch run takes up slowly.
+        homing_ = Homing::kReturn;
+        start_leg(pos_steps_, params_.homing_speed);
+      }
+      break;
+    case Homing::kReturn:
+      if (leg_done) {
+        homing_ = Homing::kLatch;
+        leg_done = false;
+      }
+      break;
+    case Homing::kLatch:
+      if (!closed) {
+        homing_ = Homing::kLatchStop;
+        homed_ = true;
+        zero_rad_ = motor_rad_;
+        pos_steps_ = 0;
+      }
+      break;
+    case Homing::kLatchStop:
+      if (velocity_ == 0) {
+        homing_ = Homing::kIdle;
+        target_ = final_target_ = std::round(pos_steps_);
+        leg_done = true;
+      }
+      break;
+    case Homing::kIdle:
+      break;
   }
   if (leg_done) {
     if (approach_leg_) {
@@ -172,13 +229,20 @@ double MotorNode::ring_at(double t_s) const {
 }
 
 void MotorNode::advance_to(double t_s) {
+  // The history must reach kHistoryS before the node's clock at the start of this call, not
+  // before its end: the sensor nodes are advanced over the same interval after the motors, and
+  // sample every instant in it (plus the scene's 4 ms of second differences). A bus step can
+  // be long (a simulator thread held up for 4 ms of real time is 80 ms simulated at 20x);
+  // trimming to the end of the step gave those samples the oldest kept angle, a pose frozen
+  // in the past whose edge the second differences turned into several g.
+  const double keep_from_s = now_s_ - kHistoryS;
   while (now_s_ + kStepDt <= t_s) {
     integrate(kStepDt);
     now_s_ += kStepDt;
     history_.push_back({now_s_, output_rad_});
     if (rx_.poll(receiver_ticks(now_s_))) handle_frame(now_s_);
   }
-  while (history_.size() > 2 && history_.front().t < now_s_ - kHistoryS) history_.pop_front();
+  while (history_.size() > 2 && history_.front().t < keep_from_s) history_.pop_front();
 }
 
 double MotorNode::output_angle_at(double t_s) const {
@@ -279,7 +343,7 @@ void MotorNode::handle_frame(double t_s) {
       } else if (cmd == kCmdMotorHome) {
         approach_leg_ = false;
         homed_ = false;
-        homing_ = output_rad_ <= params_.home_switch_rad ? Homing::kUp : Homing::kDown;
+        homing_ = output_rad_ <= params_.home_switch_rad ? Homing::kClear : Homing::kSeek;
         at_rest_ = false;
       } else if (cmd == kCmdMotorStop && !at_rest_) {
         brake();

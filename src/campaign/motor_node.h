@@ -13,11 +13,16 @@
 //     time constant ring_tau_s, frequency ring_hz; the node reports kMotorSettling until
 //     settle_ms after the stop;
 //   - homing: at power-up the output sits at `start_rad` and the position count means nothing
-//     (kMotorHomed clear; motor-move is refused with status 3). motor-home runs the axis to the
-//     home switch (closed while the output angle is <= home_switch_rad), always leaving it
-//     upwards at homing speed, and sets the count to 0 where the switch opens: afterwards
-//     output angle = home_switch_rad + 2π · position / steps_per_output_rev (for an upward
-//     approach).
+//     (kMotorHomed clear; motor-move is refused with status 3). motor-home finds the home
+//     switch (closed while the output angle is <= home_switch_rad) as a real controller does,
+//     with every speed change ramped at `accel` like a move (no step in speed anywhere): up
+//     off the switch at homing_speed if it starts closed; down at homing_speed until it
+//     closes (braking carries the axis past it); back up to where it closed (a trapezoidal
+//     leg); then up at the latch speed, min(homing_speed, √(2·accel)/2) microsteps/s, until
+//     it opens, where the count is set to 0; the axis then brakes to rest within a quarter of
+//     a microstep (the count reads 0). Afterwards output angle = home_switch_rad + 2π ·
+//     position / steps_per_output_rev (for an upward approach). The scope's axes (20°/s,
+//     20°/s², switch 11–17° below the start) take about 4 s.
 //   - a stop input (set_stop_input), as a real mount's limit input or motor enable, wired by a
 //     scene to a sensor node's interlock pin (SceneOptions::interlock_stop). When it turns to
 //     stop, a moving axis brakes to rest at `accel` (as motor-stop does) and remembers the
@@ -94,6 +99,7 @@ class MotorNode final : public bus::SimNode {
   double output_rate() const { return velocity_ * step_rad(); }
   double now() const { return now_s_; }
   const protocol::MotorConfig& config() const { return config_; }
+  const MotorNodeParams& params() const { return params_; }
   protocol::MotorStatus status() const;
   // The stop input (see above); takes effect at the node's next integration step.
   void set_stop_input(bool stop);
@@ -111,6 +117,7 @@ class MotorNode final : public bus::SimNode {
   void handle_frame(double t_s);
   void start_leg(double target_steps, double speed);
   double ring_at(double t_s) const;
+  double latch_speed() const;
   void brake();
 
   MotorNodeParams params_;
@@ -130,7 +137,9 @@ class MotorNode final : public bus::SimNode {
   double final_target_ = 0;
   double leg_speed_ = 0;
   bool approach_leg_ = false;
-  enum class Homing { kIdle, kDown, kUp } homing_ = Homing::kIdle;
+  // motor-home's phases (see the header comment): off the switch if it starts closed, down
+  // until it closes, back to that point, then slowly up until it opens (the zero), and stop.
+  enum class Homing { kIdle, kClear, kSeek, kReturn, kLatch, kLatchStop } homing_ = Homing::kIdle;
   bool homed_ = false;
   bool at_rest_ = true;
   double rest_since_s_ = -1e9;

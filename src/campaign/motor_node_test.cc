@@ -178,6 +178,49 @@ TEST(MotorNode, HomingZeroesAtTheSwitchFromEitherSide) {
   }
 }
 
+// Homing ramps every change of speed at `accel`, as a move does: the speed never changes by
+// more than a move's own integration steps do, it does reach the homing speed, and the axis ends
+// homed on count 0 just above the switch, whichever side it started on. (Before, it started,
+// reversed and stopped at the full homing speed: 4.9 g on the scope's tube sensor.)
+TEST(MotorNode, HomingIsRampedLikeAMove) {
+  for (double start : {0.3, -0.2}) {
+    SCOPED_TRACE("start " + std::to_string(start));
+    MotorNodeParams p = params();
+    p.start_rad = start;
+    Bench bench(p);
+    auto r = bench.call(make_motor_home(21, 1));
+    ASSERT_TRUE(r.ok());
+    const double step = rad_per_step(p.config);
+    // rad/s per step: accel × kStepDt, and 4× that at the end of a leg, whose last step lands
+    // on the target microstep from up to (√2 + √6)²/4 ≈ 3.7 accel·kStepDt, as every move does.
+    // (The unramped homing jumped by the whole homing speed, 312 accel·kStepDt here.)
+    const double dv_max = 4 * p.config.accel * MotorNode::kStepDt * step;
+    double v_prev = bench.node().output_rate(), worst_dv = 0, v_top = 0;
+    bool reversed = false;
+    for (int i = 0; i < 100000 && (bench.node().status().flags & kMotorHoming); ++i) {
+      bench.run_for(MotorNode::kStepDt);
+      const double v = bench.node().output_rate();
+      worst_dv = std::max(worst_dv, std::abs(v - v_prev));
+      v_top = std::max(v_top, std::abs(v));
+      if (v * v_prev < 0) reversed = true;
+      v_prev = v;
+    }
+    EXPECT_FALSE(bench.node().status().flags & kMotorHoming) << "homing did not end";
+    EXPECT_LE(worst_dv, dv_max * (1 + 1e-9)) << "a step in speed";
+    EXPECT_NEAR(v_top, p.homing_speed * step, 1e-9) << "never reached the homing speed";
+    EXPECT_TRUE(reversed) << "the switch is found from above, then left upwards";
+    EXPECT_EQ(bench.node().output_rate(), 0.0);
+    bench.wait_idle();
+    const MotorStatus s = bench.status();
+    EXPECT_TRUE(s.flags & kMotorHomed);
+    EXPECT_EQ(s.position, 0);
+    // The zero is where the switch opened; braking from the latch speed adds a quarter step.
+    const double out = bench.node().output_angle_at(bench.now());
+    EXPECT_GT(out, p.home_switch_rad - 1e-5);
+    EXPECT_LT(out, p.home_switch_rad + 0.3 * step + 1e-5);
+  }
+}
+
 TEST(MotorNode, TrapezoidalMoveTakesTheProfileTime) {
   MotorNodeParams p = params();
   p.config.settle_ms = 0;

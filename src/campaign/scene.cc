@@ -234,7 +234,11 @@ void Scene::add_sensors() {
     s.bin_samples = options_.bin_samples;
     s.unit = sim::paper_profile(sim::mix_seed(sim::mix_seed(options_.units_seed, a), 1));
     s.noise_seed = sim::mix_seed(options_.seed, 100 + a);
-    s.force_g = [this, k](double t) { return force(k, t); };
+    s.force_g = [this, k](double t) {
+      const Eigen::RowVector3d f = force(k, t);
+      if (force_probe_) force_probe_(k, t, f);
+      return f;
+    };
     s.temp_c = scene_temperature_c;
     // The pose must be taken when the bin starts: the motors keep only the recent past.
     s.on_bin_start = [this, k](double t) { sensors_[k].start_pose = pose(t); };

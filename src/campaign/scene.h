@@ -138,6 +138,14 @@ class Scene {
   // interlock_stop only. Set it before the bus starts.
   using InterlockSink = std::function<void(const InterlockEvent& event)>;
   void set_interlock_sink(InterlockSink sink) { interlock_sink_ = std::move(sink); }
+  // Hands every specific force the world gives a sensor node's sample to `probe` (SimBus
+  // thread): the sensor's index in SceneOptions::sensors, the sample's bus time and the force
+  // (sensor frame, standard g), i.e. exactly what the firmware's accelerometer measures. For
+  // tests of the world's physics at the instants the firmware samples it. Set it before the
+  // bus starts.
+  using ForceProbe =
+      std::function<void(size_t sensor_index, double t_s, const Eigen::RowVector3d& f_g)>;
+  void set_force_probe(ForceProbe probe) { force_probe_ = std::move(probe); }
 
  protected:
   explicit Scene(SceneOptions options) : options_(std::move(options)) {}
@@ -160,6 +168,7 @@ class Scene {
   mutable std::mutex mutex_;
   std::map<uint8_t, std::map<uint16_t, BinTruth>> truth_;
   TruthSink sink_;
+  ForceProbe force_probe_;
 };
 
 // Builds a scene; kInvalidInput naming the option when the kind is unknown or the number of

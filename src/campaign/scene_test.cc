@@ -4,14 +4,18 @@
 #include <unistd.h>
 
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 
+#include "campaign/motor_node.h"
 #include "campaign/scene.h"
 #include "campaign/truth_file.h"
 #include "core/units.h"
 #include "io/csv.h"
 #include "mount/rotation.h"
+#include "protocol/master.h"
+#include "protocol/motor.h"
 
 namespace plumb::campaign {
 namespace {
@@ -238,6 +242,172 @@ TEST(ScopeKinematics, ConstantRateDecSlewAndTangentialAcceleration) {
   EXPECT_NEAR(k.norm(), std::hypot(alpha * 0.3, w * w * 0.3) / kG0, 2e-3 * alpha * 0.3 / kG0);
   // Tangential: along the optical frame's z axis (the direction the tube turns about ey).
   EXPECT_GT(std::fabs(k.normalized()[2]), 0.999);
+}
+
+// The scope scene's nodes on a bus of their own: every node is advanced to each instant in
+// the order the scene made them (as bus::SimBus::step_nodes does), requests reach the motor
+// nodes word by word at 115200 baud, replies are dropped. `jump_every` / `jump_s`: one bus
+// step in every `jump_every` is `jump_s` long, as when the simulator's thread is held up on a
+// loaded machine (at 20x real time, 4 ms of real time are 80 ms of simulated time).
+class ScopeBench {
+ public:
+  ScopeBench(SceneOptions o, int jump_every, double jump_s)
+      : scene_(std::move(make_scene(o)).value()),
+        nodes_(scene_->take_nodes()),
+        jump_every_(jump_every),
+        jump_s_(jump_s) {
+    for (auto& n : nodes_) {
+      if (auto* m = dynamic_cast<MotorNode*>(n.get())) motors_.push_back(m);
+    }
+    scene_->set_force_probe([this](size_t k, double t, const Eigen::RowVector3d& f) {
+      if (k == 0 && recording_) samples_.push_back({t, f});
+    });
+  }
+  void step_to(double t) {
+    for (auto& n : nodes_) n->advance_to(t);
+    for (auto& n : nodes_) n->take_output();
+    now_ = t;
+  }
+  void send(const protocol::Request& r) {
+    for (uint16_t w : r.words()) {
+      step_to(now_ + 11.0 / 115200);
+      for (auto& n : nodes_) n->on_word(w, now_);
+    }
+  }
+  void run_for(double dt) {
+    const double end = now_ + dt;
+    while (now_ < end) step_to(now_ + (++steps_ % jump_every_ == 0 ? jump_s_ : 1e-3));
+  }
+  bool moving() const {
+    for (const MotorNode* m : motors_) {
+      if (m->status().flags & (protocol::kMotorMoving | protocol::kMotorHoming)) return true;
+    }
+    return false;
+  }
+  void run_until_still(double limit_s) {
+    const double t0 = now_;
+    while (moving() && now_ - t0 < limit_s) run_for(0.01);
+    ASSERT_FALSE(moving()) << "the motors did not stop within " << limit_s << " s";
+  }
+
+  struct Sample {
+    double t_s;
+    Eigen::RowVector3d f_g;
+  };
+  Scene& scene() { return *scene_; }
+  MotorNode& motor(size_t k) { return *motors_[k]; }
+  std::vector<Sample>& samples() { return samples_; }
+  void record(bool on) { recording_ = on; }
+  double now() const { return now_; }
+
+ private:
+  std::unique_ptr<Scene> scene_;
+  std::vector<std::unique_ptr<bus::SimNode>> nodes_;
+  std::vector<MotorNode*> motors_;
+  int jump_every_;
+  double jump_s_;
+  long steps_ = 0;
+  double now_ = 0;
+  bool recording_ = false;
+  std::vector<Sample> samples_;
+};
+
+SceneOptions scope_options() {
+  SceneOptions o;
+  o.kind = "scope";
+  o.motors = {25, 26};
+  o.sensors = {11, 12};
+  o.seed = 4;
+  o.bin_samples = 80;
+  return o;
+}
+
+// What the tube sensor may feel besides gravity, g, on a two-axis mount whose axes each turn
+// at most at ω and accelerate at most at α (rad/s, rad/s²; the commanded profile), for a
+// sensor at r from the axes' intersection: |Ω| <= 2ω and |dΩ/dt| <= 2α + ω² (the declination
+// axis is carried by the hour axis: the cross term ω_τ ω_δ), so
+// |Ω×(Ω×x) + dΩ/dt×x| <= r (4ω² + 2α + ω²). The settling oscillation (amplitude A, 2πf, decay
+// 1/τ) adds to ω at most A (2πf + 1/τ) and to α at most A (2πf + 1/τ)². Two velocity steps of
+// the motor model come on top, each seen through the scene's second differences over h as at
+// most r Δω / h: the oscillation's onset (Δω = A 2πf) and, when a move sets off against the
+// last direction, the backlash taken up (the load, left behind by the dead band b, is caught
+// at the motor's speed √(2 α b)).
+struct ForceBound {
+  double kinematic_g = 0, ring_onset_g = 0, backlash_g = 0;
+};
+ForceBound force_bound(const MotorNode& m, double r_m) {
+  const MotorNodeParams& p = m.params();
+  const double step_rad = 2 * units::kPi / protocol::motor_steps_per_output_rev(m.config());
+  const double ring_w = 2 * units::kPi * p.ring_hz + 1 / p.ring_tau_s;
+  const double w = m.config().max_speed * step_rad + p.ring_rad * ring_w;
+  const double alpha = m.config().accel * step_rad;
+  const double a = alpha + p.ring_rad * ring_w * ring_w;
+  constexpr double kH = 2e-3;  // scope_sensor_force's default
+  ForceBound b;
+  b.kinematic_g = r_m * (5 * w * w + 2 * a) / kG0;
+  b.ring_onset_g = r_m * p.ring_rad * 2 * units::kPi * p.ring_hz / kH / kG0;
+  b.backlash_g = r_m * std::sqrt(2 * alpha * p.backlash_rad) / kH / kG0;
+  return b;
+}
+
+// Worst | |f| − 1 | (g) over the samples, and where.
+std::pair<double, double> worst_excess(const std::vector<ScopeBench::Sample>& samples) {
+  double worst = 0, at = 0;
+  for (const ScopeBench::Sample& s : samples) {
+    const double e = std::abs(s.f_g.norm() - 1.0);
+    if (e > worst) worst = e, at = s.t_s;
+  }
+  return {worst, at};
+}
+
+// Homing, a two-axis goto at the motors' top speed (20°/s, 20°/s²) and one back, at every
+// sample the tube node's firmware takes: nothing beyond the mount's own motion. Once with
+// 1 ms bus steps, once with an 80 ms step in every 40 (a simulator held up on a loaded
+// machine). Before the motor nodes kept their history from the start of a bus step, the long
+// steps gave several g (saturated bins, sensor-fault stops of the interlock); before the
+// homing was ramped it gave 4.9 g.
+TEST(ScopeKinematics, HomingAndTwoAxisGotosFeelOnlyTheMountsOwnMotionAtEverySample) {
+  for (int jump_every : {1 << 30, 40}) {
+    SCOPED_TRACE("an 80 ms bus step every " + std::to_string(jump_every));
+    ScopeBench bench(scope_options(), jump_every, 0.08);
+    const double r = bench.scene().options().tube_lever_m.norm();
+    const ForceBound b = force_bound(bench.motor(0), r);
+    const protocol::MotorConfig& c = bench.motor(0).config();
+    uint8_t seq = 1;
+    auto check = [&](const char* what, double bound_g) {
+      ASSERT_GT(bench.samples().size(), 1000u) << what;
+      const auto [worst, at] = worst_excess(bench.samples());
+      std::printf("%s: worst | |f| - 1 | %.4f g over %zu samples (bound %.4f g)\n", what, worst,
+                  bench.samples().size(), bound_g);
+      EXPECT_LT(worst, bound_g) << what << ": | |f| - 1 | = " << worst << " g at t = " << at
+                                << " s over " << bench.samples().size() << " samples";
+      bench.samples().clear();
+    };
+    // Homing reverses both axes (down past the switch, back up): the backlash is taken up.
+    bench.record(true);
+    bench.send(protocol::make_motor_home(25, seq++));
+    bench.send(protocol::make_motor_home(26, seq++));
+    bench.run_for(0.2);
+    bench.run_until_still(30);
+    bench.run_for(0.5);
+    check("homing", b.kinematic_g + b.ring_onset_g + b.backlash_g);
+    ASSERT_TRUE(bench.motor(0).status().flags & protocol::kMotorHomed);
+    ASSERT_TRUE(bench.motor(1).status().flags & protocol::kMotorHomed);
+    // Up on both axes, as the homing left them: 1 s up to 20°/s, cruising, 1 s down.
+    bench.send(protocol::make_motor_move(25, seq++, protocol::motor_steps_for(70 * kDeg, c)));
+    bench.send(protocol::make_motor_move(26, seq++, protocol::motor_steps_for(55 * kDeg, c)));
+    bench.run_for(0.2);
+    bench.run_until_still(10);
+    bench.run_for(0.5);
+    check("goto up", b.kinematic_g + b.ring_onset_g);
+    // And back, against the last direction.
+    bench.send(protocol::make_motor_move(25, seq++, protocol::motor_steps_for(-20 * kDeg, c)));
+    bench.send(protocol::make_motor_move(26, seq++, protocol::motor_steps_for(-10 * kDeg, c)));
+    bench.run_for(0.2);
+    bench.run_until_still(10);
+    bench.run_for(0.5);
+    check("goto back", b.kinematic_g + b.ring_onset_g + b.backlash_g);
+  }
 }
 
 TEST(Scenes, RefuseBadShapes) {
