@@ -19,8 +19,9 @@
 #     moves its crossing by up to margin / rate: measured 1.62 bins in one of four e2e runs.
 #     Whether the latency was within 1.6 bins is printed too.
 #   - the altitude lost from the crossing to rest is at most that latency bound's worth at the
-#     crossing's altitude rate plus the braking (v / (2 a) of it).
-# Also draws OUT/interlock-stop.png (gnuplot; skipped with a note when gnuplot is missing).
+#     crossing's altitude rate plus the braking (v / (2 a) of it);
+#   - the armed pin never stopped for a sensor fault (saturated tube bins) in the whole run.
+# The stop is drawn by plumb demo report (step 7) in OUT/horizon-slew.png, from the same files.
 # Exits 1 on a failed check or when there is no armed stop to check.
 set -euo pipefail
 OUT=$1 TUBE=$2 LIMIT=$3 TRIP=$4 BIN_S=$5 ACCEL=$6
@@ -31,6 +32,10 @@ for f in "$LOG" "$TRUTH"; do
 done
 grep "plumb sim: interlock pin stop" "$LOG" | grep -v "reason below the limit" | grep "(armed)" |
   sed 's/^plumb sim: /  other stop of the armed pin: /' || true
+# A sensor fault of the armed pin in the simulation is the world's fault: the tube sensor
+# saturated (more than 2 g), which the mount's motion alone cannot do (docs/simulator.md,
+# "Slews"). Such a stop brakes whatever move runs; in the dive it would stop it early.
+FAULTS=$(grep "plumb sim: interlock pin stop" "$LOG" | grep "(armed)" | grep -c "reason sensor fault" || true)
 # The first stop below the limit after an armed go, then the next go: "plumb sim: interlock pin stop at T s
 # (armed): true ha H dec D alt A deg, rates RH RD deg/s".
 read -r T_STOP ALT_STOP RATE_HA RATE_DEC T_GO < <(awk '
@@ -48,10 +53,9 @@ read -r T_STOP ALT_STOP RATE_HA RATE_DEC T_GO < <(awk '
   exit 1
 }
 rc=0
-rm -f "$OUT/interlock-stop.dat" "$OUT/interlock-stop.dat.marks"
 awk -F, -v tube="$TUBE" -v limit="$LIMIT" -v trip="$TRIP" -v bin="$BIN_S" -v accel="$ACCEL" \
   -v tstop="$T_STOP" -v altstop="$ALT_STOP" -v rh="$RATE_HA" -v rd="$RATE_DEC" -v tgo="$T_GO" \
-  -v dat="$OUT/interlock-stop.dat" '
+  -v faults="$FAULTS" '
   /^#/ { next }
   !hdr { for (i = 1; i <= NF; i++) c[$i] = i; hdr = 1; next }
   $c["node"] != tube || $c["alt_start_deg"] == "" { next }
@@ -59,7 +63,6 @@ awk -F, -v tube="$TUBE" -v limit="$LIMIT" -v trip="$TRIP" -v bin="$BIN_S" -v acc
     t1 = $c["t_end_s"] + 0; a0 = $c["alt_start_deg"] + 0; a1 = $c["alt_end_deg"] + 0
     t0 = have ? tprev : t1 - bin
     tprev = t1; have = 1
-    if (t1 > tstop - 4 && t1 < tstop + 4) printf "%.4f %.5f\n", t1, a1 > dat
     # The crossing of the trip altitude downwards, the last one before the stop.
     if (t0 <= tstop && a0 >= trip && a1 < trip) {
       tcross = t0 + (t1 - t0) * (a0 - trip) / (a0 - a1); rate = (a0 - a1) / (t1 - t0); crossed = 1
@@ -87,29 +90,8 @@ awk -F, -v tube="$TUBE" -v limit="$LIMIT" -v trip="$TRIP" -v bin="$BIN_S" -v acc
     if (low <= limit - margin) { printf "check_stop: FAIL: the mount came to rest at %.4f deg, not above limit - margin %.4f\n", low, limit - margin; fail = 1 }
     if (lat < 0 || lat > lat_max) { printf "check_stop: FAIL: the pin stopped %.1f ms after the true crossing, outside 0..%.1f ms\n", lat * 1000, lat_max * 1000; fail = 1 }
     if (lost > allowed) { printf "check_stop: FAIL: %.4f deg lost after the crossing, more than the latency bound and braking allow (%.4f)\n", lost, allowed; fail = 1 }
+    if (faults > 0) { printf "check_stop: FAIL: %d stop(s) of the armed pin for a sensor fault (saturated tube bins: the simulated world gave the sensor more than 2 g)\n", faults; fail = 1 }
     if (!fail) print "check_stop: ok"
-    printf "%.4f %.4f %.4f %.4f %.4f\n", tcross, tstop, tlow, low, margin > (dat ".marks")
     exit fail
   }' "$TRUTH" || rc=$?
-if command -v gnuplot > /dev/null && [ -s "$OUT/interlock-stop.dat.marks" ]; then
-  read -r TC TS TL LOW MARGIN < "$OUT/interlock-stop.dat.marks"
-  cat > "$OUT/interlock-stop.gp" <<EOF
-set terminal pngcairo size 900,560
-set output 'interlock-stop.png'
-set title 'The interlock stops the slew (true altitude of the tube, plumb sim truth)'
-set xlabel 'time (s, simulated)'
-set ylabel 'altitude (deg)'
-set key top right box opaque
-set arrow from $TS, graph 0 to $TS, graph 1 nohead dt 3 lc rgb 'red'
-set label 'pin: stop' at $TS, graph 0.95 offset 0.5,0 tc rgb 'red'
-plot 'interlock-stop.dat' using 1:2 with linespoints pt 7 ps 0.4 title 'true altitude (tube bins)', \\
-  $TRIP title 'trip: limit + margin' dt 2 lc rgb 'red', \\
-  $LIMIT title 'limit' dt 2 lc rgb 'black', \\
-  $LIMIT - $MARGIN title 'limit - margin' dt 4 lc rgb 'gray40', \\
-  '+' using ($TC):($TRIP) every ::0::0 with points pt 6 ps 2 title 'true crossing of the trip altitude', \\
-  '+' using ($TL):($LOW) every ::0::0 with points pt 9 ps 2 title 'lowest altitude (at rest)'
-EOF
-  (cd "$OUT" && gnuplot interlock-stop.gp) || echo "check_stop: note: gnuplot failed; the data and script are in $OUT/"
-  [ -s "$OUT/interlock-stop.png" ] && echo "  figure: $OUT/interlock-stop.png"
-fi
 exit $rc

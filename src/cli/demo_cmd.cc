@@ -97,6 +97,144 @@ std::vector<sensor::Reading> readings(const std::string& path, bool circles) {
   return out;
 }
 
+// The interlock's stop in the slew session (--interlock-stop), for horizon-slew.png: the pin's
+// first armed stop for "below the limit" and its next go from sim-scope.log, the trip altitude
+// from interlock-show.log, and the tube node's true altitude at every bin end from
+// truth-scope.csv. Those are on the simulator's bus clock, slew.csv on the session's (the
+// first bin after its sync-start ends at one bin); the offset is found by matching the
+// session's true mid-bin pose (slew.csv true_ha_deg, true_dec_deg) with the truth rows'.
+// scripts/check_stop.sh checks the same stop against the same truth (step 8).
+struct InterlockStop {
+  double trip_deg = 0, margin_deg = 0;
+  double stop_s = 0, go_s = 0;       // session time
+  double stop_alt_deg = 0;           // true altitude when the pin stopped
+  double cross_s = std::nan("");     // the true crossing of the trip altitude
+  double rest_s = 0, rest_deg = 0;   // the lowest true altitude from stop to go
+  std::vector<double> t_s, alt_deg;  // the tube's true altitude, bin ends
+};
+
+InterlockStop read_interlock_stop(const Options& o, const io::CsvTable& slew) {
+  const std::string d = o.dir + "/";
+  InterlockStop st;
+  {
+    const std::string path = d + "interlock-show.log";
+    std::istringstream in(io::read_text_file(path));
+    std::string line;
+    bool found = false;
+    while (std::getline(in, line)) {
+      if (std::sscanf(line.c_str(), "trip altitude: %lf", &st.trip_deg) == 1) found = true;
+    }
+    if (!found) {
+      throw io::InputError(path +
+                           ": no 'trip altitude:' line; run plumb interlock show on the "
+                           "tube node after plumb interlock set (scripts/demo.sh step 6)");
+    }
+    st.margin_deg = st.trip_deg - o.limit_deg;
+  }
+  const std::string truth_path = d + "truth-scope.csv";
+  const io::CsvTable truth = io::read_csv(truth_path);
+  struct Row {
+    double t_end, ha_mid, dec_mid, alt_start, alt_end;
+  };
+  std::vector<Row> rows;
+  {
+    const size_t c_node = truth.require("node"), c_t = truth.require("t_end_s");
+    const size_t c_ha0 = truth.require("ha_start_deg"), c_ha1 = truth.require("ha_end_deg");
+    const size_t c_de0 = truth.require("dec_start_deg"), c_de1 = truth.require("dec_end_deg");
+    const size_t c_a0 = truth.require("alt_start_deg"), c_a1 = truth.require("alt_end_deg");
+    for (size_t r = 0; r < truth.rows(); ++r) {
+      if (truth.number(r, c_node) != o.tube || truth.text(r, c_a0).empty()) continue;
+      rows.push_back({truth.number(r, c_t), 0.5 * (truth.number(r, c_ha0) + truth.number(r, c_ha1)),
+                      0.5 * (truth.number(r, c_de0) + truth.number(r, c_de1)),
+                      truth.number(r, c_a0), truth.number(r, c_a1)});
+    }
+  }
+  // The clock offset: bus time of a bin end minus its session time, from the rows where the
+  // mount moved (a pose at rest may recur in other sessions on the same scope).
+  std::vector<double> offsets;
+  {
+    const size_t c_t = slew.require("t_s"), c_ha = slew.require("true_ha_deg"),
+                 c_dec = slew.require("true_dec_deg");
+    constexpr double kSameDeg = 1e-6;
+    for (size_t k = 1; k < slew.rows() && offsets.size() < 40; ++k) {
+      const double ha = slew.number(k, c_ha), dec = slew.number(k, c_dec);
+      if (std::abs(ha - slew.number(k - 1, c_ha)) + std::abs(dec - slew.number(k - 1, c_dec)) <
+          1e-3) {
+        continue;
+      }
+      for (const Row& r : rows) {
+        if (std::abs(r.ha_mid - ha) < kSameDeg && std::abs(r.dec_mid - dec) < kSameDeg) {
+          offsets.push_back(r.t_end - slew.number(k, c_t));
+          break;
+        }
+      }
+    }
+  }
+  if (offsets.empty()) {
+    throw io::InputError(truth_path + ": no tube-node row has the pose of a moving row of " + d +
+                         "slew.csv; were both written by the same scope session?");
+  }
+  std::nth_element(offsets.begin(), offsets.begin() + offsets.size() / 2, offsets.end());
+  const double offset = offsets[offsets.size() / 2];
+  const double session_end = slew.number(slew.rows() - 1, slew.require("t_s"));
+
+  const std::string log_path = d + "sim-scope.log";
+  std::istringstream log(io::read_text_file(log_path));
+  std::string line;
+  bool stopped = false, gone = false;
+  while (std::getline(log, line)) {
+    char state[8] = {}, armed[32] = {};
+    double t = 0, alt = 0;
+    if (std::sscanf(line.c_str(),
+                    "plumb sim: interlock pin %7s at %lf s (%31[^)]): true ha %*f dec %*f alt %lf",
+                    state, &t, armed, &alt) != 4 ||
+        std::string(armed) != "armed") {
+      continue;
+    }
+    const double ts = t - offset;
+    if (!stopped && std::string(state) == "stop" &&
+        line.find("reason below the limit") != std::string::npos && ts > 0 && ts <= session_end) {
+      stopped = true;
+      st.stop_s = ts;
+      st.stop_alt_deg = alt;
+    } else if (stopped && std::string(state) == "go") {
+      st.go_s = ts;
+      gone = true;
+      break;
+    }
+  }
+  if (!stopped) {
+    throw io::InputError(log_path +
+                         ": no armed stop of the interlock pin for 'below the limit' "
+                         "within the slew session; was plumb sim run with "
+                         "--interlock-stop and the record loaded?");
+  }
+  if (!gone) st.go_s = std::min(session_end, st.stop_s + 10);
+  double prev_end = std::nan("");
+  bool have_low = false;
+  for (const Row& r : rows) {
+    const double t1 = r.t_end - offset;
+    const double t0 = std::isnan(prev_end) ? t1 - o.bin_s : prev_end;
+    prev_end = t1;
+    if (t1 < st.stop_s - 4 || t0 > st.go_s + 2) continue;
+    st.t_s.push_back(t1);
+    st.alt_deg.push_back(r.alt_end);
+    if (t0 <= st.stop_s && r.alt_start >= st.trip_deg && r.alt_end < st.trip_deg) {
+      st.cross_s = t0 + (t1 - t0) * (r.alt_start - st.trip_deg) / (r.alt_start - r.alt_end);
+    }
+    if (t0 >= st.stop_s - o.bin_s && t1 <= st.go_s) {
+      for (auto [t, a] : {std::pair{t0, r.alt_start}, std::pair{t1, r.alt_end}}) {
+        if (!have_low || a < st.rest_deg) st.rest_s = t, st.rest_deg = a;
+        have_low = true;
+      }
+    }
+  }
+  if (!have_low) {
+    throw io::InputError(truth_path + ": no tube-node rows between the pin's stop and go");
+  }
+  return st;
+}
+
 std::string note_png(const Result<std::string>& png) {
   return png.ok() ? png.value() : "(not drawn: " + png.status().message() + ")";
 }
@@ -437,11 +575,97 @@ int run(const Options& o) {
         trip.y.push_back(o.limit_deg - 5);
       }
     }
-    plot::Curve lim{"limit", {t_s.front(), t_s.back()}, {o.limit_deg, o.limit_deg}, "lines dt 2"};
-    rep << "  "
-        << note_png(plot::lines(o.dir, "horizon-slew", "Horizon limit along the slew session",
-                                "time (s, simulated)", "altitude (deg)", {truth, meas, lim, trip}))
-        << "\n";
+    auto level = [](const std::string& title, double t0, double t1, double y,
+                    const std::string& style) {
+      return plot::Curve{title, {t0, t1}, {y, y}, style};
+    };
+    plot::Curve lim = level("limit", t_s.front(), t_s.back(), o.limit_deg, "lines dt 2 lc 'black'");
+    if (!o.interlock_stop) {
+      rep << "  "
+          << note_png(plot::lines(o.dir, "horizon-slew", "Horizon limit along the slew session",
+                                  "time (s, simulated)", "altitude (deg)",
+                                  {truth, meas, lim, trip}))
+          << "\n";
+    } else {
+      // The stop, on the whole session and close up: the trip altitude (limit + margin) where
+      // the pin should stop the mount, limit - margin above which it must come to rest.
+      const InterlockStop st = read_interlock_stop(o, slew);
+      const double lo = o.limit_deg - st.margin_deg;
+      auto vline = [](const std::string& title, double t, double y0, double y1,
+                      const std::string& style) {
+        return plot::Curve{title, {t, t}, {y0, y1}, style};
+      };
+      auto point = [](const std::string& title, double t, double y, const std::string& style) {
+        return plot::Curve{title, {t}, {y}, style};
+      };
+      const std::string trip_style = "lines dt 2 lc rgb 'red'", lo_style = "lines dt 4 lc 'gray40'";
+      const std::string stop_style = "lines lw 2 lc rgb 'red'",
+                        go_style = "lines lw 1 lc rgb 'dark-green'";
+      const std::string rest_style = "points pt 9 ps 2 lc rgb 'blue'";
+      const double top = *std::max_element(truth.y.begin(), truth.y.end());
+      std::vector<plot::Curve> whole = {
+          truth,
+          meas,
+          lim,
+          level("trip: limit + margin", t_s.front(), t_s.back(), st.trip_deg, trip_style),
+          level("limit - margin", t_s.front(), t_s.back(), lo, lo_style),
+          trip,
+          vline("pin: stop", st.stop_s, lo - 6, top, stop_style),
+          point("at rest (lowest true altitude)", st.rest_s, st.rest_deg, rest_style)};
+      // Close up: the tube node's true altitude at each bin end (plumb sim's truth) from the
+      // bins before the crossing to the pin reading go again on the way back up.
+      const double z0 = (std::isnan(st.cross_s) ? st.stop_s : st.cross_s) - 0.6;
+      const double z1 = st.go_s + 0.3;
+      plot::Curve ztruth{"true altitude (tube bins)", {}, {}, "linespoints pt 7 ps 0.5 lw 2"};
+      for (size_t k = 0; k < st.t_s.size(); ++k) {
+        if (st.t_s[k] < z0 || st.t_s[k] > z1) continue;
+        ztruth.x.push_back(st.t_s[k]);
+        ztruth.y.push_back(st.alt_deg[k]);
+      }
+      plot::Curve zmeas{"altitude from the tube sensor", {}, {}, "points pt 7 ps 0.6"};
+      for (size_t k = 0; k < t_s.size(); ++k) {
+        if (t_s[k] < z0 || t_s[k] > z1) continue;
+        zmeas.x.push_back(t_s[k]);
+        zmeas.y.push_back(meas.y[k]);
+      }
+      double ztop = st.trip_deg + 1;
+      for (double a : ztruth.y) ztop = std::max(ztop, a);
+      std::vector<plot::Curve> close = {
+          ztruth,
+          zmeas,
+          level("limit", z0, z1, o.limit_deg, "lines dt 2 lc 'black'"),
+          level("trip: limit + margin", z0, z1, st.trip_deg, trip_style),
+          level("limit - margin", z0, z1, lo, lo_style),
+          vline("pin: stop", st.stop_s, lo - 0.3, ztop, stop_style),
+          vline("pin: go again", st.go_s, lo - 0.3, ztop, go_style),
+          point("at rest (lowest true altitude)", st.rest_s, st.rest_deg, rest_style)};
+      if (!std::isnan(st.cross_s)) {
+        close.push_back(point("true crossing of the trip altitude", st.cross_s, st.trip_deg,
+                              "points pt 6 ps 2 lc rgb 'red'"));
+      }
+      char title[200];
+      std::snprintf(title, sizeof title,
+                    "The stop: pin %.0f ms after the true crossing, at rest at %.2f deg (limit - "
+                    "margin %.2f deg)",
+                    (st.stop_s - st.cross_s) * 1000, st.rest_deg, lo);
+      rep << "  "
+          << note_png(plot::panels(
+                 o.dir, "horizon-slew",
+                 {"Horizon limit along the slew session: the tube node's interlock stops it",
+                  title},
+                 "time (s, simulated, from the session's start)", "altitude (deg)", {whole, close},
+                 false, true))
+          << "\n";
+      char buf[400];
+      std::snprintf(buf, sizeof buf,
+                    "  interlock stop (drawn in horizon-slew.png; checked by check_stop.sh): pin "
+                    "stop at %.3f s of the session (true altitude %.3f deg), %.1f ms after the "
+                    "true crossing of the trip altitude %.3f deg; lowest true altitude %.3f deg "
+                    "at %.2f s (limit - margin %.3f deg); pin go again at %.3f s\n",
+                    st.stop_s, st.stop_alt_deg, (st.stop_s - st.cross_s) * 1000, st.trip_deg,
+                    st.rest_deg, st.rest_s, lo, st.go_s);
+      rep << buf;
+    }
   }
   rep << "\nEverything is in " << o.dir << "/ (campaign CSVs, cal-node*.json, model.json, "
       << "slew.csv, the PNGs with their .gp scripts and .dat data, this report.txt)\n";

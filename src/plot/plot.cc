@@ -64,14 +64,22 @@ Result<std::string> lines(const std::string& dir, const std::string& name, const
 Result<std::string> panels(const std::string& dir, const std::string& name,
                            const std::vector<std::string>& titles, const std::string& xlabel,
                            const std::string& ylabel, const std::vector<std::vector<Curve>>& curves,
-                           bool equal_axes) {
+                           bool equal_axes, bool stacked) {
   std::ostringstream dat;
   std::ostringstream gp;
-  gp << kTerminal << "set output '" << name << ".png'\n";
+  if (stacked && curves.size() > 1) {
+    gp << "set terminal pngcairo size 1100," << 600 * curves.size() << " font 'Sans,11'\n";
+  } else {
+    gp << kTerminal;
+  }
+  gp << "set output '" << name << ".png'\n";
   gp << "set xlabel " << quote(xlabel) << "\nset ylabel " << quote(ylabel) << "\n";
   gp << "set grid\nset key outside bottom center horizontal\n";
   if (equal_axes) gp << "set size ratio -1\n";
-  if (curves.size() > 1) gp << "set multiplot layout 1," << curves.size() << "\n";
+  if (curves.size() > 1) {
+    gp << "set multiplot layout " << (stacked ? curves.size() : 1) << ","
+       << (stacked ? 1 : curves.size()) << "\n";
+  }
   int index = 0;
   for (size_t p = 0; p < curves.size(); ++p) {
     gp << "set title " << quote(p < titles.size() ? titles[p] : "") << "\n";

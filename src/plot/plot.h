@@ -27,11 +27,12 @@ Result<std::string> lines(const std::string& dir, const std::string& name, const
                           const std::string& xlabel, const std::string& ylabel,
                           const std::vector<Curve>& curves, bool equal_axes = false);
 
-// Several panels side by side (multiplot), each a list of curves; all share the labels.
+// Several panels side by side (multiplot), or one above the other with `stacked` (a taller
+// image: 1100 × 600 per panel), each a list of curves; all share the labels.
 Result<std::string> panels(const std::string& dir, const std::string& name,
                            const std::vector<std::string>& titles, const std::string& xlabel,
                            const std::string& ylabel, const std::vector<std::vector<Curve>>& curves,
-                           bool equal_axes);
+                           bool equal_axes, bool stacked = false);
 
 // Points on (or near) the unit sphere in 3-D, coloured by `value` (e.g. the residual).
 Result<std::string> sphere_points(const std::string& dir, const std::string& name,
