@@ -15,6 +15,10 @@
 # too). The interlock (src/firmware/app/interlock.cc) is built into the ATmega328P and ATmega16A
 # images (build_config.h: PLUMB_WITH_INTERLOCK); the 8 KiB images compile the file but link
 # none of it.
+#   make firmware-8535-interlock   measures what the interlock would need on the ATmega8535: the
+#                         8535 application built with -DPLUMB_WITH_INTERLOCK=1 and linked into
+#                         a 16 KiB / 4 KiB region so that it links at all; prints its flash,
+#                         static RAM and stack against the 8535's budget (docs/interlock.md)
 #   make fuzz-frames      libFuzzer on the frame receiver and reply parser (short run); `make test`
 
 # Every rule that runs a tool (avr-g++, avr-objcopy, clang++) has `deps` as an order-only
@@ -51,7 +55,7 @@ FW_MCUS := atmega8535 atmega8 atmega328p atmega16
 FW_IMAGES := $(foreach m,$(FW_MCUS),$(FW_OUT)/node-$(m).elf $(FW_OUT)/boot-$(m).elf) \
   $(FW_OUT)/node-atmega8-v2.elf $(FW_OUT)/node-atmega328p-v2.elf
 
-.PHONY: firmware firmware-check fuzz-frames
+.PHONY: firmware firmware-check firmware-8535-interlock fuzz-frames
 
 firmware: $(FW_IMAGES) $(FW_IMAGES:.elf=.hex)
 
@@ -77,6 +81,24 @@ $(FW_OUT)/%.hex: $(FW_OUT)/%.elf | deps
 
 firmware-check: firmware
 	@bash src/firmware/tools/size_check.sh $(FW_OUT)
+
+$(FW_OUT)/measure/node-atmega8535-interlock.elf: $(FW_APP_SRC) $(FW_HEADERS) mk/firmware.mk | deps
+	@mkdir -p $(FW_OUT)/measure
+	@echo "avr-g++ $@"
+	@$(AVR_CXX) -mmcu=atmega8535 $(AVR_CXXFLAGS) $(call fw_mcu_flags,atmega8535) \
+	  -DPLUMB_WITH_INTERLOCK=1 $(FW_APP_SRC) -Wl,--gc-sections \
+	  -Wl,--defsym=__TEXT_REGION_LENGTH__=16K -Wl,--defsym=__DATA_REGION_LENGTH__=0x1000 -o $@
+
+# An image that overflows its part has calls the stack analysis cannot follow: the stack is the
+# ATmega16A image's, the same code (return addresses are 2 bytes on both).
+firmware-8535-interlock: $(FW_OUT)/measure/node-atmega8535-interlock.elf $(FW_OUT)/node-atmega16.elf
+	@f=$<; t=$$(avr-size -A $$f | awk '$$1==".text"{print $$2}'); \
+	  d=$$(avr-size -A $$f | awk '$$1==".data"{print $$2}'); \
+	  b=$$(avr-size -A $$f | awk '$$1==".bss"{print $$2}'); \
+	  s=$$(python3 src/firmware/tools/avr_stack.py $(FW_OUT)/node-atmega16.elf --flash 16384 | \
+	    sed -n 's/^stack_bytes=\([0-9]*\).*/\1/p'); \
+	  echo "ATmega8535 with the interlock: application $$((t + d)) of 6144 B below the bootloader;" \
+	    "static RAM $$((d + b)) B + worst-case stack $$s B (the ATmega16A image's) = $$((d + b + s)) of 512 B"
 
 FUZZ_OUT := $(BUILD)/fuzz
 $(FUZZ_OUT)/frame_fuzz: src/protocol/frame_fuzz_main.cc src/protocol/frame.cc src/protocol/crc16.cc \

@@ -83,7 +83,9 @@ Bus connect(const Options& o) {
     throw CommandError("node " + std::to_string(o.node) +
                        " firmware has no interlock (its identify reply lacks the interlock "
                        "capability); flash the ATmega328P image (build/firmware/"
-                       "node-atmega328p.hex, docs/firmware.md) into that node");
+                       "node-atmega328p.hex) into that node, or on an ATmega8535 board put "
+                       "in an ATmega16A and flash build/firmware/node-atmega16.hex "
+                       "(docs/firmware.md)");
   }
   return bus;
 }
