@@ -1,6 +1,6 @@
 # The node firmware's AVR images, their size and stack checks, and the frame-parser fuzzer.
 #   make firmware         build/firmware/{node,boot}-{atmega8535,atmega8,atmega328p,atmega16}.elf
-#                         (+ .hex), and node-{atmega8,atmega328p}-v2.elf (patch version 1, for
+#                         (+ .hex), and node-{atmega8,atmega328p,atmega16}-v2.elf (patch version 1, for
 #                         the upgrade tests). atmega16: the ATmega16A, the 8535's pin-compatible
 #                         successor, with the horizon interlock (the 8535 has no room for it)
 #   make firmware-check   fails when an image exceeds its target's budget: the application
@@ -53,7 +53,7 @@ FW_BOOT_SRC := $(FW_PROTOCOL_SRC) src/firmware/app/eeprom_layout.cc \
 FW_HEADERS := $(wildcard src/protocol/*.h src/firmware/app/*.h src/firmware/hal/avr/*.h)
 FW_MCUS := atmega8535 atmega8 atmega328p atmega16
 FW_IMAGES := $(foreach m,$(FW_MCUS),$(FW_OUT)/node-$(m).elf $(FW_OUT)/boot-$(m).elf) \
-  $(FW_OUT)/node-atmega8-v2.elf $(FW_OUT)/node-atmega328p-v2.elf
+  $(FW_OUT)/node-atmega8-v2.elf $(FW_OUT)/node-atmega328p-v2.elf $(FW_OUT)/node-atmega16-v2.elf
 
 .PHONY: firmware firmware-check firmware-8535-interlock fuzz-frames
 

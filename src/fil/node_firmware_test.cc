@@ -1,8 +1,9 @@
 // The real node firmware (src/firmware, made by `make firmware`) under simavr, once for each
-// target: the atmega8 build (proxy of the paper's ATmega8535) and the atmega328p build, on
-// simavr's native core at 16 MHz. Identify, configure, bins against the virtual sensor's input,
-// queue overflow accounting, corrupted frames, firmware upgrades through the bootloader, whole
-// and cut off, and the stack against the target's SRAM.
+// target: the atmega8 build (proxy of the paper's ATmega8535), the atmega328p build on
+// simavr's native core at 16 MHz, and the atmega16 build (the ATmega16A, the 8535's
+// pin-compatible successor with the interlock) at 7.3728 MHz. Identify, configure, bins against the
+// virtual sensor's input, queue overflow accounting, corrupted frames, firmware upgrades through
+// the bootloader, whole and cut off, and the stack against the target's SRAM.
 //
 // The images are looked for in $PLUMB_FIRMWARE_DIR, then <build>/firmware, then
 // <source>/build/firmware (find_firmware_images). Missing images fail every test with a message
@@ -559,7 +560,8 @@ TEST_P(NodeFirmware, EepromImageToolMatchesTheFirmwaresLayout) {
   for (size_t i = 0; i < want.size(); ++i) ASSERT_EQ(got[i], want[i]) << "EEPROM byte " << i;
 }
 
-INSTANTIATE_TEST_SUITE_P(Targets, NodeFirmware, ::testing::Values(kFilAtmega8, kFilAtmega328p),
+INSTANTIATE_TEST_SUITE_P(Targets, NodeFirmware,
+                         ::testing::Values(kFilAtmega8, kFilAtmega328p, kFilAtmega16),
                          [](const ::testing::TestParamInfo<FilTarget>& info) {
                            return std::string(info.param.mcu);
                          });

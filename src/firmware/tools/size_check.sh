@@ -7,8 +7,8 @@
 # section; the bootloader exceeds the boot section; the bootloader has initialised data (it is
 # linked without start-up code); static RAM (.data + .bss) plus the worst-case stack
 # (avr_stack.py: static analysis of the call graph, main + deepest interrupt) exceeds the SRAM.
-# The ATmega8 images (the simavr proxy) and the v2 upgrade images must stay below their boot
-# sections too.
+# The ATmega8 images (the simavr proxy) and the v2 upgrade images (ATmega8, ATmega328P,
+# ATmega16A) must stay below their boot sections too.
 set -euo pipefail
 dir=$1
 here=$(cd "$(dirname "$0")" && pwd)
@@ -58,4 +58,5 @@ check_target atmega328p ATmega328P 32768 2048 0x7800
 check_target atmega16 ATmega16A 16384 1024 0x3800
 for m in atmega8 atmega8-v2; do check_below_boot "$dir/node-$m.elf" $((0x1800)); done
 check_below_boot "$dir/node-atmega328p-v2.elf" $((0x7800))
+check_below_boot "$dir/node-atmega16-v2.elf" $((0x3800))
 exit $fail
