@@ -409,9 +409,15 @@ Calibration resampled(const Calibration& from, int n_inter, TableOrder order) {
   return c;
 }
 
-// Solves prob jointly, or by the paper's sequence (Sec. 3.2.2) when `sequential`.
+// How solve_structure solves a joint problem: from scratch; from a start that a change of the
+// weights (the noise model, the smoothness) may have left at the minimum already, so that the
+// Newton decrement is checked before Ceres runs; or by one Gauss–Newton step.
+enum class Start { kCold, kWarm, kOneStep };
+
+// Solves prob jointly, or by the paper's sequence (Sec. 3.2.2) when `sequential` (whose stages
+// are always solved from scratch).
 Status solve_structure(Problem* prob, std::vector<Point>& pts, bool sequential,
-                       const FitOptions& opt) {
+                       const FitOptions& opt, Start start = Start::kCold) {
   for (Point& p : pts) {
     p.sphere_res = true;
     p.planar_res = p.plane >= 0;
@@ -420,7 +426,10 @@ Status solve_structure(Problem* prob, std::vector<Point>& pts, bool sequential,
   std::fill(freem.begin(), freem.end(), true);
   prob->gauge = true;
   const int N = prob->cal().n_inter();
-  if (!sequential || N == 0 || prob->planes() == 0) return prob->solve();
+  if (!sequential || N == 0 || prob->planes() == 0) {
+    if (start == Start::kOneStep) return prob->gauss_newton_step();
+    return prob->solve(start == Start::kWarm);
+  }
   // 1: sphere only, |m| ≤ D0/Δ fixed at zero.
   const int nd0 = static_cast<int>(std::floor(opt.d0 * N));
   for (Point& p : pts) p.planar_res = false;
@@ -651,14 +660,17 @@ Result<Choice> select_model(const Setup& su, const Calibration& affine, const No
       prob->noise = cur.noise;
       prob->smooth_weight = std::pow(smooth_sigma(s, sigma_bar, N), -2);
       // A finer grid starts from the coarser fit, which it represents exactly, and takes one
-      // Levenberg–Marquardt step (at Ceres's initial trust region, all but a Gauss–Newton
-      // step): the problem is nearly quadratic (on the paper unit the next step
-      // lowers χ² by 10⁻⁷ of the first, moving the parameters by < 0.01 σ), so the step is the
-      // fit for the held-out decision and the start of the next grid; the final fit converges.
+      // Gauss–Newton step (the normal equations at that start, solved densely; no Ceres run,
+      // whose setup costs more than the step here): the problem is nearly quadratic (on the
+      // paper unit the next step lowers χ² by 10⁻⁷ of the first, moving the parameters by
+      // < 0.01 σ), so the step is the fit for the held-out decision and the start of the next
+      // grid; the final fit (Ceres) converges.
       const bool refine =
           prev != nullptr && opt.n_inter < 0 && !opt.sequential && N % prev->cal().n_inter() == 0;
-      prob->iteration_limit = refine ? 1 : 0;
-      if (Status st = solve_structure(prob.get(), pts, opt.sequential, opt); !st.ok()) return st;
+      if (Status st = solve_structure(prob.get(), pts, opt.sequential, opt,
+                                      refine ? Start::kOneStep : Start::kCold);
+          !st.ok())
+        return st;
       Score sc = score_heldout(*prob, pts, test, noise);
       stats->validation.push_back({N, s, sc.rms_g, sc.chi2});
       if (opt.n_inter > 0 || significantly_better(sc, cur.score)) {
@@ -785,7 +797,7 @@ Status settle_noise(Problem* prob, std::vector<Point>& pts, const Setup& su, con
     const NoiseModel nm = estimate_noise(*prob, pts, params, su.have_sigma, ratio);
     if (noise_close(nm, prob->noise)) return Status::Ok();
     prob->noise = nm;
-    if (Status s = solve_structure(prob, pts, opt.sequential, opt); !s.ok()) return s;
+    if (Status s = solve_structure(prob, pts, opt.sequential, opt, Start::kWarm); !s.ok()) return s;
   }
   return Status::Ok();
 }
@@ -818,7 +830,7 @@ Status fit_final(Setup& su, const Choice& choice, const FitOptions& opt, FitRepo
       const double w = reml_weight(&prob);
       if (w == prob.smooth_weight) break;
       prob.smooth_weight = w;
-      if (Status s = solve_structure(&prob, pts, false, opt); !s.ok()) return s;
+      if (Status s = solve_structure(&prob, pts, false, opt, Start::kWarm); !s.ok()) return s;
       if (Status s = settle_noise(&prob, pts, su, opt, &out->ratio); !s.ok()) return s;
     }
     out->reml = true;

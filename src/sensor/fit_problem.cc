@@ -506,18 +506,26 @@ void Problem::set_weights() {
   }
 }
 
-Status Problem::solve() {
+Status Problem::solve(bool warm) {
   set_weights();
   update_prior_weight();
-  if (!ceres_) ceres_ = std::make_unique<CeresProblem>(this);
-  objective(nullptr, nullptr);  // counts the data rows for the convergence test
-  const bool trial = iteration_limit > 0;
-  const int budget = trial ? iteration_limit : opt_.max_iterations;
   iterations = 0;
   // Converged when the Gauss–Newton step from here would lower χ² (data and priors) by at most
   // 10⁻³ of its mean per data row, Ceres's own function tolerance (the step would move the
   // parameters by about 0.03 of their standard error): the Newton decrement bᵀ·H⁻¹·b of the
   // normal equations, with the held parameters held.
+  auto converged = [&](const Eigen::VectorXd& b, double chi2) {
+    return newton_decrement(b) <= 1e-3 * chi2 / std::max(data_rows, 1);
+  };
+  if (warm) {
+    Eigen::VectorXd b;
+    const double chi2 = objective(&normal, &b);
+    if (converged(b, chi2)) return Status::Ok();
+  } else {
+    objective(nullptr, nullptr);  // counts the data rows for the convergence test
+  }
+  if (!ceres_) ceres_ = std::make_unique<CeresProblem>(this);
+  const int budget = opt_.max_iterations;
   while (true) {
     int used = 0;
     bool stepped = false, damped = false;
@@ -528,13 +536,9 @@ Status Problem::solve() {
     iterations += used;
     const bool steps_left = iterations < budget;
     if (end == CeresProblem::End::kWindows && steps_left) continue;
-    if (end != CeresProblem::End::kConverged) {
-      if (!trial)
-        return Status(StatusCode::kNotConverged, "the calibration fit did not converge in " +
-                                                     std::to_string(budget) + " iterations");
-      normal.resize(0, 0);  // a trial: no normal matrix of where it stopped
-      return Status::Ok();
-    }
+    if (end != CeresProblem::End::kConverged)
+      return Status(StatusCode::kNotConverged, "the calibration fit did not converge in " +
+                                                   std::to_string(budget) + " iterations");
     Eigen::VectorXd b;
     const double chi2 = objective(&normal, &b);
     // A run that lowered χ² by nothing, from a fresh trust region, is at the minimum that
@@ -543,12 +547,27 @@ Status Problem::solve() {
     // Without a rejected step the trust region only grew from a radius at which the
     // Levenberg–Marquardt step is the Gauss–Newton step to 10⁻⁴, so Ceres's test was already
     // this one.
-    if (trial || !stepped || !damped || newton_decrement(b) <= 1e-3 * chi2 / std::max(data_rows, 1))
-      return Status::Ok();
+    if (!stepped || !damped || converged(b, chi2)) return Status::Ok();
     if (!steps_left)
       return Status(StatusCode::kNotConverged, "the calibration fit did not converge in " +
                                                    std::to_string(budget) + " iterations");
   }
+}
+
+Status Problem::gauss_newton_step() {
+  set_weights();
+  Eigen::VectorXd b;
+  objective(&normal, &b);
+  for (int i = 0; i < total(); ++i)
+    if (!free_[i]) freeze(&normal, &b, i);
+  Eigen::LLT<Eigen::MatrixXd> llt(normal);
+  normal.resize(0, 0);
+  if (llt.info() != Eigen::Success)
+    return Status(StatusCode::kSingular,
+                  "the calibration fit failed: the normal matrix is not positive definite");
+  put(get() - llt.solve(b));
+  iterations = 1;
+  return Status::Ok();
 }
 
 double Problem::newton_decrement(const Eigen::VectorXd& b) const {

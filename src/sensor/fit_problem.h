@@ -67,7 +67,6 @@ class Problem {
   std::vector<bool>& free_mask() { return free_; }
   bool gauge = true;
   double smooth_weight = 0;  // 1/σ² of a second difference; 0: no smoothness prior
-  int iteration_limit = 0;   // > 0: stop after this many steps without an error (a trial fit)
   NoiseModel noise;
   int iterations = 0;
   double data_chi2 = 0;
@@ -91,8 +90,17 @@ class Problem {
   // variances var(|a|² − 1) = Σ (2 a_k σ_k)², var(n·a − C) = Σ (n_k σ_k)², through `noise`.
   void set_weights();
 
-  // Sets the weights, minimises χ² (Ceres) and leaves the normal matrix of the solution.
-  Status solve();
+  // Sets the weights, minimises χ² (Ceres) and leaves the normal matrix of the solution. With
+  // `warm`, it first checks whether the current parameters are a minimum already (the Newton
+  // decrement test below, on the normal matrix here) and runs Ceres only if they are not.
+  Status solve(bool warm = false);
+
+  // Sets the weights and takes one Gauss–Newton step from the current parameters, solving the
+  // normal equations H·δ = −b at this point (dense Cholesky, the held parameters held): the
+  // linear prediction of the minimum, for a trial fit whose start is already close to it (a
+  // finer grid started from the coarser fit). Leaves no normal matrix. kSingular when H is not
+  // positive definite.
+  Status gauss_newton_step();
 
   // χ² of data and priors at the current parameters, with the current weights.
   double chi2_now() { return objective(nullptr, nullptr); }
