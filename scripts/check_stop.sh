@@ -16,8 +16,9 @@
 #     (+ 2 ms: the pin reaches the motors at the end of a 1 ms bus step). An ideal sensor's
 #     pin stops 0.5-1.5 bins after the crossing plus the node's arithmetic (the simavr test
 #     requires 0.4-1.6 bins). The node's own altitude error, which the margin is there to cover,
-#     moves its crossing by up to margin / rate: measured 1.62 bins in one of four e2e runs.
-#     Whether the latency was within 1.6 bins is printed too.
+#     moves its crossing by up to margin / rate: measured 1.62 bins in one of four e2e runs,
+#     1.72 in one of five (2026-12-20; docs/demo.md). Whether the latency was within 1.6 bins
+#     is printed too.
 #   - the altitude lost from the crossing to rest is at most that latency bound's worth at the
 #     crossing's altitude rate plus the braking (v / (2 a) of it);
 #   - the armed pin never stopped for a sensor fault (saturated tube bins) in the whole run.

@@ -49,7 +49,8 @@ struct Options {
   double max_pointing_arcsec = 0;
   // The slew session ran with the tube node's interlock as the motors' stop input (plumb sim
   // --interlock-stop): it stops above the limit, so the switch's check below the limit does
-  // not apply (scripts/check_stop.sh checks the stop against the truth instead).
+  // not apply (scripts/check_stop.sh checks the stop against the truth instead), and
+  // horizon-slew.png draws the stop (read_interlock_stop).
   bool interlock_stop = false;
 };
 
@@ -706,7 +707,9 @@ const bool registered = register_command(
                          "fail (exit 3) if the tracking pointing error RMS exceeds this");
       report->add_flag("--interlock-stop", o->interlock_stop,
                        "the slew was stopped by the tube node's interlock (plumb sim "
-                       "--interlock-stop): do not require it to go below the limit");
+                       "--interlock-stop): do not require it to go below the limit, and "
+                       "draw the stop in horizon-slew.png (from DIR/sim-scope.log, "
+                       "interlock-show.log and truth-scope.csv)");
       auto cal_path = std::make_shared<std::string>();
       auto heldout_path = std::make_shared<std::string>();
       CLI::App* score = app.add_subcommand(
