@@ -34,7 +34,8 @@ constexpr uint8_t kTempHiAddress = 0x49;
 //     0x3800, 7.3728 MHz.
 // The queue takes what SRAM leaves beside the rest of the static state and the stack bound
 // (docs/firmware.md, "Memory"): 8 bins of 31 B in 512 B (184 + 75 B besides, 5 B free), 48 in
-// 2 KiB (362 + 163 B besides with the interlock, 35 B free), 16 in 1 KiB (see docs/firmware.md).
+// 2 KiB (362 + 145 B besides with the interlock, 53 B free), 16 in 1 KiB (349 + 95 B besides,
+// 84 B free).
 struct Target {
   uint16_t sram_bytes;  // the budget the size check enforces
   uint8_t page_size;    // SPM page, bytes
@@ -65,7 +66,7 @@ constexpr Target kTarget = kAtmega8535;  // also the ATmega8 proxy and the host 
 // The horizon interlock (interlock.h; docs/interlock.md): built into the ATmega328P and
 // ATmega16A images and the host build. The 8 KiB images (ATmega8535, ATmega8) have 874 B of
 // flash below their bootloader and 5 B of RAM free; the interlock takes about 3.5 KB and
-// 200 B there (docs/interlock.md, "What it costs on the node"), so they answer the interlock
+// 185 B there (docs/interlock.md, "What it costs on the node"), so they answer the interlock
 // commands "unknown command" and have no interlock pin.
 // -DPLUMB_WITH_INTERLOCK=1 forces it into an 8 KiB image, to measure what it would need there.
 #ifndef PLUMB_WITH_INTERLOCK

@@ -32,11 +32,13 @@ uint32_t rd32(const InterlockRecord& r, uint8_t off) {
 
 int32_t rds32(const InterlockRecord& r, uint8_t off) { return static_cast<int32_t>(rd32(r, off)); }
 
-// round(a·b / 2^s), 1 ≤ s ≤ 62. The only 64-bit arithmetic of the interlock: kept out of line
-// so that avr-gcc emits it once (one __mulsidi3 and a shift).
+// round(a·b / 2^s), 1 ≤ s ≤ 62, as floor((floor(a·b / 2^(s−1)) + 1) / 2), which is the same
+// integer. The only 64-bit arithmetic of the interlock: kept out of line so that avr-gcc emits
+// it once (one __mulsidi3 and one variable shift). Measured under simavr (atmega16): 434
+// cycles a call; adding a 64-bit 2^(s−1) before one shift by s took 647 and 156 B more.
 __attribute__((noinline)) int32_t mul_shift(int32_t a, int32_t b, uint8_t s) {
-  const int64_t p = static_cast<int64_t>(a) * b + (static_cast<int64_t>(1) << (s - 1));
-  return static_cast<int32_t>(p >> s);
+  const int64_t p = static_cast<int64_t>(a) * b;
+  return static_cast<int32_t>(((p >> (s - 1)) + 1) >> 1);
 }
 
 int32_t abs32(int32_t v) { return v < 0 ? -v : v; }
@@ -115,7 +117,7 @@ bool interlock_measure_step(const InterlockRecord& r, InterlockWork* w) {
   }
   if (w->step < 12) {
     // Output axis k = (step − 3) / 3, input axis j = (step − 3) % 3, one term a step (each
-    // 64-bit product costs about 600 cycles): a_k = τ·ḋ_k + Σ_j x_j·(M_jk + τ·Ṁ_jk), 2^-22 g
+    // 64-bit product costs about 430 cycles): a_k = τ·ḋ_k + Σ_j x_j·(M_jk + τ·Ṁ_jk), 2^-22 g
     // (|a| < 2^23 within ±2 g); after the last term, its share of p = a·ô (2^-22 g).
     const uint8_t k = static_cast<uint8_t>((w->step - 3) / 3);
     const uint8_t j = static_cast<uint8_t>((w->step - 3) % 3);

@@ -127,13 +127,13 @@ void interlock_measure(const InterlockRecord& r, const InterlockBin& bin, bool f
                        InterlockReading* out);
 
 // The same arithmetic in steps, for a node that must keep reading its accelerometer: the whole
-// takes about 1.5 ms on a 16 MHz ATmega328P (30 64-bit products, six 32-bit divisions), longer
-// than a sample period at 800 Hz (1.25 ms), and 2.2 times as long on a 7.37 MHz ATmega16A, so
-// the node runs one step per main-loop pass, 15 in all, each at most 3 64-bit products (about
-// 600 cycles each, 0.25 ms at 7.37 MHz) or two divisions: the mean of one axis (τ with the
-// first); one term of an output axis; |a|²; the comparison for the trip, then the clearing
-// altitude. Five steps (all means in one, an output axis in one) made the ATmega16A overrun
-// samples under simavr, ten steps did under a busy bus.
+// takes about 18000 cycles (30 64-bit products of about 430 cycles, six 32-bit divisions of
+// 650; measured under simavr), 1.1 ms on a 16 MHz ATmega328P and 2.4 ms on a 7.37 MHz
+// ATmega16A, against a sample period of 1.25 ms at 800 Hz. So the node runs one step per
+// main-loop pass, 15 in all, each at most 3 products or two divisions (under 0.2 ms at
+// 7.37 MHz): the mean of one axis (τ with the first); one term of an output axis; |a|²; the
+// comparison for the trip, then the clearing altitude. Five steps (all means in one, an output
+// axis in one) made the ATmega16A overrun samples under simavr, ten steps did under a busy bus.
 //   interlock_measure_begin(&w, bin, fault);
 //   while (interlock_measure_step(r, &w)) { ... sample ... }   // then w.out as above
 struct InterlockWork {
