@@ -91,9 +91,18 @@ int run(const Options& o) {
       throw io::InputError(o.in + ": already has a '" + name +
                            "' column (an output of plumb apply?); apply the calibration to raw "
                            "readings");
+  // A calibration that records its covered region (a self-calibration on the mount) flags
+  // every reading outside it: its tables are held at the edge there, not extrapolated.
+  const bool with_covered = cal.covered().has_value();
+  if (with_covered && t.find("covered"))
+    throw io::InputError(o.in +
+                         ": already has a 'covered' column (an output of plumb apply?); "
+                         "apply the calibration to raw readings");
   std::vector<std::string> columns = t.columns();
   if (with_sigma) columns.push_back("cal_sigma_arcsec");
   if (with_sigma && with_noise) columns.push_back("sigma_arcsec");
+  if (with_covered) columns.push_back("covered");
+  size_t uncovered = 0;
   if (cal.thermal() && !ct)
     std::fprintf(stderr,
                  "plumb apply: warning: %s has no 'temp' column; the calibration's thermal term "
@@ -130,8 +139,19 @@ int run(const Options& o) {
         fields.push_back(io::format_number(std::hypot(cal_rad, noise_rad) / kArcsec, 4));
       }
     }
+    if (with_covered) {
+      const bool in = cal.covers(raw, temp);
+      if (!in) ++uncovered;
+      fields.push_back(in ? "1" : "0");
+    }
     rows.push_back(std::move(fields));
   }
+  if (uncovered)
+    std::fprintf(stderr,
+                 "plumb apply: warning: %zu of %zu readings lie outside the region %s was "
+                 "calibrated on (column covered = 0): its tables are held at their edges there, "
+                 "so those readings are less accurate than the calibration's sigma says\n",
+                 uncovered, rows.size(), o.cal.c_str());
   std::vector<std::string> comments = {"x,y,z calibrated with " + o.cal +
                                        " (units of local gravity)"};
   if (out_sensor != sensor::SensorType::kUnknown)

@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "cli/calibrate_mount_cmd.h"
 #include "cli/command.h"
 #include "core/units.h"
 #include "io/csv.h"
@@ -35,6 +36,9 @@ struct Options {
   double site_lat_deg = NAN;
   double site_height_m = NAN;
   std::string sensor;
+  std::vector<std::string> mount;  // --mount: the self-calibration (calibrate_mount_cmd.cc)
+  std::vector<int> mount_sensors;
+  std::string refs;
 };
 
 // The part the inputs come from (docs/formats.md, "The sensor type"): the first file that names
@@ -135,6 +139,17 @@ std::vector<sensor::Reading> read_stream(const std::string& path, size_t* interv
 }
 
 int run(const Options& o) {
+  if (!o.mount.empty()) {
+    if (!o.sphere.empty() || !o.stream.empty() || !o.circles.empty())
+      throw CommandError(
+          "--mount calibrates from a mount campaign alone; leave out --sphere, "
+          "--circles and --stream");
+    if (o.out == "cal.json")
+      throw CommandError("--mount writes a directory of files; give it with --out DIR");
+    return calibrate_mount::run({o.mount, o.mount_sensors, o.refs, o.out});
+  }
+  if (!o.refs.empty() || !o.mount_sensors.empty())
+    throw CommandError("--refs and --sensors go with --mount");
   if (o.sphere.empty() && o.stream.empty())
     throw CommandError("give at least one --sphere FILE or a --stream FILE");
   sensor::FitInput in;
@@ -273,6 +288,19 @@ const bool registered = register_command(
       app.add_option("--sensor", o->sensor,
                      "the part the readings come from (mma8453q, mma8451q, adxl355) when their "
                      "files have no '# sensor:' line; recorded in the calibration");
+      app.add_option("--mount", o->mount,
+                     "self-calibration: a mount campaign's file prefix (plumb campaign mount "
+                     "--out FILE) or its two files, tube sensor first; --out is then a "
+                     "directory (docs/calibration.md, \"Self-calibration on the mount\")")
+          ->expected(1, 2);
+      app.add_option("--sensors", o->mount_sensors,
+                     "with --mount and a prefix: the tube and hour-axis sensor nodes, TUBE,HOUR")
+          ->delimiter(',')
+          ->expected(2);
+      app.add_option("--refs", o->refs,
+                     "with --mount: plate-solved references (plumb pointing refs), one per "
+                     "plate-solve pose of the campaign in order, or with a 'point' column")
+          ->check(CLI::ExistingFile);
       return [o] { return run(*o); };
     });
 

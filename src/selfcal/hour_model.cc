@@ -235,10 +235,13 @@ Result<HourModel> fit_hour_model(const std::vector<HourSample>& samples,
   // 4. The order: held-out χ² per sample over the folds (by pose).
   const int folds = std::max(2, options.folds);
   int chosen = options.order;
+  // The chosen order's held-out residual variance beyond the declared noise: the model's
+  // error as readings it was not fitted to show it (the in-sample estimate is smaller).
+  double heldout_excess = 0;
   if (chosen < 0) {
     double best = INFINITY;
-    for (int order = 0; order <= options.max_order; ++order) {
-      double chi2 = 0, ss = 0;
+    for (int order : options.orders) {
+      double chi2 = 0, ss = 0, score = 0, excess = 0;
       int count = 0;
       bool ok = true;
       for (int f = 0; f < folds && ok; ++f) {
@@ -254,15 +257,20 @@ Result<HourModel> fit_hour_model(const std::vector<HourSample>& samples,
           const Eigen::RowVectorXd g = basis(theta[i], order);
           const double r = y[i] - g.dot(fit.lin.x);
           chi2 += r * r / (var[i] + fit.model_var + g.dot(fit.lin.cov * g.transpose()));
+          score += r * r / var[i];
+          excess += r * r - var[i] - g.dot(fit.lin.cov * g.transpose());
           ss += r * r;
           ++count;
         }
       }
       if (!ok || count == 0) break;
       m.validation.push_back({order, std::sqrt(ss / count), chi2 / count});
-      if (chi2 / count < best) {
-        best = chi2 / count;
+      // By the held-out residual under the declared noise alone: a candidate's own model
+      // error would bring a poor candidate's χ² back to 1.
+      if (score / count < best) {
+        best = score / count;
         chosen = order;
+        heldout_excess = excess / count;
       }
     }
     if (chosen < 0)
@@ -287,7 +295,7 @@ Result<HourModel> fit_hour_model(const std::vector<HourSample>& samples,
   const int dof = fit.n - (2 * chosen + 1);
   m.reduced_chi2 = dof > 0 ? fit.chi2 / dof : 0;
   m.covariance = fit.lin.cov * std::max(1.0, m.reduced_chi2);
-  m.model_sigma_rad = std::sqrt(fit.model_var);
+  m.model_sigma_rad = std::sqrt(std::max(fit.model_var, heldout_excess));
   double ss = 0;
   for (size_t i = 0; i < n; ++i) {
     const double r = y[i] - basis(theta[i], chosen).dot(fit.lin.x);

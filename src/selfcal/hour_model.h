@@ -11,9 +11,11 @@
 //      the cone's axis;
 //   3. τ = s·θ + τ0 + Σ_{k=1..K} (α_k cos kθ + β_k sin kθ) (s = ±1: the sense of the
 //      sensor's mounting), by weighted linear least squares against reference values of τ,
-//      K chosen by held-out validation (5-fold, by pose);
+//      K chosen by held-out validation (5-fold, by pose: the held-out residuals over their
+//      declared noise);
 //   4. σ(τ): the coefficients' covariance (scaled by the reduced χ² when it is above 1)
-//      carried to each θ, with the model error the residuals show beyond the declared noise,
+//      carried to each θ, with the model error the residuals show beyond the declared noise
+//      (the larger of the fit's and the held-out residuals' when K is chosen by validation),
 //      and the reading's own noise carried through θ(r).
 //
 //   std::vector<HourSample> samples = ...;         // raw bin, its sem, reference τ and σ
@@ -49,8 +51,10 @@ struct HourEstimate {
 };
 
 struct HourFitOptions {
-  int max_order = 8;  // the largest K tried
-  int order = -1;     // −1: by held-out validation; else this K
+  // The K tried (ascending). High orders are needed: the converter's fine structure
+  // (wavelengths down to 0.06 g on the paper's part) goes round the circle many times.
+  std::vector<int> orders = {0, 1, 2, 3, 4, 6, 8, 12, 16, 24, 32};
+  int order = -1;  // −1: by held-out validation; else this K
   int folds = 5;
 };
 

@@ -33,6 +33,18 @@ double white_g(const sensor::Calibration& cal, const sensor::Reading& r) {
          std::sqrt(2.0);
 }
 
+// The per-axis 1σ of a calibrated tube reading, g: its white noise, the calibration's own
+// error at it (Calibration::direction_sigma_rad, two perpendicular components) and the
+// systematic part, in quadrature.
+double tube_noise_g(const sensor::Calibration& cal, const Eigen::RowVector3d& raw, double temp_c,
+                    double sem, double systematic_g) {
+  const double white =
+      cal.reading_noise_rad(raw, temp_c, Eigen::RowVector3d::Constant(sem)) / std::sqrt(2.0);
+  const double c = cal.direction_sigma_rad(raw, temp_c);
+  const double cal_g = std::isfinite(c) ? c / std::sqrt(2.0) : 0.0;
+  return std::sqrt(white * white + cal_g * cal_g + systematic_g * systematic_g);
+}
+
 }  // namespace
 
 double sky_error_rad(double tau_a, double delta_a, double tau_b, double delta_b) {
@@ -49,16 +61,19 @@ SelfCalSolution SelfCalSolver::solve(const Eigen::RowVector3d& tube_raw, double 
                                      double tube_sem, const Eigen::RowVector3d& hour_raw,
                                      double hour_sem) const {
   SelfCalSolution out;
-  out.covered = tube_.covers(tube_raw);
+  out.covered = tube_.covers(tube_raw, tube_temp_c);
   const Eigen::RowVector3d a = tube_.apply(tube_raw, tube_temp_c);
-  const double white =
-      tube_.reading_noise_rad(tube_raw, tube_temp_c, Eigen::RowVector3d::Constant(tube_sem)) /
-      std::sqrt(2.0);
-  const double noise = std::sqrt(white * white + systematic_g_ * systematic_g_);
+  const double noise = tube_noise_g(tube_, tube_raw, tube_temp_c, tube_sem, systematic_g_);
   out.hour = hour_.estimate(hour_raw, hour_sem);
   out.tube_only = solver_.solve(a, nullptr, &out.hour.tau_rad, noise);
   out.solution = out.tube_only;
   const mount::Solution& t = out.tube_only;
+  // mount::Solver leaves a covariance of (2π)² where it has none to give (seen at the pole's
+  // side of a δ sweep, flagged ok): no position there.
+  if (t.flag == mount::Flag::kOk && !(t.covariance.diagonal().maxCoeff() < 1)) {
+    out.solution.flag = mount::Flag::kNearPole;
+    return out;
+  }
   if (t.flag == mount::Flag::kOffStripe || !(out.hour.sigma_rad > 0)) return out;
   // Fuse: information of the tube's (τ, δ) plus the hour sensor's τ.
   Eigen::Matrix2d info = t.covariance.inverse();
@@ -113,24 +128,6 @@ Result<SelfCalibration> fit_self_calibration(const MountCampaign& campaign,
   out.tube.sensor = campaign.tube_sensor;
   for (const std::string& m : out.tube_report.messages) out.messages.push_back("tube fit: " + m);
 
-  // The covered region: the span of each table input over the bins the fit used.
-  std::array<sensor::Calibration::Interval, 3> covered;
-  for (auto& c : covered) c = {INFINITY, -INFINITY};
-  auto extend = [&](const sensor::Reading& r) {
-    const Eigen::RowVector3d t = out.tube.table_input(r.raw);
-    for (int k = 0; k < 3; ++k) {
-      covered[k][0] = std::min(covered[k][0], t(k));
-      covered[k][1] = std::max(covered[k][1], t(k));
-    }
-  };
-  for (const sensor::Reading& r : sphere) extend(r);
-  for (const sensor::Reading& r : circles) extend(r);
-  for (auto& c : covered) {
-    const double w = c[1] - c[0];
-    c = {c[0] - options.covered_margin * w, c[1] + options.covered_margin * w};
-  }
-  out.tube.set_covered(covered);
-
   // 2. The pointing model from the plate solves (a dwell pose's solve for all its bins).
   std::map<int, std::pair<double, double>> dwell_solve;
   for (const PoseRow& p : campaign.rows)
@@ -157,7 +154,8 @@ Result<SelfCalibration> fit_self_calibration(const MountCampaign& campaign,
     obs.push_back(o);
     obs_row.push_back(i);
     const double w = white_g(out.tube, r.reading);
-    white_ss += w * w;
+    const double c = out.tube.direction_sigma_rad(r.reading.raw, temp_or(r.reading, out.tube));
+    white_ss += w * w + (std::isfinite(c) ? 0.5 * c * c : 0.0);
   }
   if (obs.size() < 6)
     return Status(StatusCode::kInsufficientData,
@@ -177,6 +175,39 @@ Result<SelfCalibration> fit_self_calibration(const MountCampaign& campaign,
     const double noise2 = out.pointing.noise_g * out.pointing.noise_g;
     const double p = static_cast<double>(out.pointing.free.size());
     out.systematic_g = std::sqrt(std::max(0.0, noise2 - white2) + noise2 * p / (3 * n_obs));
+  }
+  // The covered region: the span of each table input, and of the reading along the
+  // declination axis and the optical axis (in the sensor's frame, from the pointing model:
+  // d_s = e_y·T·A, o_s = e_x·A), over every bin, widened by three times a bin's typical white
+  // noise so that the campaign's own poses read again stay inside.
+  {
+    double sem2 = 0;
+    for (const PoseRow& p : campaign.rows) sem2 += std::pow(white_g(out.tube, p.tube.reading), 2);
+    const double margin = 3 * std::sqrt(sem2 / static_cast<double>(campaign.rows.size()));
+    const Eigen::Matrix3d a = out.pointing.model.tube_attitude;
+    const Eigen::Matrix3d t = out.pointing.model.T();
+    std::vector<sensor::Calibration::Band> bands(2);
+    bands[0].axis = Eigen::RowVector3d::UnitY() * t * a;
+    bands[1].axis = Eigen::RowVector3d::UnitX() * a;
+    std::array<sensor::Calibration::Interval, 3> table;
+    for (auto& c : table) c = {INFINITY, -INFINITY};
+    for (auto& b : bands) b.range = {INFINITY, -INFINITY};
+    for (const PoseRow& p : campaign.rows) {
+      const sensor::Reading& r = p.tube.reading;
+      const Eigen::RowVector3d u = out.tube.table_input(r.raw);
+      const Eigen::RowVector3d g = out.tube.apply(r.raw, temp_or(r, out.tube)).normalized();
+      for (int k = 0; k < 3; ++k)
+        table[k] = {std::min(table[k][0], u(k)), std::max(table[k][1], u(k))};
+      for (auto& b : bands) {
+        const double c = g.dot(b.axis);
+        b.range = {std::min(b.range[0], c), std::max(b.range[1], c)};
+      }
+    }
+    // The table input is about the calibrated value in g (pre-scale and I + A near 1).
+    for (auto& c : table) c = {c[0] - margin, c[1] + margin};
+    for (auto& b : bands)
+      b.range = {std::max(-1.0, b.range[0] - margin), std::min(1.0, b.range[1] + margin)};
+    out.tube.set_covered(table, bands);
   }
   if (!out.pointing.excluded.empty())
     out.messages.push_back("pointing fit: " + std::to_string(out.pointing.excluded.size()) +
@@ -198,10 +229,11 @@ Result<SelfCalibration> fit_self_calibration(const MountCampaign& campaign,
     } else {
       const double temp = temp_or(p.tube.reading, out.tube);
       const Eigen::RowVector3d a = out.tube.apply(p.tube.reading.raw, temp);
-      const double w = white_g(out.tube, p.tube.reading);
       const double hint = wrap_pi(p.tube.cmd_tau_rad);
-      const mount::Solution t = tube_solver.solver().solve(
-          a, nullptr, &hint, std::sqrt(w * w + out.systematic_g * out.systematic_g));
+      const mount::Solution t =
+          tube_solver.solver().solve(a, nullptr, &hint,
+                                     tube_noise_g(out.tube, p.tube.reading.raw, temp,
+                                                  sem_of(p.tube.reading), out.systematic_g));
       if (t.flag != mount::Flag::kOk || !(t.covariance(0, 0) > 0)) {
         ++skipped;
         continue;

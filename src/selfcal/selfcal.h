@@ -10,19 +10,22 @@
 // Method, in order (each step uses the previous one's result):
 //   1. Tube sensor (selfcal/tube_fit.h): every dwell and transit bin is a spherical
 //      constraint (Eq. 7); each τ sweep and each δ sweep is a circle run, a plane with a free
-//      offset (Eqs. 13–16), its stops also spherical constraints. The covered region is then
-//      the interval of each table input that those bins span; the calibration holds its tables
-//      at the interval's edges (Calibration::set_covered) and flags readings outside.
+//      offset (Eqs. 13–16), its stops also spherical constraints.
 //   2. Pointing (mount::fit_pointing, tube sensor only): the plate-solved poses (each dwell
 //      pose's solve stands for all its bins, which share the pose) against the calibrated tube
 //      readings: the terms, the tube attitude A, the gauge freedoms reported as `plumb pointing
-//      fit` reports them.
+//      fit` reports them. Then the covered region (Calibration::set_covered): the interval of
+//      each table input that the bins span (the tables are held at its edges), and the bands
+//      of the reading along the declination axis and along the optical axis, each widened by
+//      three times a bin's white noise; readings outside are flagged, not extrapolated.
 //   3. Hour-axis sensor (selfcal/hour_model.h): its reading's angle around its circle against
 //      τ: τ of every bin solved from the tube sensor with step 2's model (the branch picked by
 //      the commanded τ), the plate-solved τ where there is one.
 //   4. The predicted error: per pose, the solution's σ from the reading's own noise, the
-//      model's systematic part (the pointing residual beyond the references' white noise) and
-//      the pointing parameters' uncertainty (its mean leverage p/n), with the hour model's σ(τ).
+//      calibration's own error at the reading (its covariance and model error), the
+//      systematic part (the pointing residual beyond what the references' white noise and
+//      calibration error explain) and the pointing parameters' uncertainty (at their mean
+//      leverage p/n), with the hour model's σ(τ).
 // Angles in radians; raw readings in the sensors' own units (any: the fit is scale-free).
 #pragma once
 
@@ -47,8 +50,6 @@ struct SelfCalOptions {
   // The pointing fit; its latitude is the campaign's. Default: the paper's nine letters.
   mount::FitOptions pointing;
   HourFitOptions hour;
-  // Widen each covered interval by this fraction of its width (0: exactly the data's span).
-  double covered_margin = 0;
 };
 
 struct SelfCalibration {
@@ -56,9 +57,9 @@ struct SelfCalibration {
   TubeFitReport tube_report;
   mount::FitResult pointing;  // pointing.model: has_hour_sensor = false (the hour model is apart)
   HourModel hour;
-  // Per-axis systematic error of a calibrated tube reading beyond its white noise, g: the
-  // pointing fit's noise less the references' mean white noise, and the parameters'
-  // uncertainty at the mean leverage p/n, in quadrature.
+  // Per-axis systematic error of a calibrated tube reading beyond its white noise and the
+  // calibration's own error, g: the pointing fit's noise less the references' mean of those
+  // two, and the parameters' uncertainty at the mean leverage p/n, in quadrature.
   double systematic_g = 0;
   int references = 0;  // plate-solved observations in the pointing fit
   int hour_samples = 0;

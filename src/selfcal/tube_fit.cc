@@ -209,18 +209,21 @@ struct Fit {
   double model_var = 0;
 };
 
-// The fit of one structure, then again with model_var estimated from its residuals.
+// The fit of one structure, then again with model_var estimated from its residuals. The
+// smoothness prior's σ is smooth_factor times the typical total noise of a reading (declared
+// and model error), so that the balance of data and prior does not depend on how the noise is
+// declared.
 Fit fit_structure(const Model& start, const std::vector<Row>& rows, const std::vector<bool>& use,
-                  double smooth_sigma, double gauge_w, int iterations) {
+                  double smooth_factor, double sig_typical, double gauge_w, int iterations) {
   Fit f;
   f.model = start;
   for (int pass = 0; pass < 2; ++pass) {
+    const double smooth_sigma = smooth_factor * std::sqrt(sig_typical * sig_typical + f.model_var);
     f.outcome = solve(&f.model, rows, use, f.model_var, smooth_sigma, gauge_w, iterations);
     if (!f.outcome.ok) return f;
     if (pass < 1) {
       // Effective parameters: the priors hold the table's gauge and much of its roughness, so
-      // the plain count overstates them; the count of data-determined directions is close
-      // enough for the noise estimate (trace of the hat matrix is not needed at this size).
+      // the plain count overstates them; half the rows at most.
       const int dof = f.outcome.data_rows - std::min(f.outcome.params, f.outcome.data_rows / 2);
       f.model_var = model_variance(f.model, rows, use, dof);
     }
@@ -368,9 +371,8 @@ Result<TubeFitReport> fit_tube(const std::vector<sensor::Reading>& sphere,
   auto run = [&](const Candidate& c, const std::vector<bool>& use) {
     Model m = start_model(affine, c.n_inter, planes);
     start_planes(&m, rows);
-    const double smooth =
-        c.n_inter > 0 ? c.smoothness * sig_typical * std::pow(c.n_inter, -1.5) : 1;
-    return fit_structure(m, rows, use, smooth, gauge_w, options.max_iterations);
+    const double smooth = c.n_inter > 0 ? c.smoothness * std::pow(c.n_inter, -1.5) : 1;
+    return fit_structure(m, rows, use, smooth, sig_typical, gauge_w, options.max_iterations);
   };
   size_t best = 0;
   if (cands.size() > 1) {

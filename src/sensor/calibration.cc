@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <utility>
 
 #include "sensor/gravity.h"
 
@@ -282,10 +283,14 @@ Eigen::RowVector3d Calibration::apply_sparse(const Eigen::RowVector3d& raw, doub
   return out;
 }
 
-void Calibration::set_covered(std::optional<std::array<Interval, 3>> covered) {
-  if (covered)
-    for (const Interval& c : *covered) PLUMB_CHECK(c[0] <= c[1]);
-  covered_ = covered;
+void Calibration::set_covered(std::optional<std::array<Interval, 3>> table_input,
+                              std::vector<Band> bands) {
+  if (table_input)
+    for (const Interval& c : *table_input) PLUMB_CHECK(c[0] <= c[1]);
+  for (const Band& b : bands)
+    PLUMB_CHECK(std::abs(b.axis.norm() - 1) < 1e-9 && b.range[0] <= b.range[1]);
+  covered_ = table_input;
+  bands_ = std::move(bands);
 }
 
 Eigen::RowVector3d Calibration::table_input(const Eigen::RowVector3d& raw) const {
@@ -294,11 +299,19 @@ Eigen::RowVector3d Calibration::table_input(const Eigen::RowVector3d& raw) const
   return u;
 }
 
-bool Calibration::covers(const Eigen::RowVector3d& raw) const {
-  if (!covered_) return true;
-  const Eigen::RowVector3d t = table_input(raw);
-  for (int k = 0; k < 3; ++k)
-    if (!(t(k) >= (*covered_)[k][0] && t(k) <= (*covered_)[k][1])) return false;
+bool Calibration::covers(const Eigen::RowVector3d& raw, double temp_c) const {
+  if (covered_) {
+    const Eigen::RowVector3d t = table_input(raw);
+    for (int k = 0; k < 3; ++k)
+      if (!(t(k) >= (*covered_)[k][0] && t(k) <= (*covered_)[k][1])) return false;
+  }
+  if (bands_.empty()) return true;
+  const Eigen::RowVector3d a = apply(raw, temp_c);
+  const double n = a.norm();
+  for (const Band& b : bands_) {
+    const double c = a.dot(b.axis) / n;
+    if (!(c >= b.range[0] && c <= b.range[1])) return false;
+  }
   return true;
 }
 

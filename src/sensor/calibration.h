@@ -197,22 +197,29 @@ class Calibration {
   SensorType sensor = SensorType::kUnknown;
 
   // --- the covered region (file key "covered"; absent in older files and rig calibrations:
-  // nullopt, everything is covered). Per axis, the interval [lo, hi] of the table input
-  // (table_input()) that the calibrating readings spanned. A calibration made where the sensor
-  // never sees the whole sphere (on an equatorial mount the tube sensor's channel along the
-  // declination axis stays within ±cos φ; docs/calibration.md, "Self-calibration on the
-  // mount") sets it: apply() then holds each table at its value at the interval's edge instead
-  // of extrapolating it, and covers() says whether a reading lies inside.
+  // everything is covered). A calibration made where the sensor never sees the whole sphere
+  // (on an equatorial mount the tube sensor's reading along the declination axis stays within
+  // ±cos φ, and along the optical axis above the sine of the lowest altitude;
+  // docs/calibration.md, "Self-calibration on the mount") records where its readings were:
+  //   - per axis, the interval [lo, hi] of the table input (table_input()) they spanned:
+  //     apply() holds each table at its value at the interval's edge instead of extrapolating;
+  //   - bands: unit axes in the calibrated frame with the interval of a·axis/|a| they spanned.
+  // covers() says whether a reading lies inside all of them.
   using Interval = std::array<double, 2>;
-  void set_covered(std::optional<std::array<Interval, 3>> covered);
+  struct Band {
+    Eigen::RowVector3d axis = Eigen::RowVector3d::UnitX();  // unit, calibrated frame
+    Interval range{-1, 1};                                  // of a·axis/|a|
+  };
+  void set_covered(std::optional<std::array<Interval, 3>> table_input, std::vector<Band> bands);
   const std::optional<std::array<Interval, 3>>& covered() const { return covered_; }
+  const std::vector<Band>& covered_bands() const { return bands_; }
   // The table input of a reading per axis (dimensionless, about ±1 at rest): the pre-scaled
   // channel u = (raw − offset)/scale for TableOrder::kBeforeAffine or without tables, the
   // affine output v = u + u·A + d (Eq. 3) for kAfterAffine.
   Eigen::RowVector3d table_input(const Eigen::RowVector3d& raw) const;
-  // Whether every axis's table input lies inside the covered interval (true when none is
-  // recorded). Cheap: a pre-scale (and the affine step), six comparisons; allocation-free.
-  bool covers(const Eigen::RowVector3d& raw) const;
+  // Whether the reading lies inside the covered region (true when none is recorded). Cheap:
+  // the table input and, with bands, one apply(); allocation-free.
+  bool covers(const Eigen::RowVector3d& raw, double temp_c) const;
 
   // 1σ angular error of the calibrated direction of one reading that the calibration's own
   // uncertainty causes (the reading's noise is not included), radians:
@@ -243,6 +250,7 @@ class Calibration {
   std::optional<Site> cal_site_;
   double gravity_scale_ = 1;
   std::optional<std::array<Interval, 3>> covered_;
+  std::vector<Band> bands_;
 };
 
 // The calibration file (docs/formats.md): versioned JSON text.

@@ -208,9 +208,19 @@ std::string calibration_to_json(const Calibration& cal) {
   else
     j["uncertainty_1sigma"] = nullptr;
   j["model_sigma_g"] = cal.model_sigma_g;
-  if (cal.covered()) {  // absent when everything is covered (rig calibrations)
-    json c = json::array();
-    for (const Calibration::Interval& i : *cal.covered()) c.push_back({i[0], i[1]});
+  if (cal.covered() || !cal.covered_bands().empty()) {  // absent: everything is covered
+    json c = json::object();
+    if (cal.covered()) {
+      json t = json::array();
+      for (const Calibration::Interval& i : *cal.covered()) t.push_back({i[0], i[1]});
+      c["table_input"] = t;
+    } else {
+      c["table_input"] = nullptr;
+    }
+    json bands = json::array();
+    for (const Calibration::Band& b : cal.covered_bands())
+      bands.push_back({{"axis", vec3(b.axis)}, {"range", {b.range[0], b.range[1]}}});
+    c["bands"] = bands;
     j["covered"] = c;
   }
   j["fit"] = stats_json(cal.stats);
@@ -322,18 +332,41 @@ Result<Calibration> parse_calibration_json(std::string_view text) {
     }
     if (j.contains("covered") && !j["covered"].is_null()) {  // absent: everything is covered
       const json& c = j["covered"];
-      const char* form =
-          "'covered' must be [[LO, HI], [LO, HI], [LO, HI]] (the table input's "
-          "interval per axis, LO <= HI), or absent";
-      if (!c.is_array() || c.size() != 3) throw Bad{form};
-      std::array<Calibration::Interval, 3> cov;
-      for (size_t k = 0; k < 3; ++k) {
-        if (!c[k].is_array() || c[k].size() != 2) throw Bad{form};
-        const std::string where = "covered[" + std::to_string(k) + "]";
-        cov[k] = {num(c[k][0], where + "[0]"), num(c[k][1], where + "[1]")};
-        if (!(cov[k][0] <= cov[k][1])) throw Bad{std::string(form) + "; " + where + " is not"};
+      if (!c.is_object())
+        throw Bad{
+            "'covered' must be an object {\"table_input\": ..., \"bands\": [...]}, or "
+            "absent"};
+      std::optional<std::array<Calibration::Interval, 3>> table;
+      auto interval = [&](const json& v, const std::string& where) {
+        if (!v.is_array() || v.size() != 2) throw Bad{"'" + where + "' must be [LO, HI]"};
+        const Calibration::Interval i = {num(v[0], where + "[0]"), num(v[1], where + "[1]")};
+        if (!(i[0] <= i[1])) throw Bad{"'" + where + "' must have LO <= HI"};
+        return i;
+      };
+      if (c.contains("table_input") && !c["table_input"].is_null()) {
+        const json& t = c["table_input"];
+        if (!t.is_array() || t.size() != 3)
+          throw Bad{"'covered.table_input' must be [[LO, HI], [LO, HI], [LO, HI]] (x, y, z)"};
+        table.emplace();
+        for (size_t k = 0; k < 3; ++k)
+          (*table)[k] = interval(t[k], "covered.table_input[" + std::to_string(k) + "]");
       }
-      cal.set_covered(cov);
+      std::vector<Calibration::Band> bands;
+      if (c.contains("bands")) {
+        const json& b = c["bands"];
+        if (!b.is_array()) throw Bad{"'covered.bands' must be an array"};
+        for (size_t k = 0; k < b.size(); ++k) {
+          const std::string where = "covered.bands[" + std::to_string(k) + "]";
+          Calibration::Band band;
+          band.axis = read_vec3(need(b[k], "axis", where + "."), where + ".axis");
+          if (std::abs(band.axis.norm() - 1) > 1e-6)
+            throw Bad{"'" + where + ".axis' must be a unit vector"};
+          band.axis.normalize();
+          band.range = interval(need(b[k], "range", where + "."), where + ".range");
+          bands.push_back(band);
+        }
+      }
+      cal.set_covered(table, bands);
     }
     if (j.contains("fit") && j["fit"].is_object()) {
       const json& f = j["fit"];
