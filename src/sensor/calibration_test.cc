@@ -98,6 +98,87 @@ TEST(Calibration, JacobianAtTableEdges) {
   }
 }
 
+// The covered region (a self-calibration on the mount): beyond an interval's edge the table
+// keeps its edge value (a second method: the same calibration without the region, evaluated
+// at the edge), inside nothing changes; covers() follows the intervals and the bands.
+TEST(Calibration, CoveredRegionHoldsTheTablesAndFlagsReadingsOutside) {
+  const Calibration open = busy_calibration(TableOrder::kBeforeAffine, false);
+  Calibration held = open;
+  const std::array<Calibration::Interval, 3> table = {{{-0.9, 0.8}, {-1, 1}, {-1, -0.1}}};
+  held.set_covered(table, {});
+  const Eigen::RowVector3d inside(0.3 * 1.01 + 0.02, -0.2, -0.5);
+  EXPECT_LT((held.apply(inside, 20) - open.apply(inside, 20)).norm(), 1e-15);
+  EXPECT_TRUE(held.covers(inside, 20));
+  // z's table input 0.4 lies above the edge −0.1: held at −0.1, the linear parts unchanged.
+  const Eigen::RowVector3d beyond(0.3, -0.2, 0.4 * 1.003 + 0.005);
+  const Eigen::RowVector3d at_edge(0.3, -0.2, -0.1 * 1.003 + 0.005);
+  EXPECT_FALSE(held.covers(beyond, 20));
+  // Tables before the affine step: w = (u + T(u))·(I + A) + d, so with T held at the edge,
+  // held(beyond) − open(at_edge) = (u_beyond − u_edge)·(I + A).
+  const double tz_edge = open.table_input(at_edge)(2), tz_beyond = open.table_input(beyond)(2);
+  EXPECT_NEAR(tz_edge, -0.1, 1e-12);
+  EXPECT_NEAR(tz_beyond, 0.4, 1e-12);
+  const Eigen::Matrix3d ia = Eigen::Matrix3d::Identity() + open.affine_matrix();
+  const Eigen::RowVector3d expected =
+      open.apply(at_edge, 20) + Eigen::RowVector3d(0, 0, tz_beyond - tz_edge) * ia;
+  EXPECT_LT((held.apply(beyond, 20) - expected).norm(), 1e-14);
+  EXPECT_GT((held.apply(beyond, 20) - open.apply(beyond, 20)).norm(), 1e-6);  // visible
+  // The Jacobian stays consistent with finite differences where the table is held.
+  Eigen::MatrixXd jac;
+  held.apply_with_jacobian(beyond, 20, &jac);
+  Eigen::VectorXd p = held.parameters();
+  for (int i = 0; i < p.size(); ++i) {
+    Calibration cp = held, cm = held;
+    Eigen::VectorXd q = p;
+    q(i) += 1e-6;
+    cp.set_parameters(q);
+    q(i) -= 2e-6;
+    cm.set_parameters(q);
+    const Eigen::RowVector3d num = (cp.apply(beyond, 20) - cm.apply(beyond, 20)) / 2e-6;
+    EXPECT_LT((num.transpose() - jac.col(i)).norm(), 1e-8) << held.parameter_names()[i];
+  }
+  // A band on the calibrated direction.
+  Calibration banded = open;
+  Calibration::Band band;
+  band.axis = Eigen::RowVector3d(1, 1, 0).normalized();
+  band.range = {-0.5, 0.5};
+  banded.set_covered(std::nullopt, {band});
+  EXPECT_TRUE(banded.covers(Eigen::RowVector3d(0.02, -0.01, 1.0), 20));
+  EXPECT_FALSE(banded.covers(Eigen::RowVector3d(0.7, 0.7, 0.1), 20));
+  EXPECT_TRUE(open.covers(Eigen::RowVector3d(5, 5, 5), 20));  // none recorded: all covered
+}
+
+TEST(CalibrationJson, CoveredRegionRoundTripAndFilesWithoutIt) {
+  Calibration c = busy_calibration(TableOrder::kBeforeAffine, false);
+  Calibration::Band band;
+  band.axis = Eigen::RowVector3d(0, 0.6, 0.8);
+  band.range = {-0.676, 0.676};
+  c.set_covered(std::array<Calibration::Interval, 3>{{{-0.9, 0.8}, {-1, 1}, {-1, -0.1}}}, {band});
+  auto back = parse_calibration_json(calibration_to_json(c));
+  ASSERT_TRUE(back.ok()) << back.status().message();
+  ASSERT_TRUE(back->covered().has_value());
+  EXPECT_EQ((*back->covered())[2][1], -0.1);
+  ASSERT_EQ(back->covered_bands().size(), 1u);
+  EXPECT_LT((back->covered_bands()[0].axis - band.axis).norm(), 1e-15);
+  const Eigen::RowVector3d beyond(0.3, -0.2, 0.4);
+  EXPECT_LT((back->apply(beyond, 20) - c.apply(beyond, 20)).norm(), 1e-15);
+  EXPECT_FALSE(back->covers(beyond, 20));
+  // A file without the key (every rig calibration, every older file): all covered.
+  auto plain = parse_calibration_json(
+      calibration_to_json(busy_calibration(TableOrder::kBeforeAffine, false)));
+  ASSERT_TRUE(plain.ok());
+  EXPECT_FALSE(plain->covered().has_value());
+  EXPECT_TRUE(plain->covers(beyond, 20));
+  // A malformed region is refused naming the key.
+  std::string text = calibration_to_json(c);
+  const size_t at = text.find("\"table_input\"");
+  ASSERT_NE(at, std::string::npos);
+  text.insert(at, "\"bands\": 3, ");
+  auto bad = parse_calibration_json(text);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.status().message().find("covered"), std::string::npos) << bad.status().message();
+}
+
 TEST(CalibrationJson, RoundTripGivesTheSameReadings) {
   for (TableOrder order : {TableOrder::kAfterAffine, TableOrder::kBeforeAffine}) {
     Calibration c = busy_calibration(order, true);
