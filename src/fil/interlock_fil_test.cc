@@ -260,6 +260,13 @@ TEST_P(InterlockFirmware, HoldsThroughASilentAndACorruptedBus) {
   }
   sensor_->mcu().send(junk);
   EXPECT_TRUE(holds(true, 0.5)) << "corrupted bus";
+  // The receive interrupts of all that traffic and the stepped arithmetic still leave every
+  // sample read in time (on the 7.37 MHz ATmega16A, coarser steps did not).
+  c = master_->transact(pr::make_get_counters(kNode, 61));
+  ASSERT_TRUE(c.ok()) << c.status().message();
+  counters = pr::parse_counters(c.value());
+  ASSERT_TRUE(counters.ok());
+  EXPECT_EQ(counters->sample_overruns, 0) << "corrupted bus";
   Result<pr::InterlockStatus> st = link().verify();
   ASSERT_TRUE(st.ok()) << st.status().message();
   EXPECT_EQ(st->flags, pr::kIlStatusRecordOk) << "no corrupted frame wrote the record";
