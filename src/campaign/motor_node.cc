@@ -229,6 +229,10 @@ double MotorNode::ring_at(double t_s) const {
 }
 
 void MotorNode::advance_to(double t_s) {
+  if (!driven_) drive_to(t_s);
+}
+
+void MotorNode::drive_to(double t_s) {
   // The history must reach kHistoryS before the node's clock at the start of this call, not
   // before its end: the sensor nodes are advanced over the same interval after the motors, and
   // sample every instant in it (plus the scene's 4 ms of second differences). A bus step can

@@ -85,7 +85,13 @@ class MotorNode final : public bus::SimNode {
   explicit MotorNode(const MotorNodeParams& params);
 
   uint8_t address() const override { return params_.address; }
+  // Runs the node to t_s, unless another node drives it (set_driven).
   void advance_to(double t_s) override;
+  // Driven by another node (a scene whose sensor node's output is this node's stop input):
+  // the bus's advance_to does nothing, and the driver runs the node with drive_to, in step
+  // with itself, before the bus hands the node words or takes its output.
+  void set_driven(bool driven) { driven_ = driven; }
+  void drive_to(double t_s);
   void on_word(bus::Word w, double end_s) override;
   std::vector<bus::TimedWord> take_output() override;
 
@@ -145,6 +151,7 @@ class MotorNode final : public bus::SimNode {
   double rest_since_s_ = -1e9;
   double ring_start_s_ = -1e9;
   uint16_t moves_ = 0;
+  bool driven_ = false;
   bool stop_input_ = false;
   int tripped_dir_ = 0;
   uint32_t refused_moves_ = 0;

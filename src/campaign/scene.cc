@@ -83,6 +83,39 @@ class AstrometryNode final : public bus::SimNode {
   double now_s_ = 0;
 };
 
+// The tube node when its interlock pin is the motors' stop input: it runs the motor nodes in
+// step with itself, in slices of at most kSliceS, so that a change of the pin reaches the
+// motors within a slice of the firmware's decision however long the bus's step is. (Advanced
+// by the bus one after the other, the motors ran the whole step before the sensor node
+// decided: on a loaded machine a step can be 0.3 s of simulated time at 50x, and the full
+// demo's stop came 0.33 s after the true crossing.) The bus advances every node to the same
+// time before it hands any of them a word or takes their output, so the motors are there in
+// time for both.
+class LockstepNode final : public bus::SimNode {
+ public:
+  static constexpr double kSliceS = 1e-3;
+  LockstepNode(std::unique_ptr<bus::SimNode> inner, std::vector<MotorNode*> motors)
+      : inner_(std::move(inner)), motors_(std::move(motors)) {
+    for (MotorNode* m : motors_) m->set_driven(true);
+  }
+  uint8_t address() const override { return inner_->address(); }
+  void advance_to(double t_s) override {
+    while (now_s_ < t_s) {
+      now_s_ = std::min(t_s, now_s_ + kSliceS);
+      for (MotorNode* m : motors_) m->drive_to(now_s_);
+      inner_->advance_to(now_s_);
+    }
+  }
+  void on_word(bus::Word w, double end_s) override { inner_->on_word(w, end_s); }
+  bool takes_words_early() const override { return inner_->takes_words_early(); }
+  std::vector<bus::TimedWord> take_output() override { return inner_->take_output(); }
+
+ private:
+  std::unique_ptr<bus::SimNode> inner_;
+  std::vector<MotorNode*> motors_;
+  double now_s_ = 0;
+};
+
 MotorNodeParams motor_params(uint8_t address, const SceneOptions& o, double start_rad) {
   MotorNodeParams p;
   p.address = address;
@@ -262,9 +295,14 @@ void Scene::add_sensors() {
     if (k == 0 && options_.interlock_stop && options_.kind == "scope") {
       s.on_interlock = [this](double t, bool go, uint8_t why) { on_interlock(t, go, why); };
     }
+    const bool drives_motors = static_cast<bool>(s.on_interlock);
     Result<std::unique_ptr<bus::SimNode>> node = simnode::make_sensor_node(std::move(s));
     PLUMB_CHECK(node.ok());  // the host build with both world callbacks cannot fail
-    nodes_.push_back(std::move(node).value());
+    if (drives_motors) {
+      nodes_.push_back(std::make_unique<LockstepNode>(std::move(node).value(), motors_));
+    } else {
+      nodes_.push_back(std::move(node).value());
+    }
   }
 }
 

@@ -260,7 +260,9 @@ class ScopeBench {
       if (auto* m = dynamic_cast<MotorNode*>(n.get())) motors_.push_back(m);
     }
     scene_->set_force_probe([this](size_t k, double t, const Eigen::RowVector3d& f) {
-      if (k == 0 && recording_) samples_.push_back({t, f});
+      if (k != 0) return;
+      if (recording_) samples_.push_back({t, f});
+      for (const MotorNode* m : motors_) motors_ahead_s_ = std::max(motors_ahead_s_, m->now() - t);
     });
   }
   void step_to(double t) {
@@ -298,6 +300,8 @@ class ScopeBench {
   MotorNode& motor(size_t k) { return *motors_[k]; }
   std::vector<Sample>& samples() { return samples_; }
   void record(bool on) { recording_ = on; }
+  // How far the motors' clock was ahead of the tube node's samples, at most, seconds.
+  double motors_ahead_s() const { return motors_ahead_s_; }
   double now() const { return now_; }
 
  private:
@@ -310,6 +314,7 @@ class ScopeBench {
   double now_ = 0;
   bool recording_ = false;
   std::vector<Sample> samples_;
+  double motors_ahead_s_ = 0;
 };
 
 SceneOptions scope_options() {
@@ -366,10 +371,20 @@ std::pair<double, double> worst_excess(const std::vector<ScopeBench::Sample>& sa
 // machine). Before the motor nodes kept their history from the start of a bus step, the long
 // steps gave several g (saturated bins, sensor-fault stops of the interlock); before the
 // homing was ramped it gave 4.9 g.
+//
+// With the tube node's pin wired to the motors' stop input (interlock_stop) the tube node
+// runs the motors in step with itself: their clock is never more than a 1 ms slice (and a
+// sample period) ahead of its samples, however long the bus's step (so a change of the pin
+// reaches them within a slice of the firmware's decision). Unwired, the bus runs them the
+// whole step first.
 TEST(ScopeKinematics, HomingAndTwoAxisGotosFeelOnlyTheMountsOwnMotionAtEverySample) {
-  for (int jump_every : {1 << 30, 40}) {
-    SCOPED_TRACE("an 80 ms bus step every " + std::to_string(jump_every));
-    ScopeBench bench(scope_options(), jump_every, 0.08);
+  for (const auto& [wired, jump_every] :
+       {std::pair{false, 1 << 30}, std::pair{false, 40}, std::pair{true, 40}}) {
+    SCOPED_TRACE(std::string(wired ? "wired" : "unwired") + ", an 80 ms bus step every " +
+                 std::to_string(jump_every));
+    SceneOptions o = scope_options();
+    o.interlock_stop = wired;
+    ScopeBench bench(o, jump_every, 0.08);
     const double r = bench.scene().options().tube_lever_m.norm();
     const ForceBound b = force_bound(bench.motor(0), r);
     const protocol::MotorConfig& c = bench.motor(0).config();
@@ -407,6 +422,13 @@ TEST(ScopeKinematics, HomingAndTwoAxisGotosFeelOnlyTheMountsOwnMotionAtEverySamp
     bench.run_until_still(10);
     bench.run_for(0.5);
     check("goto back", b.kinematic_g + b.ring_onset_g + b.backlash_g);
+    if (wired) {
+      // A slice, plus up to one sample period (800 Hz) that a sample waits in the
+      // accelerometer before the firmware reads it.
+      EXPECT_LE(bench.motors_ahead_s(), 1e-3 + 1.25e-3);
+    } else if (jump_every == 40) {
+      EXPECT_GT(bench.motors_ahead_s(), 0.05) << "the unwired motors run the bus's whole step";
+    }
   }
 }
 
