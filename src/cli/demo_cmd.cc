@@ -240,6 +240,102 @@ std::string note_png(const Result<std::string>& png) {
   return png.ok() ? png.value() : "(not drawn: " + png.status().message() + ")";
 }
 
+// horizon-slew.png with the interlock's stop (--interlock-stop), and the report's line about
+// it: the whole session (`truth`, `meas`, `lim` and the switch's decisions `trip`, on the
+// session's clock `t_s`) with the trip altitude, limit - margin, the pin's stop and the rest;
+// below it a close-up of the stop.
+std::string horizon_slew_with_stop(const Options& o, const io::CsvTable& slew,
+                                   const std::vector<double>& t_s, const plot::Curve& truth,
+                                   const plot::Curve& meas, const plot::Curve& lim,
+                                   const plot::Curve& trip) {
+  auto level = [](const std::string& title, double t0, double t1, double y,
+                  const std::string& style) {
+    return plot::Curve{title, {t0, t1}, {y, y}, style};
+  };
+  // The trip altitude (limit + margin) is where the pin should stop the mount, limit - margin
+  // the altitude above which it must come to rest.
+  const InterlockStop st = read_interlock_stop(o, slew);
+  const double lo = o.limit_deg - st.margin_deg;
+  auto vline = [](const std::string& title, double t, double y0, double y1,
+                  const std::string& style) {
+    return plot::Curve{title, {t, t}, {y0, y1}, style};
+  };
+  auto point = [](const std::string& title, double t, double y, const std::string& style) {
+    return plot::Curve{title, {t}, {y}, style};
+  };
+  const std::string trip_style = "lines dt 2 lc rgb 'red'", lo_style = "lines dt 4 lc 'gray40'";
+  const std::string stop_style = "lines lw 2 lc rgb 'red'",
+                    go_style = "lines lw 1 lc rgb 'dark-green'";
+  const std::string rest_style = "points pt 9 ps 2 lc rgb 'blue'";
+  const double top = *std::max_element(truth.y.begin(), truth.y.end());
+  std::vector<plot::Curve> whole = {
+      truth,
+      meas,
+      lim,
+      level("trip: limit + margin", t_s.front(), t_s.back(), st.trip_deg, trip_style),
+      level("limit - margin", t_s.front(), t_s.back(), lo, lo_style),
+      trip,
+      vline("pin: stop", st.stop_s, lo - 6, top, stop_style),
+      point("at rest (lowest true altitude)", st.rest_s, st.rest_deg, rest_style)};
+  // Close up: the tube node's true altitude at each bin end (plumb sim's truth) from the
+  // bins before the crossing to the pin reading go again on the way back up.
+  const double z0 = (std::isnan(st.cross_s) ? st.stop_s : st.cross_s) - 0.6;
+  const double z1 = st.go_s + 0.3;
+  plot::Curve ztruth{"true altitude (tube bins)", {}, {}, "linespoints pt 7 ps 0.5 lw 2"};
+  for (size_t k = 0; k < st.t_s.size(); ++k) {
+    if (st.t_s[k] < z0 || st.t_s[k] > z1) continue;
+    ztruth.x.push_back(st.t_s[k]);
+    ztruth.y.push_back(st.alt_deg[k]);
+  }
+  plot::Curve zmeas{"altitude from the tube sensor", {}, {}, "points pt 7 ps 0.6"};
+  for (size_t k = 0; k < t_s.size(); ++k) {
+    if (t_s[k] < z0 || t_s[k] > z1) continue;
+    zmeas.x.push_back(t_s[k]);
+    zmeas.y.push_back(meas.y[k]);
+  }
+  double ztop = st.trip_deg + 1;
+  for (double a : ztruth.y) ztop = std::max(ztop, a);
+  std::vector<plot::Curve> close = {
+      ztruth,
+      zmeas,
+      level("limit", z0, z1, o.limit_deg, "lines dt 2 lc 'black'"),
+      level("trip: limit + margin", z0, z1, st.trip_deg, trip_style),
+      level("limit - margin", z0, z1, lo, lo_style),
+      vline("pin: stop", st.stop_s, lo - 0.3, ztop, stop_style),
+      vline("pin: go again", st.go_s, lo - 0.3, ztop, go_style),
+      point("at rest (lowest true altitude)", st.rest_s, st.rest_deg, rest_style)};
+  if (!std::isnan(st.cross_s)) {
+    close.push_back(point("true crossing of the trip altitude", st.cross_s, st.trip_deg,
+                          "points pt 6 ps 2 lc rgb 'red'"));
+  }
+  char title[200];
+  if (std::isnan(st.cross_s)) {
+    std::snprintf(title, sizeof title,
+                  "The stop: no true crossing of the trip altitude found before it; at rest at "
+                  "%.2f deg (limit - margin %.2f deg)",
+                  st.rest_deg, lo);
+  } else {
+    std::snprintf(title, sizeof title,
+                  "The stop: pin %.0f ms after the true crossing, at rest at %.2f deg (limit - "
+                  "margin %.2f deg)",
+                  (st.stop_s - st.cross_s) * 1000, st.rest_deg, lo);
+  }
+  const std::string png = note_png(plot::panels(
+      o.dir, "horizon-slew",
+      {"Horizon limit along the slew session: the tube node's interlock stops it", title},
+      "time (s, simulated, from the session's start)", "altitude (deg)", {whole, close}, false,
+      true));
+  char line[400];
+  std::snprintf(line, sizeof line,
+                "  interlock stop (drawn in horizon-slew.png; checked by check_stop.sh): pin "
+                "stop at %.3f s of the session (true altitude %.3f deg), %.1f ms after the "
+                "true crossing of the trip altitude %.3f deg; lowest true altitude %.3f deg "
+                "at %.2f s (limit - margin %.3f deg); pin go again at %.3f s\n",
+                st.stop_s, st.stop_alt_deg, (st.stop_s - st.cross_s) * 1000, st.trip_deg,
+                st.rest_deg, st.rest_s, lo, st.go_s);
+  return "  " + png + "\n" + line;
+}
+
 // Fig. 4: the sphere residual after the affine fit, magnified ×10.
 std::string fig4(const Options& o, const std::string& sphere_csv) {
   sensor::FitInput in;
@@ -588,84 +684,7 @@ int run(const Options& o) {
                                   {truth, meas, lim, trip}))
           << "\n";
     } else {
-      // The stop, on the whole session and close up: the trip altitude (limit + margin) where
-      // the pin should stop the mount, limit - margin above which it must come to rest.
-      const InterlockStop st = read_interlock_stop(o, slew);
-      const double lo = o.limit_deg - st.margin_deg;
-      auto vline = [](const std::string& title, double t, double y0, double y1,
-                      const std::string& style) {
-        return plot::Curve{title, {t, t}, {y0, y1}, style};
-      };
-      auto point = [](const std::string& title, double t, double y, const std::string& style) {
-        return plot::Curve{title, {t}, {y}, style};
-      };
-      const std::string trip_style = "lines dt 2 lc rgb 'red'", lo_style = "lines dt 4 lc 'gray40'";
-      const std::string stop_style = "lines lw 2 lc rgb 'red'",
-                        go_style = "lines lw 1 lc rgb 'dark-green'";
-      const std::string rest_style = "points pt 9 ps 2 lc rgb 'blue'";
-      const double top = *std::max_element(truth.y.begin(), truth.y.end());
-      std::vector<plot::Curve> whole = {
-          truth,
-          meas,
-          lim,
-          level("trip: limit + margin", t_s.front(), t_s.back(), st.trip_deg, trip_style),
-          level("limit - margin", t_s.front(), t_s.back(), lo, lo_style),
-          trip,
-          vline("pin: stop", st.stop_s, lo - 6, top, stop_style),
-          point("at rest (lowest true altitude)", st.rest_s, st.rest_deg, rest_style)};
-      // Close up: the tube node's true altitude at each bin end (plumb sim's truth) from the
-      // bins before the crossing to the pin reading go again on the way back up.
-      const double z0 = (std::isnan(st.cross_s) ? st.stop_s : st.cross_s) - 0.6;
-      const double z1 = st.go_s + 0.3;
-      plot::Curve ztruth{"true altitude (tube bins)", {}, {}, "linespoints pt 7 ps 0.5 lw 2"};
-      for (size_t k = 0; k < st.t_s.size(); ++k) {
-        if (st.t_s[k] < z0 || st.t_s[k] > z1) continue;
-        ztruth.x.push_back(st.t_s[k]);
-        ztruth.y.push_back(st.alt_deg[k]);
-      }
-      plot::Curve zmeas{"altitude from the tube sensor", {}, {}, "points pt 7 ps 0.6"};
-      for (size_t k = 0; k < t_s.size(); ++k) {
-        if (t_s[k] < z0 || t_s[k] > z1) continue;
-        zmeas.x.push_back(t_s[k]);
-        zmeas.y.push_back(meas.y[k]);
-      }
-      double ztop = st.trip_deg + 1;
-      for (double a : ztruth.y) ztop = std::max(ztop, a);
-      std::vector<plot::Curve> close = {
-          ztruth,
-          zmeas,
-          level("limit", z0, z1, o.limit_deg, "lines dt 2 lc 'black'"),
-          level("trip: limit + margin", z0, z1, st.trip_deg, trip_style),
-          level("limit - margin", z0, z1, lo, lo_style),
-          vline("pin: stop", st.stop_s, lo - 0.3, ztop, stop_style),
-          vline("pin: go again", st.go_s, lo - 0.3, ztop, go_style),
-          point("at rest (lowest true altitude)", st.rest_s, st.rest_deg, rest_style)};
-      if (!std::isnan(st.cross_s)) {
-        close.push_back(point("true crossing of the trip altitude", st.cross_s, st.trip_deg,
-                              "points pt 6 ps 2 lc rgb 'red'"));
-      }
-      char title[200];
-      std::snprintf(title, sizeof title,
-                    "The stop: pin %.0f ms after the true crossing, at rest at %.2f deg (limit - "
-                    "margin %.2f deg)",
-                    (st.stop_s - st.cross_s) * 1000, st.rest_deg, lo);
-      rep << "  "
-          << note_png(plot::panels(
-                 o.dir, "horizon-slew",
-                 {"Horizon limit along the slew session: the tube node's interlock stops it",
-                  title},
-                 "time (s, simulated, from the session's start)", "altitude (deg)", {whole, close},
-                 false, true))
-          << "\n";
-      char buf[400];
-      std::snprintf(buf, sizeof buf,
-                    "  interlock stop (drawn in horizon-slew.png; checked by check_stop.sh): pin "
-                    "stop at %.3f s of the session (true altitude %.3f deg), %.1f ms after the "
-                    "true crossing of the trip altitude %.3f deg; lowest true altitude %.3f deg "
-                    "at %.2f s (limit - margin %.3f deg); pin go again at %.3f s\n",
-                    st.stop_s, st.stop_alt_deg, (st.stop_s - st.cross_s) * 1000, st.trip_deg,
-                    st.rest_deg, st.rest_s, lo, st.go_s);
-      rep << buf;
+      rep << horizon_slew_with_stop(o, slew, t_s, truth, meas, lim, trip);
     }
   }
   rep << "\nEverything is in " << o.dir << "/ (campaign CSVs, cal-node*.json, model.json, "
