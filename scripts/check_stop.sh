@@ -13,12 +13,14 @@
 #   - the lowest true altitude from the stop until the pin reads go again (or 10 s) is above
 #     LIMIT - margin;
 #   - the pin's latency from the true crossing of TRIP_DEG is at most 1.6 bins + margin / rate
-#     (+ 2 ms: the pin reaches the motors at the end of a 1 ms bus step). An ideal sensor's
-#     pin stops 0.5-1.5 bins after the crossing plus the node's arithmetic (the simavr test
-#     requires 0.4-1.6 bins). The node's own altitude error, which the margin is there to cover,
-#     moves its crossing by up to margin / rate: measured 1.62 bins in one of four e2e runs,
-#     1.72 in one of five (2026-12-20; docs/demo.md). Whether the latency was within 1.6 bins
-#     is printed too.
+#     (+ 2 ms: the tube node runs the motors in 1 ms slices, so the pin reaches them within
+#     one). An ideal sensor's pin stops 0.5-1.5 bins after the crossing plus the node's
+#     arithmetic (the simavr test requires 0.4-1.6 bins). The node's own altitude error
+#     (without the tables: up to 39' on a paper unit, docs/interlock.md), which the margin is
+#     there to cover, moves its crossing by up to margin / rate. Measured 0.54-1.30 bins over
+#     five e2e runs (2026-12-20; docs/demo.md; 1.62 and 1.72 bins before the motors ran in step
+#     with the tube node, when a long bus step delayed the stop). Whether the latency was
+#     within 1.6 bins is printed too.
 #   - the altitude lost from the crossing to rest is at most that latency bound's worth at the
 #     crossing's altitude rate plus the braking (v / (2 a) of it);
 #   - the armed pin never stopped for a sensor fault (saturated tube bins) in the whole run.
