@@ -360,7 +360,9 @@ Status interlock_reply(const ReplyFrame& reply, uint8_t cmd) {
                   "node " + std::to_string(reply.address) +
                       " firmware has no interlock (it answered " + command_name(cmd) +
                       " with \"unknown command\"); flash the ATmega328P image "
-                      "(build/firmware/node-atmega328p.hex, docs/firmware.md) into that node");
+                      "(build/firmware/node-atmega328p.hex, docs/firmware.md) into that node, "
+                      "or, on an ATmega8535 board, put in an ATmega16A and flash "
+                      "build/firmware/node-atmega16.hex");
   }
   if (reply.cmd == cmd && reply.status == kStatusBusy) {
     return Status(StatusCode::kUnavailable, detail::reply_prefix(reply) +
