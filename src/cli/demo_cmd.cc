@@ -101,9 +101,9 @@ std::vector<sensor::Reading> readings(const std::string& path, bool circles) {
 // The interlock's stop in the slew session (--interlock-stop), for horizon-slew.png: the pin's
 // first armed stop for "below the limit" and its next go from sim-scope.log, the trip altitude
 // from interlock-show.log, and the tube node's true altitude at every bin end from
-// truth-scope.csv. Those are on the simulator's bus clock, slew.csv on the session's (the
-// first bin after its sync-start ends at one bin); the offset is found by matching the
-// session's true mid-bin pose (slew.csv true_ha_deg, true_dec_deg) with the truth rows'.
+// truth-scope.csv. Those are on the simulator's bus clock; the session's clock (its first bin
+// ends at one bin) is that clock from the session's start, found by matching each slew.csv
+// row's true mid-bin pose (true_ha_deg, true_dec_deg) with the truth rows'.
 // scripts/check_stop.sh checks the same stop against the same truth (step 8).
 struct InterlockStop {
   double trip_deg = 0, margin_deg = 0;
@@ -112,6 +112,7 @@ struct InterlockStop {
   double cross_s = std::nan("");     // the true crossing of the trip altitude
   double rest_s = 0, rest_deg = 0;   // the lowest true altitude from stop to go
   std::vector<double> t_s, alt_deg;  // the tube's true altitude, bin ends
+  std::vector<double> row_s;         // the session time of each slew.csv row's bin end
 };
 
 InterlockStop read_interlock_stop(const Options& o, const io::CsvTable& slew) {
@@ -134,6 +135,7 @@ InterlockStop read_interlock_stop(const Options& o, const io::CsvTable& slew) {
   }
   const std::string truth_path = d + "truth-scope.csv";
   const io::CsvTable truth = io::read_csv(truth_path);
+  double offset = 0;  // bus time of the session's start
   struct Row {
     double t_end, ha_mid, dec_mid, alt_start, alt_end;
   };
@@ -150,34 +152,34 @@ InterlockStop read_interlock_stop(const Options& o, const io::CsvTable& slew) {
                       truth.number(r, c_a0), truth.number(r, c_a1)});
     }
   }
-  // The clock offset: bus time of a bin end minus its session time, from the rows where the
-  // mount moved (a pose at rest may recur in other sessions on the same scope).
-  std::vector<double> offsets;
+  // The session's clock: each slew.csv row is the tube bin whose true mid-bin pose it has
+  // (true_ha_deg, true_dec_deg), found in order in the truth rows. The rows' own t_s counts the
+  // bins the session got, so it runs slow wherever bins were lost (queue overflow at 50x).
   {
-    const size_t c_t = slew.require("t_s"), c_ha = slew.require("true_ha_deg"),
-                 c_dec = slew.require("true_dec_deg");
+    const size_t c_ha = slew.require("true_ha_deg"), c_dec = slew.require("true_dec_deg");
     constexpr double kSameDeg = 1e-6;
-    for (size_t k = 1; k < slew.rows() && offsets.size() < 40; ++k) {
+    size_t next = 0;
+    double t0 = 0;
+    for (size_t k = 0; k < slew.rows(); ++k) {
       const double ha = slew.number(k, c_ha), dec = slew.number(k, c_dec);
-      if (std::abs(ha - slew.number(k - 1, c_ha)) + std::abs(dec - slew.number(k - 1, c_dec)) <
-          1e-3) {
-        continue;
+      size_t r = next;
+      while (r < rows.size() && !(std::abs(rows[r].ha_mid - ha) < kSameDeg &&
+                                  std::abs(rows[r].dec_mid - dec) < kSameDeg)) {
+        ++r;
       }
-      for (const Row& r : rows) {
-        if (std::abs(r.ha_mid - ha) < kSameDeg && std::abs(r.dec_mid - dec) < kSameDeg) {
-          offsets.push_back(r.t_end - slew.number(k, c_t));
-          break;
-        }
+      if (r == rows.size()) {
+        throw io::InputError(truth_path + ": no tube-node row (after the one of row " +
+                             std::to_string(k) + ") has the true pose of row " +
+                             std::to_string(k + 1) + " of " + d +
+                             "slew.csv; were both written by the same scope session?");
       }
+      if (k == 0) t0 = rows[r].t_end - o.bin_s;
+      st.row_s.push_back(rows[r].t_end - t0);
+      next = r + 1;
     }
+    offset = t0;
   }
-  if (offsets.empty()) {
-    throw io::InputError(truth_path + ": no tube-node row has the pose of a moving row of " + d +
-                         "slew.csv; were both written by the same scope session?");
-  }
-  std::nth_element(offsets.begin(), offsets.begin() + offsets.size() / 2, offsets.end());
-  const double offset = offsets[offsets.size() / 2];
-  const double session_end = slew.number(slew.rows() - 1, slew.require("t_s"));
+  const double session_end = st.row_s.back();
 
   const std::string log_path = d + "sim-scope.log";
   std::istringstream log(io::read_text_file(log_path));
@@ -242,19 +244,18 @@ std::string note_png(const Result<std::string>& png) {
 
 // horizon-slew.png with the interlock's stop (--interlock-stop), and the report's line about
 // it: the whole session (`truth`, `meas`, `lim` and the switch's decisions `trip`, on the
-// session's clock `t_s`) with the trip altitude, limit - margin, the pin's stop and the rest;
-// below it a close-up of the stop.
-std::string horizon_slew_with_stop(const Options& o, const io::CsvTable& slew,
-                                   const std::vector<double>& t_s, const plot::Curve& truth,
-                                   const plot::Curve& meas, const plot::Curve& lim,
-                                   const plot::Curve& trip) {
+// session's clock st.row_s) with the trip altitude, limit - margin, the pin's stop and the
+// rest; below it a close-up of the stop.
+std::string horizon_slew_with_stop(const Options& o, const InterlockStop& st,
+                                   const plot::Curve& truth, const plot::Curve& meas,
+                                   const plot::Curve& lim, const plot::Curve& trip) {
+  const std::vector<double>& t_s = st.row_s;
   auto level = [](const std::string& title, double t0, double t1, double y,
                   const std::string& style) {
     return plot::Curve{title, {t0, t1}, {y, y}, style};
   };
   // The trip altitude (limit + margin) is where the pin should stop the mount, limit - margin
   // the altitude above which it must come to rest.
-  const InterlockStop st = read_interlock_stop(o, slew);
   const double lo = o.limit_deg - st.margin_deg;
   auto vline = [](const std::string& title, double t, double y0, double y1,
                   const std::string& style) {
@@ -660,31 +661,33 @@ int run(const Options& o) {
                o.dir, "pointing-residuals", "Pointing error while tracking (solved - true)",
                "d(hour angle) cos(dec) (arcsec)", "d(declination) (arcsec)", {pts}, true))
         << "\n";
-    plot::Curve truth{"true altitude", t_s, {}, "lines lw 2"};
-    plot::Curve meas{"altitude from the tube sensor", t_s, {}, "points pt 7 ps 0.3"};
+    // With the interlock's stop, on the simulator's clock from the session's start (which
+    // also shows the bins the session lost); without it, on the session's count of bins.
+    std::optional<InterlockStop> stop;
+    if (o.interlock_stop) stop = read_interlock_stop(o, slew);
+    const std::vector<double>& tx = stop ? stop->row_s : t_s;
+    plot::Curve truth{"true altitude", tx, {}, "lines lw 2"};
+    plot::Curve meas{"altitude from the tube sensor", tx, {}, "points pt 7 ps 0.3"};
     plot::Curve trip{"switch tripped (limit - 5 deg marks)", {}, {}, "points pt 5 ps 0.4"};
     const mount::Solver solver(model);
-    for (size_t k = 0; k < t_s.size(); ++k) {
+    for (size_t k = 0; k < tx.size(); ++k) {
       truth.y.push_back(talt[k] / kDeg);
       meas.y.push_back(solver.altitude_from_tube(tube_all[k]) / kDeg);
       if (hs.decisions[k]) {
-        trip.x.push_back(t_s[k]);
+        trip.x.push_back(tx[k]);
         trip.y.push_back(o.limit_deg - 5);
       }
     }
-    auto level = [](const std::string& title, double t0, double t1, double y,
-                    const std::string& style) {
-      return plot::Curve{title, {t0, t1}, {y, y}, style};
-    };
-    plot::Curve lim = level("limit", t_s.front(), t_s.back(), o.limit_deg, "lines dt 2 lc 'black'");
-    if (!o.interlock_stop) {
+    const plot::Curve lim{
+        "limit", {tx.front(), tx.back()}, {o.limit_deg, o.limit_deg}, "lines dt 2 lc 'black'"};
+    if (!stop) {
       rep << "  "
           << note_png(plot::lines(o.dir, "horizon-slew", "Horizon limit along the slew session",
                                   "time (s, simulated)", "altitude (deg)",
                                   {truth, meas, lim, trip}))
           << "\n";
     } else {
-      rep << horizon_slew_with_stop(o, slew, t_s, truth, meas, lim, trip);
+      rep << horizon_slew_with_stop(o, *stop, truth, meas, lim, trip);
     }
   }
   rep << "\nEverything is in " << o.dir << "/ (campaign CSVs, cal-node*.json, model.json, "
