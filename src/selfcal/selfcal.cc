@@ -105,17 +105,25 @@ Result<SelfCalibration> fit_self_calibration(const MountCampaign& campaign,
   // 1. The tube sensor: spherical constraints everywhere, a plane per sweep.
   std::vector<sensor::Reading> sphere, circles;
   std::vector<int> sphere_pose;
+  std::vector<long> index_of_row;  // ≥ 0: in sphere; < 0: −1 − its index in circles
   for (size_t i = 0; i < campaign.rows.size(); ++i) {
     const NodeRow& r = campaign.rows[i].tube;
     if (r.kind == PoseKind::kTauSweep || r.kind == PoseKind::kDecSweep) {
       sensor::Reading g = r.reading;
       g.run = 2 * r.group + (r.kind == PoseKind::kDecSweep ? 1 : 0);
+      index_of_row.push_back(-1 - static_cast<long>(circles.size()));
       circles.push_back(g);
     } else {
+      index_of_row.push_back(static_cast<long>(sphere.size()));
       sphere.push_back(r.reading);
       sphere_pose.push_back(r.kind == PoseKind::kDwell ? r.group : 100000 + r.point);
     }
   }
+  // fit_tube's reading index of each campaign row: sphere first, then circles.
+  std::vector<size_t> reading_of_row;
+  for (long k : index_of_row)
+    reading_of_row.push_back(k >= 0 ? static_cast<size_t>(k)
+                                    : sphere.size() + static_cast<size_t>(-1 - k));
   if (circles.empty())
     return Status(StatusCode::kInsufficientData,
                   "the campaign has no sweep (tau_sweep or dec_sweep rows): the planar "
@@ -136,27 +144,33 @@ Result<SelfCalibration> fit_self_calibration(const MountCampaign& campaign,
   std::vector<mount::Observation> obs;
   std::vector<size_t> obs_row;
   double white_ss = 0;
-  for (size_t i = 0; i < campaign.rows.size(); ++i) {
-    const NodeRow& r = campaign.rows[i].tube;
-    double tau = 0, delta = 0;
-    if (r.has_solved) {
-      tau = r.solved_tau_rad;
-      delta = r.solved_delta_rad;
-    } else if (r.kind == PoseKind::kDwell && dwell_solve.count(r.group)) {
-      std::tie(tau, delta) = dwell_solve[r.group];
-    } else {
-      continue;
+  auto build_obs = [&] {
+    obs.clear();
+    obs_row.clear();
+    white_ss = 0;
+    for (size_t i = 0; i < campaign.rows.size(); ++i) {
+      const NodeRow& r = campaign.rows[i].tube;
+      double tau = 0, delta = 0;
+      if (r.has_solved) {
+        tau = r.solved_tau_rad;
+        delta = r.solved_delta_rad;
+      } else if (r.kind == PoseKind::kDwell && dwell_solve.count(r.group)) {
+        std::tie(tau, delta) = dwell_solve[r.group];
+      } else {
+        continue;
+      }
+      mount::Observation o;
+      o.tau_rad = tau;
+      o.delta_rad = delta;
+      o.tube_g = out.tube.apply(r.reading.raw, temp_or(r.reading, out.tube));
+      obs.push_back(o);
+      obs_row.push_back(i);
+      const double w = white_g(out.tube, r.reading);
+      const double c = out.tube.direction_sigma_rad(r.reading.raw, temp_or(r.reading, out.tube));
+      white_ss += w * w + (std::isfinite(c) ? 0.5 * c * c : 0.0);
     }
-    mount::Observation o;
-    o.tau_rad = tau;
-    o.delta_rad = delta;
-    o.tube_g = out.tube.apply(r.reading.raw, temp_or(r.reading, out.tube));
-    obs.push_back(o);
-    obs_row.push_back(i);
-    const double w = white_g(out.tube, r.reading);
-    const double c = out.tube.direction_sigma_rad(r.reading.raw, temp_or(r.reading, out.tube));
-    white_ss += w * w + (std::isfinite(c) ? 0.5 * c * c : 0.0);
-  }
+  };
+  build_obs();
   if (obs.size() < 6)
     return Status(StatusCode::kInsufficientData,
                   "the campaign has " + std::to_string(obs.size()) +
@@ -164,10 +178,47 @@ Result<SelfCalibration> fit_self_calibration(const MountCampaign& campaign,
                       "an astrometry source and --solve-every > 0)");
   mount::FitOptions po = options.pointing;
   po.latitude_rad = campaign.latitude_rad;
-  Result<mount::FitResult> pointing = mount::fit_pointing(obs, po);
-  if (!pointing.ok())
-    return Status(pointing.status().code(), "the pointing fit: " + pointing.status().message());
-  out.pointing = std::move(pointing).value();
+  auto fit_model = [&]() -> Status {
+    Result<mount::FitResult> pointing = mount::fit_pointing(obs, po);
+    if (!pointing.ok())
+      return Status(pointing.status().code(), "the pointing fit: " + pointing.status().message());
+    out.pointing = std::move(pointing).value();
+    return Status();
+  };
+  if (Status st = fit_model(); !st.ok()) return st;
+  // Then the two in turn (a block-coordinate approach to the joint fit): each plate-solved
+  // reading's direction through the model constrains the tube calibration where the sphere
+  // cannot (along the sphere), the calibration refitted with them (its grid and smoothness
+  // kept), and the model refitted on the new calibration.
+  for (int round = 0; round < options.joint_rounds; ++round) {
+    std::vector<DirectionTarget> targets;
+    for (size_t k = 0; k < obs.size(); ++k) {
+      if (std::find(out.pointing.excluded.begin(), out.pointing.excluded.end(),
+                    static_cast<int>(k)) != out.pointing.excluded.end())
+        continue;
+      targets.push_back(
+          {reading_of_row[obs_row[k]],
+           mount::tube_reading(out.pointing.model, obs[k].tau_rad, obs[k].delta_rad)});
+    }
+    TubeFitOptions one = options.tube;
+    one.n_inter = {out.tube.n_inter()};
+    one.smoothness = {out.tube.stats.smoothness};
+    Result<TubeFitReport> again = fit_tube(sphere, sphere_pose, circles, one, targets);
+    if (!again.ok())
+      return Status(again.status().code(),
+                    "the tube sensor's fit with the plate solves: " + again.status().message());
+    const std::vector<sensor::FitStats::Candidate> validation = out.tube.stats.validation;
+    const std::string selection = out.tube.stats.selection;
+    out.tube_report = std::move(again).value();
+    out.tube = out.tube_report.calibration;
+    out.tube.sensor = campaign.tube_sensor;
+    out.tube.stats.validation = validation;
+    out.tube.stats.selection = selection + "; refitted with " + std::to_string(targets.size()) +
+                               " plate-solved directions (" + std::to_string(round + 1) + " of " +
+                               std::to_string(options.joint_rounds) + ")";
+    build_obs();
+    if (Status st = fit_model(); !st.ok()) return st;
+  }
   out.references = static_cast<int>(obs.size() - out.pointing.excluded.size());
   {
     const double n_obs = static_cast<double>(obs.size() - out.pointing.excluded.size());

@@ -14,7 +14,10 @@
 //   2. Pointing (mount::fit_pointing, tube sensor only): the plate-solved poses (each dwell
 //      pose's solve stands for all its bins, which share the pose) against the calibrated tube
 //      readings: the terms, the tube attitude A, the gauge freedoms reported as `plumb pointing
-//      fit` reports them. Then the covered region (Calibration::set_covered): the interval of
+//      fit` reports them. Then `joint_rounds` times: each plate-solved reading's direction
+//      through the model is a constraint on the tube calibration (three rows a − â, at the
+//      reading's noise), which is refitted with them (its grid and smoothness kept), and the
+//      model refitted on it. Then the covered region (Calibration::set_covered): the interval of
 //      each table input that the bins span (the tables are held at its edges), and the bands
 //      of the reading along the declination axis and along the optical axis, each widened by
 //      three times a bin's white noise; readings outside are flagged, not extrapolated.
@@ -50,6 +53,9 @@ struct SelfCalOptions {
   // The pointing fit; its latitude is the campaign's. Default: the paper's nine letters.
   mount::FitOptions pointing;
   HourFitOptions hour;
+  // Rounds of the tube calibration refitted with the plate-solved directions through the
+  // pointing model, and the model refitted on it (0: the sequential fit alone).
+  int joint_rounds = 2;
 };
 
 struct SelfCalibration {

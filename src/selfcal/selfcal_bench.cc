@@ -242,7 +242,74 @@ int main(int argc, char** argv) {
           std::printf("FAILED: predicted / true error %.2f outside 0.67-1.5\n", pr);
           ok = false;
         }
+        std::fflush(stdout);
       }
+    }
+  }
+  // Plan length against arcseconds: the default plan and shorter ones from the plan's own
+  // options (mount_plan_bench's presets), the paper unit on scope 0.
+  std::printf(
+      "\n| plan | steps | solves | mount time at 20 deg/s, min | self-cal RMS 1 bin / 10 "
+      "bins, arcsec | rig-cal 1 / 10 | predicted / true (1 bin) "
+      "|\n|---|---|---|---|---|---|---|\n");
+  {
+    struct Preset {
+      const char* name;
+      campaign::MountPlanOptions o;
+    };
+    std::vector<Preset> plans;
+    campaign::MountPlanOptions d;
+    plans.push_back({"default: 24x3 poses, 8+4 sweeps, 10 deg", d});
+    campaign::MountPlanOptions coarse = d;
+    coarse.sweep_step_rad = 20 * kDeg;
+    plans.push_back({"sweep step 20 deg", coarse});
+    campaign::MountPlanOptions fewer = coarse;
+    fewer.tau_sweep_dec_rad = {50 * kDeg, 85 * kDeg};
+    fewer.dec_sweep_ha_rad = {-45 * kDeg, 45 * kDeg};
+    plans.push_back({"4+2 sweeps, step 20 deg", fewer});
+    campaign::MountPlanOptions finer = d;
+    finer.sweep_step_rad = 5 * kDeg;
+    plans.push_back({"sweep step 5 deg", finer});
+    const SimScope scope = make_sim_scope(sim::Profile::kPaper, 47.5 * kDeg, 100);
+    const std::vector<HeldOut> held1 = simulate_heldout(scope, 200, 25 * kDeg, 900, 1);
+    const std::vector<HeldOut> held10 = simulate_heldout(scope, 200, 25 * kDeg, 900, 10);
+    for (size_t i = 0; i < plans.size(); ++i) {
+      if (quick && i == 3) break;
+      Run r = run_selfcal(region_at(47.5), plans[i].o, scope, 7);
+      const RigCal rig = rig_pointing(r.campaign, scope);
+      const Score s1 = score_selfcal(r.cal, held1), s10 = score_selfcal(r.cal, held10);
+      const Score g1 = score_rig(rig, held1), g10 = score_rig(rig, held10);
+      int solves = 0;
+      for (const PoseRow& p : r.campaign.rows) solves += p.tube.solve;
+      std::printf("| %s | %zu | %d | %.0f | %.1f / %.1f | %.1f / %.1f | %.2f |\n", plans[i].name,
+                  r.steps, solves, r.mount_h * 60, s1.rms_rad / kArcsec, s10.rms_rad / kArcsec,
+                  g1.rms_rad / kArcsec, g10.rms_rad / kArcsec, s1.predicted_rad / s1.rms_rad);
+      std::fflush(stdout);
+    }
+  }
+  if (!quick) {
+    // Latitude: the band narrows as cos φ; the region and plan as at 47.5°.
+    std::printf(
+        "\n| latitude | band cos phi | steps | self-cal RMS 1 bin, arcsec | rig-cal | ratio | "
+        "predicted / true |\n|---|---|---|---|---|---|---|\n");
+    for (double lat = 10; lat <= 70; lat += 10) {
+      const campaign::MountMotion motion = campaign::mount_motion(kScopeMotor, kScopeMotor);
+      campaign::MountPlanOptions o;
+      if (!campaign::make_mount_tour(region_at(lat), motion, o).ok()) o.home_delta_rad = 90 * kDeg;
+      if (!campaign::make_mount_tour(region_at(lat), motion, o).ok()) {
+        std::printf("| %.0f | %.2f | refused by the planner |\n", lat, std::cos(lat * kDeg));
+        continue;
+      }
+      const SimScope scope = make_sim_scope(sim::Profile::kPaper, lat * kDeg, 100);
+      Run r = run_selfcal(region_at(lat), o, scope, 7);
+      const RigCal rig = rig_pointing(r.campaign, scope);
+      const std::vector<HeldOut> held = simulate_heldout(scope, 200, 25 * kDeg, 900, 1);
+      const Score s = score_selfcal(r.cal, held), g = score_rig(rig, held);
+      std::printf("| %.0f%s | %.2f | %zu | %.1f | %.1f | %.2f | %.2f |\n", lat,
+                  o.home_delta_rad != 0 ? " (home at the pole)" : "", std::cos(lat * kDeg), r.steps,
+                  s.rms_rad / kArcsec, g.rms_rad / kArcsec, s.rms_rad / g.rms_rad,
+                  s.predicted_rad / s.rms_rad);
+      std::fflush(stdout);
     }
   }
   return ok ? 0 : 1;

@@ -15,6 +15,8 @@ struct Row {
   double sig = 0;  // declared standard error per axis, calibrated units (g)
   int plane = -1;  // index into the planes, −1: sphere only
   int fold = 0;
+  bool has_target = false;  // a known direction (a plate-solved pose through the model)
+  Eigen::RowVector3d target = Eigen::RowVector3d::Zero();
 };
 
 struct Model {
@@ -58,7 +60,7 @@ void residuals(const Model& m, const std::vector<Row>& rows, const std::vector<b
   const int nt = m.cal.table_size(), ni = m.cal.n_inter();
   int count = 0;
   for (size_t i = 0; i < rows.size(); ++i)
-    if (use[i]) count += rows[i].plane >= 0 ? 2 : 1;
+    if (use[i]) count += (rows[i].plane >= 0 ? 2 : 1) + (rows[i].has_target ? 3 : 0);
   const int priors = (nt > 0 ? 3 * (2 + (nt - 2)) : 0) + static_cast<int>(m.n.size());
   r->setZero(count + priors);
   if (jac) jac->setZero(count + priors, np);
@@ -84,6 +86,14 @@ void residuals(const Model& m, const std::vector<Row>& rows, const std::vector<b
         (*jac)(k, p + 4 * j + 3) = -1 / s;
       }
       ++k;
+    }
+    if (row.has_target) {  // the calibrated reading against the direction the model predicts
+      for (int c = 0; c < 3; ++c) {
+        (*r)(k) = (a(c) - row.target(c)) / s;
+        if (jac)
+          for (int e = 0; e < sj.count; ++e) (*jac)(k, sj.index[e]) += sj.value[e](c) / s;
+        ++k;
+      }
     }
   }
   *data_chi2 = r->head(count).squaredNorm();
@@ -187,6 +197,11 @@ double model_variance(const Model& m, const std::vector<Row>& rows, const std::v
       res2.push_back(std::pow(m.n[j].dot(a) - m.c[j], 2));
       var.push_back(rows[i].sig * rows[i].sig);
     }
+    if (rows[i].has_target)
+      for (int c = 0; c < 3; ++c) {
+        res2.push_back(std::pow(a(c) - rows[i].target(c), 2));
+        var.push_back(rows[i].sig * rows[i].sig);
+      }
   }
   auto chi2 = [&](double mv) {
     double s = 0;
@@ -294,7 +309,8 @@ void start_planes(Model* m, const std::vector<Row>& rows) {
 Result<TubeFitReport> fit_tube(const std::vector<sensor::Reading>& sphere,
                                const std::vector<int>& sphere_pose,
                                const std::vector<sensor::Reading>& circles,
-                               const TubeFitOptions& options) {
+                               const TubeFitOptions& options,
+                               const std::vector<DirectionTarget>& targets) {
   PLUMB_CHECK(sphere_pose.size() == sphere.size());
   std::vector<Eigen::RowVector3d> raws;
   for (const auto& r : sphere) raws.push_back(r.raw);
@@ -346,6 +362,11 @@ Result<TubeFitReport> fit_tube(const std::vector<sensor::Reading>& sphere,
       row.fold = ((sphere_pose[i] % folds) + folds) % folds;
     }
     rows.push_back(row);
+  }
+  for (const DirectionTarget& t : targets) {
+    PLUMB_CHECK(t.reading < rows.size());
+    rows[t.reading].has_target = true;
+    rows[t.reading].target = t.direction;
   }
   const int planes = static_cast<int>(run_of_plane.size());
   double sig_typical = 0;

@@ -55,6 +55,14 @@ struct TubeFitReport {
   std::vector<std::string> messages;
 };
 
+// A known direction of one reading (index into sphere, then circles), unit vector in the
+// calibration's frame: a plate-solved pose through the pointing model (selfcal.h, step 2).
+// It adds a row a − direction per axis, with the reading's noise.
+struct DirectionTarget {
+  size_t reading = 0;
+  Eigen::RowVector3d direction = Eigen::RowVector3d::UnitZ();
+};
+
 // `sphere`: static readings (spherical constraints only), with `sphere_pose` the pose each
 // belongs to (bins of one pose share a validation fold); `circles`: readings with their
 // sweep's run id (spherical and planar constraints; a sweep's stops are spread over the
@@ -63,6 +71,7 @@ struct TubeFitReport {
 Result<TubeFitReport> fit_tube(const std::vector<sensor::Reading>& sphere,
                                const std::vector<int>& sphere_pose,
                                const std::vector<sensor::Reading>& circles,
-                               const TubeFitOptions& options);
+                               const TubeFitOptions& options,
+                               const std::vector<DirectionTarget>& targets = {});
 
 }  // namespace plumb::selfcal
