@@ -47,6 +47,7 @@ struct Options {
   std::string nodes = "1";
   int baud = 115200;
   double speed = 1.0;
+  double pace_lead_s = 0;  // > 0: master-paced time (bus/sim_bus.h), simulated seconds
   int bin_samples = 80;
   uint64_t seed = 1;
   double corrupt = 0;
@@ -120,6 +121,11 @@ bus::SimVanish parse_vanish(const std::string& text) {
 
 int run(const Options& o) {
   if (o.speed <= 0) throw CommandError("--speed must be > 0 (1 = real time)");
+  if (!(o.pace_lead_s >= 0) || !std::isfinite(o.pace_lead_s)) {
+    throw CommandError(
+        "--pace-lead must be a number of simulated seconds >= 0 (0, the default, is real time; "
+        "e.g. 0.3 holds the simulated world once the master has been silent for 0.3 s)");
+  }
   if (o.corrupt < 0 || o.corrupt > 1 || o.drop < 0 || o.drop > 1) {
     throw CommandError("--corrupt and --drop are probabilities in [0, 1]");
   }
@@ -129,6 +135,7 @@ int run(const Options& o) {
   bus::SimBusConfig config;
   config.baud = o.baud;
   config.speed = o.speed;
+  config.pace_lead_s = o.pace_lead_s;
   config.faults.corrupt_word_rate = o.corrupt;
   config.faults.drop_reply_rate = o.drop;
   config.faults.seed = o.fault_seed;
@@ -252,8 +259,11 @@ int run(const Options& o) {
   while (!serve_ended && !bus.listening())
     std::this_thread::sleep_for(std::chrono::milliseconds(1));
   if (!serve_ended) {
-    std::fprintf(stderr, "plumb sim: serving %s on %s, %d baud, speed %g\n", what.c_str(),
-                 o.socket.c_str(), o.baud, o.speed);
+    char paced[64] = "";
+    if (o.pace_lead_s > 0)
+      std::snprintf(paced, sizeof paced, ", master-paced (lead %g s)", o.pace_lead_s);
+    std::fprintf(stderr, "plumb sim: serving %s on %s, %d baud, speed %g%s\n", what.c_str(),
+                 o.socket.c_str(), o.baud, o.speed, paced);
   }
   while (!g_stop && !serve_ended && (o.duration_s <= 0 || bus.now_s() < o.duration_s)) {
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
@@ -292,6 +302,11 @@ const bool registered = register_command(
           ->capture_default_str();
       app.add_option("--baud", o->baud, "bus bit rate")->capture_default_str();
       app.add_option("--speed", o->speed, "simulated seconds per real second")
+          ->capture_default_str();
+      app.add_option("--pace-lead", o->pace_lead_s,
+                     "master-paced time: simulated time runs at most this many simulated seconds "
+                     "past the master's last word, so a starved master stops the world instead "
+                     "of losing bins (for tests and loaded machines; 0 = real time, as hardware)")
           ->capture_default_str();
       app.add_option("--bin-samples", o->bin_samples, "samples per bin at 800 Hz (80 = 10 Hz)")
           ->capture_default_str();

@@ -117,6 +117,37 @@ TEST_F(SimScene, NodesAtRestTruthSurvivesSigkill) {
   EXPECT_EQ(last_seq.size(), 2u);
 }
 
+// Master-paced time (--pace-lead): with no master on the bus, simulated time stops a lead past
+// the start instead of running at --speed. In the same 0.5 s of real time at 20x, real time
+// closes about 100 bins per node (the test above); paced with a 0.3 s lead, at most the 3 bins
+// of 0.1 s that fit in the lead (and one closing at its edge). A negative lead is refused.
+TEST_F(SimScene, PaceLeadHoldsTheWorldWhileNoMasterSpeaks) {
+  Child sim({PLUMB_EXE, "sim", "--nodes", "1,2", "--speed", "20", "--bin-samples", "80",
+             "--pace-lead", "0.3", "--socket", path("p.sock"), "--truth", path("truth.csv")},
+            path("sim.log"));
+  ASSERT_TRUE(wait_for_text(path("sim.log"), "plumb sim: serving", 10s)) << slurp(path("sim.log"));
+  EXPECT_NE(slurp(path("sim.log")).find("master-paced (lead 0.3 s)"), std::string::npos);
+  std::this_thread::sleep_for(500ms);
+  sim.signal(SIGTERM);
+  ASSERT_EQ(sim.wait(5s), 0) << slurp(path("sim.log"));
+  const plumb::io::CsvTable t = plumb::io::read_csv(path("truth.csv"));
+  std::map<int, int> bins;
+  for (size_t r = 0; r < t.rows(); ++r) ++bins[static_cast<int>(t.number(r, t.require("node")))];
+  for (const auto& [node, n] : bins) EXPECT_LE(n, 4) << "node " << node;
+  // The summary line "plumb sim: T s simulated; ...": T within the lead (and one bin).
+  const std::string log = slurp(path("sim.log"));
+  const size_t end = log.find(" s simulated");
+  ASSERT_NE(end, std::string::npos) << log;
+  const size_t start = log.rfind("plumb sim: ", end);
+  ASSERT_NE(start, std::string::npos) << log;
+  EXPECT_LE(std::stod(log.substr(start + 11, end - start - 11)), 0.45) << log;
+
+  EXPECT_NE(run_plumb("sim --nodes 1 --pace-lead -1 --socket " + path("q.sock"), path("neg.log")),
+            0);
+  EXPECT_NE(slurp(path("neg.log")).find("--pace-lead must be"), std::string::npos)
+      << slurp(path("neg.log"));
+}
+
 // --help says what the units of --vanish are and how --truth is written.
 TEST_F(SimScene, HelpGivesVanishUnitsAndHowTheTruthIsWritten) {
   ASSERT_EQ(run_plumb("sim --help", path("help.log")), 0) << slurp(path("help.log"));
