@@ -186,6 +186,11 @@ Result<SelfCalibration> fit_self_calibration(const MountCampaign& campaign,
     return Status();
   };
   if (Status st = fit_model(); !st.ok()) return st;
+  // The systematic part of a reading's error from this first fit, whose references the
+  // calibration has not seen: after the rounds below they are in the tube fit too, and their
+  // residuals understate the error at any other pose.
+  const double first_noise2 = out.pointing.noise_g * out.pointing.noise_g;
+  const double first_white2 = white_ss / static_cast<double>(obs.size());
   // Then the two in turn (a block-coordinate approach to the joint fit): each plate-solved
   // reading's direction through the model constrains the tube calibration where the sphere
   // cannot (along the sphere), the calibration refitted with them (its grid and smoothness
@@ -222,10 +227,9 @@ Result<SelfCalibration> fit_self_calibration(const MountCampaign& campaign,
   out.references = static_cast<int>(obs.size() - out.pointing.excluded.size());
   {
     const double n_obs = static_cast<double>(obs.size() - out.pointing.excluded.size());
-    const double white2 = white_ss / static_cast<double>(obs.size());
-    const double noise2 = out.pointing.noise_g * out.pointing.noise_g;
     const double p = static_cast<double>(out.pointing.free.size());
-    out.systematic_g = std::sqrt(std::max(0.0, noise2 - white2) + noise2 * p / (3 * n_obs));
+    out.systematic_g =
+        std::sqrt(std::max(0.0, first_noise2 - first_white2) + first_noise2 * p / (3 * n_obs));
   }
   // The covered region: the span of each table input, and of the reading along the
   // declination axis and the optical axis (in the sensor's frame, from the pointing model:

@@ -26,9 +26,9 @@
 //      the commanded τ), the plate-solved τ where there is one.
 //   4. The predicted error: per pose, the solution's σ from the reading's own noise, the
 //      calibration's own error at the reading (its covariance and model error), the
-//      systematic part (the pointing residual beyond what the references' white noise and
-//      calibration error explain) and the pointing parameters' uncertainty (at their mean
-//      leverage p/n), with the hour model's σ(τ).
+//      systematic part (the first pointing fit's residual, before its references enter the
+//      calibration, beyond what their white noise and calibration error explain) and the pointing
+//      parameters' uncertainty (at their mean leverage p/n), with the hour model's σ(τ).
 // Angles in radians; raw readings in the sensors' own units (any: the fit is scale-free).
 #pragma once
 
