@@ -659,14 +659,16 @@ Result<Choice> select_model(const Setup& su, const Calibration& affine, const No
       prob->copy_planes(prev ? *prev : *base);
       prob->noise = cur.noise;
       prob->smooth_weight = std::pow(smooth_sigma(s, sigma_bar, N), -2);
-      // A finer grid starts from the coarser fit, which it represents exactly, and takes one
-      // Gauss–Newton step (the normal equations at that start, solved densely; no Ceres run,
-      // whose setup costs more than the step here): the problem is nearly quadratic (on the
-      // paper unit the next step lowers χ² by 10⁻⁷ of the first, moving the parameters by
-      // < 0.01 σ), so the step is the fit for the held-out decision and the start of the next
-      // grid; the final fit (Ceres) converges.
+      // A grid starts from the affine fit (tables zero) or from the coarser fit, which it
+      // represents exactly, and takes one Gauss–Newton step (the normal equations at that
+      // start, solved densely; no Ceres run, whose setup costs more than the step here): the
+      // problem is nearly quadratic (on the paper unit the next step lowers χ² by 10⁻⁷ of the
+      // first, moving the parameters by < 0.01 σ), so the step is the fit for the held-out
+      // decision and the start of the next grid; the final fit (Ceres) converges. A grid that
+      // does not contain the one before (a given N_inter after a resampling) and the paper's
+      // sequential procedure are solved.
       const bool refine =
-          prev != nullptr && opt.n_inter < 0 && !opt.sequential && N % prev->cal().n_inter() == 0;
+          !opt.sequential && (prev == nullptr || N % prev->cal().n_inter() == 0);
       if (Status st = solve_structure(prob.get(), pts, opt.sequential, opt,
                                       refine ? Start::kOneStep : Start::kCold);
           !st.ok())

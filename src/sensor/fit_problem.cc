@@ -556,6 +556,22 @@ Status Problem::solve(bool warm) {
 
 Status Problem::gauss_newton_step() {
   set_weights();
+  if (total() > kDenseStepMax) {
+    // One Levenberg–Marquardt step at Ceres's initial trust region, which is the Gauss–Newton
+    // step to 10⁻⁴: above a few thousand parameters the normal matrix is sparse enough that
+    // the sparse factorisation beats the dense one (fine-ripple, N_inter 400: 14.5 s
+    // against 16.6 s for the whole fit).
+    update_prior_weight();
+    objective(nullptr, nullptr);
+    if (!ceres_) ceres_ = std::make_unique<CeresProblem>(this);
+    int used = 0;
+    bool stepped = false, damped = false;
+    CeresProblem::End end = CeresProblem::End::kOutOfSteps;
+    if (Status s = ceres_->run(1, data_rows, &used, &stepped, &damped, &end); !s.ok()) return s;
+    iterations = used;
+    normal.resize(0, 0);
+    return Status::Ok();
+  }
   Eigen::VectorXd b;
   objective(&normal, &b);
   for (int i = 0; i < total(); ++i)

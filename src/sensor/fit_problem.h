@@ -98,9 +98,13 @@ class Problem {
   // Sets the weights and takes one Gauss–Newton step from the current parameters, solving the
   // normal equations H·δ = −b at this point (dense Cholesky, the held parameters held): the
   // linear prediction of the minimum, for a trial fit whose start is already close to it (a
-  // finer grid started from the coarser fit). Leaves no normal matrix. kSingular when H is not
+  // finer grid started from the coarser fit). Above kDenseStepMax parameters, one Ceres step
+  // instead (sparse; the same step to 10⁻⁴). Leaves no normal matrix. kSingular when H is not
   // positive definite.
   Status gauss_newton_step();
+  // Measured crossover (2026-12-20): the dense step is faster at N_inter 200 (1,212
+  // parameters), the sparse one at 400 (2,412).
+  static constexpr int kDenseStepMax = 1800;
 
   // χ² of data and priors at the current parameters, with the current weights.
   double chi2_now() { return objective(nullptr, nullptr); }

@@ -7,7 +7,9 @@
 // against another build on the same machine. The goal is checked on the fastest wall time (the
 // fit's own cost; a busy machine only adds to it). It exits non-zero when the goal is missed.
 //
-//   fit_speed_bench [--repeat N] [--n-inter N] [--order before|after]
+//   fit_speed_bench [--repeat N] [--n-inter N] [--order before|after] [--fine-ripple]
+//
+// --fine-ripple fits the fine-ripple design instead (its ladder reaches N_inter 400; no goal).
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -40,28 +42,29 @@ double median(std::vector<double> v) {
 int main(int argc, char** argv) {
   int repeat = 5;
   FitOptions opt;
+  plumb::sim::Profile profile = plumb::sim::Profile::kPaper;
   for (int i = 1; i < argc; ++i) {
     const bool more = i + 1 < argc;
     if (std::strcmp(argv[i], "--repeat") == 0 && more) {
       repeat = std::max(1, std::atoi(argv[++i]));
     } else if (std::strcmp(argv[i], "--n-inter") == 0 && more) {
       opt.n_inter = std::atoi(argv[++i]);
+    } else if (std::strcmp(argv[i], "--fine-ripple") == 0) {
+      profile = plumb::sim::Profile::kFineRipple;
     } else if (std::strcmp(argv[i], "--order") == 0 && more) {
       const std::string o = argv[++i];
       opt.order = o == "after" ? FitOptions::Order::kAfterAffine : FitOptions::Order::kBeforeAffine;
     } else {
       std::fprintf(stderr,
                    "fit_speed_bench: unknown option %s; give --repeat N, --n-inter N, "
-                   "--order before|after\n",
+                   "--order before|after, --fine-ripple\n",
                    argv[i]);
       return 2;
     }
   }
   using plumb::sensor::simulate_or_die;
-  const auto sphere =
-      simulate_or_die(plumb::sim::RigKind::kSphere, plumb::sim::Profile::kPaper, 10000, 20, 7);
-  const auto circles =
-      simulate_or_die(plumb::sim::RigKind::kCircles, plumb::sim::Profile::kPaper, 720, 20, 7);
+  const auto sphere = simulate_or_die(plumb::sim::RigKind::kSphere, profile, 10000, 20, 7);
+  const auto circles = simulate_or_die(plumb::sim::RigKind::kCircles, profile, 720, 20, 7);
   FitInput in;
   in.sphere = plumb::sensor::sim_readings(sphere.data, false);
   in.circles = plumb::sensor::sim_readings(circles.data, true);
@@ -80,13 +83,14 @@ int main(int argc, char** argv) {
     n_inter = fit->calibration.n_inter();
   }
   std::printf(
-      "calibration fit, seed 7, 10000 sphere + 4 x 720 circle points, N_inter %d (%s), %d runs:\n"
+      "calibration fit, %s unit, seed 7, 10000 sphere + 4 x 720 circle points, N_inter %d (%s), "
+      "%d runs:\n"
       "  thread CPU: fastest %.3f s, median %.3f s\n  wall:       fastest %.3f s, median %.3f s\n",
-      n_inter, opt.n_inter < 0 ? "chosen" : "given", repeat,
-      *std::min_element(cpu.begin(), cpu.end()), median(cpu),
-      *std::min_element(wall.begin(), wall.end()), median(wall));
+      profile == plumb::sim::Profile::kPaper ? "paper" : "fine-ripple", n_inter,
+      opt.n_inter < 0 ? "chosen" : "given", repeat, *std::min_element(cpu.begin(), cpu.end()),
+      median(cpu), *std::min_element(wall.begin(), wall.end()), median(wall));
   const double best = *std::min_element(wall.begin(), wall.end());
-  if (opt.n_inter < 0 && best > 0.5) {
+  if (profile == plumb::sim::Profile::kPaper && opt.n_inter < 0 && best > 0.5) {
     std::printf("MISSED: the fastest default fit took %.3f s wall (goal 0.5 s)\n", best);
     return 1;
   }
