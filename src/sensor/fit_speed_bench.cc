@@ -7,7 +7,11 @@
 // against another build on the same machine. The goal is checked on the fastest wall time (the
 // fit's own cost; a busy machine only adds to it). It exits non-zero when the goal is missed.
 //
-//   fit_speed_bench [--repeat N] [--n-inter N] [--order before|after] [--fine-ripple]
+//   fit_speed_bench [--repeat N] [--n-inter N] [--order before|after] [--sequential]
+//                   [--fine-ripple]
+//
+// --sequential: the paper's sequential procedure (calibration_bench: with --n-inter 100
+// --order after).
 //
 // --fine-ripple fits the fine-ripple design instead (its ladder reaches N_inter 400; no goal).
 #include <algorithm>
@@ -49,6 +53,8 @@ int main(int argc, char** argv) {
       repeat = std::max(1, std::atoi(argv[++i]));
     } else if (std::strcmp(argv[i], "--n-inter") == 0 && more) {
       opt.n_inter = std::atoi(argv[++i]);
+    } else if (std::strcmp(argv[i], "--sequential") == 0) {
+      opt.sequential = true;
     } else if (std::strcmp(argv[i], "--fine-ripple") == 0) {
       profile = plumb::sim::Profile::kFineRipple;
     } else if (std::strcmp(argv[i], "--order") == 0 && more) {
@@ -57,7 +63,7 @@ int main(int argc, char** argv) {
     } else {
       std::fprintf(stderr,
                    "fit_speed_bench: unknown option %s; give --repeat N, --n-inter N, "
-                   "--order before|after, --fine-ripple\n",
+                   "--order before|after, --sequential, --fine-ripple\n",
                    argv[i]);
       return 2;
     }
