@@ -599,12 +599,34 @@ double Problem::newton_decrement(const Eigen::VectorXd& b) const {
 double Problem::effective_parameters() const {
   // With the priors' part written as B·Bᵀ and H = L·Lᵀ, tr(H⁻¹·H_data) = total() − tr(H⁻¹·B·Bᵀ)
   // = total() − |L⁻¹·B|²: one triangular solve instead of H⁻¹·H_data.
+  // A column of B whose first non-zero is in row r has L⁻¹·b zero above r too (L is lower
+  // triangular), so the columns are solved in groups by where they start, each on L's trailing
+  // block from there: about a third of the arithmetic of one solve over all of L, since the
+  // smoothness rows' columns start all along the tables.
   if (normal.rows() != total()) return total();
   Eigen::LLT<Eigen::MatrixXd> llt(normal);
   if (llt.info() != Eigen::Success) return total();
-  Eigen::MatrixXd z = prior_factor();
-  llt.matrixL().solveInPlace(z);
-  return total() - z.squaredNorm();
+  const Eigen::MatrixXd b = prior_factor();
+  const int n = total(), m = static_cast<int>(b.cols());
+  std::vector<std::pair<int, int>> first(m);  // (first non-zero row, column)
+  for (int c = 0; c < m; ++c) {
+    int r = 0;
+    while (r < n && b(r, c) == 0) ++r;
+    first[c] = {r, c};
+  }
+  std::sort(first.begin(), first.end());
+  const auto& l = llt.matrixLLT();
+  double sum = 0;
+  constexpr int kGroup = 32;
+  for (int g = 0; g < m; g += kGroup) {
+    const int width = std::min(kGroup, m - g), r0 = first[g].first;
+    if (r0 >= n) break;  // empty columns (sorted last)
+    Eigen::MatrixXd z(n - r0, width);
+    for (int q = 0; q < width; ++q) z.col(q) = b.col(first[g + q].second).tail(n - r0);
+    l.bottomRightCorner(n - r0, n - r0).triangularView<Eigen::Lower>().solveInPlace(z);
+    sum += z.squaredNorm();
+  }
+  return total() - sum;
 }
 
 void Problem::linearize() {
