@@ -667,8 +667,7 @@ Result<Choice> select_model(const Setup& su, const Calibration& affine, const No
       // decision and the start of the next grid; the final fit (Ceres) converges. A grid that
       // does not contain the one before (a given N_inter after a resampling) and the paper's
       // sequential procedure are solved.
-      const bool refine =
-          !opt.sequential && (prev == nullptr || N % prev->cal().n_inter() == 0);
+      const bool refine = !opt.sequential && (prev == nullptr || N % prev->cal().n_inter() == 0);
       if (Status st = solve_structure(prob.get(), pts, opt.sequential, opt,
                                       refine ? Start::kOneStep : Start::kCold);
           !st.ok())
@@ -1035,10 +1034,23 @@ Status finish(const FitInput& input, Setup& su, Final& fin, FitReport* report) {
   const double red = prob.data_chi2 / dof;
   stats.reduced_chi2 = red;
   Eigen::LLT<Eigen::MatrixXd> llt(prob.normal);
-  Eigen::MatrixXd cov =
-      llt.info() == Eigen::Success
-          ? Eigen::MatrixXd(llt.solve(Eigen::MatrixXd::Identity(n_total, n_total)))
-          : Eigen::MatrixXd(prob.normal.ldlt().solve(Eigen::MatrixXd::Identity(n_total, n_total)));
+  Eigen::MatrixXd cov;
+  if (llt.info() == Eigen::Success) {
+    // H⁻¹ = L⁻ᵀ·L⁻¹, with L⁻¹ (lower triangular) solved a block of columns at a time on L's
+    // trailing block: about a third of the arithmetic of solving H·X = I.
+    const auto& l = llt.matrixLLT();
+    Eigen::MatrixXd linv = Eigen::MatrixXd::Zero(n_total, n_total);
+    constexpr int kBlock = 64;
+    for (int j = 0; j < n_total; j += kBlock) {
+      const int w = std::min(kBlock, n_total - j);
+      Eigen::MatrixXd e = Eigen::MatrixXd::Identity(n_total - j, w);
+      l.bottomRightCorner(n_total - j, n_total - j).triangularView<Eigen::Lower>().solveInPlace(e);
+      linv.block(j, j, n_total - j, w) = e;
+    }
+    cov = linv.triangularView<Eigen::Lower>().transpose() * linv;
+  } else {
+    cov = prob.normal.ldlt().solve(Eigen::MatrixXd::Identity(n_total, n_total));
+  }
   cov *= red;
   const int np = cal.parameter_count();
   cal.sigma = cov.diagonal().head(np).cwiseMax(0).cwiseSqrt();
