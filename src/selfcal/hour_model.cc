@@ -277,7 +277,8 @@ Result<HourModel> fit_hour_model(const std::vector<HourSample>& samples,
       return Status(StatusCode::kInsufficientData,
                     "too few hour-axis readings per validation fold for even a constant offset");
     m.selection = "K = " + std::to_string(chosen) +
-                  ": the lowest held-out chi2 per reading of K = 0.." +
+                  ": the lowest held-out mean squared residual over the declared noise, of K = " +
+                  std::to_string(m.validation.front().order) + ".." +
                   std::to_string(m.validation.back().order) + " (" + std::to_string(folds) +
                   "-fold, by pose)";
   } else {
