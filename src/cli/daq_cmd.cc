@@ -10,6 +10,7 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <optional>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -145,6 +146,11 @@ int run(const Options& o) {
   std::vector<std::string> columns = {"time_utc", "node", "seq",  "x_g",       "y_g",      "z_g",
                                       "sx_g",     "sy_g", "sz_g", "temp_lo_c", "temp_hi_c"};
   if (!cals.empty()) columns.insert(columns.end(), {"cal_x_g", "cal_y_g", "cal_z_g"});
+  // A calibration with a covered region (plumb calibrate --mount): whether each reading lies
+  // inside it; a column only when some calibration has one, as plumb apply writes it.
+  bool regions = false;
+  for (const auto& [node, cal] : cals) regions |= cal.covered() || !cal.covered_bands().empty();
+  if (regions) columns.push_back("covered");
   if (setup) {
     columns.insert(columns.end(),
                    {"ha_deg", "dec_deg", "alt_deg", "horizon", "flag", "sigma_arcsec", "hour_seq"});
@@ -205,6 +211,7 @@ int run(const Options& o) {
     if (csv_path == "-") std::fflush(stdout);
   };
   const size_t pointing_columns = 7 + (averaging ? 6 : 0);
+  std::set<int> outside_reported;  // nodes whose first reading outside the region was reported
   auto write_solved = [&](const std::vector<live::Output>& outs) {
     for (const live::Output& out : outs) {
       auto it = tube_rows.find(out.tube.bin.seq);
@@ -252,9 +259,19 @@ int run(const Options& o) {
       auto it = cals.find(b.node);
       if (it == cals.end()) {
         row.insert(row.end(), {"", "", ""});
+        if (regions) row.push_back("");
       } else {
-        const Eigen::RowVector3d a = live::calibrate(bin, it->second).calibrated_g;
+        const live::Reading r = live::calibrate(bin, it->second);
+        const Eigen::RowVector3d& a = r.calibrated_g;
         row.insert(row.end(), {num(a[0], 7), num(a[1], 7), num(a[2], 7)});
+        if (regions) row.push_back(r.covered ? "1" : "0");
+        if (!r.covered && outside_reported.insert(b.node).second)
+          std::fprintf(stderr,
+                       "plumb daq: node %d: a reading outside its calibration's covered region "
+                       "(the calibration extrapolates there; the `covered` column is 0 for "
+                       "each such bin; docs/calibration.md, \"Self-calibration on the "
+                       "mount\")\n",
+                       static_cast<int>(b.node));
       }
     }
     if (pipeline && b.node == setup->tube_node && pipeline->takes(bin)) {

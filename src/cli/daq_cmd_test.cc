@@ -346,6 +346,12 @@ std::string json_rows(const Mat& a) {
   return buf;
 }
 
+std::string json_vec(const Vec& v) {
+  char buf[96];
+  std::snprintf(buf, sizeof buf, "[%.15f, %.15f, %.15f]", v[0], v[1], v[2]);
+  return buf;
+}
+
 // The mean raw reading of each node in a `plumb daq` CSV, and its bins' white noise (per axis,
 // g: the samples' spread over sqrt(80 samples), RMS over the axes and rows).
 struct NodeMean {
@@ -406,7 +412,10 @@ TEST(DaqEndToEnd, CalibratedAndPointingColumns) {
       "prescale": {"offset": [0, 0, 0], "scale": [)"
         << norm << ", " << norm << ", " << norm << R"(]}, "tables": null,
       "affine": {"A": {"xx": 0, "yy": 0, "zz": 0, "xy": 0, "xz": 0, "yz": 0}, "d": [0, 0, 0]},
-      "thermal": null, "site": null})";
+      "thermal": null, "site": null,
+      "covered": {"table_input": null, "bands": [{"axis": )"
+        << json_vec(unit(rest[node].g)) << R"(, "range": )"
+        << (node == 3 ? "[0.9, 1]" : "[-1, 0.5]") << "}]}}";
   }
   {
     const Mat tube_a = attitude_taking(vertical_in(tube_axes(phi, tau, delta)), unit(rest[3].g));
@@ -432,6 +441,10 @@ TEST(DaqEndToEnd, CalibratedAndPointingColumns) {
          std::to_string(limit_deg), "--csv", out, "--duration", "2"},
         dir / "daq.log");
     ASSERT_EQ(daq.wait(20s), 0) << slurp(dir / "daq.log");
+    EXPECT_NE(slurp(dir / "daq.log").find("node 4: a reading outside its calibration's covered"),
+              std::string::npos)
+        << slurp(dir / "daq.log");
+    EXPECT_EQ(slurp(dir / "daq.log").find("node 3: a reading outside"), std::string::npos);
     plumb::io::CsvTable t = plumb::io::read_csv(out);
     size_t tube_rows = 0, full = 0, unpaired = 0;
     long first_seq = -1;
@@ -444,6 +457,8 @@ TEST(DaqEndToEnd, CalibratedAndPointingColumns) {
                     t.number(r, t.require("cal_y_g")) * t.number(r, t.require("cal_y_g")) +
                     t.number(r, t.require("cal_z_g")) * t.number(r, t.require("cal_z_g")));
       EXPECT_NEAR(norm, 1.0, 8 * white);
+      // Node 3's region holds its rest direction, node 4's excludes it.
+      EXPECT_EQ(t.text(r, t.require("covered")), node == 3 ? "1" : "0") << "row " << r;
       if (node == 4) {
         EXPECT_EQ(t.text(r, t.require("ha_deg")), "");  // the hour sensor's rows: no solution
         continue;

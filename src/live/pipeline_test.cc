@@ -7,12 +7,12 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <numbers>
 #include <random>
 #include <vector>
 
 #include <Eigen/Dense>
 
+#include "core/units.h"
 #include "protocol/bin_test_support.h"
 #include "protocol/master.h"
 #include "sim/telescope.h"
@@ -524,6 +524,23 @@ TEST(LiveReading, CalibratesAtTheChipTemperature) {
   EXPECT_EQ(calibrate(b, cal).temp_c, 12);
   b.temp_lo_c = std::nan("");
   EXPECT_EQ(calibrate(b, cal).temp_c, cal.t0_c());  // neither: the calibration's own
+}
+
+// A calibration's covered region marks each reading: a band about +z in the calibrated frame,
+// the cosine to +z within [0.5, 1] (60° round +z), holds a reading 30° from +z and not one 70°
+// away; a calibration without a region covers everything.
+TEST(LiveReading, MarksReadingsOutsideTheCoveredRegion) {
+  auto covered = [](const sensor::Calibration& cal, const Eigen::RowVector3d& raw) {
+    Bin b;
+    b.raw_g = raw;
+    return calibrate(b, cal).covered;
+  };
+  sensor::Calibration cal;
+  EXPECT_TRUE(covered(cal, Eigen::RowVector3d(1, 0, 0)));
+  cal.set_covered(std::nullopt, {{Eigen::RowVector3d::UnitZ(), {0.5, 1}}});
+  const double in = 30 * plumb::units::kDeg, out = 70 * plumb::units::kDeg;
+  EXPECT_TRUE(covered(cal, Eigen::RowVector3d(std::sin(in), 0, std::cos(in))));
+  EXPECT_FALSE(covered(cal, Eigen::RowVector3d(0, std::sin(out), std::cos(out))));
 }
 
 // A bin of `n` samples with mean `g`, the low thermometer at 12.25 °C, the high one absent.

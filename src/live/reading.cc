@@ -40,6 +40,7 @@ Reading calibrate(const Bin& bin, const sensor::Calibration& cal) {
     r.temp_c = bin.temp_hi_c;
   }
   r.calibrated_g = cal.apply(bin.raw_g, r.temp_c);
+  r.covered = cal.covers(bin.raw_g, r.temp_c);
   r.norm_error = r.calibrated_g.norm() - 1;
   r.cal_fit_rms_g = cal.stats.residual_rms_g;
   if (bin.samples > 0) r.white_g = mount::bins_white_g({{bin.spread_g, bin.samples}});

@@ -54,6 +54,10 @@ struct Reading {
   // Per-axis 1σ of the bin's mean, g: sqrt(|spread|² / (3 n)) (mount::bins_white_g); 0 when n
   // is unknown.
   double white_g = 0;
+  // Inside the calibration's covered region (sensor::Calibration::covers; always true for a
+  // calibration that records none, as a rig calibration): outside it the calibration
+  // extrapolates, and the reading must not be trusted silently (plumb daq's `covered` column).
+  bool covered = true;
 };
 
 // sensor::Calibration::apply at the chip temperature above (Eq. 17 for the thermal term).
