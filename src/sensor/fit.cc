@@ -665,8 +665,7 @@ Result<Choice> select_model(const Setup& su, const Calibration& affine, const No
       // problem is nearly quadratic (on the paper unit the next step lowers χ² by 10⁻⁷ of the
       // first, moving the parameters by < 0.01 σ), so the step is the fit for the held-out
       // decision and the start of the next grid; the final fit (Ceres) converges. A grid that
-      // does not contain the one before (a given N_inter after a resampling) and the paper's
-      // sequential procedure are solved.
+      // does not contain the one before, and the paper's sequential procedure, are solved.
       const bool refine = !opt.sequential && (prev == nullptr || N % prev->cal().n_inter() == 0);
       if (Status st = solve_structure(prob.get(), pts, opt.sequential, opt,
                                       refine ? Start::kOneStep : Start::kCold);

@@ -558,9 +558,9 @@ Status Problem::gauss_newton_step() {
   set_weights();
   if (total() > kDenseStepMax) {
     // One Levenberg–Marquardt step at Ceres's initial trust region, which is the Gauss–Newton
-    // step to 10⁻⁴: above a few thousand parameters the normal matrix is sparse enough that
-    // the sparse factorisation beats the dense one (fine-ripple, N_inter 400: 14.5 s
-    // against 16.6 s for the whole fit).
+    // step to 10⁻⁴: above kDenseStepMax parameters the normal matrix is sparse enough that the
+    // sparse factorisation beats the dense one (the fine-ripple fit, whose ladder reaches
+    // N_inter 400: 14.7 s against 16.6 s for the whole fit).
     update_prior_weight();
     objective(nullptr, nullptr);
     if (!ceres_) ceres_ = std::make_unique<CeresProblem>(this);
