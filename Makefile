@@ -39,10 +39,11 @@ build: cmake-build $(BUILD_STEPS)
 cmake-build: configure
 	@cmake --build $(BUILD) -j $(JOBS)
 
-# make demo builds only what it runs: the command line, the INDI driver and the firmware
-# images (not the tests and benchmarks, two thirds of the build).
+# make demo builds only what it runs: the command line and the INDI driver (not the tests,
+# the benchmarks or the AVR images, which the demo's simulated nodes do not use: they run the
+# host build of the same firmware; `make firmware` builds the images).
 DEMO_TARGETS := plumb indi_plumb
-demo-build: configure $(filter firmware,$(BUILD_STEPS))
+demo-build: configure
 	@cmake --build $(BUILD) -j $(JOBS) --target $(DEMO_TARGETS)
 
 unit-test: build
