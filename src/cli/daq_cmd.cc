@@ -268,7 +268,7 @@ int run(const Options& o) {
         if (!r.covered && outside_reported.insert(b.node).second)
           std::fprintf(stderr,
                        "plumb daq: node %d: a reading outside its calibration's covered region "
-                       "(the calibration extrapolates there; the `covered` column is 0 for "
+                       "(no calibrating reading was there; the `covered` column is 0 for "
                        "each such bin; docs/calibration.md, \"Self-calibration on the "
                        "mount\")\n",
                        static_cast<int>(b.node));

@@ -55,8 +55,8 @@ struct Reading {
   // is unknown.
   double white_g = 0;
   // Inside the calibration's covered region (sensor::Calibration::covers; always true for a
-  // calibration that records none, as a rig calibration): outside it the calibration
-  // extrapolates, and the reading must not be trusted silently (plumb daq's `covered` column).
+  // calibration that records none, as a rig calibration): outside it no calibrating reading
+  // was, and the reading must not be trusted silently (plumb daq's `covered` column).
   bool covered = true;
 };
 
